@@ -643,17 +643,42 @@ pub fn evaluate_with(
     opts: &CheckOptions,
 ) -> Result<CheckResult, CheckError> {
     let limits = EffectiveLimits::resolve(mission, vehicle);
-    let mpath = &mission.path;
-    let field_err =
-        |field: &str, reason: String| LoadError::param(mpath, ParamError::new(field, reason));
     let plan = Plan::build(mission, limits.planning_accel_mps2).map_err(|source| {
         CheckError::Trajectory {
-            file: mpath.clone(),
+            file: mission.path.clone(),
             source,
         }
     })?;
     let dt = mission.dt_s;
     let n = plan.steps(dt);
+    // 1: states at t_k = k·Δt.
+    let states: Vec<State> = (0..n)
+        .into_par_iter()
+        .with_min_len(CHUNK)
+        .map(|k| plan.eval(k as f64 * dt))
+        .collect();
+    evaluate_states(mission, vehicle, opts, &states, plan.duration_s())
+}
+
+/// Checks `mission` on `vehicle` flown along `states`, sampled at t_k = k·Δt with the
+/// mission's Δt (no I/O). This is the entry point for a timing that is not the mission's
+/// own plan, e.g. an optimized speed profile; `mission_time_s` is that timing's duration.
+pub fn evaluate_states(
+    mission: &Mission,
+    vehicle: &FlightVehicle,
+    opts: &CheckOptions,
+    states: &[State],
+    mission_time_s: f64,
+) -> Result<CheckResult, CheckError> {
+    let limits = EffectiveLimits::resolve(mission, vehicle);
+    let mpath = &mission.path;
+    let field_err =
+        |field: &str, reason: String| LoadError::param(mpath, ParamError::new(field, reason));
+    let dt = mission.dt_s;
+    let n = states.len();
+    if n == 0 {
+        return Err(field_err("waypoints", "the flight has no samples".to_owned()).into());
+    }
     let env = mission.environment;
     let rho = env.rho_kg_m3;
     let mass = vehicle.airframe.mass_kg + mission.file.payload_mass_kg;
@@ -684,13 +709,8 @@ pub fn evaluate_with(
             reason: e.to_string(),
         })?;
 
-    // 1–2: states and yaw.
-    let states: Vec<State> = (0..n)
-        .into_par_iter()
-        .with_min_len(CHUNK)
-        .map(|k| plan.eval(k as f64 * dt))
-        .collect();
-    let yaw = yaw_series(mission, &states);
+    // 2: yaw.
+    let yaw = yaw_series(mission, states);
     // 3–6: flatness, mixer, rotors.
     let chain = Chain {
         airframe,
@@ -848,7 +868,7 @@ pub fn evaluate_with(
         limits,
         mass_kg: mass,
         rho_kg_m3: rho,
-        mission_time_s: plan.duration_s(),
+        mission_time_s,
         path_length_m,
         hover: HoverPoint {
             thrust_per_rotor_n: hover_t,
