@@ -102,13 +102,9 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
         );
     }
     let rho = 1.225;
-    let hover_n = fv.airframe.mass_kg * sortie_planner::flatness::GRAVITY_M_S2 / 4.0;
-    let c = fv
-        .rotor
-        .torque_to_thrust_m(hover_n, rho)
-        .map_err(|e| anyhow!("{}: rotor model: {e}", vehicle_path.display()))?;
-    let xy = fv.arm_length_m / std::f64::consts::SQRT_2;
-    let model = ValidationModel::neurobem(fv.rotor, [xy, xy], fv.spin, c, fv.airframe.drag, rho)
+    // The vehicle file's chain as is: rotor (with its airspeed terms), mixer (geometry,
+    // spins, yaw ratio) and aerodynamic moment.
+    let model = ValidationModel::from_vehicle(&fv, rho)
         .map_err(|e| anyhow!("{}: {e}", vehicle_path.display()))?;
     let v = validate_log(&log, &model).map_err(|e| anyhow!("{}: {e}", log_path.display()))?;
     let report = fit(

@@ -1,6 +1,8 @@
 //! Times `check::evaluate` on a 10-minute mission at 100 Hz (60 000 samples):
 //! `cargo run --release -p sortie-planner --example check_timing`.
-//! Start-up (loading and calibrating the vehicle) is excluded.
+//! Start-up (loading and calibrating the vehicle) is excluded. `SORTIE_TIMING_RUNS=N`
+//! sets the number of timed runs (default 20), e.g. 1 under
+//! `valgrind --tool=callgrind` with `RAYON_NUM_THREADS=1`.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -25,8 +27,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         r.samples.len(),
         r.feasible
     );
+    // SORTIE_TIMING_RUNS (default 20): fewer for callgrind.
+    let runs: usize = std::env::var("SORTIE_TIMING_RUNS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20)
+        .max(1);
     let mut times = Vec::new();
-    for _ in 0..20 {
+    for _ in 0..runs {
         let t0 = Instant::now();
         let r = evaluate(&m, &v)?;
         times.push(t0.elapsed().as_secs_f64() * 1e3);

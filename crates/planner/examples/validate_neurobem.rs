@@ -12,6 +12,7 @@ use sortie_planner::data::{apc::PropTable, data_dir, neurobem::NeuroBemLog};
 use sortie_planner::flatness::DragModel;
 use sortie_planner::mixer::NEUROBEM_SPIN;
 use sortie_planner::rotor::{RotorModel, StaticPoint};
+use sortie_planner::vehicle::FlightVehicle;
 use sortie_planner::validate::neurobem::{
     apc_ct_per_j, fit, frame_check, geometry_evidence, metrics_rows, FitOptions, InflowThrust,
     Split, ValidationModel,
@@ -57,10 +58,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         c_apc,
         100.0 * cal.max_abs_rel_power_err
     );
-    // Base geometry: a 45° quad-X of arm 0.125 m until fitted.
+    // Base geometry: a 45° quad-X of arm 0.125 m until fitted. Body drag: the vehicle
+    // file's (the fitted terms are then consistent with it).
+    let vehicle_path = root.join("missions/vehicles/neurobem-quad.toml");
+    let vehicle = FlightVehicle::load(&vehicle_path)?;
+    let drag: DragModel = vehicle.airframe.drag;
     let d = 0.125 * std::f64::consts::FRAC_1_SQRT_2;
-    let base =
-        ValidationModel::neurobem(rotor, [d, d], NEUROBEM_SPIN, c_apc, DragModel::None, rho)?;
+    let base = ValidationModel::neurobem(rotor, [d, d], NEUROBEM_SPIN, c_apc, drag, rho)?;
+    let shipped = ValidationModel::from_vehicle(&vehicle, rho)?;
     // The APC table's axial data: dC_T/dJ near the hover rpm.
     let k_j = apc_ct_per_j(&table, [8000.0, 20000.0], 0.3).ok_or("no APC axial rows")?;
     let mut apc_axial = base;
@@ -127,6 +132,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "  pooled rotor_speed_rmse_rel: train {:.4}, held-out {:.4}",
         half.train.rotor_speed_rmse_rel, half.heldout.rotor_speed_rmse_rel
     );
+    let k = half.aero_moment.nm_per_m_s;
+    let t0 = half.aero_moment.offset_nm;
+    println!("  as vehicle-file keys:");
+    println!("    [airframe] rotor_xy_m = [{:.4}, {:.4}]", half.rotor_xy_m[0], half.rotor_xy_m[1]);
+    println!("    [airframe] yaw_torque_ratio_m = {:.5}", half.torque_to_thrust_m);
+    println!(
+        "    [airframe.aero_moment] nm_per_m_s = [[{:.5}, {:.5}, {:.5}], [{:.5}, {:.5}, {:.5}], [{:.5}, {:.5}, {:.5}]]",
+        k[0][0], k[0][1], k[0][2], k[1][0], k[1][1], k[1][2], k[2][0], k[2][1], k[2][2]
+    );
+    println!("    [airframe.aero_moment] offset_nm = [{:.5}, {:.5}, {:.5}]", t0[0], t0[1], t0[2]);
+    println!(
+        "    [rotor] thrust_coefficient = {:.5}, ct_per_j = {:.4}, ct_per_mu2 = {:.4}, ct_inflow = \"{}\"",
+        half.thrust_coefficient,
+        half.inflow.ct_per_j,
+        half.inflow.ct_per_mu2,
+        if half.inflow.induced { "induced" } else { "axial" }
+    );
 
     let three = fit(
         &refs,
@@ -148,22 +170,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         three.heldout.rotor_speed_rmse_rel
     );
 
-    println!("\n| # | segment | name | rows | rotor_speed_rmse_rel APC static | APC + axial | fitted, held-out half | fitted, train half | thrust_rmse_rel APC static | fitted, held-out | mean Ω (rad/s) |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("\n| # | segment | name | rows | rotor_speed_rmse_rel APC static | APC + axial | fitted, held-out half | fitted, train half | vehicle file, train half | vehicle file, held-out half | thrust_rmse_rel APC static | fitted, held-out | mean Ω (rad/s) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (k, (((s, name), log), lf)) in SEGMENTS.iter().zip(&logs).zip(&half.per_log).enumerate() {
         let apc = metrics_rows(log, &base, 0..log.len())?;
         let axial = metrics_rows(log, &apc_axial, 0..log.len())?;
         let (Some(tr), Some(ho)) = (lf.train, lf.heldout) else {
             continue;
         };
+        let cut = log.len() / 2;
+        let v_tr = metrics_rows(log, &shipped, 0..cut)?;
+        let v_ho = metrics_rows(log, &shipped, cut..log.len())?;
         println!(
-            "| {} | {s} | {name} | {} | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.0} |",
+            "| {} | {s} | {name} | {} | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.0} |",
             k + 1,
             log.len(),
             100.0 * apc.rotor_speed_rmse_rel,
             100.0 * axial.rotor_speed_rmse_rel,
             100.0 * ho.rotor_speed_rmse_rel,
             100.0 * tr.rotor_speed_rmse_rel,
+            100.0 * v_tr.rotor_speed_rmse_rel,
+            100.0 * v_ho.rotor_speed_rmse_rel,
             100.0 * apc.thrust_rmse_rel,
             100.0 * ho.thrust_rmse_rel,
             apc.mean_measured_rad_s

@@ -9,8 +9,10 @@
 //! 2. yaw ψ, ψ̇, ψ̈ (constant, or along the horizontal velocity);
 //! 3. [`flat_to_state`]: thrust T, attitude R, body rates ω and torques τ, with the
 //!    mission's wind and density (mass = vehicle + payload);
-//! 4. [`Mixer::allocate`]: rotor thrusts T_i (a negative T_i is an infeasible wrench: a
-//!    violation; the rotor is then fed T_i = 0, never NaN);
+//! 4. [`Mixer::allocate_in_air`]: rotor thrusts T_i for the thrust and the rigid-body
+//!    torque minus the vehicle's aerodynamic moment (none unless the vehicle file has
+//!    `[airframe.aero_moment]`); a negative T_i is an infeasible wrench: a violation; the
+//!    rotor is then fed T_i = 0, never NaN;
 //! 5. per rotor the airspeed of its hub relative to the air, body frame,
 //!    `u_i = Rᵀ(v − w) + ω × r_i`: V_⊥ = u_i·e_z (positive when the air enters the disk
 //!    from above, as in climb, the sign convention of [`RotorModel::evaluate`]), and
@@ -611,9 +613,9 @@ impl Chain<'_> {
             }
             Err(e) => return Err(model_err(e.to_string())),
         };
-        let thrusts = self.mixer.allocate(out.thrust_n, out.torque_nm);
         let v_air = v3::sub(st.v, self.env.wind_m_s);
         let u_body = v3::mat_t_vec(&out.rotation, v_air);
+        let thrusts = self.mixer.allocate_in_air(out.thrust_n, out.torque_nm, u_body);
         let w = out.body_rates_rad_s;
         let mut o = SampleOut {
             tilt_deg: out.z_b[2].clamp(-1.0, 1.0).acos().to_degrees(),
@@ -627,7 +629,12 @@ impl Chain<'_> {
             let u = v3::add(u_body, v3::cross(w, r));
             let op = self
                 .rotor
-                .evaluate(t_i.max(0.0), u[2], u[0].hypot(u[1]), self.env.rho_kg_m3)
+                .evaluate(
+                    t_i.max(0.0),
+                    u[2],
+                    (u[0] * u[0] + u[1] * u[1]).sqrt(),
+                    self.env.rho_kg_m3,
+                )
                 .map_err(|e| model_err(format!("rotor {}: {e}", i + 1)))?;
             o.omega[i] = op.omega_rad_s;
             o.torque[i] = op.torque_nm;
@@ -688,19 +695,12 @@ pub fn evaluate_states(
     };
     let hover_t = mass * GRAVITY_M_S2 / 4.0;
     let rotor = &vehicle.rotor;
-    let c = rotor
-        .torque_to_thrust_m(hover_t, rho)
-        .map_err(|e| CheckError::Model {
-            t_s: 0.0,
-            reason: e.to_string(),
-        })?;
-    let mixer =
-        Mixer::quad_x(vehicle.arm_length_m, vehicle.rotor_order, vehicle.spin, c).map_err(|e| {
-            field_err(
-                "vehicle",
-                format!("{}: {e}", vehicle.vehicle.path.display()),
-            )
-        })?;
+    let mixer = vehicle.mixer(hover_t, rho).map_err(|e| {
+        field_err(
+            "vehicle",
+            format!("{}: {e}", vehicle.vehicle.path.display()),
+        )
+    })?;
     let hubs = std::array::from_fn(|i| mixer.rotors()[i].position_m);
     let hop = rotor
         .evaluate(hover_t, 0.0, 0.0, rho)

@@ -91,6 +91,46 @@ pub const NEUROBEM_SPIN: [SpinDirection; 4] = [
     SpinDirection::Cw,
 ];
 
+/// Aerodynamic moment on the vehicle, linear in the body-frame air velocity:
+/// `τ_aero = K · v_air,body + τ_0` (N·m, body frame). It models the rotor-flapping
+/// ("rotor drag") moment and the wake interaction of the rotors in translational flight
+/// (leading rotors unloaded, trailing rotors loaded), which the rigid-body torque
+/// J ω̇ + ω × Jω does not contain; the rotors must produce `τ_rigid − τ_aero`
+/// ([`Mixer::allocate_in_air`]). Vehicle files: `[airframe.aero_moment]`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AeroMoment {
+    /// K (N·m per m/s), row-major: row = moment axis, column = velocity axis.
+    pub nm_per_m_s: [[f64; 3]; 3],
+    /// τ_0 (N·m): constant part (CG offset, rotor misalignment).
+    pub offset_nm: [f64; 3],
+}
+
+impl AeroMoment {
+    /// No aerodynamic moment.
+    pub const NONE: AeroMoment = AeroMoment {
+        nm_per_m_s: [[0.0; 3]; 3],
+        offset_nm: [0.0; 3],
+    };
+
+    /// τ_aero (N·m) at body-frame air velocity `v_body_m_s`.
+    #[inline]
+    pub fn moment_nm(&self, v_body_m_s: [f64; 3]) -> [f64; 3] {
+        let k = &self.nm_per_m_s;
+        std::array::from_fn(|i| {
+            k[i][0] * v_body_m_s[0]
+                + k[i][1] * v_body_m_s[1]
+                + k[i][2] * v_body_m_s[2]
+                + self.offset_nm[i]
+        })
+    }
+
+    /// Whether K and τ_0 are all zero.
+    pub fn is_none(&self) -> bool {
+        *self == AeroMoment::NONE
+    }
+}
+
 /// One rotor of the mixer.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RotorPlacement {
@@ -118,6 +158,8 @@ pub struct Mixer {
     torque_to_thrust_m: f64,
     allocation: [[f64; 4]; 4],
     inverse: [[f64; 4]; 4],
+    #[serde(default)]
+    aero_moment: AeroMoment,
 }
 
 impl Mixer {
@@ -143,6 +185,7 @@ impl Mixer {
             torque_to_thrust_m,
             allocation: m,
             inverse,
+            aero_moment: AeroMoment::NONE,
         })
     }
 
@@ -162,6 +205,60 @@ impl Mixer {
             spin: spins[i],
         });
         Self::new(rotors, torque_to_thrust_m)
+    }
+
+    /// Rectangular quad mixer: rotor i at (±x, ±y) = `rotor_xy_m` (m) in the quadrant of
+    /// its corner `order[i]` (a quad-X of arm l is x = y = l/√2), spins `spins`, torque
+    /// ratio c = Q/T (m).
+    pub fn rectangular(
+        rotor_xy_m: [f64; 2],
+        order: [QuadXCorner; 4],
+        spins: [SpinDirection; 4],
+        torque_to_thrust_m: f64,
+    ) -> Result<Self, MixerError> {
+        if !rotor_xy_m.iter().all(|v| v.is_finite() && *v > 0.0) {
+            return Err(MixerError::InvalidParameter);
+        }
+        let rotors = std::array::from_fn(|i| {
+            let c = order[i].position_m(1.0);
+            RotorPlacement {
+                position_m: [c[0].signum() * rotor_xy_m[0], c[1].signum() * rotor_xy_m[1]],
+                spin: spins[i],
+            }
+        });
+        Self::new(rotors, torque_to_thrust_m)
+    }
+
+    /// This mixer with the aerodynamic moment `aero_moment` subtracted by
+    /// [`Self::allocate_in_air`].
+    pub fn with_aero_moment(self, aero_moment: AeroMoment) -> Self {
+        Self {
+            aero_moment,
+            ..self
+        }
+    }
+
+    /// The aerodynamic moment ([`AeroMoment::NONE`] unless set).
+    pub fn aero_moment(&self) -> &AeroMoment {
+        &self.aero_moment
+    }
+
+    /// Per-rotor thrusts (N) for collective thrust `thrust_n` and rigid-body torque
+    /// `torque_nm` in flight at body-frame air velocity `v_air_body_m_s` (m/s): the rotors
+    /// produce the torque minus the aerodynamic moment, `M⁻¹ [T, τ − τ_aero(v)]`. Equal to
+    /// [`Self::allocate`] without an aerodynamic moment.
+    #[inline]
+    pub fn allocate_in_air(
+        &self,
+        thrust_n: f64,
+        torque_nm: [f64; 3],
+        v_air_body_m_s: [f64; 3],
+    ) -> [f64; 4] {
+        let a = self.aero_moment.moment_nm(v_air_body_m_s);
+        self.allocate(
+            thrust_n,
+            [torque_nm[0] - a[0], torque_nm[1] - a[1], torque_nm[2] - a[2]],
+        )
     }
 
     /// Quad-X mixer with NeuroBEM's rotor order and the default spin directions

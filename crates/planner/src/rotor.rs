@@ -20,6 +20,17 @@
 //! `κ(T) = κ₀ + κ₁ ℓ + κ₂ ℓ²`, ℓ = ln(T / T_ref) clamped to the calibration range.
 //! See [`RotorModel::calibrate`].
 //!
+//! # Thrust in forward flight and climb (optional)
+//! The static law `T = C_T ρ n² D⁴` ignores the airspeed. [`InflowThrust`] (all zero by
+//! default) adds the linearized blade-element terms
+//! `C_T = C_T0 + k_J·J + k_μ·μ²` with `J = V_in/(nD)` and `μ = V_∥/(ΩR)`, V_in the change
+//! of the total inflow through the disk from hover (`V_⊥ + v_i − v_h` with the Glauert
+//! v_i, or `V_⊥` alone). Blade-element theory, `C_T ∝ θ(1/3 + μ²/2) − λ/2`, predicts
+//! k_J < 0. With them, Ω for a given T is the positive root of a quadratic in n
+//! ([`RotorModel::omega_for_thrust_rad_s`]); the power law above is unchanged and
+//! evaluated at that Ω. The NeuroBEM vehicle file carries coefficients fitted to logged
+//! rotor speeds (`sortie validate`, [`crate::validate::neurobem`]).
+//!
 //! # Descent
 //! The Newton solve always picks the *normal working state* branch (V_⊥ + v_i ≥ 0) when
 //! that branch has a root, which is the momentum-theory continuation from hover. In the
@@ -113,6 +124,42 @@ pub struct RotorOperatingPoint {
     pub induced_velocity_mps: f64,
 }
 
+/// Airspeed dependence of the thrust coefficient, the linearized blade-element form
+/// `C_T = C_T0 + k_J·J + k_μ·μ²` with the inflow advance ratio `J = V_in/(nD)` and the
+/// in-plane advance ratio `μ = V_∥/(ΩR)`; C_T0 is [`RotorModel::thrust_coefficient`].
+/// V_in is the *change of the total inflow through the disk from hover*:
+/// `V_in = V_⊥ + v_i − v_h` with the Glauert induced velocity v_i and its hover value v_h
+/// at the same thrust (`induced = true`), or `V_in = V_⊥` alone (`induced = false`).
+/// Blade-element theory gives `C_T ∝ θ(1/3 + μ²/2) − λ/2`, λ the total inflow ratio,
+/// i.e. k_J < 0 (inflow unloads the blades). Thrust at speed n (rev/s):
+/// `T = ρD⁴ (C_T0 n² + k_J (V_in/D) n + k_μ V_∥²/(π²D²))`; for a given T (so given v_i)
+/// n is the positive root of that quadratic; for a given n, T is found by a fixed-point
+/// iteration on v_i(T). [`InflowThrust::STATIC`] (the default): the static law alone.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct InflowThrust {
+    /// k_J = ∂C_T/∂J (–), negative in blade-element theory.
+    pub ct_per_j: f64,
+    /// k_μ = ∂C_T/∂(μ²) (–).
+    pub ct_per_mu2: f64,
+    /// Whether the inflow includes the change of the induced velocity (v_i − v_h).
+    pub induced: bool,
+}
+
+impl InflowThrust {
+    /// No airspeed correction.
+    pub const STATIC: InflowThrust = InflowThrust {
+        ct_per_j: 0.0,
+        ct_per_mu2: 0.0,
+        induced: false,
+    };
+
+    /// Whether both coefficients are zero.
+    #[inline]
+    pub fn is_static(&self) -> bool {
+        self.ct_per_j == 0.0 && self.ct_per_mu2 == 0.0
+    }
+}
+
 /// Momentum-theory rotor model (see the module docs for the equations).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RotorModel {
@@ -134,6 +181,9 @@ pub struct RotorModel {
     pub sigma_cd0: f64,
     /// Advance-ratio factor K of the profile power (–).
     pub k_mu: f64,
+    /// Airspeed terms of the thrust coefficient ([`InflowThrust::STATIC`]: none).
+    #[serde(default)]
+    pub inflow: InflowThrust,
 }
 
 impl RotorModel {
@@ -154,6 +204,7 @@ impl RotorModel {
             kappa_log_range: [0.0, 0.0],
             sigma_cd0,
             k_mu: PROFILE_POWER_K,
+            inflow: InflowThrust::STATIC,
         };
         m.validate()?;
         Ok(m)
@@ -179,6 +230,8 @@ impl RotorModel {
             ("k_mu", self.k_mu),
             ("kappa_log_range", self.kappa_log_range[0]),
             ("kappa_log_range", self.kappa_log_range[1]),
+            ("ct_per_j", self.inflow.ct_per_j),
+            ("ct_per_mu2", self.inflow.ct_per_mu2),
         ] {
             if !value.is_finite() {
                 return Err(RotorError::InvalidParameter { name, value });
@@ -228,6 +281,110 @@ impl RotorModel {
         self.thrust_coefficient * rho_kg_m3 * n * n * d2 * d2
     }
 
+    /// Inflow change V_in (m/s) of [`InflowThrust`] for a rotor producing `thrust_n`
+    /// (N): `V_⊥ + v_i − v_h` when `inflow.induced`, else `V_⊥`.
+    pub fn inflow_change_mps(
+        &self,
+        thrust_n: f64,
+        v_perp_mps: f64,
+        v_par_mps: f64,
+        rho_kg_m3: f64,
+    ) -> f64 {
+        if !self.inflow.induced || thrust_n <= 0.0 {
+            return v_perp_mps;
+        }
+        let area = self.disk_area_m2();
+        let v_i = glauert_induced_velocity_mps(thrust_n, area, rho_kg_m3, v_perp_mps, v_par_mps);
+        let v_h = (thrust_n / (2.0 * rho_kg_m3 * area)).sqrt();
+        v_perp_mps + v_i - v_h
+    }
+
+    /// Ω of the [`InflowThrust`] law for thrust `thrust_n` given v_i and v_h.
+    #[inline]
+    fn omega_inflow_rad_s(
+        &self,
+        thrust_n: f64,
+        v_perp_mps: f64,
+        v_par_mps: f64,
+        v_i: f64,
+        v_h: f64,
+        rho_kg_m3: f64,
+    ) -> f64 {
+        let v_in = if self.inflow.induced && thrust_n > 0.0 {
+            v_perp_mps + v_i - v_h
+        } else {
+            v_perp_mps
+        };
+        let d = self.diameter_m;
+        let d2 = d * d;
+        let a = self.thrust_coefficient;
+        let b = self.inflow.ct_per_j * v_in / d;
+        let c = self.inflow.ct_per_mu2 * v_par_mps * v_par_mps / (PI * PI * d2)
+            - thrust_n.max(0.0) / (rho_kg_m3 * d2 * d2);
+        let disc = (b * b - 4.0 * a * c).max(0.0);
+        2.0 * PI * ((-b + disc.sqrt()) / (2.0 * a)).max(0.0)
+    }
+
+    /// Rotor speed Ω (rad/s) producing thrust `thrust_n` (N, ≥ 0) at the airspeed
+    /// (`v_perp_mps` into the disk, `v_par_mps` in plane): the static law
+    /// ([`Self::omega_from_thrust_rad_s`]) plus the [`InflowThrust`] terms, positive root
+    /// of `T = ρD⁴ (C_T0 n² + k_J (V_in/D) n + k_μ V_∥²/(π²D²))`; 0 when the airspeed
+    /// terms alone exceed the demand. This is [`Self::evaluate`]'s Ω.
+    pub fn omega_for_thrust_rad_s(
+        &self,
+        thrust_n: f64,
+        v_perp_mps: f64,
+        v_par_mps: f64,
+        rho_kg_m3: f64,
+    ) -> f64 {
+        if self.inflow.is_static() {
+            return self.omega_from_thrust_rad_s(thrust_n, rho_kg_m3);
+        }
+        let area = self.disk_area_m2();
+        let v_i = glauert_induced_velocity_mps(thrust_n, area, rho_kg_m3, v_perp_mps, v_par_mps);
+        let v_h = (thrust_n.max(0.0) / (2.0 * rho_kg_m3 * area)).sqrt();
+        self.omega_inflow_rad_s(thrust_n, v_perp_mps, v_par_mps, v_i, v_h, rho_kg_m3)
+    }
+
+    /// Thrust (N) of the [`InflowThrust`] law at speed `n_rev_s` (rev/s) for a given
+    /// inflow change `v_in_mps`; never negative.
+    pub fn thrust_law_n(&self, n_rev_s: f64, v_in_mps: f64, v_par_mps: f64, rho_kg_m3: f64) -> f64 {
+        let d = self.diameter_m;
+        let d2 = d * d;
+        let t = rho_kg_m3
+            * d2
+            * d2
+            * (self.thrust_coefficient * n_rev_s * n_rev_s
+                + self.inflow.ct_per_j * (v_in_mps / d) * n_rev_s
+                + self.inflow.ct_per_mu2 * v_par_mps * v_par_mps / (PI * PI * d2));
+        t.max(0.0)
+    }
+
+    /// Thrust (N) at rotor speed `omega_rad_s` with airspeed components `v_perp_mps`
+    /// (into the disk) and `v_par_mps` (in plane): the inverse of
+    /// [`Self::omega_for_thrust_rad_s`] (fixed-point iteration on v_i(T) when
+    /// `inflow.induced`); the static [`Self::thrust_from_omega_n`] without airspeed terms.
+    pub fn thrust_at_omega_n(
+        &self,
+        omega_rad_s: f64,
+        v_perp_mps: f64,
+        v_par_mps: f64,
+        rho_kg_m3: f64,
+    ) -> f64 {
+        let static_t = self.thrust_from_omega_n(omega_rad_s, rho_kg_m3);
+        if self.inflow.is_static() {
+            return static_t;
+        }
+        let n = omega_rad_s / (2.0 * PI);
+        let mut t = static_t;
+        let iterations = if self.inflow.induced { 8 } else { 1 };
+        for _ in 0..iterations {
+            let v_in = self.inflow_change_mps(t, v_perp_mps, v_par_mps, rho_kg_m3);
+            t = self.thrust_law_n(n, v_in, v_par_mps, rho_kg_m3);
+        }
+        t
+    }
+
     /// Glauert induced velocity (m/s) of this rotor; see [`glauert_induced_velocity_mps`].
     #[inline]
     pub fn induced_velocity_mps(
@@ -267,7 +424,12 @@ impl RotorModel {
         }
         let area = self.disk_area_m2();
         let v_i = glauert_induced_velocity_mps(thrust_n, area, rho_kg_m3, v_perp_mps, v_par_mps);
-        let omega = self.omega_from_thrust_rad_s(thrust_n, rho_kg_m3);
+        let omega = if self.inflow.is_static() {
+            self.omega_from_thrust_rad_s(thrust_n, rho_kg_m3)
+        } else {
+            let v_h = (thrust_n / (2.0 * rho_kg_m3 * area)).sqrt();
+            self.omega_inflow_rad_s(thrust_n, v_perp_mps, v_par_mps, v_i, v_h, rho_kg_m3)
+        };
         let tip = omega * self.radius_m();
         let induced = self.induced_power_factor(thrust_n) * thrust_n * (v_perp_mps + v_i).max(0.0);
         // P₀ = ρA σC_d0/8 ((ΩR)³ + K (ΩR) V_∥²)  ≡ ρA(ΩR)³σC_d0/8 (1 + Kμ²).
@@ -354,6 +516,42 @@ impl RotorModel {
         rho_kg_m3: f64,
         thrust_range_n: [f64; 2],
     ) -> Result<(RotorModel, CalibrationReport), RotorError> {
+        Self::calibrate_impl(points, diameter_m, rho_kg_m3, thrust_range_n, None)
+    }
+
+    /// [`Self::calibrate`] with the static thrust coefficient C_T *given* (step 1
+    /// skipped), e.g. identified from logged rotor speeds of a vehicle whose propeller
+    /// differs from the table's: κ(T) and σC_d0 are then fitted so that the power at a
+    /// given *thrust* matches the table, with Ω from the given C_T.
+    pub fn calibrate_with_thrust_coefficient(
+        points: &[StaticPoint],
+        diameter_m: f64,
+        rho_kg_m3: f64,
+        thrust_range_n: [f64; 2],
+        thrust_coefficient: f64,
+    ) -> Result<(RotorModel, CalibrationReport), RotorError> {
+        if !(thrust_coefficient.is_finite() && thrust_coefficient > 0.0) {
+            return Err(RotorError::InvalidParameter {
+                name: "thrust_coefficient",
+                value: thrust_coefficient,
+            });
+        }
+        Self::calibrate_impl(
+            points,
+            diameter_m,
+            rho_kg_m3,
+            thrust_range_n,
+            Some(thrust_coefficient),
+        )
+    }
+
+    fn calibrate_impl(
+        points: &[StaticPoint],
+        diameter_m: f64,
+        rho_kg_m3: f64,
+        thrust_range_n: [f64; 2],
+        fixed_thrust_coefficient: Option<f64>,
+    ) -> Result<(RotorModel, CalibrationReport), RotorError> {
         if !(diameter_m.is_finite() && diameter_m > 0.0) {
             return Err(RotorError::InvalidParameter {
                 name: "diameter_m",
@@ -399,7 +597,7 @@ impl RotorModel {
             sxy += x * p.thrust_n;
             sxx += x * x;
         }
-        let c_t = sxy / sxx;
+        let c_t = fixed_thrust_coefficient.unwrap_or(sxy / sxx);
 
         let profile_regressor = |omega: f64| rho_kg_m3 * area * (omega * radius).powi(3) / 8.0;
         let induced_regressor = |t: f64| t * (t / (2.0 * rho_kg_m3 * area)).sqrt();
@@ -487,6 +685,7 @@ impl RotorModel {
             kappa_log_range: [ell_min, ell_max],
             sigma_cd0: sol3[0],
             k_mu: PROFILE_POWER_K,
+            inflow: InflowThrust::STATIC,
         };
         model
             .validate()
@@ -587,10 +786,15 @@ pub struct CalibrationReport {
 }
 
 /// Glauert induced velocity v_i (m/s): root of
-/// `v_i √(V_∥² + (V_⊥ + v_i)²) = v_h²`, v_h² = T/(2ρA), by safeguarded Newton started
-/// from the hover value v_h (bisection fallback keeps it inside a bracket). Picks the
-/// normal-working-state root (V_⊥ + v_i ≥ 0) when it exists, else the windmill-state root
-/// (see module docs). Returns 0 for T ≤ 0. Converges to ~1e-15 relative.
+/// `v_i √(V_∥² + (V_⊥ + v_i)²) = v_h²`, v_h² = T/(2ρA). Picks the normal-working-state
+/// root (V_⊥ + v_i ≥ 0) when it exists, else the windmill-state root (see module docs).
+/// Returns 0 for T ≤ 0. Converges to ~1e-13 relative.
+///
+/// Normal working state: g(v) = v √(V_∥² + (V_⊥ + v)²) − v_h² is increasing and convex
+/// on [max(0, −V_⊥), ∞), so Newton started from an upper bound of the root (the least of
+/// v_lo + v_h, v_h when V_⊥ ≥ 0, and v_h²/V_∥) decreases monotonically to it without a
+/// safeguard (typically 3–5 steps, one square root each). Windmill state: safeguarded
+/// Newton inside a bracket (bisection fallback).
 pub fn glauert_induced_velocity_mps(
     thrust_n: f64,
     disk_area_m2: f64,
@@ -603,17 +807,46 @@ pub fn glauert_induced_velocity_mps(
         return 0.0;
     }
     let vh = vh2.sqrt();
-    let g = |v: f64| v * v_par_mps.hypot(v_perp_mps + v) - vh2;
-    let v_lo = (-v_perp_mps).max(0.0);
-    let (mut lo, mut hi) = if g(v_lo) <= 0.0 {
-        // g is increasing on [v_lo, ∞) and g(v_lo + v_h) ≥ 0.
-        (v_lo, v_lo + vh)
-    } else {
-        (0.0, v_lo)
+    let vpar2 = v_par_mps * v_par_mps;
+    let s_at = |v: f64| {
+        let w = v_perp_mps + v;
+        (vpar2 + w * w).sqrt()
     };
+    let v_lo = (-v_perp_mps).max(0.0);
+    if v_lo * s_at(v_lo) - vh2 <= 0.0 {
+        // Normal working state: monotone Newton from above.
+        let mut v = v_lo + vh;
+        if v_perp_mps >= 0.0 {
+            v = v.min(vh);
+        }
+        if v_par_mps.abs() > 0.0 {
+            v = v.min((vh2 / v_par_mps.abs()).max(v_lo));
+        }
+        for _ in 0..60 {
+            let w = v_perp_mps + v;
+            let s = (vpar2 + w * w).sqrt();
+            let f = v * s - vh2;
+            if f <= 0.0 {
+                return v;
+            }
+            let df = s + if s > 0.0 { v * w / s } else { 0.0 };
+            if df.is_nan() || df <= 0.0 {
+                break;
+            }
+            let step = f / df;
+            let next = (v - step).max(v_lo);
+            if step <= 1e-13 * vh || next == v {
+                return next;
+            }
+            v = next;
+        }
+        return v;
+    }
+    // Windmill state: the root lies in [0, v_lo].
+    let (mut lo, mut hi) = (0.0, v_lo);
     let mut v = vh.clamp(lo, hi);
     for _ in 0..100 {
-        let s = v_par_mps.hypot(v_perp_mps + v);
+        let s = s_at(v);
         let f = v * s - vh2;
         if f == 0.0 {
             return v;

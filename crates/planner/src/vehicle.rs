@@ -11,8 +11,10 @@ use crate::atmosphere::SEA_LEVEL_DENSITY_KG_M3;
 use crate::data::apc::PropTable;
 use crate::data::{DataError, DATA_DIR_ENV};
 use crate::flatness::{Airframe, DragModel, GRAVITY_M_S2};
-use crate::mixer::{Mixer, QuadXCorner, SpinDirection, NEUROBEM_ORDER, NEUROBEM_SPIN};
-use crate::rotor::{CalibrationReport, RotorModel, StaticPoint, PROFILE_POWER_K};
+use crate::mixer::{
+    AeroMoment, Mixer, MixerError, QuadXCorner, SpinDirection, NEUROBEM_ORDER, NEUROBEM_SPIN,
+};
+use crate::rotor::{CalibrationReport, InflowThrust, RotorModel, StaticPoint, PROFILE_POWER_K};
 
 /// A file that could not be loaded: names the file and the line or field.
 #[derive(Debug, Error)]
@@ -113,7 +115,20 @@ pub struct AirframeConfig {
     /// Diagonal of the body inertia J = diag(Jxx, Jyy, Jzz) [kg·m²], FLU axes.
     pub inertia_kg_m2: [f64; 3],
     /// Distance from the centre to each rotor hub [m] (quad-X, rotors on the diagonals).
-    pub arm_length_m: f64,
+    /// Give this or `rotor_xy_m`, not both.
+    pub arm_length_m: Option<f64>,
+    /// Rectangular (non-square) frame: hub positions (±x, ±y) [m] in the quadrant of each
+    /// rotor's corner; a quad-X of arm l is x = y = l/√2. Give this or `arm_length_m`.
+    pub rotor_xy_m: Option<[f64; 2]>,
+    /// Yaw torque-to-thrust ratio c = Q/T [m] of the mixer; default the rotor model's
+    /// hover Q/T (e.g. identified from logged rotor speeds when the power model's torque
+    /// is not the real propeller's).
+    pub yaw_torque_ratio_m: Option<f64>,
+    /// Aerodynamic moment linear in the body air velocity (`[airframe.aero_moment]`,
+    /// `nm_per_m_s` 3×3 and `offset_nm`), subtracted from the rigid-body torque before the
+    /// mixer ([`Mixer::allocate_in_air`]); default none.
+    #[serde(default)]
+    pub aero_moment: AeroMoment,
     /// Corner of rotor 1..4 (`back_right`, `front_right`, `back_left`, `front_left`);
     /// default NeuroBEM's order (1 back-right, 2 front-right, 3 back-left, 4 front-left).
     #[serde(default = "default_rotor_order")]
@@ -174,6 +189,35 @@ pub struct RotorConfig {
     pub sigma_cd0: Option<f64>,
     /// K of the profile power (1 + Kμ²) (default 4.6).
     pub k_mu: Option<f64>,
+    /// k_J = ∂C_T/∂J of [`InflowThrust`] (default 0: static thrust law).
+    pub ct_per_j: Option<f64>,
+    /// k_μ = ∂C_T/∂(μ²) of [`InflowThrust`] (default 0).
+    pub ct_per_mu2: Option<f64>,
+    /// V_in of J: `induced` (default, V_⊥ + v_i − v_h) or `axial` (V_⊥ alone).
+    #[serde(default)]
+    pub ct_inflow: InflowKind,
+}
+
+/// Which inflow the advance ratio J of [`InflowThrust`] uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InflowKind {
+    /// V_⊥ + v_i − v_h: the change of the total inflow from hover.
+    #[default]
+    Induced,
+    /// V_⊥: the free-stream component along the axis.
+    Axial,
+}
+
+impl RotorConfig {
+    /// The airspeed terms of the thrust law.
+    pub fn inflow(&self) -> InflowThrust {
+        InflowThrust {
+            ct_per_j: self.ct_per_j.unwrap_or(0.0),
+            ct_per_mu2: self.ct_per_mu2.unwrap_or(0.0),
+            induced: self.ct_inflow == InflowKind::Induced,
+        }
+    }
 }
 
 /// `[limits]`: the vehicle's kinematic limits.
@@ -357,10 +401,22 @@ fn validate_flight_sections(file: &VehicleFile) -> Result<(), ParamError> {
                 format!("must be positive, got {}", a.inertia_kg_m2[i]),
             ));
         }
-        if !(a.arm_length_m.is_finite() && a.arm_length_m > 0.0) {
+        let xy = airframe_rotor_xy(a)?;
+        if let Some(c) = a.yaw_torque_ratio_m {
+            if !(c.is_finite() && c > 0.0) {
+                return Err(ParamError::new(
+                    "airframe.yaw_torque_ratio_m",
+                    format!("must be positive, got {c}"),
+                ));
+            }
+        }
+        let am = &a.aero_moment;
+        if !(am.nm_per_m_s.iter().flatten().all(|v| v.is_finite())
+            && am.offset_nm.iter().all(|v| v.is_finite()))
+        {
             return Err(ParamError::new(
-                "airframe.arm_length_m",
-                format!("must be positive, got {}", a.arm_length_m),
+                "airframe.aero_moment",
+                "coefficients must be finite",
             ));
         }
         if a.rotor_order.len() != 4 {
@@ -397,8 +453,8 @@ fn validate_flight_sections(file: &VehicleFile) -> Result<(), ParamError> {
             ));
         }
         // Opposite spins must balance yaw: the mixer matrix must be invertible.
-        Mixer::quad_x(
-            a.arm_length_m,
+        Mixer::rectangular(
+            xy,
             corners(&a.rotor_order),
             spins(&a.spin),
             0.01,
@@ -422,6 +478,24 @@ fn validate_flight_sections(file: &VehicleFile) -> Result<(), ParamError> {
                 ));
             }
         }
+        for (name, v) in [("ct_per_j", r.ct_per_j), ("ct_per_mu2", r.ct_per_mu2)] {
+            if let Some(v) = v {
+                if !v.is_finite() {
+                    return Err(ParamError::new(
+                        format!("rotor.{name}"),
+                        format!("must be finite, got {v}"),
+                    ));
+                }
+            }
+        }
+        if let Some(c) = r.thrust_coefficient {
+            if !(c.is_finite() && c > 0.0) {
+                return Err(ParamError::new(
+                    "rotor.thrust_coefficient",
+                    format!("must be positive, got {c}"),
+                ));
+            }
+        }
         if r.source == RotorSource::Coefficients {
             coefficient_model(r, 0.1).map_err(|e| e.0)?;
         }
@@ -433,6 +507,40 @@ fn validate_flight_sections(file: &VehicleFile) -> Result<(), ParamError> {
         }
     }
     Ok(())
+}
+
+/// (|x|, |y|) of the hubs from `arm_length_m` (quad-X) or `rotor_xy_m`.
+fn airframe_rotor_xy(a: &AirframeConfig) -> Result<[f64; 2], ParamError> {
+    match (a.arm_length_m, a.rotor_xy_m) {
+        (Some(l), None) => {
+            if l.is_finite() && l > 0.0 {
+                Ok([l * std::f64::consts::FRAC_1_SQRT_2; 2])
+            } else {
+                Err(ParamError::new(
+                    "airframe.arm_length_m",
+                    format!("must be positive, got {l}"),
+                ))
+            }
+        }
+        (None, Some(xy)) => {
+            if let Some(i) = xy.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
+                Err(ParamError::new(
+                    format!("airframe.rotor_xy_m[{i}]"),
+                    format!("must be positive, got {}", xy[i]),
+                ))
+            } else {
+                Ok(xy)
+            }
+        }
+        (Some(_), Some(_)) => Err(ParamError::new(
+            "airframe.rotor_xy_m",
+            "give either arm_length_m (quad-X) or rotor_xy_m (rectangular), not both",
+        )),
+        (None, None) => Err(ParamError::new(
+            "airframe.arm_length_m",
+            "missing: give arm_length_m (quad-X) or rotor_xy_m (rectangular)",
+        )),
+    }
 }
 
 fn corners(v: &[QuadXCorner]) -> [QuadXCorner; 4] {
@@ -465,6 +573,7 @@ fn coefficient_model(r: &RotorConfig, diameter_m: f64) -> Result<RotorModel, Fie
         kappa_log_range: r.kappa_log_range.unwrap_or([0.0, 0.0]),
         sigma_cd0: need("sigma_cd0", r.sigma_cd0)?,
         k_mu: r.k_mu.unwrap_or(PROFILE_POWER_K),
+        inflow: r.inflow(),
     };
     m.validate().map_err(|e| {
         let name = match e {
@@ -503,8 +612,14 @@ pub struct FlightVehicle {
     pub vehicle: Vehicle,
     /// Mass (without payload), inertia and drag.
     pub airframe: Airframe,
-    /// Centre-to-hub distance [m].
+    /// Centre-to-hub distance [m] (√(x² + y²) of `rotor_xy_m`).
     pub arm_length_m: f64,
+    /// Hub positions (|x|, |y|) [m] (l/√2 each for a quad-X).
+    pub rotor_xy_m: [f64; 2],
+    /// Yaw torque-to-thrust ratio of the mixer [m]; None: the rotor model's hover Q/T.
+    pub yaw_torque_ratio_m: Option<f64>,
+    /// Aerodynamic moment subtracted before the mixer (default none).
+    pub aero_moment: AeroMoment,
     /// Corner of rotor 1..4.
     pub rotor_order: [QuadXCorner; 4],
     /// Spin of rotor 1..4.
@@ -549,6 +664,7 @@ impl FlightVehicle {
             .propeller
             .as_ref()
             .ok_or_else(|| err("propeller", "missing: [rotor] needs [propeller]".into()))?;
+        let xy = airframe_rotor_xy(a).map_err(|e| LoadError::param(&path, e))?;
         let diameter_m = prop.diameter_in * 0.0254;
         let (rotor, calibration, report) = match r.source {
             RotorSource::Coefficients => {
@@ -582,13 +698,19 @@ impl FlightVehicle {
                 let rho = r
                     .calibration_density_kg_m3
                     .unwrap_or(SEA_LEVEL_DENSITY_KG_M3);
-                let (m, rep) =
-                    RotorModel::calibrate(&points, diameter_m, rho, range).map_err(|e| {
-                        err(
-                            "rotor.calibration_thrust_range_n",
-                            format!("calibrating to {}: {e}", table_path.display()),
-                        )
-                    })?;
+                let fitted = match r.thrust_coefficient {
+                    Some(c_t) => RotorModel::calibrate_with_thrust_coefficient(
+                        &points, diameter_m, rho, range, c_t,
+                    ),
+                    None => RotorModel::calibrate(&points, diameter_m, rho, range),
+                };
+                let (mut m, rep) = fitted.map_err(|e| {
+                    err(
+                        "rotor.calibration_thrust_range_n",
+                        format!("calibrating to {}: {e}", table_path.display()),
+                    )
+                })?;
+                m.inflow = r.inflow();
                 let rpm_err = rep
                     .per_point
                     .iter()
@@ -612,7 +734,10 @@ impl FlightVehicle {
                 inertia_kg_m2: a.inertia_kg_m2,
                 drag: a.drag,
             },
-            arm_length_m: a.arm_length_m,
+            arm_length_m: xy[0].hypot(xy[1]),
+            rotor_xy_m: xy,
+            yaw_torque_ratio_m: a.yaw_torque_ratio_m,
+            aero_moment: a.aero_moment,
             rotor_order: corners(&a.rotor_order),
             spin: spins(&a.spin),
             rotor,
@@ -621,6 +746,25 @@ impl FlightVehicle {
             limits: file.limits,
             vehicle,
         })
+    }
+}
+
+impl FlightVehicle {
+    /// The vehicle's mixer: hubs at (±x, ±y) = [`Self::rotor_xy_m`] in
+    /// [`Self::rotor_order`], spins [`Self::spin`], yaw ratio
+    /// [`Self::yaw_torque_ratio_m`] or else the rotor model's Q/T at `hover_thrust_n`
+    /// per rotor in air of density `rho_kg_m3`, and [`Self::aero_moment`].
+    pub fn mixer(&self, hover_thrust_n: f64, rho_kg_m3: f64) -> Result<Mixer, String> {
+        let c = match self.yaw_torque_ratio_m {
+            Some(c) => c,
+            None => self
+                .rotor
+                .torque_to_thrust_m(hover_thrust_n, rho_kg_m3)
+                .map_err(|e| e.to_string())?,
+        };
+        Mixer::rectangular(self.rotor_xy_m, self.rotor_order, self.spin, c)
+            .map(|m| m.with_aero_moment(self.aero_moment))
+            .map_err(|e: MixerError| e.to_string())
     }
 }
 

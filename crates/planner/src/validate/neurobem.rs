@@ -60,7 +60,10 @@ use crate::flatness::{
 use crate::mixer::{
     Mixer, MixerError, RotorPlacement, SpinDirection, NEUROBEM_ORDER, NEUROBEM_SPIN,
 };
-use crate::rotor::{glauert_induced_velocity_mps, RotorError, RotorModel};
+pub use crate::mixer::AeroMoment;
+pub use crate::rotor::InflowThrust;
+use crate::rotor::{RotorError, RotorModel};
+use crate::vehicle::FlightVehicle;
 
 /// Errors of the validation.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -97,6 +100,9 @@ pub enum ValidationError {
     /// The split leaves no training or no held-out rows, or names a missing log.
     #[error("invalid split: {0}")]
     InvalidSplit(String),
+    /// The vehicle's mixer could not be built.
+    #[error("vehicle: {0}")]
+    Vehicle(String),
     /// A model or fit parameter is not finite / positive.
     #[error("invalid parameter `{name}` = {value}")]
     InvalidParameter {
@@ -127,71 +133,6 @@ pub struct ValidationModel {
     pub inflow: InflowThrust,
     /// Aerodynamic moment on the airframe ([`AeroMoment::NONE`]: none).
     pub aero_moment: AeroMoment,
-}
-
-/// Aerodynamic moment on the vehicle, linear in the body-frame air velocity:
-/// `τ_aero = K · v_air,body + τ_0` (N·m, body frame). It models the rotor-flapping
-/// ("rotor drag") moment and the wake interaction of the rotors in translational flight
-/// (leading rotors unloaded, trailing rotors loaded), which the rigid-body torque
-/// J ω̇ + ω × Jω does not contain; the rotors must produce `τ_rigid − τ_aero`.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct AeroMoment {
-    /// K (N·m per m/s), row-major: row = moment axis, column = velocity axis.
-    pub nm_per_m_s: Mat3,
-    /// τ_0 (N·m): constant part (CG offset, rotor misalignment).
-    pub offset_nm: Vec3,
-}
-
-impl AeroMoment {
-    /// No aerodynamic moment.
-    pub const NONE: AeroMoment = AeroMoment {
-        nm_per_m_s: [[0.0; 3]; 3],
-        offset_nm: [0.0; 3],
-    };
-
-    /// τ_aero (N·m) at body-frame air velocity `v_body_m_s`.
-    pub fn moment_nm(&self, v_body_m_s: Vec3) -> Vec3 {
-        v3::add(v3::mat_vec(&self.nm_per_m_s, v_body_m_s), self.offset_nm)
-    }
-}
-
-/// Airspeed dependence of the thrust coefficient, the linearized blade-element form
-/// `C_T = C_T0 + k_J·J + k_μ·μ²` with the inflow advance ratio `J = V_in/(nD)` and the
-/// in-plane advance ratio `μ = V_∥/(ΩR)`; C_T0 is [`RotorModel::thrust_coefficient`].
-/// V_in is the *change of the total inflow through the disk from hover*:
-/// `V_in = V_⊥ + v_i − v_h` with the Glauert induced velocity v_i and its hover value v_h
-/// at the same thrust (`induced = true`, momentum theory as in [`crate::rotor`]), or
-/// `V_in = V_⊥` alone (`induced = false`). Blade-element theory gives
-/// `C_T ∝ θ(1/3 + μ²/2) − λ/2`, λ the total inflow ratio, i.e. k_J < 0 (inflow unloads
-/// the blades) and k_μ > 0 (edgewise flow loads them). Thrust at speed n (rev/s):
-/// `T = ρD⁴ (C_T0 n² + k_J (V_in/D) n + k_μ V_∥²/(π²D²))`; for a given T (so given v_i)
-/// n is the positive root of that quadratic; for a given n, T is found by a fixed-point
-/// iteration on v_i(T).
-///
-/// The shipped rotor model ([`RotorModel::evaluate`]) has no such term: its Ω depends on
-/// the thrust only. With both coefficients zero the validation uses `evaluate` as is.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct InflowThrust {
-    /// k_J = ∂C_T/∂J (–), negative.
-    pub ct_per_j: f64,
-    /// k_μ = ∂C_T/∂(μ²) (–), positive.
-    pub ct_per_mu2: f64,
-    /// Whether the inflow includes the change of the induced velocity (v_i − v_h).
-    pub induced: bool,
-}
-
-impl InflowThrust {
-    /// No airspeed correction.
-    pub const STATIC: InflowThrust = InflowThrust {
-        ct_per_j: 0.0,
-        ct_per_mu2: 0.0,
-        induced: false,
-    };
-
-    /// Whether both coefficients are zero.
-    pub fn is_static(&self) -> bool {
-        self.ct_per_j == 0.0 && self.ct_per_mu2 == 0.0
-    }
 }
 
 /// Slope ∂C_T/∂J of an APC table's axial-flight data: least squares of C_T against J over
@@ -261,82 +202,76 @@ impl ValidationModel {
         })
     }
 
-    /// Inflow change V_in (m/s) of [`InflowThrust`] for a rotor producing `thrust_n`.
-    fn inflow_change_mps(&self, thrust_n: f64, v_perp_mps: f64, v_par_mps: f64) -> f64 {
-        if !self.inflow.induced || thrust_n <= 0.0 {
-            return v_perp_mps;
+    /// The chain of a vehicle file as is: its airframe (mass, inertia, drag), its mixer
+    /// ([`FlightVehicle::mixer`]: rectangular hubs, spins, yaw ratio — default the rotor's
+    /// hover Q/T at `rho_kg_m3`), its aerodynamic moment, and its rotor model with its
+    /// airspeed terms ([`RotorModel::inflow`]); no wind. The vehicle's rotor order must
+    /// be the log's ([`NEUROBEM_ORDER`]); the caller checks that.
+    pub fn from_vehicle(
+        vehicle: &FlightVehicle,
+        rho_kg_m3: f64,
+    ) -> Result<Self, ValidationError> {
+        if !(rho_kg_m3.is_finite() && rho_kg_m3 > 0.0) {
+            return Err(ValidationError::InvalidParameter {
+                name: "rho_kg_m3",
+                value: rho_kg_m3,
+            });
         }
-        let rho = self.env.rho_kg_m3;
-        let area = self.rotor.disk_area_m2();
-        let v_i = glauert_induced_velocity_mps(thrust_n, area, rho, v_perp_mps, v_par_mps);
-        let v_h = (thrust_n / (2.0 * rho * area)).sqrt();
-        v_perp_mps + v_i - v_h
+        let hover_n = vehicle.airframe.mass_kg * GRAVITY_M_S2 / 4.0;
+        let mixer = vehicle
+            .mixer(hover_n, rho_kg_m3)
+            .map_err(ValidationError::Vehicle)?
+            .with_aero_moment(AeroMoment::NONE);
+        Ok(Self {
+            airframe: vehicle.airframe,
+            mixer,
+            rotor: vehicle.rotor,
+            env: Environment {
+                wind_m_s: [0.0; 3],
+                rho_kg_m3,
+            },
+            inflow: vehicle.rotor.inflow,
+            aero_moment: vehicle.aero_moment,
+        })
     }
 
-    /// Thrust of the [`InflowThrust`] law at speed n (rev/s) for a given inflow change.
-    fn thrust_law_n(&self, n_rev_s: f64, v_in_mps: f64, v_par_mps: f64) -> f64 {
-        let pi = std::f64::consts::PI;
-        let d = self.rotor.diameter_m;
-        let t = self.env.rho_kg_m3
-            * d.powi(4)
-            * (self.rotor.thrust_coefficient * n_rev_s * n_rev_s
-                + self.inflow.ct_per_j * (v_in_mps / d) * n_rev_s
-                + self.inflow.ct_per_mu2 * v_par_mps * v_par_mps / (pi * pi * d * d));
-        t.max(0.0)
+    /// The rotor model with this model's airspeed terms: [`Self::rotor`] with its
+    /// [`RotorModel::inflow`] replaced by [`Self::inflow`]. All the rotor physics of the
+    /// chain is [`RotorModel`]'s.
+    pub fn effective_rotor(&self) -> RotorModel {
+        RotorModel {
+            inflow: self.inflow,
+            ..self.rotor
+        }
+    }
+
+    /// Inflow change V_in (m/s) of [`InflowThrust`] for a rotor producing `thrust_n`.
+    fn inflow_change_mps(&self, thrust_n: f64, v_perp_mps: f64, v_par_mps: f64) -> f64 {
+        self.effective_rotor()
+            .inflow_change_mps(thrust_n, v_perp_mps, v_par_mps, self.env.rho_kg_m3)
     }
 
     /// Thrust (N) of one rotor at speed `omega_rad_s` with airspeed components
-    /// `v_perp_mps` (into the disk) and `v_par_mps` (in plane), per [`Self::inflow`]
-    /// (fixed-point iteration on v_i(T) when `induced`); never negative.
+    /// `v_perp_mps` (into the disk) and `v_par_mps` (in plane):
+    /// [`RotorModel::thrust_at_omega_n`] of [`Self::effective_rotor`]; never negative.
     pub fn rotor_thrust_n(&self, omega_rad_s: f64, v_perp_mps: f64, v_par_mps: f64) -> f64 {
-        let static_t = self
-            .rotor
-            .thrust_from_omega_n(omega_rad_s, self.env.rho_kg_m3);
-        if self.inflow.is_static() {
-            return static_t;
-        }
-        let n = omega_rad_s / (2.0 * std::f64::consts::PI);
-        let mut t = static_t;
-        let iterations = if self.inflow.induced { 8 } else { 1 };
-        for _ in 0..iterations {
-            let v_in = self.inflow_change_mps(t, v_perp_mps, v_par_mps);
-            t = self.thrust_law_n(n, v_in, v_par_mps);
-        }
-        t
+        self.effective_rotor()
+            .thrust_at_omega_n(omega_rad_s, v_perp_mps, v_par_mps, self.env.rho_kg_m3)
     }
 
-    /// Rotor speed (rad/s) giving thrust `thrust_n` (N, ≥ 0) at the given airspeed: the
-    /// inverse of [`Self::rotor_thrust_n`] (positive root; 0 when the airspeed terms
-    /// alone exceed the demand). With [`InflowThrust::STATIC`] this is
-    /// [`RotorModel::evaluate`]'s Ω.
+    /// Rotor speed (rad/s) giving thrust `thrust_n` (N, ≥ 0) at the given airspeed:
+    /// [`RotorModel::evaluate`]'s Ω of [`Self::effective_rotor`] (the inverse of
+    /// [`Self::rotor_thrust_n`]).
     pub fn rotor_omega_rad_s(
         &self,
         thrust_n: f64,
         v_perp_mps: f64,
         v_par_mps: f64,
     ) -> Result<f64, RotorError> {
-        if self.inflow.is_static() {
-            return Ok(self
-                .rotor
-                .evaluate(thrust_n, v_perp_mps, v_par_mps, self.env.rho_kg_m3)?
-                .omega_rad_s);
-        }
-        if !(thrust_n.is_finite() && thrust_n >= 0.0) {
-            return Err(RotorError::InvalidThrust { thrust_n });
-        }
-        if !(v_perp_mps.is_finite() && v_par_mps.is_finite()) {
-            return Err(RotorError::InvalidAirspeed);
-        }
-        let pi = std::f64::consts::PI;
-        let d = self.rotor.diameter_m;
-        let v_in = self.inflow_change_mps(thrust_n, v_perp_mps, v_par_mps);
-        let a = self.rotor.thrust_coefficient;
-        let b = self.inflow.ct_per_j * v_in / d;
-        let c = self.inflow.ct_per_mu2 * v_par_mps * v_par_mps / (pi * pi * d * d)
-            - thrust_n / (self.env.rho_kg_m3 * d.powi(4));
-        let disc = (b * b - 4.0 * a * c).max(0.0);
-        let n = ((-b + disc.sqrt()) / (2.0 * a)).max(0.0);
-        Ok(2.0 * pi * n)
+        Ok(self
+            .effective_rotor()
+            .evaluate(thrust_n, v_perp_mps, v_par_mps, self.env.rho_kg_m3)?
+            .omega_rad_s)
     }
 
     /// (|x|, |y|) of rotor 1 (m): half the longitudinal and lateral rotor spacing.

@@ -1,0 +1,92 @@
+//! What limits the NeuroBEM rotor-speed accuracy: time alignment of the measured rotor
+//! speeds against the logged accelerations, and smoothing of the logged accelerations.
+//!
+//! `cargo run --release -p sortie-planner --example neurobem_alignment`
+//!
+//! Uses the vehicle file `missions/vehicles/neurobem-quad.toml` as is and prints, per
+//! segment, the held-out-half `rotor_speed_rmse_rel` for lags of the measured speeds and
+//! for centred moving averages of the logged accelerations (linear and angular).
+
+use std::path::{Path, PathBuf};
+
+use sortie_planner::data::{data_dir, neurobem::NeuroBemLog};
+use sortie_planner::validate::neurobem::{metrics_rows, ValidationModel};
+use sortie_planner::vehicle::FlightVehicle;
+
+const SEGMENTS: [&str; 6] = [
+    "2021-02-18-17-03-20_seg_2",
+    "2021-02-18-17-19-08_seg_2",
+    "2021-02-18-17-26-00_seg_1",
+    "2021-02-23-10-48-03_seg_2",
+    "2021-02-23-11-41-38_seg_3",
+    "2021-02-23-17-27-24_seg_2",
+];
+
+/// Centred moving average of width 2h+1 (shrinking at the ends).
+fn smooth(x: &[[f64; 3]], h: usize) -> Vec<[f64; 3]> {
+    if h == 0 {
+        return x.to_vec();
+    }
+    let n = x.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (i.saturating_sub(h), (i + h + 1).min(n));
+            let mut s = [0.0; 3];
+            for r in &x[a..b] {
+                for k in 0..3 {
+                    s[k] += r[k];
+                }
+            }
+            s.map(|v| v / (b - a) as f64)
+        })
+        .collect()
+}
+
+/// The log with the measured speeds moved by `lag` rows (row i compared with i + lag).
+fn shifted(log: &NeuroBemLog, lag: isize) -> NeuroBemLog {
+    let mut l = log.clone();
+    let n = log.len() as isize;
+    for i in 0..n {
+        let j = (i + lag).clamp(0, n - 1);
+        l.mot_rad_s[i as usize] = log.mot_rad_s[j as usize];
+    }
+    l
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let dir: PathBuf = data_dir(&root).join("neurobem_segments");
+    if !dir.is_dir() {
+        println!("SKIP: {} not found (set SORTIE_DATA_DIR)", dir.display());
+        return Ok(());
+    }
+    let fv = FlightVehicle::load(&root.join("missions/vehicles/neurobem-quad.toml"))?;
+    let model = ValidationModel::from_vehicle(&fv, 1.225)?;
+    for seg in SEGMENTS {
+        let log = NeuroBemLog::read(dir.join(format!("merged_{seg}_bemnn.csv")))?;
+        let n = log.len();
+        let held = n / 2 + 50..n - 50;
+        let e = |l: &NeuroBemLog| -> Result<f64, Box<dyn std::error::Error>> {
+            Ok(metrics_rows(l, &model, held.clone())?.rotor_speed_rmse_rel)
+        };
+        let mut line = format!("{seg} dt {:.4} s | base {:.4} | lag", log.dt, e(&log)?);
+        for lag in [-8, -4, -2, -1, 1, 2, 4, 8, 16] {
+            line += &format!(" {lag}:{:.4}", e(&shifted(&log, lag))?);
+        }
+        line += " | smooth acc+angacc h";
+        for h in [2, 5, 10, 20, 40] {
+            let mut l = log.clone();
+            l.acc_body = smooth(&log.acc_body, h);
+            l.ang_acc = smooth(&log.ang_acc, h);
+            line += &format!(" {h}:{:.4}", e(&l)?);
+        }
+        line += " | smooth angacc only h";
+        for h in [5, 20] {
+            let mut l = log.clone();
+            l.ang_acc = smooth(&log.ang_acc, h);
+            line += &format!(" {h}:{:.4}", e(&l)?);
+        }
+        println!("{line}");
+    }
+    Ok(())
+}
