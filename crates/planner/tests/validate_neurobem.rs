@@ -4,9 +4,10 @@
 //!   flatness, the aero moment, the mixer and the rotor law is validated back → zero
 //!   error (chain wiring, frames, quaternion order, gravity sign, spins).
 //! - The six stored NeuroBEM segments (skipped with a `SKIP:` line when the data folder
-//!   is missing) with the proposed `neurobem-quad.toml` coefficients, fitted on the FIRST
-//!   HALF of every segment (`Split::FirstFraction { train_fraction: 0.5 }`, see
-//!   `examples/validate_neurobem.rs`), checked on the held-out SECOND HALF.
+//!   is missing) through the vehicle file `missions/vehicles/neurobem-quad.toml` as
+//!   `sortie validate` uses it ([`ValidationModel::from_vehicle`]); its coefficients were
+//!   fitted on the FIRST HALF of every segment (`Split::FirstFraction { train_fraction:
+//!   0.5 }`, `examples/validate_neurobem.rs`); checked here on the held-out SECOND HALF.
 
 use std::path::{Path, PathBuf};
 
@@ -14,12 +15,13 @@ use sortie_planner::data::neurobem::NeuroBemLog;
 use sortie_planner::flatness::{flat_to_state, v3, DragModel, FlatState, GRAVITY_M_S2};
 use sortie_planner::mixer::NEUROBEM_SPIN;
 use sortie_planner::rotor::RotorModel;
+use sortie_planner::vehicle::FlightVehicle;
 use sortie_planner::validate::neurobem::{
     fit, frame_check, metrics_rows, validate_log, AeroMoment, FitOptions, InflowThrust, Split,
     ValidationModel,
 };
 
-// ---- Proposed NeuroBEM coefficients (fitted on the first half of each segment). ----
+// ---- Coefficients of the synthetic truth (the first pooled fit; any values would do). ----
 const DIAMETER_M: f64 = 0.127;
 const RHO_KG_M3: f64 = 1.225;
 const CT0: f64 = 0.18587;
@@ -34,16 +36,31 @@ const AERO_K: [[f64; 3]; 3] = [
 ];
 const AERO_TAU0_NM: [f64; 3] = [0.00479, -0.00423, 0.00415];
 
-/// Held-out (second half) rotor_speed_rmse_rel reached per segment with the constants
-/// above (release run of the example), plus a small margin; see the report.
+/// Held-out (second half) rotor_speed_rmse_rel reached per segment by the vehicle file
+/// (release run of `examples/validate_neurobem.rs`), rounded up: a regression bound. The
+/// issue's 5 % is met on four of six (README, "Validation against real flights").
 const SEGMENTS: [(&str, f64); 6] = [
-    ("2021-02-18-17-03-20_seg_2", 0.050), // Figure-8_1: 4.38 %
-    ("2021-02-18-17-19-08_seg_2", 0.060), // Race track_1: 5.71 %
-    ("2021-02-18-17-26-00_seg_1", 0.067), // Race track_2: 6.42 %
-    ("2021-02-23-10-48-03_seg_2", 0.050), // Figure-8_2: 1.94 %
-    ("2021-02-23-11-41-38_seg_3", 0.050), // Melon_1: 3.95 %
-    ("2021-02-23-17-27-24_seg_2", 0.075), // Figure-8_4: 7.26 %
+    ("2021-02-18-17-03-20_seg_2", 0.050), // Figure-8_1: 4.4 %
+    ("2021-02-18-17-19-08_seg_2", 0.060), // Race track_1: 5.7 %
+    ("2021-02-18-17-26-00_seg_1", 0.068), // Race track_2: 6.5 %
+    ("2021-02-23-10-48-03_seg_2", 0.050), // Figure-8_2: 1.9 %
+    ("2021-02-23-11-41-38_seg_3", 0.050), // Melon_1: 4.0 %
+    ("2021-02-23-17-27-24_seg_2", 0.077), // Figure-8_4: 7.4 %
 ];
+
+/// The chain of the shipped vehicle file (None without the data folder: its rotor power
+/// is calibrated to the APC table at load).
+fn vehicle_file_model() -> Option<ValidationModel> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let apc = sortie_planner::data::data_dir(&root).join("apc_propellers");
+    if !apc.is_dir() {
+        println!("SKIP: SORTIE_DATA_DIR not found ({})", apc.display());
+        return None;
+    }
+    let v = FlightVehicle::load(&root.join("missions/vehicles/neurobem-quad.toml"))
+        .expect("vehicle file");
+    Some(ValidationModel::from_vehicle(&v, RHO_KG_M3).expect("model"))
+}
 
 fn shipped_model() -> ValidationModel {
     let rotor = RotorModel::new(DIAMETER_M, CT0, 1.15, 0.01).expect("rotor");
@@ -246,7 +263,15 @@ fn real_segments_held_out_rotor_speed_error() {
     let Some(dir) = neurobem_dir() else {
         return;
     };
-    let model = shipped_model();
+    let Some(model) = vehicle_file_model() else {
+        return;
+    };
+    // The vehicle file carries the physics: rectangular hubs, airspeed terms of the
+    // thrust law, aerodynamic moment, yaw ratio.
+    let [x, y] = model.rotor_xy_m();
+    assert!(y > 1.5 * x, "rectangular frame expected: {x} {y}");
+    assert!(model.rotor.inflow.ct_per_j < 0.0 && model.inflow == model.rotor.inflow);
+    assert!(!model.aero_moment.is_none());
     for (seg, bound) in SEGMENTS {
         let log = NeuroBemLog::read(dir.join(format!("merged_{seg}_bemnn.csv"))).expect("log");
         let half = log.len() / 2;
