@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use sortie_planner::data::{data_dir, neurobem::NeuroBemLog};
-use sortie_planner::validate::neurobem::{metrics_rows, ValidationModel};
+use sortie_planner::validate::neurobem::{metrics_rows, validate_log_rows, ValidationModel};
 use sortie_planner::vehicle::FlightVehicle;
 
 const SEGMENTS: [&str; 6] = [
@@ -85,6 +85,39 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let mut l = log.clone();
             l.ang_acc = smooth(&log.ang_acc, h);
             line += &format!(" {h}:{:.4}", e(&l)?);
+        }
+        // Split the held-out error into the collective mode (mean over the four rotors:
+        // the thrust law) and the rest (differential: geometry, moment, yaw ratio), and
+        // by flight speed.
+        let v = validate_log_rows(&log, &model, held.clone())?;
+        let (mut sc, mut sd, mut sm) = (0.0, 0.0, 0.0);
+        let mut bins = [(0.0_f64, 0.0_f64, 0usize); 4];
+        for (j, (p, m)) in v.predicted_rad_s.iter().zip(&v.measured_rad_s).enumerate() {
+            let e: [f64; 4] = std::array::from_fn(|k| p[k] - m[k]);
+            let c = e.iter().sum::<f64>() / 4.0;
+            sc += 4.0 * c * c;
+            sd += e.iter().map(|x| (x - c) * (x - c)).sum::<f64>();
+            sm += m.iter().sum::<f64>();
+            let vb = log.vel_body[held.start + j];
+            let speed = (vb[0] * vb[0] + vb[1] * vb[1] + vb[2] * vb[2]).sqrt();
+            let b = ((speed / 4.0) as usize).min(3);
+            bins[b].0 += e.iter().map(|x| x * x).sum::<f64>();
+            bins[b].1 += m.iter().sum::<f64>();
+            bins[b].2 += 4;
+        }
+        let ns = 4.0 * v.predicted_rad_s.len() as f64;
+        let mean = sm / ns;
+        line += &format!(
+            " | collective {:.4} differential {:.4} | by speed 0-4/4-8/8-12/12+ m/s:",
+            (sc / ns).sqrt() / mean,
+            (sd / ns).sqrt() / mean
+        );
+        for (sq, ms, n) in bins {
+            if n > 0 {
+                line += &format!(" {:.4}({})", (sq / n as f64).sqrt() / (ms / n as f64), n / 4);
+            } else {
+                line += " -";
+            }
         }
         println!("{line}");
     }

@@ -560,6 +560,13 @@ fn yaw_series(mission: &Mission, states: &[State]) -> Vec<[f64; 3]> {
     }
 }
 
+/// Whether two samples have the same derivatives v, a, j, snap (the chain's inputs
+/// besides yaw; position does not enter it).
+#[inline]
+fn same_dynamics(a: &State, b: &State) -> bool {
+    a.v == b.v && a.a == b.a && a.j == b.j && a.s == b.s
+}
+
 /// The flatness, mixer and rotor chain for one sample.
 struct Chain<'a> {
     airframe: Airframe,
@@ -580,7 +587,13 @@ struct SampleOut {
 }
 
 impl Chain<'_> {
-    fn sample(&self, t_s: f64, st: &State, yaw: [f64; 3]) -> Result<SampleOut, CheckError> {
+    fn sample(
+        &self,
+        t_s: f64,
+        st: &State,
+        yaw: [f64; 3],
+        warm: &mut [Option<f64>; 4],
+    ) -> Result<SampleOut, CheckError> {
         let fs = FlatState {
             pos_m: st.p,
             vel_m_s: st.v,
@@ -629,13 +642,15 @@ impl Chain<'_> {
             let u = v3::add(u_body, v3::cross(w, r));
             let op = self
                 .rotor
-                .evaluate(
+                .evaluate_warm(
                     t_i.max(0.0),
                     u[2],
                     (u[0] * u[0] + u[1] * u[1]).sqrt(),
                     self.env.rho_kg_m3,
+                    warm[i],
                 )
                 .map_err(|e| model_err(format!("rotor {}: {e}", i + 1)))?;
+            warm[i] = Some(op.induced_velocity_mps);
             o.omega[i] = op.omega_rad_s;
             o.torque[i] = op.torque_nm;
         }
@@ -719,8 +734,9 @@ pub fn evaluate_states(
         rotor,
         hubs,
     };
-    // Chunks in parallel, in order. The chain is a pure function of (state, yaw), so a
-    // sample equal to its predecessor (hovers, rests) reuses its output: identical
+    // Chunks in parallel, in order. The chain is a pure function of (v, a, j, snap, yaw)
+    // (position does not enter: no ground effect), so a sample whose derivatives equal its
+    // predecessor's (hovers, rests, constant-velocity cruise) reuses its output: identical
     // results whatever the chunking.
     let chunks: Vec<Vec<SampleOut>> = (0..n)
         .collect::<Vec<usize>>()
@@ -728,10 +744,14 @@ pub fn evaluate_states(
         .map(|ks| {
             let mut out = Vec::with_capacity(ks.len());
             let mut prev: Option<(usize, SampleOut)> = None;
+            // Induced velocities of the chunk's previous sample: the start of the next
+            // solve (same root to 1e-13; chunks are fixed, so results do not depend on
+            // the number of threads).
+            let mut warm = [None; 4];
             for &k in ks {
                 let o = match prev {
-                    Some((p, o)) if states[p] == states[k] && yaw[p] == yaw[k] => o,
-                    _ => chain.sample(k as f64 * dt, &states[k], yaw[k])?,
+                    Some((p, o)) if same_dynamics(&states[p], &states[k]) && yaw[p] == yaw[k] => o,
+                    _ => chain.sample(k as f64 * dt, &states[k], yaw[k], &mut warm)?,
                 };
                 prev = Some((k, o));
                 out.push(o);

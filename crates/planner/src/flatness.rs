@@ -299,6 +299,7 @@ impl Jet {
     const fn constant(v: f64) -> Self {
         Self::new(v, 0.0, 0.0)
     }
+    #[inline(always)]
     fn sqrt(self) -> Self {
         let s = self.v.sqrt();
         let d = self.d / (2.0 * s);
@@ -309,18 +310,21 @@ impl Jet {
 
 impl Add for Jet {
     type Output = Jet;
+    #[inline(always)]
     fn add(self, o: Jet) -> Jet {
         Jet::new(self.v + o.v, self.d + o.d, self.dd + o.dd)
     }
 }
 impl Sub for Jet {
     type Output = Jet;
+    #[inline(always)]
     fn sub(self, o: Jet) -> Jet {
         Jet::new(self.v - o.v, self.d - o.d, self.dd - o.dd)
     }
 }
 impl Mul for Jet {
     type Output = Jet;
+    #[inline(always)]
     fn mul(self, o: Jet) -> Jet {
         Jet::new(
             self.v * o.v,
@@ -331,12 +335,14 @@ impl Mul for Jet {
 }
 impl Mul<f64> for Jet {
     type Output = Jet;
+    #[inline(always)]
     fn mul(self, k: f64) -> Jet {
         Jet::new(self.v * k, self.d * k, self.dd * k)
     }
 }
 impl Div for Jet {
     type Output = Jet;
+    #[inline(always)]
     fn div(self, o: Jet) -> Jet {
         let q = self.v / o.v;
         let qd = (self.d - q * o.d) / o.v;
@@ -347,6 +353,7 @@ impl Div for Jet {
 
 type JVec = [Jet; 3];
 
+#[inline(always)]
 fn jvec(v: Vec3, d: Vec3, dd: Vec3) -> JVec {
     [
         Jet::new(v[0], d[0], dd[0]),
@@ -354,21 +361,31 @@ fn jvec(v: Vec3, d: Vec3, dd: Vec3) -> JVec {
         Jet::new(v[2], d[2], dd[2]),
     ]
 }
+#[inline(always)]
 fn jadd(a: JVec, b: JVec) -> JVec {
     [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
 }
+#[inline(always)]
 fn jscale(a: JVec, k: Jet) -> JVec {
     [a[0] * k, a[1] * k, a[2] * k]
 }
+#[inline(always)]
 fn jscale_f(a: JVec, k: f64) -> JVec {
     [a[0] * k, a[1] * k, a[2] * k]
 }
+#[inline(always)]
 fn jdiv(a: JVec, k: Jet) -> JVec {
-    [a[0] / k, a[1] / k, a[2] / k]
+    // One division: a · (1/k), with 1/k = (q, −k̇q², 2k̇²q³ − k̈q²), q = 1/k.
+    let q = 1.0 / k.v;
+    let q2 = q * q;
+    let r = Jet::new(q, -k.d * q2, (2.0 * k.d * k.d * q - k.dd) * q2);
+    [a[0] * r, a[1] * r, a[2] * r]
 }
+#[inline(always)]
 fn jdot(a: JVec, b: JVec) -> Jet {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
+#[inline(always)]
 fn jcross(a: JVec, b: JVec) -> JVec {
     [
         a[1] * b[2] - a[2] * b[1],
@@ -376,15 +393,19 @@ fn jcross(a: JVec, b: JVec) -> JVec {
         a[0] * b[1] - a[1] * b[0],
     ]
 }
+#[inline(always)]
 fn jnorm(a: JVec) -> Jet {
     jdot(a, a).sqrt()
 }
+#[inline(always)]
 fn val(a: JVec) -> Vec3 {
     [a[0].v, a[1].v, a[2].v]
 }
+#[inline(always)]
 fn der(a: JVec) -> Vec3 {
     [a[0].d, a[1].d, a[2].d]
 }
+#[inline(always)]
 fn der2(a: JVec) -> Vec3 {
     [a[0].dd, a[1].dd, a[2].dd]
 }

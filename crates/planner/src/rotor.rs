@@ -413,6 +413,21 @@ impl RotorModel {
         v_par_mps: f64,
         rho_kg_m3: f64,
     ) -> Result<RotorOperatingPoint, RotorError> {
+        self.evaluate_warm(thrust_n, v_perp_mps, v_par_mps, rho_kg_m3, None)
+    }
+
+    /// [`Self::evaluate`] with a starting value for the induced-velocity solve (e.g. the
+    /// previous sample's [`RotorOperatingPoint::induced_velocity_mps`]); the result is
+    /// the same to ~1e-13 relative, only faster for slowly varying inputs.
+    #[inline]
+    pub fn evaluate_warm(
+        &self,
+        thrust_n: f64,
+        v_perp_mps: f64,
+        v_par_mps: f64,
+        rho_kg_m3: f64,
+        induced_guess_mps: Option<f64>,
+    ) -> Result<RotorOperatingPoint, RotorError> {
         if !(thrust_n.is_finite() && thrust_n >= 0.0) {
             return Err(RotorError::InvalidThrust { thrust_n });
         }
@@ -423,7 +438,14 @@ impl RotorModel {
             return Err(RotorError::InvalidAirspeed);
         }
         let area = self.disk_area_m2();
-        let v_i = glauert_induced_velocity_mps(thrust_n, area, rho_kg_m3, v_perp_mps, v_par_mps);
+        let v_i = glauert_induced_velocity_warm_mps(
+            thrust_n,
+            area,
+            rho_kg_m3,
+            v_perp_mps,
+            v_par_mps,
+            induced_guess_mps,
+        );
         let omega = if self.inflow.is_static() {
             self.omega_from_thrust_rad_s(thrust_n, rho_kg_m3)
         } else {
@@ -802,6 +824,22 @@ pub fn glauert_induced_velocity_mps(
     v_perp_mps: f64,
     v_par_mps: f64,
 ) -> f64 {
+    glauert_induced_velocity_warm_mps(thrust_n, disk_area_m2, rho_kg_m3, v_perp_mps, v_par_mps, None)
+}
+
+/// [`glauert_induced_velocity_mps`] with an optional starting value `guess_mps` for the
+/// normal-working-state Newton iteration (e.g. the previous time step's v_i). g is
+/// increasing and convex there, so Newton converges from any start ≥ max(0, −V_⊥): a
+/// start below the root lands above it after one step and then decreases monotonically.
+/// The root is the same (to the ~1e-13 tolerance) whatever the guess.
+pub fn glauert_induced_velocity_warm_mps(
+    thrust_n: f64,
+    disk_area_m2: f64,
+    rho_kg_m3: f64,
+    v_perp_mps: f64,
+    v_par_mps: f64,
+    guess_mps: Option<f64>,
+) -> f64 {
     let vh2 = thrust_n / (2.0 * rho_kg_m3 * disk_area_m2);
     if !vh2.is_finite() || vh2 <= 0.0 {
         return 0.0;
@@ -814,7 +852,7 @@ pub fn glauert_induced_velocity_mps(
     };
     let v_lo = (-v_perp_mps).max(0.0);
     if v_lo * s_at(v_lo) - vh2 <= 0.0 {
-        // Normal working state: monotone Newton from above.
+        // Normal working state: Newton, monotone from above after at most one step.
         let mut v = v_lo + vh;
         if v_perp_mps >= 0.0 {
             v = v.min(vh);
@@ -822,20 +860,26 @@ pub fn glauert_induced_velocity_mps(
         if v_par_mps.abs() > 0.0 {
             v = v.min((vh2 / v_par_mps.abs()).max(v_lo));
         }
+        let mut from_below = false;
+        if let Some(g) = guess_mps.filter(|g| g.is_finite() && *g >= v_lo && *g < v) {
+            v = g;
+            from_below = true;
+        }
         for _ in 0..60 {
             let w = v_perp_mps + v;
             let s = (vpar2 + w * w).sqrt();
             let f = v * s - vh2;
-            if f <= 0.0 {
+            if f == 0.0 || (f < 0.0 && !from_below) {
                 return v;
             }
+            from_below = false;
             let df = s + if s > 0.0 { v * w / s } else { 0.0 };
             if df.is_nan() || df <= 0.0 {
                 break;
             }
             let step = f / df;
             let next = (v - step).max(v_lo);
-            if step <= 1e-13 * vh || next == v {
+            if step.abs() <= 1e-13 * vh || next == v {
                 return next;
             }
             v = next;
