@@ -14,7 +14,8 @@ use sortie_planner::data::neurobem::NeuroBemLog;
 use sortie_planner::m100::{replay as m100_replay, M100Model, ReplayMetrics};
 use sortie_planner::mixer::QuadXCorner;
 use sortie_planner::validate::neurobem::{
-    fit, validate_log, FitOptions, FitReport, Split, ValidationMetrics, ValidationModel,
+    fit, metrics_rows, validate_log, FitOptions, FitReport, Split, ValidationMetrics,
+    ValidationModel,
 };
 use sortie_planner::vehicle::FlightVehicle;
 use sortie_report::{write_json, OutputDir, Series, TimeSeriesFigure, XyFigure, PALETTE};
@@ -72,6 +73,11 @@ struct NeuroBemSummary {
     thrust_rmse_rel: f64,
     /// The vehicle file's model, as is.
     metrics: ValidationMetrics,
+    /// The same on the first half of the rows (the shipped NeuroBEM coefficients were
+    /// fitted on the first halves of the stored segments) …
+    vehicle_first_half: ValidationMetrics,
+    /// … and on the second half (held out from that fit).
+    vehicle_second_half: ValidationMetrics,
     /// The same chain with C_T, its airspeed terms, the lever arms, spins, the yaw
     /// torque ratio and a linear aerodynamic moment fitted on the first half of the log,
     /// and evaluated on the held-out second half.
@@ -107,6 +113,11 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
     let model = ValidationModel::from_vehicle(&fv, rho)
         .map_err(|e| anyhow!("{}: {e}", vehicle_path.display()))?;
     let v = validate_log(&log, &model).map_err(|e| anyhow!("{}: {e}", log_path.display()))?;
+    let cut = log.len() / 2;
+    let half_metrics = |rows| {
+        metrics_rows(&log, &model, rows).map_err(|e| anyhow!("{}: {e}", log_path.display()))
+    };
+    let halves = (half_metrics(0..cut)?, half_metrics(cut..log.len())?);
     let report = fit(
         &[&log],
         &model,
@@ -162,6 +173,8 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
         rotor_speed_rmse_rel: v.metrics.rotor_speed_rmse_rel,
         thrust_rmse_rel: v.metrics.thrust_rmse_rel,
         metrics: v.metrics,
+        vehicle_first_half: halves.0,
+        vehicle_second_half: halves.1,
         fitted_on_first_half: report,
     };
     write_json(dir.join("summary.json"), &s)?;
@@ -171,6 +184,11 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
         "  vehicle model:           rotor_speed_rmse_rel {:.2} %, thrust_rmse_rel {:.2} %",
         100.0 * s.rotor_speed_rmse_rel,
         100.0 * s.thrust_rmse_rel
+    );
+    outln!(
+        "  vehicle model by half:   first {:.2} %, second {:.2} % (rotor_speed_rmse_rel)",
+        100.0 * s.vehicle_first_half.rotor_speed_rmse_rel,
+        100.0 * s.vehicle_second_half.rotor_speed_rmse_rel
     );
     outln!(
         "  fitted on first half:    held-out rotor_speed_rmse_rel {:.2} %, thrust_rmse_rel {:.2} %",
