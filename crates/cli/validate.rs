@@ -114,9 +114,8 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
         .map_err(|e| anyhow!("{}: {e}", vehicle_path.display()))?;
     let v = validate_log(&log, &model).map_err(|e| anyhow!("{}: {e}", log_path.display()))?;
     let cut = log.len() / 2;
-    let half_metrics = |rows| {
-        metrics_rows(&log, &model, rows).map_err(|e| anyhow!("{}: {e}", log_path.display()))
-    };
+    let half_metrics =
+        |rows| metrics_rows(&log, &model, rows).map_err(|e| anyhow!("{}: {e}", log_path.display()));
     let halves = (half_metrics(0..cut)?, half_metrics(cut..log.len())?);
     let report = fit(
         &[&log],

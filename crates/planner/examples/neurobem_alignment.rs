@@ -114,7 +114,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
         for (sq, ms, n) in bins {
             if n > 0 {
-                line += &format!(" {:.4}({})", (sq / n as f64).sqrt() / (ms / n as f64), n / 4);
+                line += &format!(
+                    " {:.4}({})",
+                    (sq / n as f64).sqrt() / (ms / n as f64),
+                    n / 4
+                );
             } else {
                 line += " -";
             }

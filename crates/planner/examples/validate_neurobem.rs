@@ -12,11 +12,11 @@ use sortie_planner::data::{apc::PropTable, data_dir, neurobem::NeuroBemLog};
 use sortie_planner::flatness::DragModel;
 use sortie_planner::mixer::NEUROBEM_SPIN;
 use sortie_planner::rotor::{RotorModel, StaticPoint};
-use sortie_planner::vehicle::FlightVehicle;
 use sortie_planner::validate::neurobem::{
     apc_ct_per_j, fit, frame_check, geometry_evidence, metrics_rows, FitOptions, InflowThrust,
     Split, ValidationModel,
 };
+use sortie_planner::vehicle::FlightVehicle;
 
 /// Segment files and their names (SOURCE.md).
 const SEGMENTS: [(&str, &str); 6] = [
@@ -135,13 +135,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let k = half.aero_moment.nm_per_m_s;
     let t0 = half.aero_moment.offset_nm;
     println!("  as vehicle-file keys:");
-    println!("    [airframe] rotor_xy_m = [{:.4}, {:.4}]", half.rotor_xy_m[0], half.rotor_xy_m[1]);
-    println!("    [airframe] yaw_torque_ratio_m = {:.5}", half.torque_to_thrust_m);
+    println!(
+        "    [airframe] rotor_xy_m = [{:.4}, {:.4}]",
+        half.rotor_xy_m[0], half.rotor_xy_m[1]
+    );
+    println!(
+        "    [airframe] yaw_torque_ratio_m = {:.5}",
+        half.torque_to_thrust_m
+    );
     println!(
         "    [airframe.aero_moment] nm_per_m_s = [[{:.5}, {:.5}, {:.5}], [{:.5}, {:.5}, {:.5}], [{:.5}, {:.5}, {:.5}]]",
         k[0][0], k[0][1], k[0][2], k[1][0], k[1][1], k[1][2], k[2][0], k[2][1], k[2][2]
     );
-    println!("    [airframe.aero_moment] offset_nm = [{:.5}, {:.5}, {:.5}]", t0[0], t0[1], t0[2]);
+    println!(
+        "    [airframe.aero_moment] offset_nm = [{:.5}, {:.5}, {:.5}]",
+        t0[0], t0[1], t0[2]
+    );
     println!(
         "    [rotor] thrust_coefficient = {:.5}, ct_per_j = {:.4}, ct_per_mu2 = {:.4}, ct_inflow = \"{}\"",
         half.thrust_coefficient,

@@ -628,7 +628,9 @@ impl Chain<'_> {
         };
         let v_air = v3::sub(st.v, self.env.wind_m_s);
         let u_body = v3::mat_t_vec(&out.rotation, v_air);
-        let thrusts = self.mixer.allocate_in_air(out.thrust_n, out.torque_nm, u_body);
+        let thrusts = self
+            .mixer
+            .allocate_in_air(out.thrust_n, out.torque_nm, u_body);
         let w = out.body_rates_rad_s;
         let mut o = SampleOut {
             tilt_deg: out.z_b[2].clamp(-1.0, 1.0).acos().to_degrees(),

@@ -257,7 +257,11 @@ impl Mixer {
         let a = self.aero_moment.moment_nm(v_air_body_m_s);
         self.allocate(
             thrust_n,
-            [torque_nm[0] - a[0], torque_nm[1] - a[1], torque_nm[2] - a[2]],
+            [
+                torque_nm[0] - a[0],
+                torque_nm[1] - a[1],
+                torque_nm[2] - a[2],
+            ],
         )
     }
 

@@ -824,12 +824,20 @@ pub fn glauert_induced_velocity_mps(
     v_perp_mps: f64,
     v_par_mps: f64,
 ) -> f64 {
-    glauert_induced_velocity_warm_mps(thrust_n, disk_area_m2, rho_kg_m3, v_perp_mps, v_par_mps, None)
+    glauert_induced_velocity_warm_mps(
+        thrust_n,
+        disk_area_m2,
+        rho_kg_m3,
+        v_perp_mps,
+        v_par_mps,
+        None,
+    )
 }
 
 /// [`glauert_induced_velocity_mps`] with an optional starting value `guess_mps` for the
 /// normal-working-state Newton iteration (e.g. the previous time step's v_i). g is
-/// increasing and convex there, so Newton converges from any start ≥ max(0, −V_⊥): a
+/// increasing and convex there, so Newton converges from any start > max(0, −V_⊥)
+/// (other guesses are ignored): a
 /// start below the root lands above it after one step and then decreases monotonically.
 /// The root is the same (to the ~1e-13 tolerance) whatever the guess.
 pub fn glauert_induced_velocity_warm_mps(
@@ -861,7 +869,7 @@ pub fn glauert_induced_velocity_warm_mps(
             v = v.min((vh2 / v_par_mps.abs()).max(v_lo));
         }
         let mut from_below = false;
-        if let Some(g) = guess_mps.filter(|g| g.is_finite() && *g >= v_lo && *g < v) {
+        if let Some(g) = guess_mps.filter(|g| g.is_finite() && *g > v_lo && *g < v) {
             v = g;
             from_below = true;
         }

@@ -453,13 +453,8 @@ fn validate_flight_sections(file: &VehicleFile) -> Result<(), ParamError> {
             ));
         }
         // Opposite spins must balance yaw: the mixer matrix must be invertible.
-        Mixer::rectangular(
-            xy,
-            corners(&a.rotor_order),
-            spins(&a.spin),
-            0.01,
-        )
-        .map_err(|e| ParamError::new("airframe.spin", e.to_string()))?;
+        Mixer::rectangular(xy, corners(&a.rotor_order), spins(&a.spin), 0.01)
+            .map_err(|e| ParamError::new("airframe.spin", e.to_string()))?;
     }
     if let Some(r) = &file.rotor {
         if let Some([lo, hi]) = r.calibration_thrust_range_n {

@@ -155,3 +155,45 @@ proptest! {
         prop_assert!(glauert_residual(&m, t, vp, vq, rho) < 1e-10);
     }
 }
+
+#[test]
+fn inflow_thrust_law_closed_form_and_inverse() {
+    use sortie_planner::rotor::{glauert_induced_velocity_warm_mps, InflowThrust};
+    // Axial form: T = ρD⁴(C_T0 n² + k_J (V_⊥/D) n + k_μ V_∥²/(π²D²)) solved by hand.
+    let mut m = nominal();
+    m.inflow = InflowThrust {
+        ct_per_j: -0.27,
+        ct_per_mu2: 0.17,
+        induced: false,
+    };
+    let (t, vp, vq) = (2.5, 1.5, 6.0);
+    let pi = std::f64::consts::PI;
+    let a = 0.25 * RHO * D_M.powi(4);
+    let b = -0.27 * RHO * D_M.powi(3) * vp;
+    let c = 0.17 * RHO * D_M.powi(2) * vq * vq / (pi * pi) - t;
+    let n = (-b + (b * b - 4.0 * a * c).sqrt()) / (2.0 * a);
+    let op = m.evaluate(t, vp, vq, RHO).expect("valid");
+    assert!((op.omega_rad_s / (2.0 * pi * n) - 1.0).abs() < 1e-12);
+    // Induced form: thrust at the speed found is the thrust asked for.
+    m.inflow.induced = true;
+    for (vp, vq) in [(0.0, 0.0), (2.0, 0.0), (-1.0, 8.0), (0.5, 12.0)] {
+        let op = m.evaluate(t, vp, vq, RHO).expect("valid");
+        let back = m.thrust_at_omega_n(op.omega_rad_s, vp, vq, RHO);
+        assert!((back / t - 1.0).abs() < 1e-6, "{vp} {vq}: {back}");
+    }
+    // At hover the airspeed terms vanish: the static law.
+    let h = m.evaluate(t, 0.0, 0.0, RHO).expect("valid");
+    assert!((h.omega_rad_s / m.omega_from_thrust_rad_s(t, RHO) - 1.0).abs() < 1e-14);
+    // A warm start gives the same induced velocity.
+    let area = m.disk_area_m2();
+    for (vp, vq) in [(0.0, 0.0), (3.0, 2.0), (-0.5, 10.0)] {
+        let cold = glauert_induced_velocity_mps(t, area, RHO, vp, vq);
+        for g in [0.0, 0.3 * cold, cold, 3.0 * cold] {
+            let warm = glauert_induced_velocity_warm_mps(t, area, RHO, vp, vq, Some(g));
+            assert!(
+                (warm / cold - 1.0).abs() < 1e-12,
+                "{vp} {vq} {g}: {warm} {cold}"
+            );
+        }
+    }
+}

@@ -15,11 +15,11 @@ use sortie_planner::data::neurobem::NeuroBemLog;
 use sortie_planner::flatness::{flat_to_state, v3, DragModel, FlatState, GRAVITY_M_S2};
 use sortie_planner::mixer::NEUROBEM_SPIN;
 use sortie_planner::rotor::RotorModel;
-use sortie_planner::vehicle::FlightVehicle;
 use sortie_planner::validate::neurobem::{
     fit, frame_check, metrics_rows, validate_log, AeroMoment, FitOptions, InflowThrust, Split,
     ValidationModel,
 };
+use sortie_planner::vehicle::FlightVehicle;
 
 // ---- Coefficients of the synthetic truth (the first pooled fit; any values would do). ----
 const DIAMETER_M: f64 = 0.127;

@@ -57,10 +57,10 @@ use crate::flatness::{
     rotation_from_quaternion, v3, wrench_from_measured, Airframe, DragModel, Environment,
     FlatnessError, Mat3, Vec3, GRAVITY_M_S2,
 };
+pub use crate::mixer::AeroMoment;
 use crate::mixer::{
     Mixer, MixerError, RotorPlacement, SpinDirection, NEUROBEM_ORDER, NEUROBEM_SPIN,
 };
-pub use crate::mixer::AeroMoment;
 pub use crate::rotor::InflowThrust;
 use crate::rotor::{RotorError, RotorModel};
 use crate::vehicle::FlightVehicle;
@@ -207,10 +207,7 @@ impl ValidationModel {
     /// hover Q/T at `rho_kg_m3`), its aerodynamic moment, and its rotor model with its
     /// airspeed terms ([`RotorModel::inflow`]); no wind. The vehicle's rotor order must
     /// be the log's ([`NEUROBEM_ORDER`]); the caller checks that.
-    pub fn from_vehicle(
-        vehicle: &FlightVehicle,
-        rho_kg_m3: f64,
-    ) -> Result<Self, ValidationError> {
+    pub fn from_vehicle(vehicle: &FlightVehicle, rho_kg_m3: f64) -> Result<Self, ValidationError> {
         if !(rho_kg_m3.is_finite() && rho_kg_m3 > 0.0) {
             return Err(ValidationError::InvalidParameter {
                 name: "rho_kg_m3",
@@ -247,16 +244,24 @@ impl ValidationModel {
 
     /// Inflow change V_in (m/s) of [`InflowThrust`] for a rotor producing `thrust_n`.
     fn inflow_change_mps(&self, thrust_n: f64, v_perp_mps: f64, v_par_mps: f64) -> f64 {
-        self.effective_rotor()
-            .inflow_change_mps(thrust_n, v_perp_mps, v_par_mps, self.env.rho_kg_m3)
+        self.effective_rotor().inflow_change_mps(
+            thrust_n,
+            v_perp_mps,
+            v_par_mps,
+            self.env.rho_kg_m3,
+        )
     }
 
     /// Thrust (N) of one rotor at speed `omega_rad_s` with airspeed components
     /// `v_perp_mps` (into the disk) and `v_par_mps` (in plane):
     /// [`RotorModel::thrust_at_omega_n`] of [`Self::effective_rotor`]; never negative.
     pub fn rotor_thrust_n(&self, omega_rad_s: f64, v_perp_mps: f64, v_par_mps: f64) -> f64 {
-        self.effective_rotor()
-            .thrust_at_omega_n(omega_rad_s, v_perp_mps, v_par_mps, self.env.rho_kg_m3)
+        self.effective_rotor().thrust_at_omega_n(
+            omega_rad_s,
+            v_perp_mps,
+            v_par_mps,
+            self.env.rho_kg_m3,
+        )
     }
 
     /// Rotor speed (rad/s) giving thrust `thrust_n` (N, ≥ 0) at the given airspeed:
