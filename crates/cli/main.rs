@@ -19,6 +19,7 @@ mod plots;
 mod replay;
 mod simulate;
 mod validate;
+mod validate_set;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -132,6 +133,22 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Replay and pre-flight prediction of every Matrice 100 log in a folder (in
+    /// parallel): flights.csv, summary.json and plots; `--fit` identifies mass, drag
+    /// area and R0 on the training split (flight number ≡ 0 mod 3).
+    ValidateSet {
+        /// Folder of Matrice 100 logs (.csv or .csv.gz).
+        dir: PathBuf,
+        /// Vehicle file, e.g. missions/vehicles/m100.toml.
+        #[arg(long)]
+        vehicle: PathBuf,
+        /// Results folder (written atomically).
+        #[arg(long)]
+        out: PathBuf,
+        /// Fit mass, drag area and R0 on the training flights; report both.
+        #[arg(long)]
+        fit: bool,
+    },
     /// Pre-flight feasibility: fly a mission file through trajectory, flatness, rotors
     /// and the electrical model; exit 0 feasible, 1 infeasible, 2 input error.
     Check {
@@ -170,6 +187,12 @@ fn main() -> ExitCode {
             out: &out,
         }),
         Command::Validate { log, vehicle, out } => validate::run_cmd(&log, &vehicle, &out),
+        Command::ValidateSet {
+            dir,
+            vehicle,
+            out,
+            fit,
+        } => validate_set::run_cmd(&dir, &vehicle, &out, fit),
         Command::Check {
             mission,
             out,

@@ -18,10 +18,10 @@
 //! 3. **Flatness with the measured attitude** ([`wrench_from_measured`]): thrust
 //!    `T = z_bᵀ(m(a + g e_z) − f_aero)` with quadratic body drag ½ρC_dA‖v_air‖v_air and
 //!    body torques `J ω̇ + ω × Jω`; m = vehicle mass + payload.
-//! 4. **Mixer** (quad-X, arm [`ARM_LENGTH_M`]) → four rotor thrusts (a negative one is
+//! 4. **Mixer** (quad-X, arm `airframe.arm_length_m`) → four rotor thrusts (a negative one is
 //!    set to 0 and counted).
-//! 5. **Rotor model** ([`RotorModel`], calibrated on the APC 13x4.5MR static table at the
-//!    table's effective diameter 12.95 in), evaluated with the rotor's axial and in-plane
+//! 5. **Rotor model** ([`RotorModel`] of the [`FlightVehicle`], calibrated on the APC
+//!    13x4.5MR static table at the table's effective diameter 12.95 in), evaluated with the rotor's axial and in-plane
 //!    airspeed in the body frame and the ISA density at the take-off altitude →
 //!    rotor speed and shaft torque.
 //! 6. **Electrical model** ([`Powertrain::step`], Thévenin pack) on the same grid.
@@ -48,7 +48,6 @@ use serde::Serialize;
 use sortie_energy::{BatteryModel, BatteryState, Powertrain};
 use thiserror::Error;
 
-use crate::data::apc::PropTable;
 use crate::data::m100::{M100Log, Span, DEFAULT_MAX_GAP_S};
 use crate::data::DataError;
 use crate::flatness::{
@@ -56,19 +55,32 @@ use crate::flatness::{
     FlatnessError, Vec3,
 };
 use crate::mixer::{Mixer, MixerError};
-use crate::rotor::{RotorError, RotorModel, StaticPoint};
-use crate::vehicle::{LoadError, Vehicle};
+use crate::rotor::{RotorError, RotorModel};
+use crate::vehicle::{FlightVehicle, LoadError, Vehicle};
 
-/// Motor-to-centre distance [m]: half the published 650 mm diagonal wheelbase (DJI
-/// Matrice 100 specifications).
-pub const ARM_LENGTH_M: f64 = 0.325;
-/// Body inertia diag(Jxx, Jyy, Jzz) [kg·m²]. NOT published: estimated as four
-/// 0.12 kg motor+propeller+ESC point masses at 0.325 m plus a 1.5 kg 0.2×0.2×0.1 m
-/// central box. Only the (small) torque terms depend on it.
-pub const INERTIA_KG_M2: Vec3 = [0.032, 0.032, 0.060];
-/// Body drag area C_d·A [m²]. NOT published: frontal area of the body, battery,
-/// sensor mast and payload box ≈ 0.04 m² with C_d ≈ 1.
-pub const CD_AREA_M2: f64 = 0.04;
+pub mod fit;
+pub mod preflight;
+pub mod set;
+
+/// Loads a vehicle file as a [`FlightVehicle`], taking its APC table from
+/// `data_dir/apc_propellers/` when it is there (else as
+/// [`crate::vehicle::resolve_apc_table`] says).
+pub fn load_flight_vehicle(
+    vehicle_path: &std::path::Path,
+    data_dir: &std::path::Path,
+) -> Result<FlightVehicle, M100Error> {
+    let mut vehicle = Vehicle::load(vehicle_path)?;
+    if let Some(p) = vehicle.file.propeller.as_mut() {
+        if let Some(name) = p.apc_table.as_ref() {
+            let in_data = data_dir.join("apc_propellers").join(name);
+            if !std::path::Path::new(name).is_absolute() && in_data.is_file() {
+                p.apc_table = Some(in_data.to_string_lossy().into_owned());
+            }
+        }
+    }
+    Ok(FlightVehicle::from_vehicle(vehicle)?)
+}
+
 /// Payload mass used when the flight's payload is unknown [kg]: the mean of the data
 /// set's design values {0, 250, 500} g (parameters.csv is not available).
 pub const DEFAULT_PAYLOAD_KG: f64 = 0.25;
@@ -76,8 +88,6 @@ pub const DEFAULT_PAYLOAD_KG: f64 = 0.25;
 pub const ACC_SMOOTH_HALF_WINDOW_S: f64 = 0.5;
 /// How far before the motors-on window the rest voltage is taken from [s].
 pub const REST_WINDOW_S: f64 = 5.0;
-/// Rotor-thrust range of the propeller-table calibration [N] (M100 hover ≈ 7 N/rotor).
-pub const CALIBRATION_RANGE_N: [f64; 2] = [1.5, 30.0];
 
 /// Errors of the replay.
 #[derive(Debug, Error)]
@@ -118,8 +128,9 @@ pub enum WindSource {
     None,
 }
 
-/// The Matrice 100 as the replay sees it: the vehicle file's powertrain and mass, the
-/// airframe constants of this module, the calibrated rotor and the replay settings.
+/// The Matrice 100 as the replay sees it: the vehicle file's powertrain, airframe
+/// (`mass_kg`, `[airframe]`: inertia, arm length, quadratic drag area) and calibrated
+/// rotor ([`FlightVehicle`]), plus the payload and the replay settings.
 #[derive(Debug, Clone)]
 pub struct M100Model {
     /// The electrical model (from the vehicle file).
@@ -128,11 +139,11 @@ pub struct M100Model {
     pub mass_kg: f64,
     /// Payload [kg] (default [`DEFAULT_PAYLOAD_KG`]).
     pub payload_kg: f64,
-    /// Inertia [kg·m²].
+    /// Inertia [kg·m²] (`airframe.inertia_kg_m2`).
     pub inertia_kg_m2: Vec3,
-    /// Drag area [m²].
+    /// Drag area [m²] (`airframe.drag.cd_area_m2`).
     pub cd_area_m2: f64,
-    /// Arm length [m].
+    /// Arm length [m] (`airframe.arm_length_m`).
     pub arm_length_m: f64,
     /// Calibrated rotor model.
     pub rotor: RotorModel,
@@ -149,32 +160,36 @@ pub struct M100Model {
 }
 
 impl M100Model {
-    /// Builds the model from a loaded vehicle (must have 4 rotors) and the APC table of
-    /// its propeller (calibrated at the table's effective diameter and APC's density).
-    pub fn new(vehicle: &Vehicle, prop: &PropTable) -> Result<Self, M100Error> {
-        if vehicle.file.rotors != 4 {
+    /// Builds the replay model of a flight vehicle: it must be a quadrotor with
+    /// quadratic (or no) body drag.
+    pub fn from_flight_vehicle(fv: &FlightVehicle) -> Result<Self, M100Error> {
+        let path = &fv.vehicle.path;
+        if fv.vehicle.file.rotors != 4 {
             return Err(M100Error::Model(format!(
-                "{}: the M100 replay needs a quadrotor, the file has {} rotors",
-                vehicle.path.display(),
-                vehicle.file.rotors
+                "{}: field `rotors`: the M100 replay needs a quadrotor, the file has {}",
+                path.display(),
+                fv.vehicle.file.rotors
             )));
         }
-        let points: Vec<StaticPoint> = prop.static_curve().rotor_points();
-        let (rotor, report) = RotorModel::calibrate(
-            &points,
-            prop.effective_diameter_m(),
-            crate::data::apc::APC_RHO_KG_M3,
-            CALIBRATION_RANGE_N,
-        )?;
+        let cd_area_m2 = match fv.airframe.drag {
+            DragModel::Quadratic { cd_area_m2 } => cd_area_m2,
+            DragModel::None => 0.0,
+            DragModel::LinearRotorDrag { .. } => {
+                return Err(M100Error::Model(format!(
+                    "{}: field `airframe.drag.kind`: the M100 replay needs `quadratic` or `none`",
+                    path.display()
+                )))
+            }
+        };
         Ok(Self {
-            powertrain: vehicle.powertrain.clone(),
-            mass_kg: vehicle.file.mass_kg,
+            powertrain: fv.vehicle.powertrain.clone(),
+            mass_kg: fv.airframe.mass_kg,
             payload_kg: DEFAULT_PAYLOAD_KG,
-            inertia_kg_m2: INERTIA_KG_M2,
-            cd_area_m2: CD_AREA_M2,
-            arm_length_m: ARM_LENGTH_M,
-            rotor,
-            rotor_fit_max_rel_err: report.max_abs_rel_power_err,
+            inertia_kg_m2: fv.airframe.inertia_kg_m2,
+            cd_area_m2,
+            arm_length_m: fv.arm_length_m,
+            rotor: fv.rotor.clone(),
+            rotor_fit_max_rel_err: fv.calibration.max_abs_rel_power_err.unwrap_or(0.0),
             wind: WindSource::Anemometer,
             dt_s: 0.1,
             max_gap_s: DEFAULT_MAX_GAP_S,
@@ -182,35 +197,14 @@ impl M100Model {
         })
     }
 
-    /// Loads `vehicle_path` and the APC table it names from `data_dir/apc_propellers/`
-    /// (or relative to the vehicle file).
+    /// Loads `vehicle_path` as a [`FlightVehicle`] and builds the replay model. The APC
+    /// table is taken from `data_dir/apc_propellers/` when it is there, else where
+    /// [`crate::vehicle::resolve_apc_table`] finds it.
     pub fn load(
         vehicle_path: &std::path::Path,
         data_dir: &std::path::Path,
     ) -> Result<Self, M100Error> {
-        let vehicle = Vehicle::load(vehicle_path)?;
-        let name = vehicle
-            .file
-            .propeller
-            .as_ref()
-            .and_then(|p| p.apc_table.clone())
-            .ok_or_else(|| {
-                M100Error::Model(format!(
-                    "{}: [propeller] apc_table is required for the M100 replay",
-                    vehicle_path.display()
-                ))
-            })?;
-        let in_data = data_dir.join("apc_propellers").join(&name);
-        let path = if in_data.exists() {
-            in_data
-        } else {
-            vehicle_path
-                .parent()
-                .unwrap_or(std::path::Path::new("."))
-                .join(&name)
-        };
-        let prop = PropTable::read(&path)?;
-        Self::new(&vehicle, &prop)
+        Self::from_flight_vehicle(&load_flight_vehicle(vehicle_path, data_dir)?)
     }
 
     fn airframe(&self) -> Airframe {
@@ -344,7 +338,7 @@ struct GridPoint {
 }
 
 /// SoC whose OCV equals `v` (bisection on the monotone OCV), clamped to [0, 1].
-fn soc_from_ocv(pt: &Powertrain, v: f64) -> (f64, bool) {
+pub(crate) fn soc_from_ocv(pt: &Powertrain, v: f64) -> (f64, bool) {
     let ocv = &pt.battery.ocv;
     if v >= ocv.eval(1.0) {
         return (1.0, true);

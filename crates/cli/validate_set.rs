@@ -1,0 +1,377 @@
+//! `sortie validate-set DIR --vehicle FILE --out OUT [--fit]`: replay and pre-flight
+//! prediction of every Matrice 100 log (`.csv`, `.csv.gz`) in a folder, in parallel;
+//! `OUT/flights.csv` (one row per file, unreadable ones with the reason),
+//! `OUT/summary.json` (median and p90 of |charge error|, RMSE medians, per kind and
+//! split), plots. `--fit` identifies mass, drag area and R₀ on the fixed training split
+//! (`sortie_planner::m100::fit`) and reports datasheet and fitted side by side.
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+use sortie_planner::data::m100::M100Log;
+use sortie_planner::m100::fit::{fit, is_training, model_with, FitReport};
+use sortie_planner::m100::set::{evaluate_files, list_logs, FlightKind, FlightOutcome, SetStats};
+use sortie_planner::m100::{load_flight_vehicle, M100Model};
+use sortie_report::{write_json, OutputDir, RefLine, Series, XyFigure, PALETTE};
+
+/// Statistics of one model over the groups of flights.
+#[derive(Serialize)]
+struct Groups {
+    cruise: SetStats,
+    cruise_training: SetStats,
+    cruise_held_out: SetStats,
+    hover: SetStats,
+}
+
+fn groups(o: &[FlightOutcome]) -> Groups {
+    let cruise = || o.iter().filter(|f| f.kind == FlightKind::Cruise);
+    let train = |f: &&FlightOutcome| f.number.is_some_and(is_training);
+    Groups {
+        cruise: SetStats::of(cruise()),
+        cruise_training: SetStats::of(cruise().filter(train)),
+        cruise_held_out: SetStats::of(cruise().filter(|f| !train(f))),
+        hover: SetStats::of(o.iter().filter(|f| f.kind == FlightKind::Hover)),
+    }
+}
+
+#[derive(Serialize)]
+struct Problem {
+    flight: String,
+    kind: &'static str,
+    reason: String,
+}
+
+#[derive(Serialize)]
+struct Fitted {
+    fit: FitReport,
+    stats: Groups,
+}
+
+#[derive(Serialize)]
+struct Summary {
+    command: &'static str,
+    dir: String,
+    vehicle: String,
+    files: usize,
+    kinds: std::collections::BTreeMap<&'static str, usize>,
+    split: &'static str,
+    /// Files without a replay or a pre-flight figure, and why.
+    not_evaluated: Vec<Problem>,
+    datasheet: Groups,
+    fitted: Option<Fitted>,
+}
+
+fn f(v: f64) -> String {
+    format!("{v:.5}")
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map(f).unwrap_or_default()
+}
+
+/// The columns of one model's figures.
+fn model_cells(o: &FlightOutcome) -> Vec<String> {
+    let r = o.replay.as_ref().ok();
+    let p = o.preflight.as_ref().ok();
+    vec![
+        opt(r.map(|r| r.charge_meas_ah)),
+        opt(r.map(|r| r.charge_pred_ah)),
+        opt(r.map(|r| r.charge_error_rel)),
+        opt(r.map(|r| r.energy_error_rel)),
+        opt(p.map(|p| p.charge_pred_ah)),
+        opt(p.map(|p| p.charge_error_rel)),
+        opt(p.map(|p| p.mission_time_s)),
+        opt(r.map(|r| r.current_rmse_a)),
+        opt(r.map(|r| r.current_rmse_rel)),
+        opt(r.map(|r| r.voltage_rmse_v)),
+        opt(r.map(|r| r.voltage_rmse_rel)),
+    ]
+}
+
+const MODEL_COLUMNS: [&str; 11] = [
+    "replay_charge_meas_ah",
+    "replay_charge_pred_ah",
+    "replay_charge_error_rel",
+    "replay_energy_error_rel",
+    "preflight_charge_pred_ah",
+    "preflight_charge_error_rel",
+    "preflight_mission_time_s",
+    "current_rmse_a",
+    "current_rmse_rel",
+    "voltage_rmse_v",
+    "voltage_rmse_rel",
+];
+
+fn write_table(
+    path: &Path,
+    base: &[FlightOutcome],
+    fitted: Option<&[FlightOutcome]>,
+) -> Result<()> {
+    let mut w = csv::Writer::from_path(path).with_context(|| format!("{}", path.display()))?;
+    let mut header: Vec<String> = [
+        "flight",
+        "type",
+        "split",
+        "cruise_speed_mps",
+        "cruise_height_m",
+        "wind_mps",
+        "window_s",
+        "measured_charge_ah",
+        "soc_initial",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    header.extend(MODEL_COLUMNS.iter().map(|s| s.to_string()));
+    if fitted.is_some() {
+        header.extend(MODEL_COLUMNS.iter().map(|s| format!("fitted_{s}")));
+    }
+    header.push("error".into());
+    w.write_record(&header)?;
+    for (i, o) in base.iter().enumerate() {
+        let rt = o.route.as_ref();
+        let mut row = vec![
+            o.flight.clone(),
+            o.kind.name().to_string(),
+            match o.number {
+                Some(n) if is_training(n) => "train".into(),
+                Some(_) => "held_out".into(),
+                None => String::new(),
+            },
+            opt(rt.map(|r| r.cruise_speed_mps)),
+            opt(rt.map(|r| r.cruise_height_m)),
+            opt(rt.map(|r| r.wind_mps[0].hypot(r.wind_mps[1]))),
+            opt(rt.map(|r| r.window_duration_s)),
+            opt(rt.map(|r| r.charge_meas_ah)),
+            opt(o.replay.as_ref().ok().map(|r| r.soc_initial)),
+        ];
+        row.extend(model_cells(o));
+        let mut err = o.error();
+        if let Some(fo) = fitted.map(|x| &x[i]) {
+            row.extend(model_cells(fo));
+            if err.is_none() {
+                err = fo.error().map(|e| format!("fitted: {e}"));
+            }
+        }
+        row.push(err.unwrap_or_default().replace(['\n', '\r'], " "));
+        w.write_record(&row)?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// (x, y) of the cruise flights where both exist.
+fn points(
+    o: &[FlightOutcome],
+    x: impl Fn(&FlightOutcome) -> Option<f64>,
+    y: impl Fn(&FlightOutcome) -> Option<f64>,
+) -> (Vec<f64>, Vec<f64>) {
+    o.iter()
+        .filter(|f| f.kind == FlightKind::Cruise)
+        .filter_map(|f| Some((x(f)?, y(f)?)))
+        .unzip()
+}
+
+fn plots(dir: &Path, base: &[FlightOutcome], fitted: Option<&[FlightOutcome]>) -> Result<()> {
+    let mut sets: Vec<(&str, &[FlightOutcome])> = vec![("datasheet", base)];
+    if let Some(f) = fitted {
+        sets.push(("fitted", f));
+    }
+    let rq = |f: &FlightOutcome| {
+        f.replay
+            .as_ref()
+            .ok()
+            .map(|r| (r.charge_meas_ah, r.charge_pred_ah))
+    };
+    let pq = |f: &FlightOutcome| {
+        f.preflight
+            .as_ref()
+            .ok()
+            .map(|p| (p.charge_meas_ah, p.charge_pred_ah))
+    };
+    let mut fig = XyFigure::new(
+        "Matrice 100 cruise flights: predicted against measured consumed charge",
+        "measured charge [Ah]",
+        "predicted charge [Ah]",
+    )
+    .diagonal();
+    for (k, (name, o)) in sets.iter().enumerate() {
+        let (x, y) = points(o, |f| rq(f).map(|q| q.0), |f| rq(f).map(|q| q.1));
+        fig = fig.series(Series::markers(format!("replay, {name}"), x, y).color(PALETTE[2 * k]));
+        let (x, y) = points(o, |f| pq(f).map(|q| q.0), |f| pq(f).map(|q| q.1));
+        fig = fig
+            .series(Series::markers(format!("pre-flight, {name}"), x, y).color(PALETTE[2 * k + 1]));
+    }
+    fig.write(dir, "charge_predicted_vs_measured")?;
+    let axes: [(&str, &str, &str, fn(&FlightOutcome) -> Option<f64>); 2] = [
+        (
+            "charge_error_vs_speed",
+            "cruise speed [m/s]",
+            "cruise speed",
+            |f| f.route.as_ref().map(|r| r.cruise_speed_mps),
+        ),
+        (
+            "charge_error_vs_wind",
+            "mean wind speed [m/s]",
+            "mean wind",
+            |f| f.route.as_ref().map(|r| r.wind_mps[0].hypot(r.wind_mps[1])),
+        ),
+    ];
+    for (stem, xlabel, what, xf) in axes {
+        let mut fig = XyFigure::new(
+            format!("Matrice 100 cruise flights: charge error against {what}"),
+            xlabel,
+            "charge error, predicted − measured [%]",
+        )
+        .reference_line(RefLine::horizontal(0.0, "no error"));
+        for (k, (name, o)) in sets.iter().enumerate() {
+            let (x, y) = points(o, xf, |f| {
+                f.replay.as_ref().ok().map(|r| 100.0 * r.charge_error_rel)
+            });
+            fig =
+                fig.series(Series::markers(format!("replay, {name}"), x, y).color(PALETTE[2 * k]));
+            let (x, y) = points(o, xf, |f| {
+                f.preflight
+                    .as_ref()
+                    .ok()
+                    .map(|p| 100.0 * p.charge_error_rel)
+            });
+            fig = fig.series(
+                Series::markers(format!("pre-flight, {name}"), x, y).color(PALETTE[2 * k + 1]),
+            );
+        }
+        fig.write(dir, stem)?;
+    }
+    Ok(())
+}
+
+fn pct(v: Option<f64>) -> String {
+    v.map_or_else(|| "–".into(), |x| format!("{:.1} %", 100.0 * x))
+}
+
+fn print_groups(name: &str, g: &Groups) {
+    for (label, s) in [
+        ("cruise", &g.cruise),
+        ("cruise, training", &g.cruise_training),
+        ("cruise, held out", &g.cruise_held_out),
+    ] {
+        outln!(
+            "  {name:<9} {label:<17} n={:<3} |dQ| replay median {} p90 {} · pre-flight median {} p90 {} · V RMSE median {}",
+            s.flights,
+            pct(s.replay_abs_charge_error.median),
+            pct(s.replay_abs_charge_error.p90),
+            pct(s.preflight_abs_charge_error.median),
+            pct(s.preflight_abs_charge_error.p90),
+            pct(s.voltage_rmse_rel.median),
+        );
+    }
+}
+
+pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<ExitCode> {
+    let data = sortie_planner::data::data_dir(&std::env::current_dir().unwrap_or_default());
+    let fv = load_flight_vehicle(vehicle, &data)?;
+    let model = M100Model::from_flight_vehicle(&fv)?;
+    if !dir.is_dir() {
+        bail!("{}: not a folder of Matrice 100 logs", dir.display());
+    }
+    let paths = list_logs(dir)?;
+    if paths.is_empty() {
+        bail!("{}: no .csv or .csv.gz logs in the folder", dir.display());
+    }
+    let base = evaluate_files(&paths, &model, &fv);
+    let fitted = if do_fit {
+        let train: Vec<&FlightOutcome> = base
+            .iter()
+            .filter(|o| o.kind == FlightKind::Cruise && o.number.is_some_and(is_training))
+            .collect();
+        if train.is_empty() {
+            bail!(
+                "{}: --fit: no cruise flight of the training split (number ≡ 0 mod 3) in the folder",
+                dir.display()
+            );
+        }
+        let logs: Vec<M100Log> = train
+            .iter()
+            .map(|o| M100Log::read(&o.path))
+            .collect::<Result<_, _>>()?;
+        let numbers = train.iter().filter_map(|o| o.number).collect();
+        let report = fit(&fv, &model, &logs, numbers)?;
+        let (fv2, m2) = model_with(&report.fitted, &fv, &model)?;
+        let outcomes = evaluate_files(&paths, &m2, &fv2);
+        Some((report, outcomes))
+    } else {
+        None
+    };
+
+    let outdir =
+        OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
+    write_table(
+        &outdir.join("flights.csv"),
+        &base,
+        fitted.as_ref().map(|f| f.1.as_slice()),
+    )?;
+    plots(
+        outdir.path(),
+        &base,
+        fitted.as_ref().map(|f| f.1.as_slice()),
+    )?;
+    let mut kinds = std::collections::BTreeMap::new();
+    for o in &base {
+        *kinds.entry(o.kind.name()).or_insert(0) += 1;
+    }
+    let not_evaluated = base
+        .iter()
+        .filter_map(|o| {
+            o.error().map(|e| Problem {
+                flight: o.flight.clone(),
+                kind: o.kind.name(),
+                reason: e,
+            })
+        })
+        .collect();
+    let summary = Summary {
+        command: "validate-set",
+        dir: dir.display().to_string(),
+        vehicle: vehicle.display().to_string(),
+        files: base.len(),
+        kinds,
+        split: "training = cruise flights whose number is ≡ 0 (mod 3); held out = the rest",
+        not_evaluated,
+        datasheet: groups(&base),
+        fitted: fitted.as_ref().map(|(r, o)| Fitted {
+            fit: r.clone(),
+            stats: groups(o),
+        }),
+    };
+    write_json(outdir.join("summary.json"), &summary)?;
+    let path = outdir.commit()?;
+    outln!(
+        "{} files: {}",
+        summary.files,
+        summary
+            .kinds
+            .iter()
+            .map(|(k, n)| format!("{n} {k}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    for p in &summary.not_evaluated {
+        outln!("  not evaluated: {} ({}): {}", p.flight, p.kind, p.reason);
+    }
+    print_groups("datasheet", &summary.datasheet);
+    if let Some(fd) = &summary.fitted {
+        let p = fd.fit.fitted;
+        outln!(
+            "  fitted on {} training flights: mass_kg {:.3}, cd_area_m2 {:.4}, r0_ohm (cell) {:.5}",
+            fd.fit.training_flights.len(),
+            p.mass_kg,
+            p.cd_area_m2,
+            p.r0_cell_ohm
+        );
+        print_groups("fitted", &fd.stats);
+    }
+    outln!("results in {}", path.display());
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,325 @@
+//! Replay and pre-flight prediction over a folder of Matrice 100 logs (issue #5, item 5):
+//! one [`FlightOutcome`] per file, in parallel (rayon), and the set's [`SetStats`].
+//!
+//! A flight's **kind** is read off its own log: `ground` (the current never exceeds the
+//! motors-on threshold), `hover` (the recording starts with the motors on, or the
+//! route has fewer than two corners), `cruise` (a take-off, at least two corners at
+//! cruise altitude, a landing: the triangular delivery route). Unreadable files are
+//! kept, with the reason ([`FlightOutcome::error`]).
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::preflight::{extract_route, preflight, Preflight, Route};
+use super::{replay, M100Model, M100Replay};
+use crate::data::m100::M100Log;
+use crate::data::DataError;
+use crate::vehicle::FlightVehicle;
+
+/// What a recording is (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FlightKind {
+    /// Take-off, triangle at cruise altitude, landing.
+    Cruise,
+    /// In the air from the start, or no route with corners.
+    Hover,
+    /// Motors never on.
+    Ground,
+    /// The file could not be read.
+    Unreadable,
+}
+
+impl FlightKind {
+    /// snake_case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            FlightKind::Cruise => "cruise",
+            FlightKind::Hover => "hover",
+            FlightKind::Ground => "ground",
+            FlightKind::Unreadable => "unreadable",
+        }
+    }
+}
+
+/// Replay figures of one flight (the subset of [`M100Replay`] a table needs).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ReplayRow {
+    /// Measured charge over the compared grid points [Ah].
+    pub charge_meas_ah: f64,
+    /// Predicted charge over the same points [Ah].
+    pub charge_pred_ah: f64,
+    /// (predicted − measured) / measured charge.
+    pub charge_error_rel: f64,
+    /// (predicted − measured) / measured energy.
+    pub energy_error_rel: f64,
+    /// Current RMSE [A].
+    pub current_rmse_a: f64,
+    /// Current RMSE / mean measured current.
+    pub current_rmse_rel: f64,
+    /// Voltage RMSE [V].
+    pub voltage_rmse_v: f64,
+    /// Voltage RMSE / mean measured voltage.
+    pub voltage_rmse_rel: f64,
+    /// Mean measured voltage [V].
+    pub mean_voltage_meas_v: f64,
+    /// SoC₀ from the rest voltage.
+    pub soc_initial: f64,
+    /// SoC₀ was clamped to 1.
+    pub soc_clamped: bool,
+    /// Time inside gaps, not compared [s].
+    pub gap_s: f64,
+}
+
+impl From<&M100Replay> for ReplayRow {
+    fn from(r: &M100Replay) -> Self {
+        let m = &r.metrics;
+        Self {
+            charge_meas_ah: m.charge_meas_ah,
+            charge_pred_ah: m.charge_pred_ah,
+            charge_error_rel: m.charge_error_rel,
+            energy_error_rel: m.energy_error_rel,
+            current_rmse_a: m.current_rmse_a,
+            current_rmse_rel: m.current_rmse_rel,
+            voltage_rmse_v: m.voltage_rmse_v,
+            voltage_rmse_rel: m.voltage_rmse_rel,
+            mean_voltage_meas_v: m.voltage_rmse_v / m.voltage_rmse_rel.max(1e-300),
+            soc_initial: r.soc_initial,
+            soc_clamped: r.soc_clamped,
+            gap_s: r.gap_s,
+        }
+    }
+}
+
+/// Everything known about one recording.
+#[derive(Debug, Clone, Serialize)]
+pub struct FlightOutcome {
+    /// The file.
+    pub path: PathBuf,
+    /// The file name without `.csv` / `.csv.gz`.
+    pub flight: String,
+    /// The flight number, when the name is one.
+    pub number: Option<u32>,
+    /// Its kind.
+    pub kind: FlightKind,
+    /// Its route (cruise and hover flights with a take-off).
+    pub route: Option<Route>,
+    /// Replay figures, or why there are none.
+    pub replay: Result<ReplayRow, String>,
+    /// Pre-flight figures, or why there are none.
+    pub preflight: Result<Preflight, String>,
+}
+
+impl FlightOutcome {
+    /// Why this flight lacks a replay or a pre-flight figure, if it does.
+    pub fn error(&self) -> Option<String> {
+        match (&self.replay, &self.preflight) {
+            (Err(a), Err(b)) if a == b => Some(a.clone()),
+            (Err(a), Err(b)) => Some(format!("replay: {a}; pre-flight: {b}")),
+            (Err(a), Ok(_)) => Some(format!("replay: {a}")),
+            (Ok(_), Err(b)) => Some(format!("pre-flight: {b}")),
+            _ => None,
+        }
+    }
+}
+
+/// The name of a log without its `.csv` or `.csv.gz` ending.
+pub fn flight_name(path: &Path) -> String {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    name.strip_suffix(".csv.gz")
+        .or_else(|| name.strip_suffix(".csv"))
+        .unwrap_or(&name)
+        .to_owned()
+}
+
+/// The `.csv` and `.csv.gz` files of `dir`, sorted by flight number (then name). A flight
+/// present as both keeps the plain CSV.
+pub fn list_logs(dir: &Path) -> Result<Vec<PathBuf>, DataError> {
+    let rd = std::fs::read_dir(dir).map_err(|e| DataError::io(dir, e))?;
+    let mut v: Vec<(Option<u32>, String, PathBuf)> = Vec::new();
+    for e in rd {
+        let e = e.map_err(|e| DataError::io(dir, e))?;
+        let p = e.path();
+        let n = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if !(p.is_file() && (n.ends_with(".csv") || n.ends_with(".csv.gz"))) {
+            continue;
+        }
+        let f = flight_name(&p);
+        if let Some(i) = v.iter().position(|x| x.1 == f) {
+            if n.ends_with(".csv") {
+                v[i].2 = p;
+            }
+            continue;
+        }
+        v.push((f.parse().ok(), f, p));
+    }
+    v.sort_by(|a, b| (a.0.is_none(), a.0, &a.1).cmp(&(b.0.is_none(), b.0, &b.1)));
+    Ok(v.into_iter().map(|x| x.2).collect())
+}
+
+/// Replay and pre-flight of one read log.
+pub fn evaluate_log(
+    path: &Path,
+    log: &M100Log,
+    model: &M100Model,
+    fv: &FlightVehicle,
+) -> FlightOutcome {
+    let flight = flight_name(path);
+    let number = flight.parse().ok();
+    let replay = replay(log, model)
+        .map(|r| ReplayRow::from(&r))
+        .map_err(|e| e.to_string());
+    let on = log.current_a.iter().any(|&i| i > model.motors_on_a);
+    let route = extract_route(log, model);
+    let climbs = log
+        .pos_enu_m
+        .iter()
+        .map(|p| p[2] - log.pos_enu_m[0][2])
+        .fold(0.0, f64::max)
+        >= super::preflight::MIN_ROUTE_HEIGHT_M;
+    let kind = match &route {
+        _ if !on => FlightKind::Ground,
+        Ok(r) if r.corners_m.len() >= 2 => FlightKind::Cruise,
+        Err(_) if !climbs && !log.current_a.first().is_some_and(|&i| i > 2.0) => FlightKind::Ground,
+        _ => FlightKind::Hover,
+    };
+    let preflight = match &route {
+        Ok(_) => preflight(log, model, fv)
+            .map(|p| p.0)
+            .map_err(|e| e.to_string()),
+        Err(e) => Err(e.to_string()),
+    };
+    FlightOutcome {
+        path: path.to_path_buf(),
+        flight,
+        number,
+        kind,
+        route: route.ok(),
+        replay,
+        preflight,
+    }
+}
+
+/// Reads and evaluates one file (an unreadable one becomes an outcome with the reason).
+pub fn evaluate_file(path: &Path, model: &M100Model, fv: &FlightVehicle) -> FlightOutcome {
+    match M100Log::read(path) {
+        Ok(log) => evaluate_log(path, &log, model, fv),
+        Err(e) => {
+            let flight = flight_name(path);
+            FlightOutcome {
+                path: path.to_path_buf(),
+                number: flight.parse().ok(),
+                flight,
+                kind: FlightKind::Unreadable,
+                route: None,
+                replay: Err(e.to_string()),
+                preflight: Err(e.to_string()),
+            }
+        }
+    }
+}
+
+/// Evaluates every file in parallel; the outcomes keep the order of `paths`.
+pub fn evaluate_files(
+    paths: &[PathBuf],
+    model: &M100Model,
+    fv: &FlightVehicle,
+) -> Vec<FlightOutcome> {
+    paths
+        .par_iter()
+        .map(|p| evaluate_file(p, model, fv))
+        .collect()
+}
+
+/// Linear-interpolation percentile (p in [0, 1]) of unsorted values; `None` if empty.
+pub fn percentile(values: &[f64], p: f64) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let x = p * (v.len() - 1) as f64;
+    let (i, f) = (x.floor() as usize, x - x.floor());
+    let j = (i + 1).min(v.len() - 1);
+    Some(v[i] + f * (v[j] - v[i]))
+}
+
+/// Median and 90th percentile of a set of values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Spread {
+    /// Number of values.
+    pub n: usize,
+    /// Median.
+    pub median: Option<f64>,
+    /// 90th percentile.
+    pub p90: Option<f64>,
+}
+
+impl Spread {
+    /// Of `values`.
+    pub fn of(values: &[f64]) -> Self {
+        Self {
+            n: values.len(),
+            median: percentile(values, 0.5),
+            p90: percentile(values, 0.9),
+        }
+    }
+}
+
+/// Statistics of a group of flights (e.g. the cruise flights, or the held-out ones).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SetStats {
+    /// Flights in the group.
+    pub flights: usize,
+    /// |replay charge error| (relative).
+    pub replay_abs_charge_error: Spread,
+    /// |pre-flight charge error| (relative).
+    pub preflight_abs_charge_error: Spread,
+    /// Replay current RMSE [A].
+    pub current_rmse_a: Spread,
+    /// Replay current RMSE / mean measured current.
+    pub current_rmse_rel: Spread,
+    /// Replay voltage RMSE [V].
+    pub voltage_rmse_v: Spread,
+    /// Replay voltage RMSE / mean measured voltage.
+    pub voltage_rmse_rel: Spread,
+}
+
+impl SetStats {
+    /// Statistics of the outcomes `pick` selects.
+    pub fn of<'a>(outcomes: impl IntoIterator<Item = &'a FlightOutcome>) -> Self {
+        let mut flights = 0;
+        let (mut dq, mut pq, mut ia, mut ir, mut va, mut vr) =
+            (vec![], vec![], vec![], vec![], vec![], vec![]);
+        for o in outcomes {
+            flights += 1;
+            if let Ok(r) = &o.replay {
+                dq.push(r.charge_error_rel.abs());
+                ia.push(r.current_rmse_a);
+                ir.push(r.current_rmse_rel);
+                va.push(r.voltage_rmse_v);
+                vr.push(r.voltage_rmse_rel);
+            }
+            if let Ok(p) = &o.preflight {
+                pq.push(p.charge_error_rel.abs());
+            }
+        }
+        Self {
+            flights,
+            replay_abs_charge_error: Spread::of(&dq),
+            preflight_abs_charge_error: Spread::of(&pq),
+            current_rmse_a: Spread::of(&ia),
+            current_rmse_rel: Spread::of(&ir),
+            voltage_rmse_v: Spread::of(&va),
+            voltage_rmse_rel: Spread::of(&vr),
+        }
+    }
+}
