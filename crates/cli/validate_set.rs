@@ -59,7 +59,8 @@ struct Summary {
     split: &'static str,
     /// Files without a replay or a pre-flight figure, and why.
     not_evaluated: Vec<Problem>,
-    datasheet: Groups,
+    /// The vehicle file as given (datasheet values for m100.toml).
+    vehicle_file: Groups,
     fitted: Option<Fitted>,
 }
 
@@ -175,7 +176,7 @@ fn points(
 }
 
 fn plots(dir: &Path, base: &[FlightOutcome], fitted: Option<&[FlightOutcome]>) -> Result<()> {
-    let mut sets: Vec<(&str, &[FlightOutcome])> = vec![("datasheet", base)];
+    let mut sets: Vec<(&str, &[FlightOutcome])> = vec![("vehicle file", base)];
     if let Some(f) = fitted {
         sets.push(("fitted", f));
     }
@@ -339,7 +340,7 @@ pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<E
         kinds,
         split: "training = cruise flights whose number is ≡ 0 (mod 3); held out = the rest",
         not_evaluated,
-        datasheet: groups(&base),
+        vehicle_file: groups(&base),
         fitted: fitted.as_ref().map(|(r, o)| Fitted {
             fit: r.clone(),
             stats: groups(o),
@@ -360,7 +361,7 @@ pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<E
     for p in &summary.not_evaluated {
         outln!("  not evaluated: {} ({}): {}", p.flight, p.kind, p.reason);
     }
-    print_groups("datasheet", &summary.datasheet);
+    print_groups("file", &summary.vehicle_file);
     if let Some(fd) = &summary.fitted {
         let p = fd.fit.fitted;
         outln!(

@@ -2,9 +2,10 @@
 //! one [`FlightOutcome`] per file, in parallel (rayon), and the set's [`SetStats`].
 //!
 //! A flight's **kind** is read off its own log: `ground` (the current never exceeds the
-//! motors-on threshold), `hover` (the recording starts with the motors on, or the
-//! route has fewer than two corners), `cruise` (a take-off, at least two corners at
-//! cruise altitude, a landing: the triangular delivery route). Unreadable files are
+//! motors-on threshold, or the vehicle never climbs
+//! [`super::preflight::MIN_ROUTE_HEIGHT_M`]), `hover` (no corner at cruise altitude),
+//! `cruise` (a climb, at least one corner at cruise altitude, a descent: the delivery
+//! route; two corners for the full triangle). Unreadable files are
 //! kept, with the reason ([`FlightOutcome::error`]).
 
 use std::path::{Path, PathBuf};
@@ -22,9 +23,9 @@ use crate::vehicle::FlightVehicle;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FlightKind {
-    /// Take-off, triangle at cruise altitude, landing.
+    /// Climb, at least one corner at cruise altitude, descent.
     Cruise,
-    /// In the air from the start, or no route with corners.
+    /// Airborne without a corner at cruise altitude.
     Hover,
     /// Motors never on.
     Ground,
@@ -187,7 +188,7 @@ pub fn evaluate_log(
         >= super::preflight::MIN_ROUTE_HEIGHT_M;
     let kind = match &route {
         _ if !on => FlightKind::Ground,
-        Ok(r) if r.corners_m.len() >= 2 => FlightKind::Cruise,
+        Ok(r) if !r.corners_m.is_empty() => FlightKind::Cruise,
         Err(_) if !climbs && !log.current_a.first().is_some_and(|&i| i > 2.0) => FlightKind::Ground,
         _ => FlightKind::Hover,
     };
