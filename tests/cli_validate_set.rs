@@ -56,7 +56,11 @@ fn validate_set_writes_table_summary_and_plots_and_lists_unreadable_files() {
     assert!(rows[2].starts_with("88,cruise,held_out,"));
     assert!(rows[3].starts_with("211,ground,"));
     assert!(rows[4].starts_with("999,unreadable,"), "{}", rows[4]);
-    assert!(rows[4].contains("999.csv:") && rows[4].contains("fields"), "{}", rows[4]);
+    assert!(
+        rows[4].contains("999.csv:") && rows[4].contains("fields"),
+        "{}",
+        rows[4]
+    );
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["files"], 4);
@@ -66,7 +70,10 @@ fn validate_set_writes_table_summary_and_plots_and_lists_unreadable_files() {
     let med = c["replay_abs_charge_error"]["median"].as_f64().unwrap();
     // Datasheet values: both flights under-predicted by 30–50 %.
     assert!(med > 0.3 && med < 0.5, "{med}");
-    assert!(c["preflight_abs_charge_error"]["median"].as_f64().unwrap().is_finite());
+    assert!(c["preflight_abs_charge_error"]["median"]
+        .as_f64()
+        .unwrap()
+        .is_finite());
     let problems = s["not_evaluated"].as_array().unwrap();
     assert!(problems.iter().any(|p| p["flight"] == "999"));
     assert!(problems.iter().any(|p| p["flight"] == "211"));

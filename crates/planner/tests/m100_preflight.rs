@@ -21,7 +21,10 @@ fn data() -> Option<PathBuf> {
     if d.join("m100_delivery_energy/flights_csv").is_dir() && d.join("apc_propellers").is_dir() {
         Some(d)
     } else {
-        println!("SKIP: {} has no m100_delivery_energy (set SORTIE_DATA_DIR)", d.display());
+        println!(
+            "SKIP: {} has no m100_delivery_energy (set SORTIE_DATA_DIR)",
+            d.display()
+        );
         None
     }
 }
@@ -54,7 +57,10 @@ fn rdp_keeps_the_corners_of_a_noisy_triangle() {
         for i in 0..n {
             let f = i as f64 / n as f64;
             let noise = if i % 2 == 0 { 1.0 } else { -1.0 };
-            p.push([a[0] + f * (b[0] - a[0]) + noise, a[1] + f * (b[1] - a[1]) - noise]);
+            p.push([
+                a[0] + f * (b[0] - a[0]) + noise,
+                a[1] + f * (b[1] - a[1]) - noise,
+            ]);
         }
     }
     p.push([0.0, 0.0]);
@@ -76,7 +82,11 @@ fn route_of_flight_88_matches_the_data_set_design_and_its_own_summary() {
     let r = extract_route(&log, &model).unwrap_or_else(|e| panic!("{e}"));
     // Design values of the data set: 8 m/s, 100 m (flight_summary infers 8 / 100).
     assert_eq!(summary_value(&data, 88, "inferred_speed_cmd_mps"), 8.0);
-    assert!((r.cruise_speed_mps - 8.0).abs() < 0.3, "{}", r.cruise_speed_mps);
+    assert!(
+        (r.cruise_speed_mps - 8.0).abs() < 0.3,
+        "{}",
+        r.cruise_speed_mps
+    );
     // The largest height above the first row (flight_summary's max_rel_alt_m) bounds
     // the cruise height from above, within the GNSS vertical noise.
     let max_rel = summary_value(&data, 88, "max_rel_alt_m");
@@ -91,7 +101,11 @@ fn route_of_flight_88_matches_the_data_set_design_and_its_own_summary() {
     // ≈ 163 s window, +0.007 Ah) and the ground idle outside the window (≈ 40 s at
     // < 0.4 A, −0.005 Ah at most).
     let whole = summary_value(&data, 88, "charge_ah");
-    assert!((r.charge_meas_ah - whole).abs() < 0.01, "{} vs {whole}", r.charge_meas_ah);
+    assert!(
+        (r.charge_meas_ah - whole).abs() < 0.01,
+        "{} vs {whole}",
+        r.charge_meas_ah
+    );
     assert!(r.climb_rate_mps > 1.0 && r.climb_rate_mps < 5.0);
     assert!(r.descent_rate_mps > 0.5 && r.descent_rate_mps < 5.0);
     // The mission: take-off, above it, two corners, above landing, landing.
@@ -168,7 +182,11 @@ fn validate_set_on_the_plain_csv_flights_within_the_reached_bounds() {
     assert!(dq_sheet > 0.30 && dq_sheet < 0.45, "{dq_sheet}");
     for o in sheet.iter().filter(|o| o.kind == FlightKind::Cruise) {
         if let Ok(r) = &o.replay {
-            assert!(r.charge_error_rel < 0.0, "flight {}: under-predicted", o.flight);
+            assert!(
+                r.charge_error_rel < 0.0,
+                "flight {}: under-predicted",
+                o.flight
+            );
         }
     }
     // Fitted on the mod-3 training flights (none of these held-out ones): the whole
