@@ -175,6 +175,9 @@ fn points(
         .unzip()
 }
 
+/// The x value of a flight in an error plot.
+type XOf = fn(&FlightOutcome) -> Option<f64>;
+
 fn plots(dir: &Path, base: &[FlightOutcome], fitted: Option<&[FlightOutcome]>) -> Result<()> {
     let mut sets: Vec<(&str, &[FlightOutcome])> = vec![("vehicle file", base)];
     if let Some(f) = fitted {
@@ -206,7 +209,7 @@ fn plots(dir: &Path, base: &[FlightOutcome], fitted: Option<&[FlightOutcome]>) -
             .series(Series::markers(format!("pre-flight, {name}"), x, y).color(PALETTE[2 * k + 1]));
     }
     fig.write(dir, "charge_predicted_vs_measured")?;
-    let axes: [(&str, &str, &str, fn(&FlightOutcome) -> Option<f64>); 2] = [
+    let axes: [(&str, &str, &str, XOf); 2] = [
         (
             "charge_error_vs_speed",
             "cruise speed [m/s]",

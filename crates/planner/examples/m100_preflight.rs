@@ -40,7 +40,7 @@ fn main() {
         );
         if std::env::args().any(|a| a == "--samples") {
             let s = &r.samples;
-            let step = (2.0 / (s.t_s[1] - s.t_s[0])).round() as usize;
+            let step = (2.0_f64 / (s.t_s[1] - s.t_s[0])).round() as usize;
             for k in (0..s.len()).step_by(step.max(1)) {
                 println!(
                     "  t {:6.1} s  p ({:7.1}, {:7.1}, {:6.1}) m  |v| {:5.2} m/s",

@@ -188,7 +188,7 @@ impl M100Model {
             inertia_kg_m2: fv.airframe.inertia_kg_m2,
             cd_area_m2,
             arm_length_m: fv.arm_length_m,
-            rotor: fv.rotor.clone(),
+            rotor: fv.rotor,
             rotor_fit_max_rel_err: fv.calibration.max_abs_rel_power_err.unwrap_or(0.0),
             wind: WindSource::Anemometer,
             dt_s: 0.1,

@@ -48,11 +48,11 @@ fn summary_value(data: &std::path::Path, flight: u32, column: &str) -> f64 {
 #[test]
 fn rdp_keeps_the_corners_of_a_noisy_triangle() {
     // A triangle (0,0) → (100,0) → (50,80) → (0,0), 1 m points, ±1 m zig-zag noise.
-    let corners = [[0.0, 0.0], [100.0, 0.0], [50.0, 80.0], [0.0, 0.0]];
+    let corners: [[f64; 2]; 4] = [[0.0, 0.0], [100.0, 0.0], [50.0, 80.0], [0.0, 0.0]];
     let mut p = Vec::new();
     for w in corners.windows(2) {
         let (a, b) = (w[0], w[1]);
-        let len = ((b[0] - a[0]) as f64).hypot(b[1] - a[1]);
+        let len: f64 = (b[0] - a[0]).hypot(b[1] - a[1]);
         let n = len.round() as usize;
         for i in 0..n {
             let f = i as f64 / n as f64;

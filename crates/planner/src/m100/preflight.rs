@@ -288,8 +288,8 @@ pub fn extract_route(log: &M100Log, model: &M100Model) -> Result<Route, M100Erro
     }
     // Mean ambient wind over the airborne rows.
     let (mut w, mut n) = ([0.0; 2], 0usize);
-    for k in first..=last {
-        if p[k][2] - z0 > GROUND_HEIGHT_M {
+    for (k, pk) in p.iter().enumerate().take(last + 1).skip(first) {
+        if pk[2] - z0 > GROUND_HEIGHT_M {
             let v = log.vel_world_m_s[k];
             let a = log.air_vel_en_m_s[k];
             w[0] += v[0] - a[0];
