@@ -1,5 +1,8 @@
 //! Replay of a logged DJI Matrice 100 flight through the whole model, compared with the
-//! measured battery current and voltage (issue #5, item 3).
+//! measured battery current and voltage (issue #5, item 3). Submodules: [`preflight`]
+//! (the flight's route → a mission → `check`, item 4), [`set`] (replay and pre-flight
+//! over a folder, item 5), [`fit`] (mass, drag area and R₀ on a fixed training split,
+//! item 6).
 //!
 //! # What is replayed
 //! The log is resampled on a uniform grid ([`M100Model::dt_s`], default 0.1 s) with
