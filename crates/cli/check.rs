@@ -45,10 +45,18 @@ struct Summary<'a> {
     run: RunSummary,
 }
 
-pub fn run_cmd(mission_path: &Path, endurance: bool, out: &Path) -> Result<ExitCode> {
+pub fn run_cmd(
+    mission_path: &Path,
+    endurance: bool,
+    out: &Path,
+    profile: Option<&Path>,
+) -> Result<ExitCode> {
     let mission = Mission::load(mission_path)?;
     let vehicle = FlightVehicle::load(&mission.vehicle_path)?;
-    let r = evaluate_with(&mission, &vehicle, &CheckOptions { endurance })?;
+    let r = match profile {
+        None => evaluate_with(&mission, &vehicle, &CheckOptions { endurance })?,
+        Some(p) => fly_profile(&mission, &vehicle, endurance, p)?,
+    };
 
     let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     timeseries(&r)?.write_csv(dir.join("timeseries.csv"))?;
@@ -109,6 +117,74 @@ pub fn run_cmd(mission_path: &Path, endurance: bool, out: &Path) -> Result<ExitC
     } else {
         ExitCode::from(1)
     })
+}
+
+/// `--profile`: the speed profile of a `profile.csv` (columns `s_m`, `v_mps`; written
+/// by `sortie optimize`) flown along the mission's path, as `optimize` flies it.
+fn fly_profile(
+    mission: &Mission,
+    vehicle: &FlightVehicle,
+    endurance: bool,
+    csv_path: &Path,
+) -> Result<CheckResult> {
+    use sortie_planner::check::Plan;
+    use sortie_planner::profile::mission::{profile_on_grid, MissionPath, DEFAULT_SMOOTHING_S};
+    let (s_m, v_mps) = read_profile_csv(csv_path)?;
+    let limits = EffectiveLimits::resolve(mission, vehicle);
+    let plan = Plan::build(mission, limits.planning_accel_mps2)
+        .map_err(|e| anyhow::anyhow!("{}: field `waypoints`: {e}", mission.path.display()))?;
+    let bad = |e: sortie_planner::profile::ProfileError| {
+        anyhow::anyhow!("{}: {e}", csv_path.display())
+    };
+    let path = MissionPath::matching(&plan, &s_m).map_err(bad)?;
+    let prof = profile_on_grid(&path, &s_m, &v_mps).map_err(bad)?;
+    let flight = path
+        .fly(&prof, mission.dt_s, DEFAULT_SMOOTHING_S)
+        .map_err(bad)?;
+    Ok(sortie_planner::check::evaluate_states(
+        mission,
+        vehicle,
+        &CheckOptions { endurance },
+        &flight.states,
+        flight.duration_s,
+    )?)
+}
+
+/// Columns `s_m` and `v_mps` of a profile CSV; errors name the file and the line.
+fn read_profile_csv(path: &Path) -> Result<(Vec<f64>, Vec<f64>)> {
+    let mut rd = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .trim(csv::Trim::All)
+        .from_path(path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let headers = rd
+        .headers()
+        .with_context(|| format!("{}: line 1: no header", path.display()))?
+        .clone();
+    let col = |name: &str| {
+        headers.iter().position(|h| h == name).ok_or_else(|| {
+            anyhow::anyhow!("{}: line 1: no column `{name}`", path.display())
+        })
+    };
+    let (is, iv) = (col("s_m")?, col("v_mps")?);
+    let (mut s, mut v) = (Vec::new(), Vec::new());
+    for rec in rd.records() {
+        let rec = rec.with_context(|| format!("{}: malformed row", path.display()))?;
+        let line = rec.position().map_or(0, |p| p.line());
+        let num = |i: usize, name: &str| -> Result<f64> {
+            let txt = rec.get(i).unwrap_or("");
+            match txt.parse::<f64>() {
+                Ok(x) if x.is_finite() => Ok(x),
+                _ => anyhow::bail!("{}: line {line}: field `{name}`: {txt:?} is not a finite number", path.display()),
+            }
+        };
+        s.push(num(is, "s_m")?);
+        v.push(num(iv, "v_mps")?);
+    }
+    if s.len() < 2 {
+        anyhow::bail!("{}: {} profile rows (need at least 2)", path.display(), s.len());
+    }
+    Ok((s, v))
 }
 
 fn soc_at(r: &CheckResult, k: usize) -> f64 {

@@ -15,6 +15,7 @@ macro_rules! outln {
 mod check;
 mod fleet;
 mod inputs;
+mod optimize;
 mod plots;
 mod replay;
 mod simulate;
@@ -143,7 +144,40 @@ enum Command {
         /// Repeat the mission as a lap until the reserve, the cut-off or saturation.
         #[arg(long)]
         endurance: bool,
+        /// Fly this speed profile (a `profile.csv` written by `sortie optimize`) along
+        /// the mission's path instead of the mission's own timing.
+        #[arg(long)]
+        profile: Option<PathBuf>,
     },
+    /// Least-charge (or least-time) speed profile along the mission's path, with
+    /// V_B ≥ cut-off: sequential convex programming (Clarabel SOCPs) judged by the full
+    /// simulation, against the best constant speed, the time-optimal profile and the
+    /// mission's own plan; exit 0 feasible, 1 infeasible, 2 input error.
+    Optimize {
+        /// Mission file (TOML), e.g. missions/delivery.toml.
+        mission: PathBuf,
+        /// Results folder (written atomically).
+        #[arg(long)]
+        out: PathBuf,
+        /// What to minimize.
+        #[arg(long, value_enum, default_value_t = ObjectiveArg::Charge)]
+        objective: ObjectiveArg,
+        /// Total flight time limit [s] (holds included).
+        #[arg(long)]
+        deadline_s: Option<f64>,
+        /// Grid points along the whole path.
+        #[arg(long, default_value_t = 500)]
+        grid: usize,
+    },
+}
+
+/// `--objective` of `sortie optimize`.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum ObjectiveArg {
+    /// Least consumed charge.
+    Charge,
+    /// Least flight time.
+    Time,
 }
 
 fn main() -> ExitCode {
@@ -174,7 +208,24 @@ fn main() -> ExitCode {
             mission,
             out,
             endurance,
-        } => check::run_cmd(&mission, endurance, &out),
+            profile,
+        } => check::run_cmd(&mission, endurance, &out, profile.as_deref()),
+        Command::Optimize {
+            mission,
+            out,
+            objective,
+            deadline_s,
+            grid,
+        } => optimize::run_cmd(optimize::Args {
+            mission: &mission,
+            out: &out,
+            objective: match objective {
+                ObjectiveArg::Charge => sortie_planner::profile::mission::Objective::Charge,
+                ObjectiveArg::Time => sortie_planner::profile::mission::Objective::Time,
+            },
+            deadline_s,
+            grid,
+        }),
         Command::Fleet {
             study,
             out,

@@ -168,6 +168,20 @@ fn subdivide(wp: &[[f64; 3]], speeds: &[f64], accel_mps2: f64) -> (Vec<[f64; 3]>
 /// Shortest sub-segment [`subdivide`] makes [m].
 pub const SUBDIVIDE_MIN_M: f64 = 10.0;
 
+/// One piece of a [`Plan`] (see [`Plan::pieces`]).
+#[derive(Debug, Clone, Copy)]
+pub enum PlanPiece<'a> {
+    /// A rest-to-rest minimum-snap move.
+    Move(&'a Trajectory),
+    /// A hover at `position_m` for `duration_s`.
+    Hold {
+        /// Where [m].
+        position_m: [f64; 3],
+        /// How long [s].
+        duration_s: f64,
+    },
+}
+
 /// The flight plan: minimum-snap moves between rest points, with hovers at the stops and
 /// at the end.
 #[derive(Debug, Clone)]
@@ -233,6 +247,21 @@ impl Plan {
             },
             None => State::default(),
         }
+    }
+
+    /// The plan's pieces in flight order, for callers that re-time its path (the speed
+    /// profile optimizer): each rest-to-rest move and each hover.
+    pub fn pieces(&self) -> Vec<PlanPiece<'_>> {
+        self.pieces
+            .iter()
+            .map(|p| match p {
+                Piece::Move(t) => PlanPiece::Move(t),
+                Piece::Hold(pos, d) => PlanPiece::Hold {
+                    position_m: *pos,
+                    duration_s: *d,
+                },
+            })
+            .collect()
     }
 
     /// Number of steps of Δt = `dt_s` covering the plan: t_k = k·Δt, k = 0..n−1, the

@@ -935,6 +935,10 @@ pub struct PathGrid {
     pub tangent: Vec<[f64; 3]>,
     /// Curvature vector r″(s_k), 1/m.
     pub curvature_per_m: Vec<[f64; 3]>,
+    /// Inner grid points (0 < k < n−1, increasing) where the vehicle must be at rest:
+    /// the junctions of a path made of rest-to-rest moves (stops, sharp corners). Empty
+    /// for a single move. The end points' speeds are set by the profile parameters.
+    pub rest_points: Vec<usize>,
 }
 
 impl PathGrid {
@@ -952,6 +956,7 @@ impl PathGrid {
             r_m: Vec::with_capacity(n),
             tangent: Vec::with_capacity(n),
             curvature_per_m: Vec::with_capacity(n),
+            rest_points: Vec::new(),
         };
         for k in 0..n {
             let s = if k + 1 == n { total } else { k as f64 * ds };

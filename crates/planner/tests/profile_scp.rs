@@ -36,6 +36,8 @@ fn simulate(p: &SpeedProfile) -> Result<ChargeEval, ProfileError> {
         v_b_min_v: f64::NAN,
         interval_current_a: vbar.iter().map(|&v| current_a(v)).collect(),
         interval_dcurrent_db: di,
+        interval_v_b_min_v: vec![],
+        violation: 0.0,
     })
 }
 

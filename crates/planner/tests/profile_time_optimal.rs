@@ -153,6 +153,7 @@ fn bad_inputs_give_clear_errors() {
         r_m: vec![],
         tangent: vec![],
         curvature_per_m: vec![],
+        rest_points: vec![],
     };
     let p = line_params(10.0, 2.0);
     let e = time_optimal(&empty, &p).unwrap_err();
@@ -203,9 +204,9 @@ fn bad_inputs_give_clear_errors() {
     // No limit at all: unbounded.
     let e = time_optimal(&path, &ProfileParams::new(1.0)).unwrap_err();
     assert_eq!(e, ProfileError::Unbounded);
-    // Non-uniform grid.
+    // A grid that does not increase.
     let mut skew = path.clone();
-    skew.s_m[3] += 0.3;
+    skew.s_m[3] = skew.s_m[2];
     assert!(matches!(
         time_optimal(&skew, &p).unwrap_err(),
         ProfileError::InvalidPath(_)

@@ -23,13 +23,17 @@
 //!   programme ([`KinematicSocp`]) the minimum-charge SCP builds on.
 //! * [`scp`]: the minimum-charge sequential convex programme ([`min_charge_scp`]).
 //! * [`constant_speed_profile`], [`profile_from_speeds`]: baselines.
+//! * [`mission`]: a mission's plan path re-timed by a profile, flown through the full
+//!   simulation; [`mission::optimize`] (`sortie optimize`).
 
+pub mod mission;
 pub mod scp;
 pub mod socp;
 mod time_opt;
 
 pub use scp::{
     min_charge_scp, ChargeEval, ConvergenceReason, ScpIteration, ScpOptions, ScpResult, ScpStatus,
+    VoltageLimit,
 };
 pub use socp::{solve_socp, AffineExpr, RowTag, SocpProblem, Solution, SolveOptions, SolveQuality};
 pub use time_opt::{time_optimal, time_optimal_with, KinematicSocp};
@@ -332,9 +336,16 @@ impl SpeedProfile {
     }
 }
 
-/// Checks that `path` is usable: ≥ 2 points, positive length, uniform Δs (1e-6
-/// relative), all fields of equal length and finite, unit tangents (1e-6).
+/// Checks that `path` is usable: ≥ 2 points, positive length, strictly increasing `s_m`
+/// (the spacing may vary, e.g. piecewise uniform over the moves of a mission), all
+/// fields of equal length and finite, unit tangents (1e-6), rest points inner and
+/// increasing. Returns the mean spacing S/N.
 pub fn validate_path(path: &PathGrid) -> Result<f64, ProfileError> {
+    interval_lengths(path).map(|ds| ds.iter().sum::<f64>() / ds.len() as f64)
+}
+
+/// [`validate_path`], returning every interval length Δs_k = s_{k+1} − s_k (N values).
+pub fn interval_lengths(path: &PathGrid) -> Result<Vec<f64>, ProfileError> {
     let n = path.s_m.len();
     if n < 2 {
         return Err(ProfileError::InvalidPath(format!(
@@ -350,15 +361,15 @@ pub fn validate_path(path: &PathGrid) -> Result<f64, ProfileError> {
     if !(len.is_finite() && len > 0.0) {
         return Err(ProfileError::InvalidPath(format!("length {len} m")));
     }
-    let ds = len / (n - 1) as f64;
+    let mut ds = Vec::with_capacity(n - 1);
     for k in 0..n - 1 {
         let d = path.s_m[k + 1] - path.s_m[k];
-        let uniform = (d - ds).abs() <= 1e-6 * ds;
-        if !uniform {
+        if !(d.is_finite() && d > 1e-12 * len) {
             return Err(ProfileError::InvalidPath(format!(
-                "non-uniform grid at interval {k}: Δs = {d} vs {ds}"
+                "grid not strictly increasing at interval {k}: Δs = {d} m"
             )));
         }
+        ds.push(d);
     }
     for k in 0..n {
         let t = path.tangent[k];
@@ -374,6 +385,16 @@ pub fn validate_path(path: &PathGrid) -> Result<f64, ProfileError> {
                 "tangent at point {k} has norm {tn}"
             )));
         }
+    }
+    let mut prev = 0;
+    for &k in &path.rest_points {
+        if k <= prev || k >= n - 1 {
+            return Err(ProfileError::InvalidPath(format!(
+                "rest point {k} is not an increasing inner grid point (0 < k < {})",
+                n - 1
+            )));
+        }
+        prev = k;
     }
     Ok(ds)
 }
@@ -401,6 +422,7 @@ pub fn path_from_fn(
         r_m: Vec::with_capacity(n_points),
         tangent: Vec::with_capacity(n_points),
         curvature_per_m: Vec::with_capacity(n_points),
+        rest_points: Vec::new(),
     };
     for k in 0..n_points {
         let s = if k + 1 == n_points {

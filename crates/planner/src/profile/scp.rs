@@ -53,6 +53,13 @@ pub struct ChargeEval {
     pub interval_current_a: Vec<f64>,
     /// ∂I/∂b at each interval's mean speed, A/(m²/s²) (N values).
     pub interval_dcurrent_db: Vec<f64>,
+    /// Lowest simulated terminal voltage within each interval, V (N values), or empty
+    /// when the caller has no voltage constraint to linearize.
+    pub interval_v_b_min_v: Vec<f64>,
+    /// How far the simulation is from feasible (≥ 0, 0 when feasible; e.g. volts below
+    /// the cut-off plus the reserve shortfall in Ah): while the current profile is
+    /// infeasible a candidate is accepted if it lowers this.
+    pub violation: f64,
 }
 
 /// Options of [`min_charge_scp`].
@@ -72,6 +79,31 @@ pub struct ScpOptions {
     pub deadline_s: Option<f64>,
     /// Starting profile (default: the time-optimal profile).
     pub initial: Option<SpeedProfile>,
+    /// Linearized terminal-voltage constraint of each subproblem (needs
+    /// [`ChargeEval::interval_v_b_min_v`]).
+    pub voltage: Option<VoltageLimit>,
+    /// Linearized bound on the total consumed charge (the landing reserve), Ah.
+    pub charge_limit_ah: Option<f64>,
+}
+
+/// The terminal-voltage constraint `V_B ≥ V_cutoff` as each SCP subproblem sees it.
+///
+/// Around the current profile, per interval k, `V_B ≈ V̄_k − R_eff (I_k(b) − Ī_k)` with
+/// `I_k(b) − Ī_k ≈ ∂I/∂b · (b̂_k − b̄̂_k)` (b̂ = interval mean of b), i.e. the Thévenin
+/// pack's response to a slow current change (R_eff = R_0 + R_s + R_l, paper eq. 2–4);
+/// the drift of V_OC with the SoC is left to the trust region and the simulation's
+/// acceptance test. The row is elastic (a penalized slack keeps every subproblem
+/// feasible): infeasibility is judged only by the simulation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VoltageLimit {
+    /// Pack cut-off voltage, V.
+    pub v_cutoff_v: f64,
+    /// Effective pack resistance for slow current changes, Ω.
+    pub r_eff_ohm: f64,
+    /// Rows are added only where the simulated V_B is within this of the cut-off, V.
+    pub active_band_v: f64,
+    /// Margin kept above the cut-off in the subproblem, V.
+    pub margin_v: f64,
 }
 
 impl Default for ScpOptions {
@@ -83,6 +115,8 @@ impl Default for ScpOptions {
             rel_tol: 1e-4,
             deadline_s: None,
             initial: None,
+            voltage: None,
+            charge_limit_ah: None,
         }
     }
 }
@@ -173,17 +207,21 @@ fn current_model(prof: &SpeedProfile, eval: &ChargeEval) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// Model charge (A·s) of profile `b` with coefficients `coef` on spacing `ds`.
-fn model_charge_as(prof: &SpeedProfile, coef: &[(f64, f64)], ds: f64) -> f64 {
+/// Model charge (A·s) of profile `b` with coefficients `coef` on interval lengths `ds`.
+fn model_charge_as(prof: &SpeedProfile, coef: &[(f64, f64)], ds: &[f64]) -> f64 {
     let dt = prof.interval_times_s();
     coef.iter()
         .enumerate()
-        .map(|(k, &(al, be))| al * dt[k] + be * ds * 0.5 * (prof.b[k] + prof.b[k + 1]))
+        .map(|(k, &(al, be))| al * dt[k] + be * ds[k] * 0.5 * (prof.b[k] + prof.b[k + 1]))
         .sum()
 }
 
 fn check_eval(eval: &ChargeEval, n_int: usize) -> Result<(), ProfileError> {
-    if eval.interval_current_a.len() != n_int || eval.interval_dcurrent_db.len() != n_int {
+    let n_v = eval.interval_v_b_min_v.len();
+    if eval.interval_current_a.len() != n_int
+        || eval.interval_dcurrent_db.len() != n_int
+        || (n_v != 0 && n_v != n_int)
+    {
         return Err(ProfileError::InvalidParams(format!(
             "charge model returned {} currents and {} derivatives for {n_int} intervals",
             eval.interval_current_a.len(),
@@ -192,13 +230,74 @@ fn check_eval(eval: &ChargeEval, n_int: usize) -> Result<(), ProfileError> {
     }
     let finite = eval.charge_ah.is_finite()
         && eval.interval_current_a.iter().all(|x| x.is_finite())
-        && eval.interval_dcurrent_db.iter().all(|x| x.is_finite());
+        && eval.interval_dcurrent_db.iter().all(|x| x.is_finite())
+        && eval.interval_v_b_min_v.iter().all(|x| x.is_finite());
     if !finite {
         return Err(ProfileError::InvalidParams(
             "charge model returned non-finite values".into(),
         ));
     }
     Ok(())
+}
+
+/// Adds the elastic voltage rows and the charge bound of `options` to subproblem `k`:
+/// each row gets a slack σ ≥ 0 with a penalty that makes one volt (or one per cent of
+/// the charge) of violation cost as much as the whole charge.
+#[allow(clippy::too_many_arguments)]
+fn add_elastic_limits(
+    k: &mut KinematicSocp,
+    options: &ScpOptions,
+    eval: &ChargeEval,
+    cur: &SpeedProfile,
+    charge_row: Vec<(usize, f64)>,
+    q_model_cur_as: f64,
+    q_scale: f64,
+) {
+    use super::socp::RowTag;
+    use super::ConstraintKind;
+    if let Some(vl) = options.voltage {
+        if !eval.interval_v_b_min_v.is_empty() {
+            for (j, &vmin) in eval.interval_v_b_min_v.iter().enumerate() {
+                if vmin > vl.v_cutoff_v + vl.active_band_v {
+                    continue;
+                }
+                // V̄ − R ∂I/∂b (b̂ − b̄̂) + σ ≥ V_cut + margin, b̂ = (b_j + b_{j+1})/2.
+                let g = vl.r_eff_ohm * eval.interval_dcurrent_db[j] * 0.5;
+                let bbar = 0.5 * (cur.b[j] + cur.b[j + 1]);
+                let sl = k.problem.add_vars(1);
+                k.problem.add_objective(sl, q_scale);
+                k.problem.add_nonneg(
+                    (&[(sl, 1.0)], 0.0),
+                    RowTag::at(ConstraintKind::Custom("voltage slack"), j),
+                );
+                let (b0, b1) = (k.b(j), k.b(j + 1));
+                k.problem.add_nonneg(
+                    (
+                        &[(b0, -g), (b1, -g), (sl, 1.0)],
+                        vmin + 2.0 * g * bbar - vl.v_cutoff_v - vl.margin_v,
+                    ),
+                    RowTag::at(ConstraintKind::Custom("battery voltage"), j),
+                );
+            }
+        }
+    }
+    if let Some(qmax) = options.charge_limit_ah {
+        // Q_sim + (Q_model(b, d) − Q_model(b̄)) − σ ≤ Q_max.
+        let sl = k.problem.add_vars(1);
+        k.problem.add_objective(sl, 100.0);
+        k.problem.add_nonneg(
+            (&[(sl, 1.0)], 0.0),
+            RowTag::global(ConstraintKind::Custom("reserve slack")),
+        );
+        let mut row = charge_row;
+        row.push((sl, -1.0));
+        let _ = q_scale;
+        k.problem.add_le(
+            &row,
+            qmax * 3600.0 - eval.charge_ah * 3600.0 + q_model_cur_as,
+            RowTag::global(ConstraintKind::Custom("landing reserve")),
+        );
+    }
 }
 
 /// Minimum-charge speed profile by trust-region SCP (see the module docs). `charge_model`
@@ -247,20 +346,29 @@ pub fn min_charge_scp(
     for it in 1..=options.max_iterations {
         let coef = current_model(&cur, &eval);
         let mut k = KinematicSocp::new(path, params)?;
-        let ds = k.ds_m;
+        let ds = k.interval_ds_m.clone();
+        let mut charge_row = Vec::with_capacity(3 * n_int);
         for (j, &(al, be)) in coef.iter().enumerate() {
             let (d, b0, b1) = (k.d(j), k.b(j), k.b(j + 1));
-            k.problem.add_objective(d, al * 2.0 * ds);
-            k.problem.add_objective(b0, be * 0.5 * ds);
-            k.problem.add_objective(b1, be * 0.5 * ds);
+            k.problem.add_objective(d, al * 2.0 * ds[j]);
+            k.problem.add_objective(b0, be * 0.5 * ds[j]);
+            k.problem.add_objective(b1, be * 0.5 * ds[j]);
+            charge_row.extend([
+                (d, al * 2.0 * ds[j]),
+                (b0, be * 0.5 * ds[j]),
+                (b1, be * 0.5 * ds[j]),
+            ]);
         }
+        let q_model_cur_as = model_charge_as(&cur, &coef, &ds);
+        let q_scale = q_model_cur_as.abs().max(1.0);
+        add_elastic_limits(&mut k, options, &eval, &cur, charge_row, q_model_cur_as, q_scale);
         if let Some(t) = options.deadline_s {
             k.add_deadline(t)?;
         }
         k.add_trust_region(&cur.b, delta);
         let (cand, _sol) = k.solve(&params.solver)?;
-        let q_model_cur = model_charge_as(&cur, &coef, ds) / 3600.0;
-        let q_model_cand = model_charge_as(&cand, &coef, ds) / 3600.0;
+        let q_model_cur = q_model_cur_as / 3600.0;
+        let q_model_cand = model_charge_as(&cand, &coef, &ds) / 3600.0;
         let predicted = q_model_cur - q_model_cand;
         if eval.feasible && predicted <= 1e-2 * options.rel_tol * eval.charge_ah.abs() {
             status = ScpStatus::Converged(ConvergenceReason::ModelStationary);
@@ -271,7 +379,7 @@ pub fn min_charge_scp(
         let accepted = if eval.feasible {
             ev.feasible && ev.charge_ah < eval.charge_ah
         } else {
-            ev.feasible || ev.v_b_min_v > eval.v_b_min_v
+            ev.feasible || ev.violation < eval.violation
         };
         let actual = eval.charge_ah - ev.charge_ah;
         let ratio = if predicted > 0.0 {

@@ -3,7 +3,8 @@
 //!
 //! # Formulation (as implemented)
 //!
-//! Grid `s_0..s_N`, Δs = S/N. Variables (in this order):
+//! Grid `s_0..s_N`, interval lengths Δs_k = s_{k+1} − s_k (uniform, Δs = S/N, or
+//! piecewise uniform over the moves of a mission). Variables (in this order):
 //!
 //! | block | index | meaning |
 //! |---|---|---|
@@ -14,8 +15,9 @@
 //!
 //! Constraints:
 //!
-//! * dynamics (zero cone): `b_{k+1} − b_k − 2Δs·a_k = 0`;
-//! * boundary (zero cone): `b_0 = v_start²`, `b_N = v_end²`;
+//! * dynamics (zero cone): `b_{k+1} − b_k − 2Δs_k·a_k = 0`;
+//! * boundary (zero cone): `b_0 = v_start²`, `b_N = v_end²`, and `b_k = 0` at the
+//!   path's rest points (`PathGrid::rest_points`);
 //! * speed (nonnegative cone): `b_k ≤ v_max²`;
 //! * time epigraph (Lipp & Boyd 2014, Eqs. (11)–(12)): `‖(2c_k, b_k − 1)‖ ≤ b_k + 1`
 //!   (⇔ c_k² ≤ b_k) and `‖(2, c_k + c_{k+1} − d_k)‖ ≤ c_k + c_{k+1} + d_k`
@@ -41,7 +43,7 @@
 
 use super::socp::{solve_socp, RowTag, SocpProblem, Solution, SolveOptions};
 use super::{
-    validate_path, ConstraintKind, EvaluationPoints, ProfileError, ProfileParams, SpeedProfile,
+    interval_lengths, ConstraintKind, EvaluationPoints, ProfileError, ProfileParams, SpeedProfile,
     UNBOUNDED_B,
 };
 use crate::flatness::GRAVITY_M_S2;
@@ -57,8 +59,10 @@ pub struct KinematicSocp {
     pub problem: SocpProblem,
     /// Number of grid points N+1.
     pub n_points: usize,
-    /// Grid spacing Δs, m.
+    /// Mean grid spacing S/N, m.
     pub ds_m: f64,
+    /// Interval lengths Δs_k, m (N values; equal on a uniform grid).
+    pub interval_ds_m: Vec<f64>,
     /// Arc lengths s_k, m.
     pub s_m: Vec<f64>,
     b_start: f64,
@@ -72,7 +76,8 @@ pub struct KinematicSocp {
 impl KinematicSocp {
     /// Builds the constraints for `path` and `params` (see the module docs).
     pub fn new(path: &PathGrid, params: &ProfileParams) -> Result<Self, ProfileError> {
-        let ds = validate_path(path)?;
+        let dsv = interval_lengths(path)?;
+        let ds = dsv.iter().sum::<f64>() / dsv.len() as f64;
         params.validate()?;
         let np = path.s_m.len();
         let ni = np - 1;
@@ -107,7 +112,7 @@ impl KinematicSocp {
         for k in 0..ni {
             p.add_eq(
                 (
-                    &[(b0 + k + 1, 1.0), (b0 + k, -1.0), (a0 + k, -2.0 * ds)],
+                    &[(b0 + k + 1, 1.0), (b0 + k, -1.0), (a0 + k, -2.0 * dsv[k])],
                     0.0,
                 ),
                 RowTag::at(ConstraintKind::Dynamics, k),
@@ -121,6 +126,13 @@ impl KinematicSocp {
             (&[(b0 + ni, 1.0)], -params.v_end_mps * params.v_end_mps),
             RowTag::at(ConstraintKind::BoundarySpeed, ni),
         );
+        // Rest at the junctions of rest-to-rest moves.
+        for &k in &path.rest_points {
+            p.add_eq(
+                (&[(b0 + k, 1.0)], 0.0),
+                RowTag::at(ConstraintKind::BoundarySpeed, k),
+            );
+        }
         // Speed limit.
         if let Some(vmax) = params.v_max_mps {
             for k in 0..np {
@@ -197,6 +209,7 @@ impl KinematicSocp {
             problem: p,
             n_points: np,
             ds_m: ds,
+            interval_ds_m: dsv,
             s_m: path.s_m.clone(),
             b_start: params.v_start_mps * params.v_start_mps,
             b_end: params.v_end_mps * params.v_end_mps,
@@ -225,11 +238,12 @@ impl KinematicSocp {
         self.d0 + k
     }
 
-    /// Adds `weight · Σ_k 2Δs·d_k` (the time epigraph) to the objective.
+    /// Adds `weight · Σ_k 2Δs_k·d_k` (the time epigraph) to the objective.
     pub fn add_time_objective(&mut self, weight: f64) {
         for k in 0..self.n_points - 1 {
             let d = self.d(k);
-            self.problem.add_objective(d, weight * 2.0 * self.ds_m);
+            self.problem
+                .add_objective(d, weight * 2.0 * self.interval_ds_m[k]);
         }
     }
 
@@ -240,7 +254,7 @@ impl KinematicSocp {
             return Err(ProfileError::InvalidParams(format!("deadline {t_max_s} s")));
         }
         let terms: Vec<(usize, f64)> = (0..self.n_points - 1)
-            .map(|k| (self.d(k), 2.0 * self.ds_m))
+            .map(|k| (self.d(k), 2.0 * self.interval_ds_m[k]))
             .collect();
         self.problem
             .add_le(&terms, t_max_s, RowTag::global(ConstraintKind::Deadline));
