@@ -40,10 +40,10 @@ use crate::trajectory::{Path, PathGrid, State, Trajectory};
 use crate::vehicle::FlightVehicle;
 
 /// Default support of the smoothing kernel of [`MissionPath::fly`], s.
-pub const DEFAULT_SMOOTHING_S: f64 = 1.0;
+pub const DEFAULT_SMOOTHING_S: f64 = 0.5;
 /// Fraction of the acceleration and tilt limits the profile is planned to (the
 /// smoothed, simulated flight is checked against the full limits).
-pub const LIMIT_FRACTION: f64 = 0.95;
+pub const LIMIT_FRACTION: f64 = 0.9;
 
 #[derive(Debug, Clone)]
 enum Item {
@@ -483,8 +483,9 @@ pub struct OptimizeOptions {
     pub grid_points: usize,
     /// Smoothing kernel support, s (see [`MissionPath::fly`]).
     pub smoothing_s: f64,
-    /// Step of the constant-speed sweep, m/s.
-    pub sweep_step_mps: f64,
+    /// Speeds of the constant-speed sweep (evenly from 2 m/s to the speed limit, then
+    /// a golden-section refinement around the best).
+    pub sweep_points: usize,
     /// SCP iteration limit.
     pub max_iterations: usize,
     /// SCP relative charge tolerance.
@@ -498,7 +499,7 @@ impl Default for OptimizeOptions {
             deadline_s: None,
             grid_points: 500,
             smoothing_s: DEFAULT_SMOOTHING_S,
-            sweep_step_mps: 1.0,
+            sweep_points: 12,
             max_iterations: 30,
             rel_tol: 1e-4,
         }
@@ -797,13 +798,13 @@ fn better(a: &Candidate, b: &Candidate, sim: &Simulator<'_>) -> bool {
 }
 
 /// The best constant cruise speed: the time-optimal profile under a speed cap v (so
-/// accelerations, turns and the tilt limit are respected) for v = 2, 2 + step, … up to
-/// the speed limit, then a golden-section refinement around the best; "best" = least
-/// charge among the flyable, else the least violation.
+/// accelerations, turns and the tilt limit are respected) for `n_speeds` speeds evenly
+/// from 2 m/s to the speed limit, then four golden-section steps around the best;
+/// "best" = least charge among the flyable, else the least violation.
 pub fn constant_speed_sweep(
     sim: &Simulator<'_>,
     params: &ProfileParams,
-    step_mps: f64,
+    n_speeds: usize,
     deadline_s: Option<f64>,
 ) -> Result<(Vec<SweepPoint>, Option<(f64, Candidate)>), OptimizeError> {
     let vmax = params.v_max_mps.unwrap_or(15.0);
@@ -833,14 +834,16 @@ pub fn constant_speed_sweep(
         }
         Ok(())
     };
-    let step = step_mps.max(0.1);
-    let mut v = 2.0f64.min(vmax);
-    loop {
+    let v_lo = 2.0f64.min(vmax);
+    let n = n_speeds.max(2);
+    let step = (vmax - v_lo) / (n - 1) as f64;
+    for i in 0..n {
+        let v = if i + 1 == n {
+            vmax
+        } else {
+            v_lo + i as f64 * step
+        };
         eval(v, &mut pts, &mut best)?;
-        if v >= vmax {
-            break;
-        }
-        v = (v + step).min(vmax);
     }
     if let Some((vb, _)) = best.as_ref().map(|(v, c)| (*v, c.result.feasible)) {
         let (mut lo, mut hi) = ((vb - step).max(1.0), (vb + step).min(vmax));
@@ -953,7 +956,7 @@ pub fn optimize(
         out.optimized = Some(c_topt);
         return Ok(out);
     }
-    let (sweep, best) = constant_speed_sweep(&sim, &params, opts.sweep_step_mps, opts.deadline_s)?;
+    let (sweep, best) = constant_speed_sweep(&sim, &params, opts.sweep_points, opts.deadline_s)?;
     out.sweep = sweep;
     out.best_constant = best.clone();
     // SCP from the best constant speed (so it can only improve on it), or from the

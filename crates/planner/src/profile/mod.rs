@@ -282,8 +282,8 @@ pub struct SpeedProfile {
 }
 
 impl SpeedProfile {
-    /// Profile from `b` on the grid `s_m` (uniform). Negative `b` within
-    /// `1e-9·max(b)` (solver tolerance) are set to 0; larger negatives are an error.
+    /// Profile from `b` on the grid `s_m`. Negative `b` within `1e-6·max(b, 1)`
+    /// (solver tolerance) are set to 0; larger negatives are an error.
     /// `a_k = (b_{k+1} − b_k)/(2Δs)`, `Δt_k = 2Δs/(√b_k + √b_{k+1})`.
     pub fn from_b(s_m: &[f64], b: &[f64]) -> Result<Self, ProfileError> {
         let n = s_m.len();
@@ -296,7 +296,7 @@ impl SpeedProfile {
         let bmax = b.iter().copied().fold(0.0, f64::max);
         let mut bb = Vec::with_capacity(n);
         for (k, &x) in b.iter().enumerate() {
-            if !x.is_finite() || x < -1e-9 * bmax.max(1.0) {
+            if !x.is_finite() || x < -1e-6 * bmax.max(1.0) {
                 return Err(ProfileError::InvalidParams(format!("b[{k}] = {x}")));
             }
             bb.push(x.max(0.0));

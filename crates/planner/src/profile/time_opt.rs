@@ -67,6 +67,7 @@ pub struct KinematicSocp {
     pub s_m: Vec<f64>,
     b_start: f64,
     b_end: f64,
+    rest_points: Vec<usize>,
     b0: usize,
     a0: usize,
     c0: usize,
@@ -210,6 +211,7 @@ impl KinematicSocp {
             n_points: np,
             ds_m: ds,
             interval_ds_m: dsv,
+            rest_points: path.rest_points.clone(),
             s_m: path.s_m.clone(),
             b_start: params.v_start_mps * params.v_start_mps,
             b_end: params.v_end_mps * params.v_end_mps,
@@ -280,6 +282,9 @@ impl KinematicSocp {
         }
         b[0] = self.b_start;
         b[self.n_points - 1] = self.b_end;
+        for &k in &self.rest_points {
+            b[k] = 0.0;
+        }
         let prof = SpeedProfile::from_b(&self.s_m, &b)?;
         Ok((prof, sol))
     }
