@@ -811,52 +811,63 @@ pub fn constant_speed_sweep(
     let grid = sim.path.grid();
     let mut pts = Vec::new();
     let mut best: Option<(f64, Candidate)> = None;
-    let eval = |v: f64,
-                    pts: &mut Vec<SweepPoint>,
-                    best: &mut Option<(f64, Candidate)>|
-     -> Result<(), OptimizeError> {
+    // Speeds are flown in parallel (rayon), results kept in speed order: deterministic.
+    let fly = |v: f64| -> Result<Candidate, OptimizeError> {
         let p = ProfileParams {
             v_max_mps: Some(v),
             ..*params
         };
         let prof = time_optimal(grid, &p)?;
-        let c = sim.run(&prof)?;
-        let ft = c.result.summary.flight_time_s;
-        let meets = deadline_s.is_none_or(|d| ft <= d);
-        pts.push(SweepPoint {
-            speed_mps: v,
-            charge_ah: c.result.summary.charge_ah,
-            flight_time_s: ft,
-            feasible: c.result.feasible,
-        });
-        if meets && best.as_ref().is_none_or(|(_, b)| better(&c, b, sim)) {
-            *best = Some((v, c));
+        sim.run(&prof)
+    };
+    let take = |vs: &[f64],
+                    pts: &mut Vec<SweepPoint>,
+                    best: &mut Option<(f64, Candidate)>|
+     -> Result<Vec<SweepPoint>, OptimizeError> {
+        let cs: Vec<Candidate> = vs
+            .par_iter()
+            .map(|&v| fly(v))
+            .collect::<Result<_, _>>()?;
+        let mut new = Vec::with_capacity(vs.len());
+        for (&v, c) in vs.iter().zip(cs) {
+            let ft = c.result.summary.flight_time_s;
+            let meets = deadline_s.is_none_or(|d| ft <= d);
+            let sp = SweepPoint {
+                speed_mps: v,
+                charge_ah: c.result.summary.charge_ah,
+                flight_time_s: ft,
+                feasible: c.result.feasible,
+            };
+            pts.push(sp);
+            new.push(sp);
+            if meets && best.as_ref().is_none_or(|(_, b)| better(&c, b, sim)) {
+                *best = Some((v, c));
+            }
         }
-        Ok(())
+        Ok(new)
     };
     let v_lo = 2.0f64.min(vmax);
     let n = n_speeds.max(2);
     let step = (vmax - v_lo) / (n - 1) as f64;
-    for i in 0..n {
-        let v = if i + 1 == n {
-            vmax
-        } else {
-            v_lo + i as f64 * step
-        };
-        eval(v, &mut pts, &mut best)?;
-    }
-    if let Some((vb, _)) = best.as_ref().map(|(v, c)| (*v, c.result.feasible)) {
+    let speeds: Vec<f64> = (0..n)
+        .map(|i| {
+            if i + 1 == n {
+                vmax
+            } else {
+                v_lo + i as f64 * step
+            }
+        })
+        .collect();
+    take(&speeds, &mut pts, &mut best)?;
+    if let Some(vb) = best.as_ref().map(|(v, _)| *v) {
         let (mut lo, mut hi) = ((vb - step).max(1.0), (vb + step).min(vmax));
         let g = 0.5 * (5f64.sqrt() - 1.0);
         for _ in 0..4 {
             let c1 = hi - g * (hi - lo);
             let c2 = lo + g * (hi - lo);
-            let n0 = pts.len();
-            eval(c1, &mut pts, &mut best)?;
-            eval(c2, &mut pts, &mut best)?;
-            let (q1, q2) = (pts[n0], pts[n0 + 1]);
+            let q = take(&[c1, c2], &mut pts, &mut best)?;
             let key = |p: SweepPoint| if p.feasible { p.charge_ah } else { f64::INFINITY };
-            if key(q1) <= key(q2) {
+            if key(q[0]) <= key(q[1]) {
                 hi = c2;
             } else {
                 lo = c1;

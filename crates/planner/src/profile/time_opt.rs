@@ -9,13 +9,15 @@
 //! | block | index | meaning |
 //! |---|---|---|
 //! | `b_k`, k = 0..N | `b(k)` | ṡ² at s_k, m²/s² |
-//! | `a_k`, k = 0..N−1 | `a(k)` | s̈ on interval k, m/s² |
 //! | `c_k`, k = 0..N | `c(k)` | `c_k ≤ √b_k`, m/s |
 //! | `d_k`, k = 0..N−1 | `d(k)` | `d_k ≥ 1/(c_k + c_{k+1})`, s/m |
 //!
 //! Constraints:
 //!
-//! * dynamics (zero cone): `b_{k+1} − b_k − 2Δs_k·a_k = 0`;
+//! * dynamics: the path acceleration on interval k, constant, is
+//!   `a_k = (b_{k+1} − b_k)/(2Δs_k)` (Verscheure et al. 2009, eq. 14); it is
+//!   substituted into every row below, so there is no `a` variable and no equality row
+//!   (fewer variables and KKT rows for Clarabel);
 //! * boundary (zero cone): `b_0 = v_start²`, `b_N = v_end²`, and `b_k = 0` at the
 //!   path's rest points (`PathGrid::rest_points`);
 //! * speed (nonnegative cone): `b_k ≤ v_max²`;
@@ -69,7 +71,6 @@ pub struct KinematicSocp {
     b_end: f64,
     rest_points: Vec<usize>,
     b0: usize,
-    a0: usize,
     c0: usize,
     d0: usize,
 }
@@ -102,23 +103,13 @@ impl KinematicSocp {
         }
         let mut p = SocpProblem::new();
         let b0 = p.add_vars(np);
-        let a0 = p.add_vars(ni);
         let c0 = p.add_vars(np);
         let d0 = p.add_vars(ni);
         let m = params.mass_kg;
         let dd = params.drag_kg_per_m;
         let mg = m * GRAVITY_M_S2;
 
-        // Dynamics and boundary conditions.
-        for k in 0..ni {
-            p.add_eq(
-                (
-                    &[(b0 + k + 1, 1.0), (b0 + k, -1.0), (a0 + k, -2.0 * dsv[k])],
-                    0.0,
-                ),
-                RowTag::at(ConstraintKind::Dynamics, k),
-            );
-        }
+        // Boundary conditions (the dynamics b_{k+1} − b_k = 2Δs_k a_k are substituted).
         p.add_eq(
             (&[(b0, 1.0)], -params.v_start_mps * params.v_start_mps),
             RowTag::at(ConstraintKind::BoundarySpeed, 0),
@@ -168,29 +159,36 @@ impl KinematicSocp {
         for k in 0..np {
             let rp = path.tangent[k];
             let rpp = path.curvature_per_m[k];
-            let b = b0 + k;
             let intervals = match params.evaluation {
                 EvaluationPoints::IntervalEnds => [k.checked_sub(1), (k < ni).then_some(k)],
                 EvaluationPoints::IntervalStarts => [Some(k.min(ni - 1)), None],
             };
             for j in intervals.into_iter().flatten() {
-                let a = a0 + j;
+                // ca·a_j + cb·b_k with a_j = (b_{j+1} − b_j)/(2Δs_j) substituted.
+                let ab = |ca: f64, cb: f64| -> [(usize, f64); 2] {
+                    let w = ca / (2.0 * dsv[j]);
+                    if k == j {
+                        [(b0 + j, cb - w), (b0 + j + 1, w)]
+                    } else {
+                        [(b0 + j, -w), (b0 + j + 1, w + cb)]
+                    }
+                };
                 if let Some(amax) = params.a_max_mps2 {
-                    let ax = [(a, rp[0]), (b, rpp[0])];
-                    let ay = [(a, rp[1]), (b, rpp[1])];
-                    let az = [(a, rp[2]), (b, rpp[2])];
+                    let ax = ab(rp[0], rpp[0]);
+                    let ay = ab(rp[1], rpp[1]);
+                    let az = ab(rp[2], rpp[2]);
                     p.add_soc(
                         &[(&[], amax), (&ax, 0.0), (&ay, 0.0), (&az, 0.0)],
                         RowTag::at(ConstraintKind::Acceleration, k),
                     );
                 }
                 // Thrust vector t = m r′ a + (m r″ + D r′) b + m g e_z.
-                let tx = [(a, m * rp[0]), (b, m * rpp[0] + dd * rp[0])];
-                let ty = [(a, m * rp[1]), (b, m * rpp[1] + dd * rp[1])];
-                let tz = [(a, m * rp[2]), (b, m * rpp[2] + dd * rp[2])];
+                let tx = ab(m * rp[0], m * rpp[0] + dd * rp[0]);
+                let ty = ab(m * rp[1], m * rpp[1] + dd * rp[1]);
+                let tz = ab(m * rp[2], m * rpp[2] + dd * rp[2]);
                 match tan_tilt {
                     Some(tt) => {
-                        let tzs = [(a, tt * tz[0].1), (b, tt * tz[1].1)];
+                        let tzs = [(tz[0].0, tt * tz[0].1), (tz[1].0, tt * tz[1].1)];
                         p.add_soc(
                             &[(&tzs, tt * mg), (&tx, 0.0), (&ty, 0.0)],
                             RowTag::at(ConstraintKind::Tilt, k),
@@ -216,7 +214,6 @@ impl KinematicSocp {
             b_start: params.v_start_mps * params.v_start_mps,
             b_end: params.v_end_mps * params.v_end_mps,
             b0,
-            a0,
             c0,
             d0,
         })
@@ -225,10 +222,6 @@ impl KinematicSocp {
     /// Variable index of b_k.
     pub fn b(&self, k: usize) -> usize {
         self.b0 + k
-    }
-    /// Variable index of a_k.
-    pub fn a(&self, k: usize) -> usize {
-        self.a0 + k
     }
     /// Variable index of c_k (≤ √b_k).
     pub fn c(&self, k: usize) -> usize {
