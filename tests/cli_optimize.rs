@@ -107,7 +107,10 @@ fn shipped_missions_beat_the_best_constant_speed_and_hold_the_voltage() {
             assert!(v >= cut, "{stem}: V_B {v} < {cut}");
         }
         if let Some(b) = s["baseline_charge_ah"].as_f64() {
-            assert!(q <= b * (1.0 + 1e-12), "{stem}: optimized {q} Ah > best constant {b} Ah");
+            assert!(
+                q <= b * (1.0 + 1e-12),
+                "{stem}: optimized {q} Ah > best constant {b} Ah"
+            );
             assert!(s["baseline_speed_mps"].as_f64().unwrap() > 0.0);
             assert!(num(&s, "time_optimal_charge_ah") > 0.0);
             assert!(num(&s, "time_optimal_flight_time_s") > 0.0);
@@ -281,7 +284,10 @@ fn a_mission_no_profile_can_fly_is_infeasible_with_the_reason() {
         ["soc_reserve", "battery_voltage", "mission_complete"].contains(&c),
         "{why}"
     );
-    assert!(why["detail"].as_str().unwrap().contains("Ah usable"), "{why}");
+    assert!(
+        why["detail"].as_str().unwrap().contains("Ah usable"),
+        "{why}"
+    );
 }
 
 #[test]

@@ -133,9 +133,8 @@ fn fly_profile(
     let limits = EffectiveLimits::resolve(mission, vehicle);
     let plan = Plan::build(mission, limits.planning_accel_mps2)
         .map_err(|e| anyhow::anyhow!("{}: field `waypoints`: {e}", mission.path.display()))?;
-    let bad = |e: sortie_planner::profile::ProfileError| {
-        anyhow::anyhow!("{}: {e}", csv_path.display())
-    };
+    let bad =
+        |e: sortie_planner::profile::ProfileError| anyhow::anyhow!("{}: {e}", csv_path.display());
     let path = MissionPath::matching(&plan, &s_m).map_err(bad)?;
     let prof = profile_on_grid(&path, &s_m, &v_mps).map_err(bad)?;
     let flight = path
@@ -162,9 +161,10 @@ fn read_profile_csv(path: &Path) -> Result<(Vec<f64>, Vec<f64>)> {
         .with_context(|| format!("{}: line 1: no header", path.display()))?
         .clone();
     let col = |name: &str| {
-        headers.iter().position(|h| h == name).ok_or_else(|| {
-            anyhow::anyhow!("{}: line 1: no column `{name}`", path.display())
-        })
+        headers
+            .iter()
+            .position(|h| h == name)
+            .ok_or_else(|| anyhow::anyhow!("{}: line 1: no column `{name}`", path.display()))
     };
     let (is, iv) = (col("s_m")?, col("v_mps")?);
     let (mut s, mut v) = (Vec::new(), Vec::new());
@@ -175,14 +175,21 @@ fn read_profile_csv(path: &Path) -> Result<(Vec<f64>, Vec<f64>)> {
             let txt = rec.get(i).unwrap_or("");
             match txt.parse::<f64>() {
                 Ok(x) if x.is_finite() => Ok(x),
-                _ => anyhow::bail!("{}: line {line}: field `{name}`: {txt:?} is not a finite number", path.display()),
+                _ => anyhow::bail!(
+                    "{}: line {line}: field `{name}`: {txt:?} is not a finite number",
+                    path.display()
+                ),
             }
         };
         s.push(num(is, "s_m")?);
         v.push(num(iv, "v_mps")?);
     }
     if s.len() < 2 {
-        anyhow::bail!("{}: {} profile rows (need at least 2)", path.display(), s.len());
+        anyhow::bail!(
+            "{}: {} profile rows (need at least 2)",
+            path.display(),
+            s.len()
+        );
     }
     Ok((s, v))
 }

@@ -9,8 +9,8 @@ use serde::Serialize;
 use sortie_planner::check::{Violation, YAW_MIN_SPEED_MPS};
 use sortie_planner::mission::{Mission, YawMode};
 use sortie_planner::profile::mission::{
-    optimize, Candidate, MissionPath, Objective, OptimizeOptions, OptimizeResult,
-    OptimizeStatus, SweepPoint,
+    optimize, Candidate, MissionPath, Objective, OptimizeOptions, OptimizeResult, OptimizeStatus,
+    SweepPoint,
 };
 use sortie_planner::vehicle::FlightVehicle;
 use sortie_report::{write_json, OutputDir, RefLine, Series, Table, TimeSeriesFigure, XyFigure};
@@ -175,7 +175,10 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
         soc_end: s.soc_end,
         iterations: r.log.len(),
         scp_initial_charge_ah: r.scp_initial_charge_ah,
-        baseline_charge_ah: r.best_constant.as_ref().map(|b| b.1.result.summary.charge_ah),
+        baseline_charge_ah: r
+            .best_constant
+            .as_ref()
+            .map(|b| b.1.result.summary.charge_ah),
         baseline_speed_mps: r.best_constant.as_ref().map(|b| b.0),
         baseline_flight_time_s: r
             .best_constant
@@ -239,7 +242,9 @@ fn profile_table(path: &MissionPath, c: &Candidate, dt: f64) -> Result<Table> {
     let mut soc = Vec::with_capacity(g.s_m.len());
     let last = tr.len().saturating_sub(1);
     for &s in &g.s_m {
-        let k = fs.partition_point(|&x| x < s - 1e-9).min(fs.len().saturating_sub(1));
+        let k = fs
+            .partition_point(|&x| x < s - 1e-9)
+            .min(fs.len().saturating_sub(1));
         let step = k.min(last);
         t.push(k as f64 * dt);
         ib.push(tr.i_b.get(step).copied().unwrap_or(0.0));
@@ -342,8 +347,8 @@ fn figures(dir: &Path, title: &str, r: &OptimizeResult, opt: &Candidate) -> Resu
         for k in 0..smp.len() {
             if k > 0 {
                 let (a, b) = (smp.position_m[k - 1], smp.position_m[k]);
-                acc += ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2))
-                    .sqrt();
+                acc +=
+                    ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt();
             }
             d.push(acc);
         }

@@ -28,7 +28,9 @@
 
 use rayon::prelude::*;
 
-use super::scp::{ChargeEval, ConvergenceReason, ScpIteration, ScpOptions, ScpStatus, VoltageLimit};
+use super::scp::{
+    ChargeEval, ConvergenceReason, ScpIteration, ScpOptions, ScpStatus, VoltageLimit,
+};
 use super::{min_charge_scp, time_optimal, ProfileError, ProfileParams, SpeedProfile};
 use crate::check::{
     evaluate_states, evaluate_with, CheckError, CheckOptions, CheckResult, EffectiveLimits, Plan,
@@ -247,9 +249,7 @@ impl MissionPath {
         self.items
             .iter()
             .filter_map(|it| match it {
-                Item::Move { first, n_int, .. } => {
-                    Some(prof.t_s[first + n_int] - prof.t_s[*first])
-                }
+                Item::Move { first, n_int, .. } => Some(prof.t_s[first + n_int] - prof.t_s[*first]),
                 Item::Hold { .. } => None,
             })
             .collect()
@@ -343,7 +343,9 @@ impl MissionPath {
         }
         let n = p_all.len();
         if n == 0 {
-            return Err(ProfileError::InvalidPath("the mission has no samples".into()));
+            return Err(ProfileError::InvalidPath(
+                "the mission has no samples".into(),
+            ));
         }
         let p0 = p_all[0];
         let rel: Vec<[f64; 3]> = p_all
@@ -577,6 +579,9 @@ fn reason_name(r: ConvergenceReason) -> &'static str {
     }
 }
 
+/// The best constant cruise speed and its flight, if any profile met the request.
+pub type BestConstant = Option<(f64, Candidate)>;
+
 /// One speed of the constant-cruise sweep.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct SweepPoint {
@@ -674,9 +679,7 @@ impl<'a> Simulator<'a> {
 
     /// Flies `prof` and simulates it ([`evaluate_states`]).
     pub fn run(&self, prof: &SpeedProfile) -> Result<Candidate, OptimizeError> {
-        let flight = self
-            .path
-            .fly(prof, self.mission.dt_s, self.smoothing_s)?;
+        let flight = self.path.fly(prof, self.mission.dt_s, self.smoothing_s)?;
         let result = evaluate_states(
             self.mission,
             self.vehicle,
@@ -727,26 +730,27 @@ impl<'a> Simulator<'a> {
                 vmin[*j] = vmin[*j].min(tr.v_b[k]);
             }
         }
-        let fill = |x: &mut Vec<f64>, have: &dyn Fn(usize) -> bool, dflt: f64| {
-            let mut lastv = None;
-            for j in 0..x.len() {
+        // Intervals without a sample (finer than v·Δt) take the previous interval's
+        // value (the first one's for a leading gap).
+        let fill = |x: &mut [f64], have: &dyn Fn(usize) -> bool, dflt: f64| {
+            let first = (0..x.len()).find(|&j| have(j));
+            let mut lastv = first.map_or(dflt, |j| x[j]);
+            for (j, xj) in x.iter_mut().enumerate() {
                 if have(j) {
-                    lastv = Some(x[j]);
-                } else if let Some(v) = lastv {
-                    x[j] = v;
-                }
-            }
-            let mut nextv = None;
-            for j in (0..x.len()).rev() {
-                if have(j) {
-                    nextv = Some(x[j]);
-                } else if lastv.is_none() || !x[j].is_finite() {
-                    x[j] = nextv.unwrap_or(dflt);
+                    lastv = *xj;
+                } else {
+                    *xj = lastv;
                 }
             }
         };
         let mut cur: Vec<f64> = (0..n_int)
-            .map(|j| if cnt[j] > 0 { sum[j] / cnt[j] as f64 } else { f64::NAN })
+            .map(|j| {
+                if cnt[j] > 0 {
+                    sum[j] / cnt[j] as f64
+                } else {
+                    f64::NAN
+                }
+            })
             .collect();
         let s = &c.result.summary;
         fill(&mut cur, &|j| cnt[j] > 0, s.i_b_mean_a);
@@ -806,7 +810,7 @@ pub fn constant_speed_sweep(
     params: &ProfileParams,
     n_speeds: usize,
     deadline_s: Option<f64>,
-) -> Result<(Vec<SweepPoint>, Option<(f64, Candidate)>), OptimizeError> {
+) -> Result<(Vec<SweepPoint>, BestConstant), OptimizeError> {
     let vmax = params.v_max_mps.unwrap_or(15.0);
     let grid = sim.path.grid();
     let mut pts = Vec::new();
@@ -821,13 +825,10 @@ pub fn constant_speed_sweep(
         sim.run(&prof)
     };
     let take = |vs: &[f64],
-                    pts: &mut Vec<SweepPoint>,
-                    best: &mut Option<(f64, Candidate)>|
+                pts: &mut Vec<SweepPoint>,
+                best: &mut Option<(f64, Candidate)>|
      -> Result<Vec<SweepPoint>, OptimizeError> {
-        let cs: Vec<Candidate> = vs
-            .par_iter()
-            .map(|&v| fly(v))
-            .collect::<Result<_, _>>()?;
+        let cs: Vec<Candidate> = vs.par_iter().map(|&v| fly(v)).collect::<Result<_, _>>()?;
         let mut new = Vec::with_capacity(vs.len());
         for (&v, c) in vs.iter().zip(cs) {
             let ft = c.result.summary.flight_time_s;
@@ -866,7 +867,13 @@ pub fn constant_speed_sweep(
             let c1 = hi - g * (hi - lo);
             let c2 = lo + g * (hi - lo);
             let q = take(&[c1, c2], &mut pts, &mut best)?;
-            let key = |p: SweepPoint| if p.feasible { p.charge_ah } else { f64::INFINITY };
+            let key = |p: SweepPoint| {
+                if p.feasible {
+                    p.charge_ah
+                } else {
+                    f64::INFINITY
+                }
+            };
             if key(q[0]) <= key(q[1]) {
                 hi = c2;
             } else {
@@ -1039,9 +1046,9 @@ fn status_of(c: &Candidate, ok: OptimizeStatus) -> OptimizeStatus {
         return ok;
     }
     let v = c.result.violations();
-    let worst = v
-        .iter()
-        .max_by(|a, b| (a.by / a.limit.abs().max(1e-3)).total_cmp(&(b.by / b.limit.abs().max(1e-3))));
+    let worst = v.iter().max_by(|a, b| {
+        (a.by / a.limit.abs().max(1e-3)).total_cmp(&(b.by / b.limit.abs().max(1e-3)))
+    });
     match worst {
         Some(w) => OptimizeStatus::Infeasible {
             constraint: w.constraint.to_string(),
@@ -1092,7 +1099,7 @@ pub fn profile_on_grid(
     }
     let tol = 1e-6 * g.length_m.max(1.0);
     for (k, (&a, &b)) in s_m.iter().zip(&g.s_m).enumerate() {
-        if !((a - b).abs() <= tol) {
+        if (a - b).abs() > tol || (a - b).is_nan() {
             return Err(ProfileError::InvalidParams(format!(
                 "row {}: s_m = {a} m but the mission's path grid has {b} m there",
                 k + 1

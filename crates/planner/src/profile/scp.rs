@@ -361,7 +361,15 @@ pub fn min_charge_scp(
         }
         let q_model_cur_as = model_charge_as(&cur, &coef, &ds);
         let q_scale = q_model_cur_as.abs().max(1.0);
-        add_elastic_limits(&mut k, options, &eval, &cur, charge_row, q_model_cur_as, q_scale);
+        add_elastic_limits(
+            &mut k,
+            options,
+            &eval,
+            &cur,
+            charge_row,
+            q_model_cur_as,
+            q_scale,
+        );
         if let Some(t) = options.deadline_s {
             k.add_deadline(t)?;
         }
