@@ -3,19 +3,23 @@
 //!
 //! # Formulation (as implemented)
 //!
-//! Grid `s_0..s_N`, Δs = S/N. Variables (in this order):
+//! Grid `s_0..s_N`, interval lengths Δs_k = s_{k+1} − s_k (uniform, Δs = S/N, or
+//! piecewise uniform over the moves of a mission). Variables (in this order):
 //!
 //! | block | index | meaning |
 //! |---|---|---|
 //! | `b_k`, k = 0..N | `b(k)` | ṡ² at s_k, m²/s² |
-//! | `a_k`, k = 0..N−1 | `a(k)` | s̈ on interval k, m/s² |
 //! | `c_k`, k = 0..N | `c(k)` | `c_k ≤ √b_k`, m/s |
 //! | `d_k`, k = 0..N−1 | `d(k)` | `d_k ≥ 1/(c_k + c_{k+1})`, s/m |
 //!
 //! Constraints:
 //!
-//! * dynamics (zero cone): `b_{k+1} − b_k − 2Δs·a_k = 0`;
-//! * boundary (zero cone): `b_0 = v_start²`, `b_N = v_end²`;
+//! * dynamics: the path acceleration on interval k, constant, is
+//!   `a_k = (b_{k+1} − b_k)/(2Δs_k)` (Verscheure et al. 2009, eq. 14); it is
+//!   substituted into every row below, so there is no `a` variable and no equality row
+//!   (fewer variables and KKT rows for Clarabel);
+//! * boundary (zero cone): `b_0 = v_start²`, `b_N = v_end²`, and `b_k = 0` at the
+//!   path's rest points (`PathGrid::rest_points`);
 //! * speed (nonnegative cone): `b_k ≤ v_max²`;
 //! * time epigraph (Lipp & Boyd 2014, Eqs. (11)–(12)): `‖(2c_k, b_k − 1)‖ ≤ b_k + 1`
 //!   (⇔ c_k² ≤ b_k) and `‖(2, c_k + c_{k+1} − d_k)‖ ≤ c_k + c_{k+1} + d_k`
@@ -41,7 +45,7 @@
 
 use super::socp::{solve_socp, RowTag, SocpProblem, Solution, SolveOptions};
 use super::{
-    validate_path, ConstraintKind, EvaluationPoints, ProfileError, ProfileParams, SpeedProfile,
+    interval_lengths, ConstraintKind, EvaluationPoints, ProfileError, ProfileParams, SpeedProfile,
     UNBOUNDED_B,
 };
 use crate::flatness::GRAVITY_M_S2;
@@ -57,14 +61,16 @@ pub struct KinematicSocp {
     pub problem: SocpProblem,
     /// Number of grid points N+1.
     pub n_points: usize,
-    /// Grid spacing Δs, m.
+    /// Mean grid spacing S/N, m.
     pub ds_m: f64,
+    /// Interval lengths Δs_k, m (N values; equal on a uniform grid).
+    pub interval_ds_m: Vec<f64>,
     /// Arc lengths s_k, m.
     pub s_m: Vec<f64>,
     b_start: f64,
     b_end: f64,
+    rest_points: Vec<usize>,
     b0: usize,
-    a0: usize,
     c0: usize,
     d0: usize,
 }
@@ -72,7 +78,8 @@ pub struct KinematicSocp {
 impl KinematicSocp {
     /// Builds the constraints for `path` and `params` (see the module docs).
     pub fn new(path: &PathGrid, params: &ProfileParams) -> Result<Self, ProfileError> {
-        let ds = validate_path(path)?;
+        let dsv = interval_lengths(path)?;
+        let ds = dsv.iter().sum::<f64>() / dsv.len() as f64;
         params.validate()?;
         let np = path.s_m.len();
         let ni = np - 1;
@@ -96,23 +103,13 @@ impl KinematicSocp {
         }
         let mut p = SocpProblem::new();
         let b0 = p.add_vars(np);
-        let a0 = p.add_vars(ni);
         let c0 = p.add_vars(np);
         let d0 = p.add_vars(ni);
         let m = params.mass_kg;
         let dd = params.drag_kg_per_m;
         let mg = m * GRAVITY_M_S2;
 
-        // Dynamics and boundary conditions.
-        for k in 0..ni {
-            p.add_eq(
-                (
-                    &[(b0 + k + 1, 1.0), (b0 + k, -1.0), (a0 + k, -2.0 * ds)],
-                    0.0,
-                ),
-                RowTag::at(ConstraintKind::Dynamics, k),
-            );
-        }
+        // Boundary conditions (the dynamics b_{k+1} − b_k = 2Δs_k a_k are substituted).
         p.add_eq(
             (&[(b0, 1.0)], -params.v_start_mps * params.v_start_mps),
             RowTag::at(ConstraintKind::BoundarySpeed, 0),
@@ -121,6 +118,13 @@ impl KinematicSocp {
             (&[(b0 + ni, 1.0)], -params.v_end_mps * params.v_end_mps),
             RowTag::at(ConstraintKind::BoundarySpeed, ni),
         );
+        // Rest at the junctions of rest-to-rest moves.
+        for &k in &path.rest_points {
+            p.add_eq(
+                (&[(b0 + k, 1.0)], 0.0),
+                RowTag::at(ConstraintKind::BoundarySpeed, k),
+            );
+        }
         // Speed limit.
         if let Some(vmax) = params.v_max_mps {
             for k in 0..np {
@@ -155,29 +159,36 @@ impl KinematicSocp {
         for k in 0..np {
             let rp = path.tangent[k];
             let rpp = path.curvature_per_m[k];
-            let b = b0 + k;
             let intervals = match params.evaluation {
                 EvaluationPoints::IntervalEnds => [k.checked_sub(1), (k < ni).then_some(k)],
                 EvaluationPoints::IntervalStarts => [Some(k.min(ni - 1)), None],
             };
             for j in intervals.into_iter().flatten() {
-                let a = a0 + j;
+                // ca·a_j + cb·b_k with a_j = (b_{j+1} − b_j)/(2Δs_j) substituted.
+                let ab = |ca: f64, cb: f64| -> [(usize, f64); 2] {
+                    let w = ca / (2.0 * dsv[j]);
+                    if k == j {
+                        [(b0 + j, cb - w), (b0 + j + 1, w)]
+                    } else {
+                        [(b0 + j, -w), (b0 + j + 1, w + cb)]
+                    }
+                };
                 if let Some(amax) = params.a_max_mps2 {
-                    let ax = [(a, rp[0]), (b, rpp[0])];
-                    let ay = [(a, rp[1]), (b, rpp[1])];
-                    let az = [(a, rp[2]), (b, rpp[2])];
+                    let ax = ab(rp[0], rpp[0]);
+                    let ay = ab(rp[1], rpp[1]);
+                    let az = ab(rp[2], rpp[2]);
                     p.add_soc(
                         &[(&[], amax), (&ax, 0.0), (&ay, 0.0), (&az, 0.0)],
                         RowTag::at(ConstraintKind::Acceleration, k),
                     );
                 }
                 // Thrust vector t = m r′ a + (m r″ + D r′) b + m g e_z.
-                let tx = [(a, m * rp[0]), (b, m * rpp[0] + dd * rp[0])];
-                let ty = [(a, m * rp[1]), (b, m * rpp[1] + dd * rp[1])];
-                let tz = [(a, m * rp[2]), (b, m * rpp[2] + dd * rp[2])];
+                let tx = ab(m * rp[0], m * rpp[0] + dd * rp[0]);
+                let ty = ab(m * rp[1], m * rpp[1] + dd * rp[1]);
+                let tz = ab(m * rp[2], m * rpp[2] + dd * rp[2]);
                 match tan_tilt {
                     Some(tt) => {
-                        let tzs = [(a, tt * tz[0].1), (b, tt * tz[1].1)];
+                        let tzs = [(tz[0].0, tt * tz[0].1), (tz[1].0, tt * tz[1].1)];
                         p.add_soc(
                             &[(&tzs, tt * mg), (&tx, 0.0), (&ty, 0.0)],
                             RowTag::at(ConstraintKind::Tilt, k),
@@ -197,11 +208,12 @@ impl KinematicSocp {
             problem: p,
             n_points: np,
             ds_m: ds,
+            interval_ds_m: dsv,
+            rest_points: path.rest_points.clone(),
             s_m: path.s_m.clone(),
             b_start: params.v_start_mps * params.v_start_mps,
             b_end: params.v_end_mps * params.v_end_mps,
             b0,
-            a0,
             c0,
             d0,
         })
@@ -210,10 +222,6 @@ impl KinematicSocp {
     /// Variable index of b_k.
     pub fn b(&self, k: usize) -> usize {
         self.b0 + k
-    }
-    /// Variable index of a_k.
-    pub fn a(&self, k: usize) -> usize {
-        self.a0 + k
     }
     /// Variable index of c_k (≤ √b_k).
     pub fn c(&self, k: usize) -> usize {
@@ -225,11 +233,12 @@ impl KinematicSocp {
         self.d0 + k
     }
 
-    /// Adds `weight · Σ_k 2Δs·d_k` (the time epigraph) to the objective.
+    /// Adds `weight · Σ_k 2Δs_k·d_k` (the time epigraph) to the objective.
     pub fn add_time_objective(&mut self, weight: f64) {
         for k in 0..self.n_points - 1 {
             let d = self.d(k);
-            self.problem.add_objective(d, weight * 2.0 * self.ds_m);
+            self.problem
+                .add_objective(d, weight * 2.0 * self.interval_ds_m[k]);
         }
     }
 
@@ -240,7 +249,7 @@ impl KinematicSocp {
             return Err(ProfileError::InvalidParams(format!("deadline {t_max_s} s")));
         }
         let terms: Vec<(usize, f64)> = (0..self.n_points - 1)
-            .map(|k| (self.d(k), 2.0 * self.ds_m))
+            .map(|k| (self.d(k), 2.0 * self.interval_ds_m[k]))
             .collect();
         self.problem
             .add_le(&terms, t_max_s, RowTag::global(ConstraintKind::Deadline));
@@ -266,6 +275,9 @@ impl KinematicSocp {
         }
         b[0] = self.b_start;
         b[self.n_points - 1] = self.b_end;
+        for &k in &self.rest_points {
+            b[k] = 0.0;
+        }
         let prof = SpeedProfile::from_b(&self.s_m, &b)?;
         Ok((prof, sol))
     }
