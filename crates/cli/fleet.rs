@@ -6,13 +6,18 @@ use std::process::ExitCode;
 
 use anyhow::{anyhow, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use sortie_planner::fleet::output::Summary;
 use sortie_planner::fleet::study::WorkloadSpec;
 use sortie_planner::fleet::{
-    merge, ElectricalEvaluator, Evaluator, FleetWriter, Shard, Study, StudyHeader, Workload,
+    ElectricalEvaluator, Evaluate, Evaluator, MissionEvaluator, Shard, Study, StudyHeader,
+    Summary, Workload,
 };
 
 use crate::inputs;
+
+#[path = "fleet_output.rs"]
+pub mod output;
+
+use output::{merge, FleetWriter};
 
 /// `sortie fleet STUDY --out DIR [--shard K/N] [--threads T]`.
 pub fn run_cmd(
@@ -32,37 +37,45 @@ pub fn run_cmd(
     let threads = threads.unwrap_or_else(|| {
         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
     });
-    let rotors = study.vehicle.powertrain.rotors;
-    let workload = match &study.workload {
-        Some(WorkloadSpec::Inputs { file }) => {
-            let inputs = inputs::read(file, rotors, &study.vehicle.file.loads)?;
-            Workload::from_inputs(inputs, &crate::simulate::file_name(file))
-        }
-        Some(spec) => Workload::from_spec(spec, rotors)
-            .unwrap_or_else(|| Err("no built-in workload".into()))
-            .map_err(|e| anyhow!("{}: workload: {e}", study_path.display()))?,
-        None => {
-            return Err(anyhow!(
-                "{}: field `missions`: mission files are evaluated by the mission `check` \
-                 pipeline, not available in this build; give a [workload] table",
-                study_path.display()
-            ))
-        }
+    let eval: Box<dyn Evaluator> = match study.evaluate {
+        Evaluate::Electrical => Box::new(ElectricalEvaluator::new(
+            &study,
+            electrical_workload(&study, study_path)?,
+        )?),
+        Evaluate::Check | Evaluate::Endurance => Box::new(MissionEvaluator::new(&study)?),
     };
-    let eval = ElectricalEvaluator::new(&study, workload)?;
     for (p, why) in eval.not_applied() {
         eprintln!(
             "warning: parameter `{}` is sampled and written but not applied: {why}",
             p.name()
         );
     }
-    let header = StudyHeader::new(&study, &eval);
+    let header = StudyHeader::new(&study, eval.as_ref());
     let mut writer = FleetWriter::create(out, header, shard)?;
     let count = shard.count(study.samples);
     let bar = progress_bar(count);
-    sortie_planner::fleet::run(&study, &eval, shard, threads, &mut writer, &|n| bar.inc(n))?;
+    let start = std::time::Instant::now();
+    let stats = sortie_planner::fleet::run(
+        &study,
+        eval.as_ref(),
+        shard,
+        threads,
+        &mut writer,
+        &|n| bar.inc(n),
+    )?;
+    let elapsed = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
     let (path, summary) = writer.finish()?;
+    // Timing goes to stderr only: the result folder stays a function of the study.
+    let secs = elapsed.max(1e-9);
+    eprintln!(
+        "timing: {} samples in {elapsed:.3} s on {threads} thread(s): {:.1} samples/s, \
+         {} vehicle steps, {:.3e} steps/s/thread (including writing)",
+        stats.samples,
+        stats.samples as f64 / secs,
+        stats.vehicle_steps,
+        stats.vehicle_steps as f64 / secs / threads as f64
+    );
     print_summary(&summary);
     println!("results in {}", path.display());
     Ok(ExitCode::SUCCESS)
@@ -74,6 +87,27 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path) -> Result<ExitCode> {
     print_summary(&summary);
     println!("results in {}", path.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// The `[workload]` of an electrical study (an inputs CSV is read here, with the CLI's
+/// reader).
+fn electrical_workload(study: &Study, study_path: &Path) -> Result<Workload> {
+    let rotors = study.vehicle.powertrain.rotors;
+    Ok(match &study.workload {
+        Some(WorkloadSpec::Inputs { file }) => {
+            let inputs = inputs::read(file, rotors, &study.vehicle.file.loads)?;
+            Workload::from_inputs(inputs, &crate::simulate::file_name(file))
+        }
+        Some(spec) => Workload::from_spec(spec, rotors)
+            .unwrap_or_else(|| Err("no built-in workload".into()))
+            .map_err(|e| anyhow!("{}: workload: {e}", study_path.display()))?,
+        None => {
+            return Err(anyhow!(
+                "{}: field `workload`: missing (evaluate = \"electrical\")",
+                study_path.display()
+            ))
+        }
+    })
 }
 
 /// A progress bar on stderr when it is a terminal, hidden otherwise.
@@ -107,6 +141,16 @@ fn print_summary(s: &Summary) {
             "min voltage [V]: p05 {:.3}  p50 {:.3}  p95 {:.3}",
             v.p05, v.p50, v.p95
         );
+    }
+    for (m, p) in &s.by_mission {
+        println!(
+            "  {m}: feasible {}/{} = {:.4} (95 % Wilson {:.4}–{:.4})",
+            p.count, p.of, p.fraction, p.ci95_lo, p.ci95_hi
+        );
+    }
+    if !s.failed.is_empty() {
+        let f: Vec<String> = s.failed.iter().map(|(k, n)| format!("{k} {n}")).collect();
+        println!("infeasible by first failed constraint: {}", f.join(", "));
     }
     if let Some(i) = s.influence.first() {
         println!(

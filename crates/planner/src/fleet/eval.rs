@@ -6,13 +6,16 @@ use std::borrow::Cow;
 use sortie_energy::{run, EndReason, Powertrain, RotorInputs, RunOptions};
 use thiserror::Error;
 
-use super::study::{Compute, Param, SampleParams, Study, StudyError, WorkloadSpec};
+use super::study::{Compute, Evaluate, Param, SampleParams, Study, StudyError, WorkloadSpec};
 use crate::atmosphere::air_density_kg_m3;
 
 /// What one sample yields: the result columns of `samples.csv`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SampleOutcome {
-    /// The feasibility verdict (see [`ElectricalEvaluator`] for the built-in rule).
+    /// The mission flown (its file name), or the workload's name.
+    pub mission: Cow<'static, str>,
+    /// The feasibility verdict (see [`ElectricalEvaluator`] and
+    /// [`super::MissionEvaluator`] for the rules).
     pub feasible: bool,
     /// Flight time [s].
     pub flight_time_s: f64,
@@ -22,8 +25,15 @@ pub struct SampleOutcome {
     pub v_b_min_v: f64,
     /// State of charge at the end [-].
     pub soc_end: f64,
+    /// Flight time in laps of the mission or workload [-] (≤ 1 for a check).
+    pub laps: f64,
     /// Why the flight ended: a snake_case token (e.g. `voltage_cutoff`).
     pub end_reason: Cow<'static, str>,
+    /// The first constraint that failed (a snake_case token), `none` when feasible.
+    pub failed: Cow<'static, str>,
+    /// Energy-model steps this sample took (not written to the outputs: for throughput
+    /// figures only).
+    pub steps: u64,
 }
 
 /// A sample that could not be evaluated.
@@ -76,6 +86,8 @@ pub struct Workload {
     pub lap_s: f64,
     /// What it is, for summaries (`hover 600 s`, `inputs hover-climb-60s.csv`).
     pub description: String,
+    /// Its short name, the `mission` column (`hover`, `hover-climb-60s.csv`).
+    pub name: String,
 }
 
 impl Workload {
@@ -101,6 +113,7 @@ impl Workload {
             inputs,
             lap_s: hover_s,
             description: format!("hover {hover_s} s at {rpm} rpm, {torque_nm} N·m"),
+            name: "hover".into(),
         })
     }
 
@@ -125,6 +138,7 @@ impl Workload {
             inputs,
             lap_s,
             description: format!("inputs {name}"),
+            name: name.to_string(),
         }
     }
 }
@@ -144,8 +158,8 @@ impl Workload {
 /// * `wind_speed_mps`, `wind_dir_deg`: not applied (a hover or a replayed input has no
 ///   airspeed model) — reported in [`Evaluator::not_applied`].
 ///
-/// `compute = "check"`: fly `laps` laps; feasible if they are completed (no battery stop)
-/// with SoC_end ≥ `soc_reserve`. `compute = "endurance"`: repeat laps until a battery
+/// `workload.mode = "check"`: fly `laps` laps; feasible if they are completed (no battery
+/// stop) with SoC_end ≥ `soc_reserve`. `mode = "endurance"`: repeat laps until a battery
 /// stop (or `max_time_s`); feasible if the flight time reaches `laps` laps.
 #[derive(Debug, Clone)]
 pub struct ElectricalEvaluator {
@@ -162,16 +176,18 @@ pub struct ElectricalEvaluator {
 }
 
 impl ElectricalEvaluator {
-    /// The evaluator of `study` on `workload`. Refuses studies with mission files (the
-    /// mission pipeline evaluates those), naming the field.
+    /// The evaluator of `study` on `workload`. Refuses studies other than
+    /// `evaluate = "electrical"` (missions are evaluated by [`super::MissionEvaluator`]),
+    /// naming the field.
     pub fn new(study: &Study, workload: Workload) -> Result<Self, StudyError> {
-        if !study.missions.is_empty() {
+        if study.evaluate != Evaluate::Electrical {
             return Err(StudyError::Field {
                 file: study.path.clone(),
-                field: "missions".into(),
-                reason: "mission files are evaluated by the mission `check` pipeline, which \
-                         this evaluator is not; use a [workload] table"
-                    .into(),
+                field: "evaluate".into(),
+                reason: format!(
+                    "{:?} studies fly missions (MissionEvaluator), not a [workload]",
+                    study.evaluate.name()
+                ),
             });
         }
         let pt = &study.vehicle.powertrain;
@@ -256,12 +272,21 @@ impl Evaluator for ElectricalEvaluator {
         };
         let s = run(&pt, inputs, &opts, &mut ()).map_err(|e| err(e.to_string()))?;
         let required_s = f64::from(self.laps) * self.workload.lap_s;
-        let feasible = match self.compute {
-            Compute::Check => s.end_reason == EndReason::TimeLimit && s.soc_end >= self.soc_reserve,
-            _ => s.flight_time_s >= required_s - 0.5 * s.dt_s,
+        let (feasible, failed) = match self.compute {
+            Compute::Check if s.end_reason != EndReason::TimeLimit => {
+                (false, s.end_reason.name())
+            }
+            Compute::Check if s.soc_end < self.soc_reserve => (false, "soc_reserve"),
+            Compute::Check => (true, "none"),
+            Compute::Endurance if s.flight_time_s >= required_s - 0.5 * s.dt_s => (true, "none"),
+            Compute::Endurance => (false, "endurance_laps"),
         };
         Ok(SampleOutcome {
+            mission: Cow::Owned(self.workload.name.clone()),
             feasible,
+            laps: s.flight_time_s / self.workload.lap_s,
+            failed: Cow::Borrowed(failed),
+            steps: s.steps,
             flight_time_s: s.flight_time_s,
             charge_ah: s.charge_ah,
             v_b_min_v: s.v_b_min_v,
@@ -275,8 +300,8 @@ impl Evaluator for ElectricalEvaluator {
         for &p in &self.declared {
             let why = match p {
                 Param::WindSpeedMps | Param::WindDirDeg => Some(
-                    "the hover/inputs workload has no airspeed model (applied by the mission \
-                     pipeline)",
+                    "the hover/inputs workload has no airspeed model (evaluate = \"check\" \
+                     or \"endurance\" applies it to the missions)",
                 ),
                 Param::IAuxA if self.workload.inputs.i_aux(0).is_some() => {
                     Some("the inputs file carries its own auxiliary-current column")
@@ -293,7 +318,7 @@ impl Evaluator for ElectricalEvaluator {
     fn describe(&self) -> String {
         let what = match self.compute {
             Compute::Check => format!("check: {} lap(s)", self.laps),
-            _ => format!(
+            Compute::Endurance => format!(
                 "endurance: laps until a battery stop (feasible ≥ {} lap(s))",
                 self.laps
             ),

@@ -7,28 +7,30 @@
 //! * [`shard`] — `K/N` shares, dealt round-robin;
 //! * [`eval`] — the per-sample computation ([`Evaluator`]; the built-in
 //!   [`ElectricalEvaluator`] flies a hover or rotor-inputs workload);
-//! * [`output`] — the streaming writers (`samples.csv`, `samples.parquet`,
-//!   `summary.json`, plots, `shard.json`) and [`merge`].
+//! * [`missions`] — [`MissionEvaluator`]: each sample checks (or flies as laps) one of
+//!   the study's missions with its parameters applied, the plan built once per mission;
+//! * [`summary`] — the header, column layout and statistics of the result folder (no
+//!   I/O: the writers are the CLI's, `crates/cli/fleet_output.rs`).
 //!
 //! [`run`] evaluates a shard's samples in chunks of [`CHUNK`] on a rayon pool of the
 //! requested size and hands each chunk, in sample order, to a [`Sink`]; memory does not
-//! grow with the sample count beyond the writer's 16 bytes a sample.
+//! grow with the sample count beyond what the sink keeps.
 
 pub mod eval;
-pub mod output;
+pub mod missions;
 pub mod sample;
 pub mod shard;
 pub mod study;
-
-use std::path::PathBuf;
+pub mod summary;
 
 use rayon::prelude::*;
 use thiserror::Error;
 
 pub use eval::{ElectricalEvaluator, EvalError, Evaluator, SampleOutcome, Workload};
-pub use output::{merge, FleetWriter, StudyHeader, Summary};
+pub use missions::MissionEvaluator;
 pub use shard::Shard;
-pub use study::{Compute, Dist, Param, SampleParams, Study, StudyError};
+pub use study::{Compute, Dist, Evaluate, Param, SampleParams, Study, StudyError};
+pub use summary::{StudyHeader, Summary};
 
 /// Samples evaluated in parallel before their rows are written.
 pub const CHUNK: usize = 1024;
@@ -39,9 +41,9 @@ pub enum FleetError {
     /// A sample could not be evaluated.
     #[error(transparent)]
     Eval(#[from] EvalError),
-    /// Writing an output failed.
+    /// The sink refused the rows (e.g. a write failed).
     #[error(transparent)]
-    Report(#[from] sortie_report::ReportError),
+    Sink(Box<dyn std::error::Error + Send + Sync>),
     /// The thread pool could not be built.
     #[error("cannot start {threads} threads: {message}")]
     Threads {
@@ -50,40 +52,16 @@ pub enum FleetError {
         /// Why not.
         message: String,
     },
-    /// A result that is not a finite number.
-    #[error("sample {sample}: column `{column}` is not finite ({value})")]
-    NonFinite {
-        /// Sample index.
-        sample: u64,
-        /// Column.
-        column: String,
-        /// Value.
-        value: f64,
-    },
-    /// Rows handed to a writer out of sample order.
-    #[error("rows out of order: sample {next} after {previous}")]
-    Order {
-        /// Last index written.
-        previous: u64,
-        /// Offending index.
-        next: u64,
-    },
-    /// A writer finished with a number of rows other than its shard's.
-    #[error("{found} rows written, the shard has {expected}")]
-    Count {
-        /// Rows of the shard.
-        expected: u64,
-        /// Rows written.
-        found: u64,
-    },
-    /// Shard folders that cannot be merged.
-    #[error("{dir}: {reason}")]
-    Merge {
-        /// The folder at fault.
-        dir: PathBuf,
-        /// Why.
-        reason: String,
-    },
+}
+
+/// What [`run`] did: samples evaluated and vehicle steps of the energy model flown
+/// (for throughput figures; both are deterministic).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RunStats {
+    /// Samples evaluated.
+    pub samples: u64,
+    /// Energy-model steps over all samples (one step = the whole vehicle, all rotors).
+    pub vehicle_steps: u64,
 }
 
 /// One row of `samples.csv`: the sample index, its parameters and its outcome.
@@ -112,8 +90,8 @@ impl Sink for Vec<SampleRow> {
 
 /// Runs `shard` of `study` with `eval` on `threads` threads (0 = one per core),
 /// handing rows to `sink` in sample order; `progress(n)` is called (from the worker
-/// threads) each time `n` more samples are evaluated. Returns the number of samples run. The rows do not depend on
-/// `threads` or on the sharding.
+/// threads) each time `n` more samples are evaluated. Returns the samples run and their
+/// vehicle steps. The rows do not depend on `threads` or on the sharding.
 pub fn run<E: Evaluator + ?Sized>(
     study: &Study,
     eval: &E,
@@ -121,7 +99,7 @@ pub fn run<E: Evaluator + ?Sized>(
     threads: usize,
     sink: &mut dyn Sink,
     progress: &(dyn Fn(u64) + Sync),
-) -> Result<u64, FleetError> {
+) -> Result<RunStats, FleetError> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -131,6 +109,7 @@ pub fn run<E: Evaluator + ?Sized>(
         })?;
     let total = shard.count(study.samples);
     let mut done = 0u64;
+    let mut vehicle_steps = 0u64;
     while done < total {
         let end = (done + CHUNK as u64).min(total);
         let rows: Vec<SampleRow> = pool.install(|| {
@@ -149,8 +128,12 @@ pub fn run<E: Evaluator + ?Sized>(
                 })
                 .collect::<Result<Vec<_>, EvalError>>()
         })?;
+        vehicle_steps += rows.iter().map(|r| r.outcome.steps).sum::<u64>();
         sink.rows(&rows)?;
         done = end;
     }
-    Ok(total)
+    Ok(RunStats {
+        samples: total,
+        vehicle_steps,
+    })
 }

@@ -5,15 +5,21 @@
 //! vehicle = "vehicles/quad-4s2p.toml"      # relative to the study file
 //! samples = 400                            # ≥ 1
 //! seed = 42                                # any integer in 0..2^63
-//! compute = "endurance"                    # "check" | "endurance" | "optimize"
+//! evaluate = "check"                      # "check" | "endurance" (missions),
+//!                                          # "electrical" ([workload]), "optimize" (n/a)
 //! battery_model = "thevenin"               # or "constant" (default "thevenin")
 //! sweep = "cycle"                          # how `values` lists combine: "cycle" | "grid"
 //! soc_reserve = 0.2                        # check: feasible only if SoC_end ≥ this
 //! max_time_s = 7200                        # endurance: time limit (default one week)
 //! altitude_m = 0                           # for `temperature_c` → density (ISA pressure)
-//! missions = ["survey.toml"]               # mission files (for the mission evaluator)
+//! missions = ["survey.toml"]               # check/endurance: mission files; sample i
+//!                                          #   flies missions[i % len]
+//! laps = 1                                 # endurance: laps a sample must complete
+//! dt_s = 0.1                               # missions: time step [s] (default: each
+//!                                          #   mission's own `dt_s`)
 //!
-//! [workload]                               # the built-in electrical workload
+//! [workload]                               # evaluate = "electrical" only
+//! mode = "endurance"                       # "check" (fly `laps` laps) | "endurance"
 //! kind = "hover"                           # hover at a fixed rotor operating point …
 //! hover_s = 600                            #   one lap [s]
 //! dt_s = 0.1                               #   time step [s] (default 0.1)
@@ -82,7 +88,31 @@ impl StudyError {
     }
 }
 
-/// What each sample computes.
+/// Which evaluator computes the samples (the study key `evaluate`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Evaluate {
+    /// Each sample checks one mission (PLANNER.md §5) with its parameters applied.
+    Check,
+    /// Each sample flies one mission as laps until a battery stop (`CheckOptions {
+    /// endurance: true }`).
+    Endurance,
+    /// The electrical model alone on the `[workload]` (hover or rotor-inputs laps).
+    Electrical,
+}
+
+impl Evaluate {
+    /// snake_case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Evaluate::Check => "check",
+            Evaluate::Endurance => "endurance",
+            Evaluate::Electrical => "electrical",
+        }
+    }
+}
+
+/// What each sample computes: one pass or laps until a battery stop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Compute {
@@ -90,8 +120,6 @@ pub enum Compute {
     Check,
     /// The workload repeated as laps until a battery stop: the endurance.
     Endurance,
-    /// An optimized speed profile (not available yet: refused at load).
-    Optimize,
 }
 
 impl Compute {
@@ -100,7 +128,6 @@ impl Compute {
         match self {
             Compute::Check => "check",
             Compute::Endurance => "endurance",
-            Compute::Optimize => "optimize",
         }
     }
 }
@@ -310,6 +337,10 @@ pub struct Study {
     pub vehicle: Vehicle,
     /// Mission files, resolved against the study's folder.
     pub missions: Vec<PathBuf>,
+    /// The missions, loaded and validated (in `missions` order).
+    pub mission_data: Vec<crate::mission::Mission>,
+    /// Which evaluator computes the samples.
+    pub evaluate: Evaluate,
     /// The built-in workload, if given.
     pub workload: Option<WorkloadSpec>,
     /// Laps a check flies and an endurance run must reach to count as feasible.
@@ -320,7 +351,8 @@ pub struct Study {
     pub samples: u64,
     /// The seed.
     pub seed: u64,
-    /// What each sample computes.
+    /// One pass (`check`) or laps until a battery stop (`endurance`): `evaluate` for
+    /// mission studies, `workload.mode` for electrical ones.
     pub compute: Compute,
     /// Battery model.
     pub battery_model: BatteryModel,
@@ -348,9 +380,11 @@ struct StudyFile {
     #[serde(default)]
     missions: Vec<String>,
     workload: Option<WorkloadFile>,
+    laps: Option<u32>,
+    dt_s: Option<f64>,
     samples: u64,
     seed: u64,
-    compute: String,
+    evaluate: String,
     battery_model: Option<String>,
     sweep: Option<String>,
     soc_reserve: Option<f64>,
@@ -364,6 +398,7 @@ struct StudyFile {
 #[serde(deny_unknown_fields)]
 struct WorkloadFile {
     kind: String,
+    mode: Option<String>,
     hover_s: Option<f64>,
     dt_s: Option<f64>,
     rpm: Option<f64>,
@@ -405,21 +440,25 @@ impl Study {
         if f.seed > i64::MAX as u64 {
             return Err(field("seed", format!("must be below 2^63, got {}", f.seed)));
         }
-        let compute = match f.compute.as_str() {
-            "check" => Compute::Check,
-            "endurance" => Compute::Endurance,
+        let evaluate = match f.evaluate.as_str() {
+            "check" => Evaluate::Check,
+            "endurance" => Evaluate::Endurance,
+            "electrical" => Evaluate::Electrical,
             "optimize" => {
                 return Err(field(
-                    "compute",
-                    "`optimize` (an optimized speed profile per sample) is not available yet; \
-                     use \"check\" or \"endurance\""
+                    "evaluate",
+                    "`optimize` (an optimized speed profile per sample) is not available \
+                     yet; use \"check\", \"endurance\" or \"electrical\""
                         .into(),
                 ))
             }
             other => {
                 return Err(field(
-                    "compute",
-                    format!("expected \"check\", \"endurance\" or \"optimize\", got {other:?}"),
+                    "evaluate",
+                    format!(
+                        "expected \"check\", \"endurance\", \"electrical\" or \
+                         \"optimize\", got {other:?}"
+                    ),
                 ))
             }
         };
@@ -464,23 +503,103 @@ impl Study {
             ));
         }
         let missions: Vec<PathBuf> = f.missions.iter().map(|m| base.join(m)).collect();
-        let (workload, laps, reference_density_kg_m3) = match &f.workload {
-            None => {
-                if missions.is_empty() {
+        let mut mission_data = Vec::with_capacity(missions.len());
+        let (workload, laps, reference_density_kg_m3, compute) = if evaluate
+            == Evaluate::Electrical
+        {
+            if !missions.is_empty() {
+                return Err(field(
+                    "missions",
+                    "evaluate = \"electrical\" flies the [workload], not missions; use \
+                     evaluate = \"check\" or \"endurance\" for missions"
+                        .into(),
+                ));
+            }
+            if f.laps.is_some() {
+                return Err(field(
+                    "laps",
+                    "with evaluate = \"electrical\" give workload.laps".into(),
+                ));
+            }
+            if f.dt_s.is_some() {
+                return Err(field(
+                    "dt_s",
+                    "with evaluate = \"electrical\" give workload.dt_s".into(),
+                ));
+            }
+            let w = f.workload.as_ref().ok_or_else(|| {
+                field(
+                    "workload",
+                    "missing: evaluate = \"electrical\" needs a [workload] table".into(),
+                )
+            })?;
+            let (spec, laps, rho, compute) = workload(w, base, &field)?;
+            if let WorkloadSpec::Inputs { file } = &spec {
+                hash_input.extend(std::fs::read(file).unwrap_or_default());
+            }
+            (Some(spec), laps, rho, compute)
+        } else {
+            if f.workload.is_some() {
+                return Err(field(
+                    "workload",
+                    format!(
+                        "evaluate = {:?} flies the `missions`; a [workload] belongs to \
+                         evaluate = \"electrical\"",
+                        evaluate.name()
+                    ),
+                ));
+            }
+            for (key, given) in [
+                ("soc_reserve", f.soc_reserve.is_some()),
+                ("max_time_s", f.max_time_s.is_some()),
+            ] {
+                if given {
                     return Err(field(
-                        "workload",
-                        "a study needs `missions` or a `[workload]` table".into(),
+                        key,
+                        "only for evaluate = \"electrical\": a mission's [constraints] and \
+                         its endurance stops decide"
+                            .into(),
                     ));
                 }
-                (None, 1, ISA_SEA_LEVEL_DENSITY_KG_M3)
             }
-            Some(w) => {
-                let (spec, laps, rho) = workload(w, base, &field)?;
-                if let WorkloadSpec::Inputs { file } = &spec {
-                    hash_input.extend(std::fs::read(file).unwrap_or_default());
+            if missions.is_empty() {
+                return Err(field(
+                    "missions",
+                    format!(
+                        "evaluate = {:?} needs at least one mission file",
+                        evaluate.name()
+                    ),
+                ));
+            }
+            for (i, m) in missions.iter().enumerate() {
+                let name = format!("missions[{i}]");
+                if !m.is_file() {
+                    return Err(field(
+                        &name,
+                        format!("mission file {} not found", m.display()),
+                    ));
                 }
-                (Some(spec), laps, rho)
+                let mut mission = crate::mission::Mission::load(m)
+                    .map_err(|e| field(&name, format!("cannot be used: {e}")))?;
+                if let Some(dt) = f.dt_s {
+                    if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
+                        return Err(field("dt_s", format!("must lie in (0, 1] s, got {dt}")));
+                    }
+                    mission.dt_s = dt;
+                }
+                hash_input.extend(std::fs::read(m).unwrap_or_default());
+                mission_data.push(mission);
             }
+            let laps = f.laps.unwrap_or(1);
+            if laps == 0 {
+                return Err(field("laps", "must be at least 1".into()));
+            }
+            let compute = if evaluate == Evaluate::Check {
+                Compute::Check
+            } else {
+                Compute::Endurance
+            };
+            (None, laps, ISA_SEA_LEVEL_DENSITY_KG_M3, compute)
         };
 
         let mut parameters = Vec::new();
@@ -527,6 +646,8 @@ impl Study {
             name,
             vehicle,
             missions,
+            mission_data,
+            evaluate,
             workload,
             laps,
             reference_density_kg_m3,
@@ -615,7 +736,17 @@ fn workload(
     w: &WorkloadFile,
     base: &Path,
     field: FieldErr<'_>,
-) -> Result<(WorkloadSpec, u32, f64), StudyError> {
+) -> Result<(WorkloadSpec, u32, f64, Compute), StudyError> {
+    let compute = match w.mode.as_deref() {
+        None | Some("endurance") => Compute::Endurance,
+        Some("check") => Compute::Check,
+        Some(other) => {
+            return Err(field(
+                "workload.mode",
+                format!("expected \"check\" or \"endurance\", got {other:?}"),
+            ))
+        }
+    };
     let laps = w.laps.unwrap_or(1);
     if laps == 0 {
         return Err(field("workload.laps", "must be at least 1".into()));
@@ -707,7 +838,7 @@ fn workload(
             ))
         }
     };
-    Ok((spec, laps, rho))
+    Ok((spec, laps, rho, compute))
 }
 
 fn number(v: &toml::Value) -> Option<f64> {

@@ -8,6 +8,9 @@
 //! Memory: rows are written as they come; only the flight times and minimum voltages
 //! (16 bytes a sample, for the percentiles and the histogram) and a subsample of at most
 //! [`SUBSAMPLE_MAX`] rows (for the rank correlations and the scatter plots) are kept.
+//!
+//! The planner yields the rows ([`sortie_planner::fleet::run`]); this module, in the CLI,
+//! owns every byte written (the planner does not depend on sortie-report).
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
@@ -15,285 +18,88 @@ use std::fs::File;
 use std::io::{BufRead, BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
+use sortie_planner::fleet::study::{Param, SampleParams};
+use sortie_planner::fleet::summary::{
+    binned_fraction, spearman, Influence, Percentiles, Proportion, ShardFile, RESULT_COLUMNS,
+    SHARD_FORMAT, SUBSAMPLE_MAX,
+};
+use sortie_planner::fleet::{FleetError, SampleOutcome, SampleRow, Shard, Sink, StudyHeader, Summary};
 use sortie_report::{
     format_f64, write_json, CdfFigure, HistogramFigure, OutputDir, ParquetColumn, ParquetType,
     ParquetWriter, ReportError, Series, XyFigure, DEFAULT_ROW_GROUP_ROWS,
 };
 
-use super::eval::{Evaluator, SampleOutcome};
-use super::shard::Shard;
-use super::study::{Param, SampleParams, Study};
-use super::{FleetError, SampleRow, Sink};
 
-/// Format tag of `shard.json`.
-pub const SHARD_FORMAT: &str = "sortie-fleet-shard/1";
-
-/// Most rows kept for rank correlations and scatter plots.
-pub const SUBSAMPLE_MAX: u64 = 2000;
-
-/// Result columns after the parameters.
-pub const RESULT_COLUMNS: [&str; 6] = [
-    "feasible",
-    "flight_time_s",
-    "charge_ah",
-    "v_b_min_v",
-    "soc_end",
-    "end_reason",
-];
-
-/// One declared parameter as recorded in `shard.json` and `summary.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ParamInfo {
-    /// Column name.
-    pub name: String,
-    /// The distribution as declared (e.g. `{"dist":"uniform","min":0,"max":0.3}`).
-    pub distribution: serde_json::Value,
-    /// Whether it takes more than one value.
-    pub varied: bool,
-    /// `None` if applied; else why the evaluator does not apply it.
-    pub not_applied: Option<String>,
+/// What can go wrong while writing or merging a study's results.
+#[derive(Debug)]
+pub enum OutputError {
+    /// Writing an output failed.
+    Report(ReportError),
+    /// A result that is not a finite number.
+    NonFinite {
+        /// Sample index.
+        sample: u64,
+        /// Column.
+        column: String,
+        /// Value.
+        value: f64,
+    },
+    /// Rows handed to a writer out of sample order.
+    Order {
+        /// Last index written.
+        previous: u64,
+        /// Offending index.
+        next: u64,
+    },
+    /// A writer finished with a number of rows other than its shard's.
+    Count {
+        /// Rows of the shard.
+        expected: u64,
+        /// Rows written.
+        found: u64,
+    },
+    /// Shard folders that cannot be merged.
+    Merge {
+        /// The folder at fault.
+        dir: PathBuf,
+        /// Why.
+        reason: String,
+    },
 }
 
-/// What identifies a study's outputs: identical for all its shards and the merge.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StudyHeader {
-    /// Study name.
-    pub name: String,
-    /// Study file name (without folder).
-    pub study_file: String,
-    /// FNV-1a-64 of the study, vehicle and inputs files (hex).
-    pub study_hash: String,
-    /// Seed.
-    pub seed: u64,
-    /// Number of samples of the whole study.
-    pub samples: u64,
-    /// `check` or `endurance`.
-    pub compute: String,
-    /// Vehicle name.
-    pub vehicle: String,
-    /// The evaluator's description.
-    pub evaluator: String,
-    /// `cycle` or `grid`.
-    pub sweep: String,
-    /// The declared parameters, in column order.
-    pub parameters: Vec<ParamInfo>,
-}
-
-impl StudyHeader {
-    /// The header of `study` evaluated by `eval`.
-    pub fn new(study: &Study, eval: &(impl Evaluator + ?Sized)) -> Self {
-        let not_applied = eval.not_applied();
-        let parameters = study
-            .parameters
-            .iter()
-            .map(|p| ParamInfo {
-                name: p.param.name().to_string(),
-                distribution: serde_json::to_value(&p.dist).unwrap_or(serde_json::Value::Null),
-                varied: p.dist.is_varied(),
-                not_applied: not_applied
-                    .iter()
-                    .find(|(q, _)| *q == p.param)
-                    .map(|(_, why)| why.clone()),
-            })
-            .collect();
-        Self {
-            name: study.name.clone(),
-            study_file: study
-                .path
-                .file_name()
-                .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
-            study_hash: study.hash.clone(),
-            seed: study.seed,
-            samples: study.samples,
-            compute: study.compute.name().to_string(),
-            vehicle: study.vehicle.file.name.clone(),
-            evaluator: eval.describe(),
-            sweep: match study.sweep {
-                super::study::Sweep::Cycle => "cycle".into(),
-                super::study::Sweep::Grid => "grid".into(),
-            },
-            parameters,
-        }
-    }
-
-    /// All column names of `samples.csv`.
-    pub fn columns(&self) -> Vec<String> {
-        let mut c = vec!["sample".to_string()];
-        c.extend(self.parameters.iter().map(|p| p.name.clone()));
-        c.extend(RESULT_COLUMNS.iter().map(|s| s.to_string()));
-        c
-    }
-
-    fn params(&self) -> Result<Vec<Param>, String> {
-        self.parameters
-            .iter()
-            .map(|p| {
-                Param::from_name(&p.name).ok_or_else(|| format!("unknown parameter `{}`", p.name))
-            })
-            .collect()
-    }
-}
-
-/// `shard.json`: which share of which study a folder holds.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ShardFile {
-    /// [`SHARD_FORMAT`].
-    pub format: String,
-    /// The shard.
-    pub shard: Shard,
-    /// Rows in `samples.csv`.
-    pub rows: u64,
-    /// The study.
-    pub study: StudyHeader,
-}
-
-/// Order statistics of one result column.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Percentiles {
-    /// Smallest value.
-    pub min: f64,
-    /// 1st percentile (linear interpolation between order statistics, type 7).
-    pub p01: f64,
-    /// 5th percentile.
-    pub p05: f64,
-    /// 10th percentile.
-    pub p10: f64,
-    /// 25th percentile.
-    pub p25: f64,
-    /// Median.
-    pub p50: f64,
-    /// 75th percentile.
-    pub p75: f64,
-    /// 90th percentile.
-    pub p90: f64,
-    /// 95th percentile.
-    pub p95: f64,
-    /// 99th percentile.
-    pub p99: f64,
-    /// Largest value.
-    pub max: f64,
-    /// Mean (summed in sample order).
-    pub mean: f64,
-}
-
-impl Percentiles {
-    /// Of `values` (any order; at least one).
-    pub fn of(values: &[f64]) -> Option<Self> {
-        if values.is_empty() {
-            return None;
-        }
-        let mean = values.iter().sum::<f64>() / values.len() as f64;
-        let mut v = values.to_vec();
-        v.sort_by(f64::total_cmp);
-        let q = |p: f64| {
-            let h = p * (v.len() - 1) as f64;
-            let lo = h.floor() as usize;
-            let hi = (lo + 1).min(v.len() - 1);
-            v[lo] + (h - lo as f64) * (v[hi] - v[lo])
-        };
-        Some(Self {
-            min: v[0],
-            p01: q(0.01),
-            p05: q(0.05),
-            p10: q(0.10),
-            p25: q(0.25),
-            p50: q(0.50),
-            p75: q(0.75),
-            p90: q(0.90),
-            p95: q(0.95),
-            p99: q(0.99),
-            max: v[v.len() - 1],
-            mean,
-        })
-    }
-}
-
-/// A binomial proportion with its Wilson score interval.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Proportion {
-    /// Successes.
-    pub count: u64,
-    /// Trials.
-    pub of: u64,
-    /// count / of.
-    pub fraction: f64,
-    /// Lower end of the 95 % Wilson score interval.
-    pub ci95_lo: f64,
-    /// Upper end of the 95 % Wilson score interval.
-    pub ci95_hi: f64,
-}
-
-/// z of a two-sided 95 % interval.
-const Z95: f64 = 1.959_963_984_540_054;
-
-impl Proportion {
-    /// `count` of `of` with the Wilson score interval (Wilson 1927):
-    /// `(p + z²/2n ± z·√(p(1−p)/n + z²/4n²)) / (1 + z²/n)`, z = 1.96.
-    pub fn wilson(count: u64, of: u64) -> Self {
-        if of == 0 {
-            return Self {
-                count,
-                of,
-                fraction: 0.0,
-                ci95_lo: 0.0,
-                ci95_hi: 1.0,
-            };
-        }
-        let n = of as f64;
-        let p = count as f64 / n;
-        let z2 = Z95 * Z95;
-        let denom = 1.0 + z2 / n;
-        let centre = p + z2 / (2.0 * n);
-        let half = Z95 * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
-        Self {
-            count,
-            of,
-            fraction: p,
-            ci95_lo: ((centre - half) / denom).max(0.0),
-            ci95_hi: ((centre + half) / denom).min(1.0),
+impl std::fmt::Display for OutputError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            OutputError::Report(e) => write!(f, "{e}"),
+            OutputError::NonFinite {
+                sample,
+                column,
+                value,
+            } => write!(f, "sample {sample}: column `{column}` is not finite ({value})"),
+            OutputError::Order { previous, next } => {
+                write!(f, "rows out of order: sample {next} after {previous}")
+            }
+            OutputError::Count { expected, found } => {
+                write!(f, "{found} rows written, the shard has {expected}")
+            }
+            OutputError::Merge { dir, reason } => write!(f, "{}: {reason}", dir.display()),
         }
     }
 }
 
-/// How strongly a parameter drives the results (on the subsample).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Influence {
-    /// Parameter.
-    pub parameter: String,
-    /// Spearman rank correlation with the flight time.
-    pub spearman_flight_time: f64,
-    /// Spearman rank correlation with feasibility (0/1).
-    pub spearman_feasible: f64,
+impl std::error::Error for OutputError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            OutputError::Report(e) => Some(e),
+            _ => None,
+        }
+    }
 }
 
-/// `summary.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Summary {
-    /// The study.
-    pub study: StudyHeader,
-    /// The shard these rows are (`1/1` for a whole run or a merge).
-    pub shard: Shard,
-    /// Rows summarised.
-    pub rows: u64,
-    /// Feasible samples, with the Wilson 95 % interval.
-    pub feasible: Proportion,
-    /// Flight time [s].
-    pub flight_time_s: Option<Percentiles>,
-    /// Lowest terminal voltage [V].
-    pub v_b_min_v: Option<Percentiles>,
-    /// Rows by end reason.
-    pub end_reasons: BTreeMap<String, u64>,
-    /// Rows in the subsample used for `influence` and the scatter plots (every
-    /// `subsample_stride`-th sample index).
-    pub subsample_rows: u64,
-    /// Sample-index stride of the subsample.
-    pub subsample_stride: u64,
-    /// Varied parameters by decreasing |Spearman ρ| with the flight time (ties: with
-    /// feasibility, then by name).
-    pub influence: Vec<Influence>,
-    /// Plot stems written (each as .png and .svg).
-    pub plots: Vec<String>,
+impl From<ReportError> for OutputError {
+    fn from(e: ReportError) -> Self {
+        OutputError::Report(e)
+    }
 }
 
 /// Streams rows into a results folder (see the module docs). Also a [`Sink`].
@@ -312,6 +118,8 @@ pub struct FleetWriter {
     flight: Vec<f64>,
     vmin: Vec<f64>,
     reasons: BTreeMap<String, u64>,
+    failed: BTreeMap<String, u64>,
+    by_mission: BTreeMap<String, (u64, u64)>,
     stride: u64,
     sub_params: Vec<Vec<f64>>,
     sub_flight: Vec<f64>,
@@ -328,12 +136,21 @@ impl std::fmt::Debug for FleetWriter {
     }
 }
 
-fn io(path: &Path, e: std::io::Error) -> FleetError {
-    FleetError::Report(ReportError::Io {
+fn io(path: &Path, e: std::io::Error) -> OutputError {
+    OutputError::Report(ReportError::Io {
         action: "writing",
         path: path.to_path_buf(),
         source: e,
     })
+}
+
+/// Adds one to `map[key]`.
+fn count(map: &mut BTreeMap<String, u64>, key: &str) {
+    if let Some(c) = map.get_mut(key) {
+        *c += 1;
+    } else {
+        map.insert(key.to_string(), 1);
+    }
 }
 
 /// A CSV-safe end reason (the evaluators emit snake_case tokens; anything that CSV would
@@ -349,8 +166,8 @@ fn clean_reason(r: &str) -> Cow<'_, str> {
 impl FleetWriter {
     /// Starts the results folder `out` (atomic: it appears on [`FleetWriter::finish`])
     /// for `shard` of the study described by `header`.
-    pub fn create(out: &Path, header: StudyHeader, shard: Shard) -> Result<Self, FleetError> {
-        let params = header.params().map_err(|reason| FleetError::Merge {
+    pub fn create(out: &Path, header: StudyHeader, shard: Shard) -> Result<Self, OutputError> {
+        let params = header.params().map_err(|reason| OutputError::Merge {
             dir: out.to_path_buf(),
             reason,
         })?;
@@ -366,7 +183,7 @@ impl FleetWriter {
                 let t = match c.as_str() {
                     "sample" => ParquetType::I64,
                     "feasible" => ParquetType::Bool,
-                    "end_reason" => ParquetType::Str,
+                    "mission" | "end_reason" | "failed" => ParquetType::Str,
                     _ => ParquetType::F64,
                 };
                 (c.clone(), t)
@@ -391,6 +208,8 @@ impl FleetWriter {
             flight: Vec::new(),
             vmin: Vec::new(),
             reasons: BTreeMap::new(),
+            failed: BTreeMap::new(),
+            by_mission: BTreeMap::new(),
             stride,
             sub_params: vec![Vec::new(); n_params],
             sub_flight: Vec::new(),
@@ -398,34 +217,39 @@ impl FleetWriter {
         })
     }
 
-    /// Rows written so far.
-    pub fn rows_written(&self) -> u64 {
-        self.rows
-    }
-
-    fn push(&mut self, rows: &[SampleRow]) -> Result<(), FleetError> {
+    /// Writes a chunk of rows (in increasing sample order).
+    pub fn push(&mut self, rows: &[SampleRow]) -> Result<(), OutputError> {
         let n_cols = self.params.len();
         let mut sample = Vec::with_capacity(rows.len());
         let mut pcols: Vec<Vec<f64>> = vec![Vec::with_capacity(rows.len()); n_cols];
         let mut feas = Vec::with_capacity(rows.len());
-        let mut res: [Vec<f64>; 4] = Default::default();
+        let mut res: [Vec<f64>; 5] = Default::default();
+        let mut mission = Vec::with_capacity(rows.len());
         let mut reason = Vec::with_capacity(rows.len());
+        let mut failed = Vec::with_capacity(rows.len());
         let mut line = String::new();
         for r in rows {
             if self.last_index.is_some_and(|l| r.index <= l) {
-                return Err(FleetError::Order {
+                return Err(OutputError::Order {
                     previous: self.last_index.unwrap_or(0),
                     next: r.index,
                 });
             }
             self.last_index = Some(r.index);
             let o = &r.outcome;
-            let values = [o.flight_time_s, o.charge_ah, o.v_b_min_v, o.soc_end];
-            for (v, name) in values.iter().zip(&RESULT_COLUMNS[1..5]) {
+            let values = [
+                o.flight_time_s,
+                o.charge_ah,
+                o.v_b_min_v,
+                o.soc_end,
+                o.laps,
+            ];
+            let names = ["flight_time_s", "charge_ah", "v_b_min_v", "soc_end", "laps"];
+            for (v, name) in values.iter().zip(names) {
                 if !v.is_finite() {
-                    return Err(FleetError::NonFinite {
+                    return Err(OutputError::NonFinite {
                         sample: r.index,
-                        column: (*name).to_string(),
+                        column: name.to_string(),
                         value: *v,
                     });
                 }
@@ -435,7 +259,7 @@ impl FleetWriter {
             for (j, p) in self.params.iter().enumerate() {
                 let v = r.params.get(*p).unwrap_or(f64::NAN);
                 if !v.is_finite() {
-                    return Err(FleetError::NonFinite {
+                    return Err(OutputError::NonFinite {
                         sample: r.index,
                         column: p.name().to_string(),
                         value: v,
@@ -445,6 +269,9 @@ impl FleetWriter {
                 line.push_str(&format_f64(v));
                 pcols[j].push(v);
             }
+            let name = clean_reason(&o.mission);
+            line.push(',');
+            line.push_str(&name);
             line.push_str(if o.feasible { ",true" } else { ",false" });
             for (k, v) in values.iter().enumerate() {
                 line.push(',');
@@ -454,6 +281,9 @@ impl FleetWriter {
             let why = clean_reason(&o.end_reason);
             line.push(',');
             line.push_str(&why);
+            let fail = clean_reason(&o.failed);
+            line.push(',');
+            line.push_str(&fail);
             line.push('\n');
             self.csv
                 .write_all(line.as_bytes())
@@ -463,10 +293,16 @@ impl FleetWriter {
             self.feasible += u64::from(o.feasible);
             self.flight.push(o.flight_time_s);
             self.vmin.push(o.v_b_min_v);
-            if let Some(c) = self.reasons.get_mut(why.as_ref()) {
-                *c += 1;
+            count(&mut self.reasons, &why);
+            if !o.feasible {
+                count(&mut self.failed, &fail);
+            }
+            if let Some(c) = self.by_mission.get_mut(name.as_ref()) {
+                c.0 += u64::from(o.feasible);
+                c.1 += 1;
             } else {
-                self.reasons.insert(why.to_string(), 1);
+                self.by_mission
+                    .insert(name.to_string(), (u64::from(o.feasible), 1));
             }
             if r.index % self.stride == 0 {
                 for (j, p) in self.params.iter().enumerate() {
@@ -475,15 +311,20 @@ impl FleetWriter {
                 self.sub_flight.push(o.flight_time_s);
                 self.sub_feasible.push(f64::from(u8::from(o.feasible)));
             }
+            mission.push(name.into_owned());
             reason.push(why.into_owned());
+            failed.push(fail.into_owned());
         }
-        let mut cols = Vec::with_capacity(n_cols + 7);
+        let mut cols = Vec::with_capacity(n_cols + 10);
         cols.push(ParquetColumn::I64(sample));
         cols.extend(pcols.into_iter().map(ParquetColumn::F64));
+        cols.push(ParquetColumn::Str(mission));
         cols.push(ParquetColumn::Bool(feas));
-        let [a, b, c, d] = res;
+        let [a, b, c, d, e] = res;
         cols.extend([a, b, c, d].into_iter().map(ParquetColumn::F64));
+        cols.push(ParquetColumn::F64(e));
         cols.push(ParquetColumn::Str(reason));
+        cols.push(ParquetColumn::Str(failed));
         if let Some(p) = self.parquet.as_mut() {
             p.push(&cols)?;
         }
@@ -493,9 +334,9 @@ impl FleetWriter {
 
     /// Writes the summary, the plots and `shard.json`, and moves the folder into
     /// place. Refuses if the rows written are not exactly the shard's samples.
-    pub fn finish(mut self) -> Result<(PathBuf, Summary), FleetError> {
+    pub fn finish(mut self) -> Result<(PathBuf, Summary), OutputError> {
         if self.rows != self.expected_rows {
-            return Err(FleetError::Count {
+            return Err(OutputError::Count {
                 expected: self.expected_rows,
                 found: self.rows,
             });
@@ -536,6 +377,12 @@ impl FleetWriter {
             flight_time_s: Percentiles::of(&self.flight),
             v_b_min_v: Percentiles::of(&self.vmin),
             end_reasons: std::mem::take(&mut self.reasons),
+            failed: std::mem::take(&mut self.failed),
+            by_mission: self
+                .by_mission
+                .iter()
+                .map(|(k, &(f, n))| (k.clone(), Proportion::wilson(f, n)))
+                .collect(),
             subsample_rows: self.sub_flight.len() as u64,
             subsample_stride: self.stride,
             influence,
@@ -555,7 +402,7 @@ impl FleetWriter {
         Ok((path, summary))
     }
 
-    fn plots(&self, influence: &[Influence]) -> Result<Vec<String>, FleetError> {
+    fn plots(&self, influence: &[Influence]) -> Result<Vec<String>, OutputError> {
         let mut stems = Vec::new();
         if self.flight.is_empty() {
             return Ok(stems);
@@ -626,91 +473,20 @@ impl FleetWriter {
 
 impl Sink for FleetWriter {
     fn rows(&mut self, rows: &[SampleRow]) -> Result<(), FleetError> {
-        self.push(rows)
+        self.push(rows).map_err(|e| FleetError::Sink(Box::new(e)))
     }
 }
 
-/// Feasible fraction in `bins` equal-width bins of `xs` (empty bins left out).
-fn binned_fraction(xs: &[f64], ys: &[f64], bins: usize) -> (Vec<f64>, Vec<f64>) {
-    let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
-    let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if !(lo.is_finite() && hi.is_finite()) {
-        return (Vec::new(), Vec::new());
-    }
-    let width = (hi - lo) / bins as f64;
-    let mut sum = vec![0.0; bins];
-    let mut count = vec![0u64; bins];
-    for (x, y) in xs.iter().zip(ys) {
-        let b = if width > 0.0 {
-            (((x - lo) / width) as usize).min(bins - 1)
-        } else {
-            0
-        };
-        sum[b] += y;
-        count[b] += 1;
-    }
-    let mut c = Vec::new();
-    let mut f = Vec::new();
-    for b in 0..bins {
-        if count[b] > 0 {
-            c.push(lo + (b as f64 + 0.5) * width);
-            f.push(sum[b] / count[b] as f64);
-        }
-    }
-    (c, f)
-}
 
-/// Ranks with ties averaged (1-based).
-fn ranks(v: &[f64]) -> Vec<f64> {
-    let mut idx: Vec<usize> = (0..v.len()).collect();
-    idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]).then(a.cmp(&b)));
-    let mut r = vec![0.0; v.len()];
-    let mut i = 0;
-    while i < idx.len() {
-        let mut j = i;
-        while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
-            j += 1;
-        }
-        let avg = (i + j) as f64 / 2.0 + 1.0;
-        for &k in &idx[i..=j] {
-            r[k] = avg;
-        }
-        i = j + 1;
-    }
-    r
-}
-
-/// Spearman's ρ: the Pearson correlation of the ranks (0 when either side is constant).
-pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
-    let n = x.len().min(y.len());
-    if n < 2 {
-        return 0.0;
-    }
-    let rx = ranks(&x[..n]);
-    let ry = ranks(&y[..n]);
-    let m = (n as f64 + 1.0) / 2.0;
-    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
-    for (a, b) in rx.iter().zip(&ry) {
-        sxy += (a - m) * (b - m);
-        sxx += (a - m) * (a - m);
-        syy += (b - m) * (b - m);
-    }
-    if sxx == 0.0 || syy == 0.0 {
-        0.0
-    } else {
-        sxy / (sxx * syy).sqrt()
-    }
-}
-
-fn merge_err(dir: &Path, reason: impl Into<String>) -> FleetError {
-    FleetError::Merge {
+fn merge_err(dir: &Path, reason: impl Into<String>) -> OutputError {
+    OutputError::Merge {
         dir: dir.to_path_buf(),
         reason: reason.into(),
     }
 }
 
 /// Reads a shard folder's `shard.json`.
-pub fn read_shard_file(dir: &Path) -> Result<ShardFile, FleetError> {
+pub fn read_shard_file(dir: &Path) -> Result<ShardFile, OutputError> {
     let path = dir.join("shard.json");
     let text = std::fs::read_to_string(&path)
         .map_err(|e| merge_err(dir, format!("cannot read shard.json: {e}")))?;
@@ -735,7 +511,7 @@ struct ShardReader {
 }
 
 impl ShardReader {
-    fn next_row(&mut self, params: &[Param]) -> Result<Option<SampleRow>, FleetError> {
+    fn next_row(&mut self, params: &[Param]) -> Result<Option<SampleRow>, OutputError> {
         let Some(line) = self.lines.next() else {
             return Ok(None);
         };
@@ -752,7 +528,7 @@ impl ShardReader {
                 cells.len()
             )));
         }
-        let num = |j: usize| -> Result<f64, FleetError> {
+        let num = |j: usize| -> Result<f64, OutputError> {
             cells[j]
                 .parse::<f64>()
                 .map_err(|_| at(format!("field {}: not a number: {:?}", j + 1, cells[j])))
@@ -765,7 +541,7 @@ impl ShardReader {
             values.push((*p, num(1 + j)?));
         }
         let b = 1 + params.len();
-        let feasible = match cells[b] {
+        let feasible = match cells[b + 1] {
             "true" => true,
             "false" => false,
             other => {
@@ -778,12 +554,16 @@ impl ShardReader {
             index,
             params: SampleParams::from_values(index, &values),
             outcome: SampleOutcome {
+                mission: Cow::Owned(cells[b].to_string()),
                 feasible,
-                flight_time_s: num(b + 1)?,
-                charge_ah: num(b + 2)?,
-                v_b_min_v: num(b + 3)?,
-                soc_end: num(b + 4)?,
-                end_reason: Cow::Owned(cells[b + 5].to_string()),
+                flight_time_s: num(b + 2)?,
+                charge_ah: num(b + 3)?,
+                v_b_min_v: num(b + 4)?,
+                soc_end: num(b + 5)?,
+                laps: num(b + 6)?,
+                end_reason: Cow::Owned(cells[b + 7].to_string()),
+                failed: Cow::Owned(cells[b + 8].to_string()),
+                steps: 0,
             },
         }))
     }
@@ -792,7 +572,7 @@ impl ShardReader {
 /// Merges shard folders into `out`: exactly what the unsharded run writes. Refuses
 /// folders of different studies (hash, seed, samples, parameters), a shard count that
 /// disagrees, a missing or repeated shard, and rows out of place.
-pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(PathBuf, Summary), FleetError> {
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(PathBuf, Summary), OutputError> {
     let Some(first_dir) = dirs.first() else {
         return Err(merge_err(Path::new("."), "no shard folders given"));
     };
@@ -878,7 +658,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(PathBuf, Summary), FleetEr
         });
     }
     let mut writer = FleetWriter::create(out, header.clone(), Shard::WHOLE)?;
-    let mut chunk = Vec::with_capacity(super::CHUNK);
+    let mut chunk = Vec::with_capacity(sortie_planner::fleet::CHUNK);
     for i in 0..header.samples {
         let r = &mut readers[(i % n) as usize];
         let row = r
@@ -894,12 +674,12 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(PathBuf, Summary), FleetEr
             ));
         }
         chunk.push(row);
-        if chunk.len() == super::CHUNK {
-            writer.rows(&chunk)?;
+        if chunk.len() == sortie_planner::fleet::CHUNK {
+            writer.push(&chunk)?;
             chunk.clear();
         }
     }
-    writer.rows(&chunk)?;
+    writer.push(&chunk)?;
     for r in &mut readers {
         if r.next_row(&params)?.is_some() {
             return Err(merge_err(&r.dir, "samples.csv has rows beyond its shard"));
