@@ -1,12 +1,14 @@
-//! Fleet studies through the library: determinism across threads and shards, the
-//! closed forms, sampling, validation and the Parquet output.
+//! Fleet studies through the library: determinism across threads and shards (rows), the
+//! closed forms, sampling, validation, and the mission evaluators (wind, payload). The
+//! byte-level checks of the result folders are the CLI's (tests/cli_fleet.rs).
 
 use std::fs;
 use std::path::{Path, PathBuf};
 
 use sortie_planner::fleet::study::WorkloadSpec;
 use sortie_planner::fleet::{
-    self, merge, ElectricalEvaluator, FleetWriter, SampleRow, Shard, Study, StudyHeader, Workload,
+    self, ElectricalEvaluator, Evaluator, MissionEvaluator, Param, SampleParams, SampleRow, Shard,
+    Study, StudyHeader, Workload,
 };
 
 fn vehicle() -> PathBuf {
@@ -36,16 +38,20 @@ fn rows(study: &Study) -> Vec<SampleRow> {
     out
 }
 
-fn write(study: &Study, out: &Path, shard: Shard, threads: usize) -> PathBuf {
-    let eval = evaluator(study);
-    let mut w = FleetWriter::create(out, StudyHeader::new(study, &eval), shard).unwrap();
-    fleet::run(study, &eval, shard, threads, &mut w, &|_| {}).unwrap();
-    w.finish().unwrap().0
-}
-
 const HOVER: &str = r#"
 [workload]
 kind = "hover"
+hover_s = 300
+dt_s = 1.0
+rpm = 9329.2
+torque_nm = 0.021719
+"#;
+
+/// [`HOVER`] flown once as a check (`mode = "check"`).
+const HOVER_CHECK: &str = r#"
+[workload]
+kind = "hover"
+mode = "check"
 hover_s = 300
 dt_s = 1.0
 rpm = 9329.2
@@ -57,9 +63,9 @@ fn mixed_study(dir: &Path) -> Study {
         r#"
 samples = 47
 seed = 7
-compute = "check"
+evaluate = "electrical"
 soc_reserve = 0.3
-{HOVER}
+{HOVER_CHECK}
 [parameters]
 capacity_fade = {{ dist = "uniform", min = 0.0, max = 0.6 }}
 r_growth = {{ dist = "normal", mean = 1.5, sd = 0.5, min = 1.0, max = 3.0 }}
@@ -73,91 +79,26 @@ temperature_c = {{ dist = "normal", mean = 15, sd = 10, min = -20, max = 40 }}
     study_in(dir, "mixed.toml", &body).unwrap()
 }
 
-fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut v: Vec<(String, Vec<u8>)> = fs::read_dir(dir)
-        .unwrap()
-        .map(|e| {
-            let e = e.unwrap();
-            (
-                e.file_name().to_string_lossy().into_owned(),
-                fs::read(e.path()).unwrap(),
-            )
-        })
-        .collect();
-    v.sort();
-    v
+fn run_rows(study: &Study, eval: &dyn Evaluator, shard: Shard, threads: usize) -> Vec<SampleRow> {
+    let mut out = Vec::new();
+    fleet::run(study, eval, shard, threads, &mut out, &|_| {}).unwrap();
+    out
 }
 
 #[test]
-fn whole_run_equals_merge_of_three_shards_and_threads_do_not_matter() {
+fn rows_do_not_depend_on_threads_or_shards() {
     let tmp = tempfile::tempdir().unwrap();
     let study = mixed_study(tmp.path());
-    let whole = write(&study, &tmp.path().join("whole"), Shard::WHOLE, 1);
-    let whole2 = write(&study, &tmp.path().join("whole2"), Shard::WHOLE, 2);
-    assert_eq!(files(&whole), files(&whole2), "1 and 2 threads differ");
-    let shards: Vec<PathBuf> = (1..=3)
-        .map(|k| {
-            write(
-                &study,
-                &tmp.path().join(format!("s{k}")),
-                Shard::new(k, 3).unwrap(),
-                2,
-            )
-        })
+    let eval = evaluator(&study);
+    let whole = run_rows(&study, &eval, Shard::WHOLE, 1);
+    assert_eq!(whole, run_rows(&study, &eval, Shard::WHOLE, 2));
+    let mut merged: Vec<SampleRow> = (1..=3)
+        .flat_map(|k| run_rows(&study, &eval, Shard::new(k, 3).unwrap(), 2))
         .collect();
-    // Merge in a scrambled order: the shard numbers, not the argument order, count.
-    let order = vec![shards[2].clone(), shards[0].clone(), shards[1].clone()];
-    let (merged, summary) = merge(&order, &tmp.path().join("merged")).unwrap();
-    let a = files(&whole);
-    let b = files(&merged);
-    assert_eq!(
-        a.iter().map(|f| &f.0).collect::<Vec<_>>(),
-        b.iter().map(|f| &f.0).collect::<Vec<_>>()
-    );
-    for ((name, x), (_, y)) in a.iter().zip(&b) {
-        assert!(x == y, "{name} differs between the whole run and the merge");
-    }
-    assert_eq!(summary.rows, 47);
-    assert!(summary.feasible.count > 0 && summary.feasible.count < 47);
-    for name in [
-        "samples.csv",
-        "samples.parquet",
-        "summary.json",
-        "shard.json",
-    ] {
-        assert!(a.iter().any(|f| f.0 == name), "{name} missing");
-    }
-    assert!(a.iter().any(|f| f.0 == "flight_time_hist.png"));
-    assert!(a.iter().any(|f| f.0 == "flight_time_cdf.svg"));
-    assert!(a.iter().any(|f| f.0.starts_with("feasibility_vs_")));
-}
-
-#[test]
-fn merge_refuses_missing_repeated_and_foreign_shards() {
-    let tmp = tempfile::tempdir().unwrap();
-    let study = mixed_study(tmp.path());
-    let s1 = write(&study, &tmp.path().join("s1"), Shard::new(1, 2).unwrap(), 1);
-    let s2 = write(&study, &tmp.path().join("s2"), Shard::new(2, 2).unwrap(), 1);
-    let out = tmp.path().join("m");
-    let e = merge(std::slice::from_ref(&s1), &out)
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("shard 2/2 is missing"), "{e}");
-    let e = merge(&[s1.clone(), s1.clone()], &out)
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("given twice"), "{e}");
-    let other = study_in(
-        tmp.path(),
-        "other.toml",
-        &format!("samples = 47\nseed = 8\ncompute = \"check\"\n{HOVER}"),
-    )
-    .unwrap();
-    let o2 = write(&other, &tmp.path().join("o2"), Shard::new(2, 2).unwrap(), 1);
-    let e = merge(&[s1.clone(), o2], &out).unwrap_err().to_string();
-    assert!(e.contains("different study"), "{e}");
-    assert!(!out.exists());
-    merge(&[s1, s2], &out).unwrap();
+    merged.sort_by_key(|r| r.index);
+    assert_eq!(whole, merged);
+    let feasible = whole.iter().filter(|r| r.outcome.feasible).count();
+    assert!(feasible > 0 && feasible < 47, "{feasible}");
 }
 
 #[test]
@@ -201,7 +142,7 @@ fn capacity_fade_sweep_matches_the_constant_voltage_closed_form() {
             r#"
 samples = 6
 seed = 1
-compute = "endurance"
+evaluate = "electrical"
 battery_model = "constant"
 {HOVER}
 [parameters]
@@ -245,7 +186,7 @@ fn thevenin_flight_time_falls_monotonically_with_resistance_growth() {
             r#"
 samples = 8
 seed = 1
-compute = "endurance"
+evaluate = "electrical"
 {HOVER}
 [parameters]
 r_growth = {{ values = [1.0, 1.25, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0] }}
@@ -276,7 +217,7 @@ fn truncated_normal_stays_in_bounds_with_the_right_mean() {
             r#"
 samples = 20000
 seed = 3
-compute = "check"
+evaluate = "electrical"
 {HOVER}
 [parameters]
 r_growth = {{ dist = "normal", mean = 1.5, sd = 0.4, min = 1.0, max = 2.0 }}
@@ -311,7 +252,7 @@ fn grid_sweep_visits_every_combination() {
             r#"
 samples = 6
 seed = 3
-compute = "check"
+evaluate = "electrical"
 sweep = "grid"
 {HOVER}
 [parameters]
@@ -380,8 +321,10 @@ fn bad_study_files_name_the_field() {
             "temperature_c = 20\nair_density_kg_m3 = 1.2",
             "parameters.temperature_c",
         ),
-        ("compute = \"optimize\"", "", "compute"),
-        ("compute = \"simulate\"", "", "compute"),
+        ("evaluate = \"optimize\"", "", "evaluate"),
+        ("evaluate = \"simulate\"", "", "evaluate"),
+        ("laps = 3", "", "laps"),
+        ("missions = [\"survey.toml\"]", "", "missions"),
         ("sweep = \"zip\"", "", "sweep"),
         ("soc_reserve = 1.5", "", "soc_reserve"),
     ];
@@ -391,10 +334,10 @@ fn bad_study_files_name_the_field() {
         } else {
             "samples = 10\n"
         };
-        let compute = if top.starts_with("compute") {
+        let compute = if top.starts_with("evaluate") {
             ""
         } else {
-            "compute = \"check\"\n"
+            "evaluate = \"electrical\"\n"
         };
         let body = format!("{top}\n{samples}{compute}seed = 1\n{HOVER}\n[parameters]\n{params}\n");
         let err = study_in(tmp.path(), &format!("bad{i}.toml"), &body).unwrap_err();
@@ -405,7 +348,7 @@ fn bad_study_files_name_the_field() {
     let err = study_in(
         tmp.path(),
         "hover.toml",
-        &format!("samples = 1\nseed = 1\ncompute = \"check\"\n{bad_hover}"),
+        &format!("samples = 1\nseed = 1\nevaluate = \"electrical\"\n{bad_hover}"),
     )
     .unwrap_err();
     assert_eq!(err.field(), Some("workload.hover_s"), "{err}");
@@ -413,63 +356,11 @@ fn bad_study_files_name_the_field() {
     let err = study_in(
         tmp.path(),
         "syntax.toml",
-        "samples = \"ten\"\nseed = 1\ncompute = \"check\"\n",
+        "samples = \"ten\"\nseed = 1\nevaluate = \"electrical\"\n",
     )
     .unwrap_err()
     .to_string();
     assert!(err.contains("syntax.toml:2:"), "{err}");
-}
-
-#[test]
-fn parquet_reads_back_with_the_csv_values() {
-    use arrow_array::{Array, BooleanArray, Float64Array, Int64Array, StringArray};
-    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-
-    let tmp = tempfile::tempdir().unwrap();
-    let study = mixed_study(tmp.path());
-    let dir = write(&study, &tmp.path().join("out"), Shard::WHOLE, 2);
-    let csv = fs::read_to_string(dir.join("samples.csv")).unwrap();
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
-    assert_eq!(rows.len(), 47);
-
-    let file = fs::File::open(dir.join("samples.parquet")).unwrap();
-    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
-        .unwrap()
-        .build()
-        .unwrap();
-    let mut r = 0;
-    for batch in reader {
-        let batch = batch.unwrap();
-        let names: Vec<String> = batch
-            .schema()
-            .fields()
-            .iter()
-            .map(|f| f.name().clone())
-            .collect();
-        assert_eq!(names, header);
-        for i in 0..batch.num_rows() {
-            for (j, col) in batch.columns().iter().enumerate() {
-                let cell = rows[r + i][j];
-                let any = col.as_any();
-                if let Some(a) = any.downcast_ref::<Int64Array>() {
-                    assert_eq!(a.value(i).to_string(), cell);
-                } else if let Some(a) = any.downcast_ref::<Float64Array>() {
-                    assert_eq!(a.value(i), cell.parse::<f64>().unwrap(), "{}", header[j]);
-                } else if let Some(a) = any.downcast_ref::<BooleanArray>() {
-                    assert_eq!(a.value(i).to_string(), cell);
-                } else if let Some(a) = any.downcast_ref::<StringArray>() {
-                    assert_eq!(a.value(i), cell);
-                } else {
-                    panic!("unexpected column type {:?}", col.data_type());
-                }
-                assert_eq!(col.null_count(), 0);
-            }
-        }
-        r += batch.num_rows();
-    }
-    assert_eq!(r, 47);
 }
 
 #[test]
@@ -491,7 +382,7 @@ fn wind_is_reported_not_applied_and_payload_costs_flight_time() {
         tmp.path(),
         "payload.toml",
         &format!(
-            "samples = 3\nseed = 1\ncompute = \"endurance\"\n{HOVER}\n[parameters]\npayload_kg = {{ values = [0.0, 0.1, 0.2] }}\n"
+            "samples = 3\nseed = 1\nevaluate = \"electrical\"\n{HOVER}\n[parameters]\npayload_kg = {{ values = [0.0, 0.1, 0.2] }}\n"
         ),
     )
     .unwrap();
@@ -499,4 +390,216 @@ fn wind_is_reported_not_applied_and_payload_costs_flight_time() {
     assert!(r[0].outcome.flight_time_s > r[1].outcome.flight_time_s);
     assert!(r[1].outcome.flight_time_s > r[2].outcome.flight_time_s);
     assert!(matches!(s.workload, Some(WorkloadSpec::Hover { .. })));
+}
+
+/// An eastward one-way leg at 10 m/s (40 m up), with `extra` mission keys.
+fn east_leg(dir: &Path, name: &str, extra: &str) -> PathBuf {
+    let path = dir.join(name);
+    let text = format!(
+        "vehicle = {:?}\nwaypoints = [[0.0, 0.0, 40.0], [800.0, 0.0, 40.0]]\n\
+         cruise_speed_mps = 10.0\ndt_s = 0.05\nhover_s = 0.0\n{extra}\n",
+        vehicle().display().to_string()
+    );
+    fs::write(&path, text).unwrap();
+    path
+}
+
+/// A mission study over `missions` (file names in `dir`).
+fn mission_study(dir: &Path, missions: &[&str], top: &str, params: &str) -> Study {
+    let list: Vec<String> = missions.iter().map(|m| format!("{m:?}")).collect();
+    let body = format!(
+        "missions = [{}]\nseed = 5\n{top}\n[parameters]\n{params}\n",
+        list.join(", ")
+    );
+    study_in(dir, "missions-study.toml", &body).unwrap()
+}
+
+#[test]
+fn sampled_wind_is_the_mission_wind_and_a_headwind_costs_charge() {
+    use sortie_planner::check::{self, CheckOptions};
+    use sortie_planner::mission::Mission;
+    use sortie_planner::vehicle::FlightVehicle;
+
+    let tmp = tempfile::tempdir().unwrap();
+    east_leg(tmp.path(), "calm.toml", "");
+    // 6 m/s from the east (90°), the north (0°) and the south (180°); calm; 15 m/s from
+    // the east (a headwind) and from the west (a tailwind).
+    let study = mission_study(
+        tmp.path(),
+        &["calm.toml"],
+        "samples = 6\nevaluate = \"check\"",
+        "wind_speed_mps = { values = [6.0, 6.0, 6.0, 0.0, 15.0, 15.0] }\n\
+         wind_dir_deg = { values = [90.0, 0.0, 180.0, 0.0, 90.0, 270.0] }",
+    );
+    let eval = MissionEvaluator::new(&study).unwrap();
+    let rows = run_rows(&study, &eval, Shard::WHOLE, 2);
+    let o: Vec<_> = rows.iter().map(|r| &r.outcome).collect();
+    // The ground track and its timing are the plan's: the wind changes the power only.
+    for x in &o {
+        assert_eq!(x.flight_time_s, o[3].flight_time_s);
+    }
+    // Mirror symmetry: a crosswind from the left and from the right cost the same.
+    let rel = (o[1].charge_ah - o[2].charge_ah).abs() / o[1].charge_ah;
+    assert!(rel < 1e-9, "north {} south {}", o[1].charge_ah, o[2].charge_ah);
+    // 25 m/s of airspeed against the wind, far above the minimum-power speed where
+    // parasitic power grows as V³, costs more than the calm 10 m/s and than the 5 m/s
+    // the same wind leaves from behind.
+    assert!(
+        o[4].charge_ah > 1.2 * o[3].charge_ah && o[4].charge_ah > 1.2 * o[5].charge_ah,
+        "head {} calm {} tail {} Ah",
+        o[4].charge_ah,
+        o[3].charge_ah,
+        o[5].charge_ah
+    );
+    assert!(o[4].v_b_min_v < o[3].v_b_min_v);
+    let head = o[0];
+    // The convention, independently: a mission file whose air moves west at 6 m/s (ENU
+    // [-6, 0, 0]) is a wind from the east, row 0.
+    let windy = east_leg(
+        tmp.path(),
+        "windy.toml",
+        "[environment]\nwind_mps = [-6.0, 0.0, 0.0]",
+    );
+    let m = Mission::load(&windy).unwrap();
+    let v = FlightVehicle::from_vehicle(study.vehicle.clone()).unwrap();
+    let r = check::evaluate_with(&m, &v, &CheckOptions::default()).unwrap();
+    assert_eq!(r.summary.charge_ah, head.charge_ah);
+    assert_eq!(r.summary.v_b_min_v, head.v_b_min_v);
+    assert_eq!(r.feasible, head.feasible);
+}
+
+#[test]
+fn a_mission_sample_equals_a_fresh_check_of_the_modified_mission() {
+    use sortie_planner::check::{self, CheckOptions};
+    use sortie_planner::mission::Mission;
+    use sortie_planner::vehicle::FlightVehicle;
+
+    let tmp = tempfile::tempdir().unwrap();
+    let leg = east_leg(tmp.path(), "leg.toml", "payload_mass_kg = 0.1");
+    let study = mission_study(
+        tmp.path(),
+        &["leg.toml"],
+        "samples = 1\nevaluate = \"check\"",
+        "payload_kg = 0.2\ncapacity_fade = 0.3\nr_growth = 2.0\nsoc_initial = 0.9\n\
+         i_aux_a = 1.5\nair_density_kg_m3 = 1.0",
+    );
+    let eval = MissionEvaluator::new(&study).unwrap();
+    let got = eval.evaluate(&study.sample(0)).unwrap();
+    // The same flight written out by hand: a fresh plan and check.
+    let mut m = Mission::load(&leg).unwrap();
+    m.file.payload_mass_kg = 0.3;
+    m.file.i_payload_a = Some(1.5);
+    m.file.i_fcs_a = Some(0.0);
+    m.environment.rho_kg_m3 = 1.0;
+    let mut v = FlightVehicle::from_vehicle(study.vehicle.clone()).unwrap();
+    let b = &mut v.vehicle.powertrain.battery.params;
+    b.capacity_as *= 0.7;
+    b.r0_ohm *= 2.0;
+    b.rs_ohm *= 2.0;
+    b.rl_ohm *= 2.0;
+    b.soc_initial = 0.9;
+    let r = check::evaluate_with(&m, &v, &CheckOptions::default()).unwrap();
+    assert_eq!(got.charge_ah, r.summary.charge_ah);
+    assert_eq!(got.v_b_min_v, r.summary.v_b_min_v);
+    assert_eq!(got.soc_end, r.summary.soc_end);
+    assert_eq!(got.feasible, r.feasible);
+    assert_eq!(got.mission, "leg.toml");
+}
+
+#[test]
+fn mission_endurance_scales_with_capacity_for_the_constant_voltage_baseline() {
+    let tmp = tempfile::tempdir().unwrap();
+    east_leg(tmp.path(), "leg.toml", "[constraints]\nsoc_reserve = 0.2");
+    let study = mission_study(
+        tmp.path(),
+        &["leg.toml"],
+        "samples = 3\nevaluate = \"endurance\"\nbattery_model = \"constant\"\nlaps = 5",
+        "capacity_fade = { values = [0.0, 0.25, 0.5] }",
+    );
+    let eval = MissionEvaluator::new(&study).unwrap();
+    let rows = run_rows(&study, &eval, Shard::WHOLE, 2);
+    // Constant terminal voltage: every lap draws the same charge, so the time to use
+    // C·(1 − fade)·(SoC_0 − reserve) is proportional to the capacity, to within a lap.
+    let lap_s = rows[0].outcome.flight_time_s / rows[0].outcome.laps;
+    let t0 = rows[0].outcome.flight_time_s;
+    for r in &rows {
+        let fade = r.params.get(Param::CapacityFade).unwrap();
+        let t = r.outcome.flight_time_s;
+        assert!(
+            (t - t0 * (1.0 - fade)).abs() <= lap_s,
+            "fade {fade}: {t} s vs {} s (lap {lap_s} s)",
+            t0 * (1.0 - fade)
+        );
+        assert_eq!(r.outcome.feasible, r.outcome.laps >= 5.0, "{:?}", r.outcome);
+    }
+    assert!(rows[0].outcome.laps > rows[2].outcome.laps + 1.0);
+}
+
+#[test]
+fn mission_rows_do_not_depend_on_threads_or_shards() {
+    let tmp = tempfile::tempdir().unwrap();
+    east_leg(tmp.path(), "a.toml", "");
+    east_leg(tmp.path(), "b.toml", "payload_mass_kg = 0.2");
+    let study = mission_study(
+        tmp.path(),
+        &["a.toml", "b.toml"],
+        "samples = 9\nevaluate = \"check\"",
+        "wind_speed_mps = { dist = \"uniform\", min = 0, max = 8 }\n\
+         wind_dir_deg = { dist = \"uniform\", min = 0, max = 360 }\n\
+         temperature_c = { dist = \"uniform\", min = -10, max = 40 }\n\
+         capacity_fade = { dist = \"uniform\", min = 0, max = 0.5 }",
+    );
+    let eval = MissionEvaluator::new(&study).unwrap();
+    let whole = run_rows(&study, &eval, Shard::WHOLE, 1);
+    assert_eq!(whole, run_rows(&study, &eval, Shard::WHOLE, 2));
+    let mut merged: Vec<SampleRow> = (1..=2)
+        .flat_map(|k| run_rows(&study, &eval, Shard::new(k, 2).unwrap(), 2))
+        .collect();
+    merged.sort_by_key(|r| r.index);
+    assert_eq!(whole, merged);
+    for r in &whole {
+        let want = if r.index % 2 == 0 { "a.toml" } else { "b.toml" };
+        assert_eq!(r.outcome.mission, want);
+    }
+    let p = SampleParams::from_values(0, &[]);
+    assert!(eval.evaluate(&p).is_ok());
+}
+
+#[test]
+fn bad_mission_studies_name_the_field() {
+    let tmp = tempfile::tempdir().unwrap();
+    east_leg(tmp.path(), "leg.toml", "");
+    let cases: &[(&str, &str)] = &[
+        ("missions = [\"nope.toml\"]\nevaluate = \"check\"", "missions[0]"),
+        ("missions = []\nevaluate = \"check\"", "missions"),
+        ("missions = [\"leg.toml\"]\nevaluate = \"optimize\"", "evaluate"),
+        ("missions = [\"leg.toml\"]\nevaluate = \"chek\"", "evaluate"),
+        ("missions = [\"leg.toml\"]\nevaluate = \"electrical\"", "missions"),
+        ("missions = [\"leg.toml\"]\nevaluate = \"check\"\nsoc_reserve = 0.3", "soc_reserve"),
+        ("missions = [\"leg.toml\"]\nevaluate = \"endurance\"\nlaps = 0", "laps"),
+        ("missions = [\"leg.toml\"]\nevaluate = \"check\"\ndt_s = 0", "dt_s"),
+        (
+            &format!("missions = [\"leg.toml\"]\nevaluate = \"check\"\n{HOVER}"),
+            "workload",
+        ),
+    ];
+    for (i, (top, field)) in cases.iter().enumerate() {
+        let err = study_in(
+            tmp.path(),
+            &format!("bad-mission{i}.toml"),
+            &format!("samples = 2\nseed = 1\n{top}\n"),
+        )
+        .unwrap_err();
+        assert_eq!(err.field(), Some(*field), "case {i}: {err}");
+    }
+    // A mission file that cannot be used names the study's field and the mission's.
+    fs::write(tmp.path().join("broken.toml"), "waypoints = 3\n").unwrap();
+    let err = study_in(
+        tmp.path(),
+        "bad-mission-x.toml",
+        "samples = 2\nseed = 1\nmissions = [\"leg.toml\", \"broken.toml\"]\nevaluate = \"check\"\n",
+    )
+    .unwrap_err();
+    assert_eq!(err.field(), Some("missions[1]"), "{err}");
+    assert!(err.to_string().contains("broken.toml"), "{err}");
 }
