@@ -307,12 +307,20 @@ fn mission_study_is_deterministic_across_threads_and_shards() {
     let study = mission_study(tmp.path(), "", "");
     let dir = assert_deterministic(tmp.path(), &study, 3);
     let csv = fs::read_to_string(dir.join("samples.csv")).unwrap();
-    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
     assert_eq!(rows.len(), 7);
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
     for (i, r) in rows.iter().enumerate() {
-        let want = if i % 2 == 0 { "survey.toml" } else { "delivery.toml" };
+        let want = if i % 2 == 0 {
+            "survey.toml"
+        } else {
+            "delivery.toml"
+        };
         assert_eq!(r[col("mission")], want);
         let feasible = r[col("feasible")] == "true";
         assert_eq!(feasible, r[col("failed")] == "none", "{r:?}");
@@ -334,7 +342,10 @@ fn bad_mission_study_files_exit_2_naming_the_field() {
     let study = mission_study(tmp.path(), "", "");
     let text = fs::read_to_string(&study).unwrap();
     let cases = [
-        (text.replace("survey.toml", "no-such-mission.toml"), "missions[0]"),
+        (
+            text.replace("survey.toml", "no-such-mission.toml"),
+            "missions[0]",
+        ),
         (
             text.replace("evaluate = \"check\"", "evaluate = \"checks\""),
             "evaluate",
@@ -359,7 +370,12 @@ fn bad_mission_study_files_exit_2_naming_the_field() {
         let path = tmp.path().join(format!("bad{i}.toml"));
         fs::write(&path, body).unwrap();
         let out = tmp.path().join("out");
-        let o = sortie(&["fleet", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        let o = sortie(&[
+            "fleet",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "case {i}: {err}");
         assert!(err.contains(&format!("`{field}`")), "case {i}: {err}");
@@ -367,18 +383,16 @@ fn bad_mission_study_files_exit_2_naming_the_field() {
         assert!(!err.contains("panicked"), "{err}");
         assert!(!out.exists());
     }
-    assert!(
-        String::from_utf8_lossy(
-            &sortie(&[
-                "fleet",
-                tmp.path().join("bad2.toml").to_str().unwrap(),
-                "--out",
-                "x"
-            ])
-            .stderr
-        )
-        .contains("not available yet")
-    );
+    assert!(String::from_utf8_lossy(
+        &sortie(&[
+            "fleet",
+            tmp.path().join("bad2.toml").to_str().unwrap(),
+            "--out",
+            "x"
+        ])
+        .stderr
+    )
+    .contains("not available yet"));
 }
 
 #[test]
@@ -393,7 +407,9 @@ fn merge_refuses_repeated_and_foreign_shards() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("given twice"));
     let other = tmp.path().join("other");
     fs::create_dir(&other).unwrap();
-    let text = fs::read_to_string(&study).unwrap().replace("seed = 11", "seed = 12");
+    let text = fs::read_to_string(&study)
+        .unwrap()
+        .replace("seed = 11", "seed = 12");
     let o_study = other.join("small.toml");
     fs::write(&o_study, text).unwrap();
     ok(&sortie(&[
@@ -418,7 +434,12 @@ fn parquet_reads_back_with_the_csv_values() {
     let tmp = tempfile::tempdir().unwrap();
     let study = small_study(tmp.path(), "");
     let dir = tmp.path().join("out");
-    ok(&sortie(&["fleet", study.to_str().unwrap(), "--out", dir.to_str().unwrap()]));
+    ok(&sortie(&[
+        "fleet",
+        study.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]));
     let csv = fs::read_to_string(dir.join("samples.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();

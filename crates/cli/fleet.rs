@@ -8,8 +8,8 @@ use anyhow::{anyhow, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use sortie_planner::fleet::study::WorkloadSpec;
 use sortie_planner::fleet::{
-    ElectricalEvaluator, Evaluate, Evaluator, MissionEvaluator, Shard, Study, StudyHeader,
-    Summary, Workload,
+    ElectricalEvaluator, Evaluate, Evaluator, MissionEvaluator, Shard, Study, StudyHeader, Summary,
+    Workload,
 };
 
 use crate::inputs;
@@ -55,14 +55,10 @@ pub fn run_cmd(
     let count = shard.count(study.samples);
     let bar = progress_bar(count);
     let start = std::time::Instant::now();
-    let stats = sortie_planner::fleet::run(
-        &study,
-        eval.as_ref(),
-        shard,
-        threads,
-        &mut writer,
-        &|n| bar.inc(n),
-    )?;
+    let stats =
+        sortie_planner::fleet::run(&study, eval.as_ref(), shard, threads, &mut writer, &|n| {
+            bar.inc(n)
+        })?;
     let elapsed = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
     let (path, summary) = writer.finish()?;

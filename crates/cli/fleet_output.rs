@@ -23,12 +23,13 @@ use sortie_planner::fleet::summary::{
     binned_fraction, spearman, Influence, Percentiles, Proportion, ShardFile, RESULT_COLUMNS,
     SHARD_FORMAT, SUBSAMPLE_MAX,
 };
-use sortie_planner::fleet::{FleetError, SampleOutcome, SampleRow, Shard, Sink, StudyHeader, Summary};
+use sortie_planner::fleet::{
+    FleetError, SampleOutcome, SampleRow, Shard, Sink, StudyHeader, Summary,
+};
 use sortie_report::{
     format_f64, write_json, CdfFigure, HistogramFigure, OutputDir, ParquetColumn, ParquetType,
     ParquetWriter, ReportError, Series, XyFigure, DEFAULT_ROW_GROUP_ROWS,
 };
-
 
 /// What can go wrong while writing or merging a study's results.
 #[derive(Debug)]
@@ -75,7 +76,10 @@ impl std::fmt::Display for OutputError {
                 sample,
                 column,
                 value,
-            } => write!(f, "sample {sample}: column `{column}` is not finite ({value})"),
+            } => write!(
+                f,
+                "sample {sample}: column `{column}` is not finite ({value})"
+            ),
             OutputError::Order { previous, next } => {
                 write!(f, "rows out of order: sample {next} after {previous}")
             }
@@ -237,13 +241,7 @@ impl FleetWriter {
             }
             self.last_index = Some(r.index);
             let o = &r.outcome;
-            let values = [
-                o.flight_time_s,
-                o.charge_ah,
-                o.v_b_min_v,
-                o.soc_end,
-                o.laps,
-            ];
+            let values = [o.flight_time_s, o.charge_ah, o.v_b_min_v, o.soc_end, o.laps];
             let names = ["flight_time_s", "charge_ah", "v_b_min_v", "soc_end", "laps"];
             for (v, name) in values.iter().zip(names) {
                 if !v.is_finite() {
@@ -476,7 +474,6 @@ impl Sink for FleetWriter {
         self.push(rows).map_err(|e| FleetError::Sink(Box::new(e)))
     }
 }
-
 
 fn merge_err(dir: &Path, reason: impl Into<String>) -> OutputError {
     OutputError::Merge {

@@ -440,7 +440,12 @@ fn sampled_wind_is_the_mission_wind_and_a_headwind_costs_charge() {
     }
     // Mirror symmetry: a crosswind from the left and from the right cost the same.
     let rel = (o[1].charge_ah - o[2].charge_ah).abs() / o[1].charge_ah;
-    assert!(rel < 1e-9, "north {} south {}", o[1].charge_ah, o[2].charge_ah);
+    assert!(
+        rel < 1e-9,
+        "north {} south {}",
+        o[1].charge_ah,
+        o[2].charge_ah
+    );
     // 25 m/s of airspeed against the wind, far above the minimum-power speed where
     // parasitic power grows as V³, costs more than the calm 10 m/s and than the 5 m/s
     // the same wind leaves from behind.
@@ -570,14 +575,32 @@ fn bad_mission_studies_name_the_field() {
     let tmp = tempfile::tempdir().unwrap();
     east_leg(tmp.path(), "leg.toml", "");
     let cases: &[(&str, &str)] = &[
-        ("missions = [\"nope.toml\"]\nevaluate = \"check\"", "missions[0]"),
+        (
+            "missions = [\"nope.toml\"]\nevaluate = \"check\"",
+            "missions[0]",
+        ),
         ("missions = []\nevaluate = \"check\"", "missions"),
-        ("missions = [\"leg.toml\"]\nevaluate = \"optimize\"", "evaluate"),
+        (
+            "missions = [\"leg.toml\"]\nevaluate = \"optimize\"",
+            "evaluate",
+        ),
         ("missions = [\"leg.toml\"]\nevaluate = \"chek\"", "evaluate"),
-        ("missions = [\"leg.toml\"]\nevaluate = \"electrical\"", "missions"),
-        ("missions = [\"leg.toml\"]\nevaluate = \"check\"\nsoc_reserve = 0.3", "soc_reserve"),
-        ("missions = [\"leg.toml\"]\nevaluate = \"endurance\"\nlaps = 0", "laps"),
-        ("missions = [\"leg.toml\"]\nevaluate = \"check\"\ndt_s = 0", "dt_s"),
+        (
+            "missions = [\"leg.toml\"]\nevaluate = \"electrical\"",
+            "missions",
+        ),
+        (
+            "missions = [\"leg.toml\"]\nevaluate = \"check\"\nsoc_reserve = 0.3",
+            "soc_reserve",
+        ),
+        (
+            "missions = [\"leg.toml\"]\nevaluate = \"endurance\"\nlaps = 0",
+            "laps",
+        ),
+        (
+            "missions = [\"leg.toml\"]\nevaluate = \"check\"\ndt_s = 0",
+            "dt_s",
+        ),
         (
             &format!("missions = [\"leg.toml\"]\nevaluate = \"check\"\n{HOVER}"),
             "workload",

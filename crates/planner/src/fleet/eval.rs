@@ -273,9 +273,7 @@ impl Evaluator for ElectricalEvaluator {
         let s = run(&pt, inputs, &opts, &mut ()).map_err(|e| err(e.to_string()))?;
         let required_s = f64::from(self.laps) * self.workload.lap_s;
         let (feasible, failed) = match self.compute {
-            Compute::Check if s.end_reason != EndReason::TimeLimit => {
-                (false, s.end_reason.name())
-            }
+            Compute::Check if s.end_reason != EndReason::TimeLimit => (false, s.end_reason.name()),
             Compute::Check if s.soc_end < self.soc_reserve => (false, "soc_reserve"),
             Compute::Check => (true, "none"),
             Compute::Endurance if s.flight_time_s >= required_s - 0.5 * s.dt_s => (true, "none"),

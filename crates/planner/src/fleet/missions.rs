@@ -134,11 +134,7 @@ impl MissionEvaluator {
     }
 
     /// The mission and vehicle of sample `p`, its parameters applied.
-    fn apply(
-        &self,
-        m: &Prepared,
-        p: &SampleParams,
-    ) -> Result<(Mission, FlightVehicle), EvalError> {
+    fn apply(&self, m: &Prepared, p: &SampleParams) -> Result<(Mission, FlightVehicle), EvalError> {
         let mut mission = m.mission.clone();
         let mut vehicle = self.vehicle.clone();
         mission.file.battery_model = self.battery;

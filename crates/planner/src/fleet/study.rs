@@ -504,8 +504,7 @@ impl Study {
         }
         let missions: Vec<PathBuf> = f.missions.iter().map(|m| base.join(m)).collect();
         let mut mission_data = Vec::with_capacity(missions.len());
-        let (workload, laps, reference_density_kg_m3, compute) = if evaluate
-            == Evaluate::Electrical
+        let (workload, laps, reference_density_kg_m3, compute) = if evaluate == Evaluate::Electrical
         {
             if !missions.is_empty() {
                 return Err(field(
