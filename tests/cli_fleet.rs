@@ -11,6 +11,20 @@ fn sortie(args: &[&str]) -> Output {
         .expect("run sortie")
 }
 
+/// Whether the APC table the mission evaluator calibrates its rotors to is available
+/// (`SORTIE_DATA_DIR`, default `../shared/data`); prints SKIP when it is not.
+fn data_available() -> bool {
+    let dir = match std::env::var_os("SORTIE_DATA_DIR") {
+        Some(d) => PathBuf::from(d),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
+    };
+    let ok = dir.join("apc_propellers/PER3_5x37E-3.dat").is_file();
+    if !ok {
+        println!("SKIP: APC table not found under {}", dir.display());
+    }
+    ok
+}
+
 fn missions() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("missions")
 }
@@ -244,6 +258,9 @@ fn merge_with_a_missing_shard_exits_2() {
 
 #[test]
 fn the_demo_study_runs() {
+    if !data_available() {
+        return;
+    }
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("demo");
     // One shard of eight keeps the debug-build test quick; the study is the shipped one.
@@ -303,6 +320,9 @@ fn assert_deterministic(tmp: &Path, study: &Path, n: u32) -> PathBuf {
 
 #[test]
 fn mission_study_is_deterministic_across_threads_and_shards() {
+    if !data_available() {
+        return;
+    }
     let tmp = tempfile::tempdir().unwrap();
     let study = mission_study(tmp.path(), "", "");
     let dir = assert_deterministic(tmp.path(), &study, 3);
