@@ -1,74 +1,110 @@
-//! Times the quadrotor step on a synthetic 400 Hz load: `cargo run -p sortie-energy --release --example steps [STEPS]`.
+//! Times the quadrotor step on the benchmark's synthetic 400 Hz load (the same inputs as
+//! `benches/energy.rs`), for wall-clock checks and for `valgrind --tool=callgrind`
+//! instruction counts, which stay repeatable on a loaded machine:
+//!
+//! ```text
+//! cargo build --release -p sortie-energy --example steps
+//! target/release/examples/steps [--vehicle FILE] [--constant] [--steps N] [--reps R] [--pair]
+//! ```
+//!
+//! Default: `missions/vehicles/quad-4s2p.toml`, Thévenin, one single-pass run over
+//! 200 000 input rows (no repeat, no voltage cut-off), like `single_run` in the bench.
+//! `--pair` runs two such jobs through `run_batch` on a one-thread pool (the interleaved
+//! pair of `run_pair`) and reports steps per second of the core.
 use sortie_energy::*;
 
-fn main() {
-    let steps: usize = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(2_000_000);
-    let ocv = OcvConfig::Table {
-        level: Level::Cell,
-        soc: (0..=30).map(|i| i as f64 / 30.0).collect(),
-        v: (0..=30).map(|i| 3.0 + 1.2 * i as f64 / 30.0).collect(),
-        interpolation: ocv::Interpolation::Pchip,
-        allow_non_monotone: false,
-    };
-    let b = BatteryConfig {
-        cells_series: 4,
-        cells_parallel: 2,
-        values: Level::Pack,
-        capacity_mah: 4.0e6,
-        r0_ohm: 0.02,
-        rs_ohm: 0.01,
-        cs_f: 2500.0,
-        rl_ohm: 0.01,
-        cl_f: 7400.0,
-        v_nominal_cell_v: 3.7,
-        soc_initial: 1.0,
-        soc_min: 0.0,
-        v_cutoff_cell_v: None,
-        v_cutoff_pack_v: None,
-        ocv,
-    };
-    let m = MotorConfig {
-        kv_rpm_per_v: Some(2600.0),
-        kf_a_per_nm: None,
-        rm_ohm: 0.05,
-        i0_a: 0.0,
-    };
-    let e = EscConfig {
-        r_on_ohm: 0.0036,
-        t_on_ns: 45.0,
-        t_off_ns: 42.0,
-        f_pwm_hz: 16e3,
-        phase_factor: 3f64.sqrt(),
-        duty_max: 1.0,
-    };
-    let pt = Powertrain::from_config(4, &b, &m, &e, &LoadsConfig::default()).unwrap();
-    let n = 100_000;
-    let mut w = Vec::new();
-    let mut q = Vec::new();
-    for k in 0..n {
+#[derive(serde::Deserialize)]
+struct VehicleFile {
+    rotors: usize,
+    battery: BatteryConfig,
+    motor: MotorConfig,
+    esc: EscConfig,
+    #[serde(default)]
+    loads: LoadsConfig,
+}
+
+fn load(path: &str) -> Powertrain {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let table: toml::Table = toml::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let keep = ["rotors", "battery", "motor", "esc", "loads"];
+    let table: toml::Table = table
+        .into_iter()
+        .filter(|(k, _)| keep.contains(&k.as_str()))
+        .collect();
+    let v: VehicleFile = table.try_into().unwrap_or_else(|e| panic!("{path}: {e}"));
+    Powertrain::from_config(v.rotors, &v.battery, &v.motor, &v.esc, &v.loads)
+        .unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+/// The bench's load: speeds and torques around hover, changing every step.
+fn inputs(steps: usize, phase: f64) -> RotorInputs {
+    let mut w = Vec::with_capacity(4 * steps);
+    let mut q = Vec::with_capacity(4 * steps);
+    for k in 0..steps {
         for r in 0..4 {
-            let x = (k as f64 * 0.003 + r as f64).sin();
+            let x = (k as f64 * 0.003 + r as f64 + phase).sin();
             w.push(1150.0 + 150.0 * x);
             q.push(0.021 + 0.004 * x);
         }
     }
-    let inputs = RotorInputs::new(0.0025, 4, w, q, None).unwrap();
-    let opts = RunOptions {
-        repeat: true,
-        max_time_s: Some(steps as f64 * 0.0025),
-        ..RunOptions::for_vehicle(&pt, BatteryModel::Thevenin)
-    };
+    RotorInputs::new(0.0025, 4, w, q, None).unwrap()
+}
+
+fn main() {
+    let mut vehicle = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../missions/vehicles/quad-4s2p.toml"
+    )
+    .to_string();
+    let (mut model, mut steps, mut reps, mut pair) = (BatteryModel::Thevenin, 200_000, 1, false);
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        let mut val = || args.next().expect("a value after the flag");
+        match a.as_str() {
+            "--vehicle" => vehicle = val(),
+            "--constant" => model = BatteryModel::Constant,
+            "--steps" => steps = val().parse().expect("--steps N"),
+            "--reps" => reps = val().parse().expect("--reps R"),
+            "--pair" => pair = true,
+            other => panic!("unknown argument {other}"),
+        }
+    }
+    let pt = load(&vehicle);
+    let mut opts = RunOptions::for_vehicle(&pt, model);
+    opts.v_cutoff_v = None;
+    let (a, b) = (inputs(steps, 0.0), inputs(steps, 0.1));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("a one-thread pool");
+    let jobs = [&a, &b].map(|i| Job {
+        powertrain: &pt,
+        inputs: i,
+        options: opts,
+    });
     let t0 = std::time::Instant::now();
-    let s = run(&pt, &inputs, &opts, &mut ()).unwrap();
+    let mut total = 0u64;
+    let mut last = None;
+    for _ in 0..reps {
+        if pair {
+            for s in pool.install(|| run_batch(&jobs)) {
+                let s = s.unwrap();
+                total += s.steps;
+                last = Some(s);
+            }
+        } else {
+            let s = run(&pt, &a, &opts, &mut ()).unwrap();
+            total += s.steps;
+            last = Some(s);
+        }
+    }
     let dt = t0.elapsed().as_secs_f64();
+    let s = last.expect("at least one run");
     println!(
-        "{} steps in {:.3} s: {:.1} M steps/s ({:?})",
+        "{total} steps in {dt:.3} s: {:.1} M steps/s (last run: {} steps, {:?}, energy {:.6} Wh)",
+        total as f64 / dt / 1e6,
         s.steps,
-        dt,
-        s.steps as f64 / dt / 1e6,
-        s.end_reason
+        s.end_reason,
+        s.energy_wh
     );
 }

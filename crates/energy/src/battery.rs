@@ -165,10 +165,23 @@ impl BatteryState {
     /// OCV is evaluated at SoC clamped to [0, 1]; the run stops at the SoC floor.
     #[inline(always)]
     pub fn advance_thevenin(&mut self, d: &Discrete, ocv: &Ocv, i_b: f64) {
+        self.advance_thevenin_with(d, |s| ocv.eval(s), i_b);
+    }
+
+    /// [`BatteryState::advance_thevenin`] with the open-circuit voltage given as a
+    /// function of SoC (which must clamp SoC to [0, 1] like [`Ocv::eval`]); the run loop
+    /// passes one specialised to the curve's kind.
+    #[inline(always)]
+    pub(crate) fn advance_thevenin_with(
+        &mut self,
+        d: &Discrete,
+        v_oc: impl Fn(f64) -> f64,
+        i_b: f64,
+    ) {
         self.soc -= i_b * d.dt_over_cn;
         self.v_s = d.a_s * self.v_s - d.b_s * i_b;
         self.v_l = d.a_l * self.v_l - d.b_l * i_b;
-        self.v_oc = ocv.eval(self.soc);
+        self.v_oc = v_oc(self.soc);
         // Parenthesised so that only one addition follows the OCV lookup on the chain.
         self.v_b = self.v_oc + (self.v_s + self.v_l - d.r0 * i_b);
         self.i_prev = i_b;

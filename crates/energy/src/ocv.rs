@@ -82,10 +82,9 @@ pub struct OcvTable {
     /// For bucket b covering [b/B, (b+1)/B): the interval that contains b/B.
     bucket: Vec<u32>,
     /// M > 0 when every knot is a multiple of 1/M (M ≤ 4096): `coef` then holds one
-    /// cubic per grid cell, re-expanded exactly from its interval's cubic.
+    /// cubic per grid cell (M + 1 of them), re-expanded exactly from its interval's
+    /// cubic about the cell centre and in the cell variable (see `eval_grid`).
     grid_m: f64,
-    /// 1/M.
-    grid_h: f64,
 }
 
 /// Buckets of the table index over [0, 1].
@@ -211,10 +210,28 @@ impl Ocv {
     /// outside (reaching the SoC floor is a stop condition). Values outside are clamped.
     #[inline(always)]
     pub fn eval(&self, soc: f64) -> f64 {
-        let s = if soc > 0.0 { soc.min(1.0) } else { 0.0 };
+        let s = unit(soc);
         match self {
-            Ocv::Polynomial(c) => c.iter().fold(0.0, |acc, &ci| acc * s + ci),
+            Ocv::Polynomial(c) => match low_first8(c) {
+                Some(p) => estrin8(&p, s),
+                None => horner(c, s),
+            },
             Ocv::Table(t) => t.eval(s),
+        }
+    }
+
+    /// The curve in the form a run loop evaluates once per step: the variant matched
+    /// once per run, a polynomial of degree ≤ 7 copied inline. Same values as
+    /// [`Ocv::eval`] at every SoC in [0, 1].
+    #[inline]
+    pub(crate) fn kernel(&self) -> Kernel<'_> {
+        match self {
+            Ocv::Polynomial(c) => match low_first8(c) {
+                Some(p) => Kernel::Poly8(p),
+                None => Kernel::Poly(c),
+            },
+            Ocv::Table(t) if t.is_grid() => Kernel::Grid(t),
+            Ocv::Table(t) => Kernel::Search(t),
         }
     }
 
@@ -290,21 +307,22 @@ impl OcvTable {
         let (grid_m, coef) = match uniform_grid(&x) {
             Some(m) => {
                 let h = 1.0 / m as f64;
-                let cells = (0..m)
+                // Cells 0..M, plus cell M (centred on 1 + h/2, evaluated only at its left
+                // edge s = 1) so that the rounding lookup of `eval_grid` needs no clamp.
+                let cells = (0..=m)
                     .map(|k| {
-                        let s0 = k as f64 * h;
-                        let i = (x
-                            .partition_point(|&xi| xi <= s0 + 0.5 * h)
-                            .saturating_sub(1))
-                        .min(n - 2);
-                        // Re-expand interval i's cubic about s0 (Taylor, exact for cubics).
+                        let centre = (k as f64 + 0.5) * h;
+                        let i = x.partition_point(|&xi| xi <= centre).saturating_sub(1);
+                        let i = i.min(n - 2);
+                        // Re-expand interval i's cubic about the cell centre (Taylor, exact
+                        // for cubics), in the cell variable t = (s − centre)·M ∈ [−½, ½].
                         let [a0, a1, a2, a3] = coef[i];
-                        let d = s0 - x[i];
+                        let d = centre - x[i];
                         [
                             ((a3 * d + a2) * d + a1) * d + a0,
-                            (3.0 * a3 * d + 2.0 * a2) * d + a1,
-                            3.0 * a3 * d + a2,
-                            a3,
+                            ((3.0 * a3 * d + 2.0 * a2) * d + a1) * h,
+                            (3.0 * a3 * d + a2) * h * h,
+                            a3 * h * h * h,
                         ]
                     })
                     .collect();
@@ -318,28 +336,62 @@ impl OcvTable {
             coef,
             bucket,
             grid_m,
-            grid_h: if grid_m > 0.0 { 1.0 / grid_m } else { 0.0 },
         }
+    }
+
+    /// Whether every knot lies on a grid k/M, so that [`OcvTable::eval_grid`] applies.
+    #[inline(always)]
+    pub(crate) fn is_grid(&self) -> bool {
+        self.grid_m > 0.0
+    }
+
+    /// `M` of the grid (0 when the knots are not on one).
+    #[inline(always)]
+    pub(crate) fn grid_m(&self) -> f64 {
+        self.grid_m
     }
 
     #[inline(always)]
     fn eval(&self, s: f64) -> f64 {
-        let (i, dx) = if self.grid_m > 0.0 {
-            // Every knot lies on the grid k/M: cell k is one interval's cubic, exactly.
-            let u = s * self.grid_m;
-            let k = (u as usize).min(self.coef.len() - 1);
-            (k, (u - k as f64) * self.grid_h)
+        if self.grid_m > 0.0 {
+            self.eval_grid(s * self.grid_m - 0.5)
         } else {
-            let b = ((s * BUCKETS as f64) as usize).min(BUCKETS - 1);
-            let mut i = self.bucket[b] as usize;
-            let last = self.coef.len() - 1;
-            while i < last && s >= self.x[i + 1] {
-                i += 1;
-            }
-            (i, s - self.x[i])
-        };
-        let c = &self.coef[i];
+            self.eval_search(s)
+        }
+    }
+
+    /// Grid tables: the value at `u = s·M − ½` for s in [0, 1] (u in [−½, M − ½]).
+    ///
+    /// Cell k covers s in [k/M, (k+1)/M] and is one interval's cubic in the centred cell
+    /// variable t = u − k ∈ [−½, ½]. k = round(u) comes from adding 1.5·2⁵² (the sum is
+    /// rounded to an integer, whose low mantissa bits are k): no float→integer
+    /// conversion, no floor, no multiply after it — the shortest dependency chain from
+    /// SoC to V_OC. A tie (u = k + ½, a knot) may pick either neighbour; both cubics
+    /// meet there.
+    #[inline(always)]
+    pub(crate) fn eval_grid(&self, u: f64) -> f64 {
+        const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5·2⁵²
+        let r = u + MAGIC;
+        let k = r.to_bits().wrapping_sub(MAGIC.to_bits()) as usize;
+        let t = u - (r - MAGIC);
+        // k ≤ M for u in range; the `min` only keeps an out-of-range u from indexing out.
+        let c = &self.coef[k.min(self.coef.len() - 1)];
         // Estrin's scheme: shorter dependency chain than Horner for a cubic.
+        let t2 = t * t;
+        (c[0] + c[1] * t) + t2 * (c[2] + c[3] * t)
+    }
+
+    /// Tables off a grid: bucket index, then a short forward search.
+    #[inline(always)]
+    pub(crate) fn eval_search(&self, s: f64) -> f64 {
+        let b = ((s * BUCKETS as f64) as usize).min(BUCKETS - 1);
+        let mut i = self.bucket[b] as usize;
+        let last = self.coef.len() - 1;
+        while i < last && s >= self.x[i + 1] {
+            i += 1;
+        }
+        let dx = s - self.x[i];
+        let c = &self.coef[i];
         let dx2 = dx * dx;
         (c[0] + c[1] * dx) + dx2 * (c[2] + c[3] * dx)
     }
@@ -348,6 +400,59 @@ impl OcvTable {
     pub fn points(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
         self.x.iter().copied().zip(self.y.iter().copied())
     }
+}
+
+/// An [`Ocv`] prepared for a run loop (see [`Ocv::kernel`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Kernel<'a> {
+    /// Table with knots on a grid k/M: evaluated by [`OcvTable::eval_grid`].
+    Grid(&'a OcvTable),
+    /// Table off a grid.
+    Search(&'a OcvTable),
+    /// Polynomial of degree ≤ 7, coefficients lowest power first, zero-padded.
+    Poly8([f64; 8]),
+    /// Polynomial of higher degree, highest power first.
+    Poly(&'a [f64]),
+}
+
+/// SoC clamped to [0, 1] (NaN → 0).
+#[inline(always)]
+pub(crate) fn unit(soc: f64) -> f64 {
+    if soc > 0.0 {
+        soc.min(1.0)
+    } else {
+        0.0
+    }
+}
+
+/// Coefficients highest power first → lowest first, padded to 8; `None` above degree 7.
+#[inline(always)]
+fn low_first8(c: &[f64]) -> Option<[f64; 8]> {
+    if c.len() > 8 {
+        return None;
+    }
+    let mut p = [0.0; 8];
+    for (pj, &cj) in p.iter_mut().zip(c.iter().rev()) {
+        *pj = cj;
+    }
+    Some(p)
+}
+
+/// Σ p_j s^j for j < 8 by Estrin's scheme: the longest dependency chain is three
+/// multiplications and three additions deep (Horner's would be seven of each).
+#[inline(always)]
+pub(crate) fn estrin8(p: &[f64; 8], s: f64) -> f64 {
+    let s2 = s * s;
+    let s4 = s2 * s2;
+    let lo = (p[0] + p[1] * s) + s2 * (p[2] + p[3] * s);
+    let hi = (p[4] + p[5] * s) + s2 * (p[6] + p[7] * s);
+    lo + s4 * hi
+}
+
+/// Horner's scheme, coefficients highest power first.
+#[inline(always)]
+pub(crate) fn horner(c: &[f64], s: f64) -> f64 {
+    c.iter().fold(0.0, |acc, &ci| acc * s + ci)
 }
 
 /// The smallest M ≤ 4096 such that every knot is k/M (to 1e-12), if any.

@@ -3,7 +3,8 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::battery::{BatteryModel, BatteryState};
+use crate::battery::{BatteryModel, BatteryState, Discrete};
+use crate::ocv::{estrin8, horner, unit, Kernel};
 use crate::error::InputError;
 use crate::esc::Branch;
 use crate::powertrain::{Powertrain, StepLoads, MAX_ROTORS};
@@ -448,6 +449,64 @@ pub fn run<O: Observer>(
     })
 }
 
+/// How the pack advances in a run loop: the battery model, and for the Thévenin model
+/// the OCV curve already matched to its kind, so that the loop is compiled once per
+/// kind with no per-step dispatch.
+trait Pack: Copy {
+    /// Thévenin (chemical energy Σ V_OC·I_B and the RC terms) or constant voltage.
+    const THEVENIN: bool;
+    /// Advances the state by one step under `i_b` (eq. 1–4, or eq. 1 alone).
+    fn advance(&self, st: &mut BatteryState, d: &Discrete, i_b: f64);
+}
+
+/// The constant-voltage baseline.
+#[derive(Clone, Copy)]
+struct ConstantPack;
+
+impl Pack for ConstantPack {
+    const THEVENIN: bool = false;
+    #[inline(always)]
+    fn advance(&self, st: &mut BatteryState, d: &Discrete, i_b: f64) {
+        st.advance_constant(d, i_b);
+    }
+}
+
+/// The Thévenin pack with its OCV as a function of SoC (clamping to [0, 1] included).
+#[derive(Clone, Copy)]
+struct TheveninPack<F>(F);
+
+impl<F: Fn(f64) -> f64 + Copy> Pack for TheveninPack<F> {
+    const THEVENIN: bool = true;
+    #[inline(always)]
+    fn advance(&self, st: &mut BatteryState, d: &Discrete, i_b: f64) {
+        st.advance_thevenin_with(d, self.0, i_b);
+    }
+}
+
+/// Something to do with a [`Pack`] of whatever type the vehicle and model call for.
+trait WithPack {
+    type Out;
+    fn call<P: Pack>(self, pack: P) -> Self::Out;
+}
+
+/// Calls `f` with the pack of `pt` under `model`. The OCV closures give the same values
+/// as [`crate::Ocv::eval`].
+#[inline(always)]
+fn with_pack<W: WithPack>(pt: &Powertrain, model: BatteryModel, f: W) -> W::Out {
+    match model {
+        BatteryModel::Constant => f.call(ConstantPack),
+        BatteryModel::Thevenin => match pt.battery.ocv.kernel() {
+            Kernel::Grid(t) => {
+                let m = t.grid_m();
+                f.call(TheveninPack(move |s: f64| t.eval_grid(unit(s) * m - 0.5)))
+            }
+            Kernel::Search(t) => f.call(TheveninPack(move |s: f64| t.eval_search(unit(s)))),
+            Kernel::Poly8(p) => f.call(TheveninPack(move |s: f64| estrin8(&p, unit(s)))),
+            Kernel::Poly(c) => f.call(TheveninPack(move |s: f64| horner(c, unit(s)))),
+        },
+    }
+}
+
 /// The run loop for `N` rotors (`N = 0`: any number).
 fn run_n<O: Observer, const N: usize>(
     pt: &Powertrain,
@@ -455,22 +514,45 @@ fn run_n<O: Observer, const N: usize>(
     opts: &RunOptions,
     obs: &mut O,
 ) -> RunSummary {
-    let mut lane = Lane::new(pt, inputs, opts);
-    let mut branches = [Branch::default(); MAX_ROTORS];
-    let end = loop {
-        if let Some(end) = lane.step::<O, N>(obs, &mut branches) {
-            break end;
+    struct Single<'a, 'o, O, const N: usize> {
+        pt: &'a Powertrain,
+        inputs: &'a RotorInputs,
+        opts: &'a RunOptions,
+        obs: &'o mut O,
+    }
+    impl<O: Observer, const N: usize> WithPack for Single<'_, '_, O, N> {
+        type Out = RunSummary;
+        #[inline(always)]
+        fn call<P: Pack>(self, pack: P) -> RunSummary {
+            let mut lane = Lane::new(self.pt, self.inputs, self.opts, pack);
+            let mut branches = [Branch::default(); MAX_ROTORS];
+            let end = loop {
+                if let Some(end) = lane.step::<O, N>(self.obs, &mut branches) {
+                    break end;
+                }
+            };
+            lane.finish(end)
         }
-    };
-    lane.finish(end)
+    }
+    with_pack(
+        pt,
+        opts.model,
+        Single::<O, N> {
+            pt,
+            inputs,
+            opts,
+            obs,
+        },
+    )
 }
 
 /// One run in progress: its inputs, options, battery state and running sums.
-struct Lane<'a> {
+struct Lane<'a, P> {
     pt: &'a Powertrain,
     inputs: &'a RotorInputs,
     opts: &'a RunOptions,
-    disc: crate::battery::Discrete,
+    pack: P,
+    disc: Discrete,
     st: BatteryState,
     acc: Acc,
     k: u64,
@@ -478,11 +560,10 @@ struct Lane<'a> {
     soc_at_lap_start: f64,
     max_steps: u64,
     cutoff: f64,
-    thevenin: bool,
 }
 
-impl<'a> Lane<'a> {
-    fn new(pt: &'a Powertrain, inputs: &'a RotorInputs, opts: &'a RunOptions) -> Self {
+impl<'a, P: Pack> Lane<'a, P> {
+    fn new(pt: &'a Powertrain, inputs: &'a RotorInputs, opts: &'a RunOptions, pack: P) -> Self {
         let dt = inputs.dt_s();
         let st = pt.battery.initial_state(opts.model, opts.soc_initial);
         let time_limit = opts
@@ -496,6 +577,7 @@ impl<'a> Lane<'a> {
             pt,
             inputs,
             opts,
+            pack,
             disc: pt.battery.discretize(dt),
             acc: Acc::new(st.v_b),
             st,
@@ -504,7 +586,6 @@ impl<'a> Lane<'a> {
             soc_at_lap_start: st.soc,
             max_steps,
             cutoff: opts.v_cutoff_v.unwrap_or(f64::NEG_INFINITY),
-            thevenin: opts.model == BatteryModel::Thevenin,
         }
     }
 
@@ -540,16 +621,10 @@ impl<'a> Lane<'a> {
                 &[]
             },
         });
-        self.acc.add(st, &loads, i_aux, self.disc.r0, self.thevenin);
-        if self.thevenin {
-            st.advance_thevenin(&self.disc, &pt.battery.ocv, loads.i_b);
-        } else {
-            st.advance_constant(&self.disc, loads.i_b);
-        }
+        self.acc.add::<P>(st, &loads, i_aux, self.disc.r0);
+        self.pack.advance(st, &self.disc, loads.i_b);
         self.k += 1;
-        if st.v_b < self.acc.v_b_min {
-            self.acc.v_b_min = st.v_b;
-        }
+        self.acc.v_b_min = self.acc.v_b_min.min(st.v_b);
         if st.soc <= self.opts.soc_min {
             return Some(EndReason::SocFloor);
         }
@@ -595,10 +670,31 @@ impl<'a> Lane<'a> {
 /// does the work of both in little more than the time of one. Bit-identical to running
 /// them one after the other.
 fn run_pair(a: &Job<'_>, b: &Job<'_>) -> [RunSummary; 2] {
-    let (mut la, mut lb) = (
-        Lane::new(a.powertrain, a.inputs, &a.options),
-        Lane::new(b.powertrain, b.inputs, &b.options),
-    );
+    struct First<'j, 'a>(&'j Job<'a>, &'j Job<'a>);
+    struct Second<'j, 'a, P>(&'j Job<'a>, &'j Job<'a>, P);
+    impl WithPack for First<'_, '_> {
+        type Out = [RunSummary; 2];
+        #[inline(always)]
+        fn call<P: Pack>(self, pa: P) -> Self::Out {
+            let b = self.1;
+            with_pack(b.powertrain, b.options.model, Second(self.0, b, pa))
+        }
+    }
+    impl<PA: Pack> WithPack for Second<'_, '_, PA> {
+        type Out = [RunSummary; 2];
+        #[inline(always)]
+        fn call<PB: Pack>(self, pb: PB) -> Self::Out {
+            let (a, b) = (self.0, self.1);
+            let la = Lane::new(a.powertrain, a.inputs, &a.options, self.2);
+            let lb = Lane::new(b.powertrain, b.inputs, &b.options, pb);
+            lockstep(la, lb)
+        }
+    }
+    with_pack(a.powertrain, a.options.model, First(a, b))
+}
+
+/// The loop of [`run_pair`].
+fn lockstep<PA: Pack, PB: Pack>(mut la: Lane<'_, PA>, mut lb: Lane<'_, PB>) -> [RunSummary; 2] {
     let mut br = [Branch::default(); MAX_ROTORS];
     let (mut ea, mut eb) = (None, None);
     while ea.is_none() && eb.is_none() {
@@ -627,6 +723,16 @@ fn run_pair(a: &Job<'_>, b: &Job<'_>) -> [RunSummary; 2] {
 /// every row was used ⌊steps/n⌋ times and rows below `steps mod n` once more: summing
 /// each row once or twice after the run gives the same totals as summing every step,
 /// without spending registers in the loop on them.
+///
+/// The sums are taken over four raw input moments (Σ Q·ω, Σ Q², Σ Q, Σ ω over all
+/// rotors of the rows), in a flat pass four lanes wide that the compiler vectorises;
+/// with I_MAC = K_F·Q + I_0 (eq. 10) and V_MAC = I_MAC·R_m + ω/K_V (eq. 11) every term
+/// is a combination of them:
+///
+/// ```text
+/// Σ I_MAC² = K_F²·ΣQ² + 2·K_F·I_0·ΣQ + n·I_0²      copper = R_m·Σ I_MAC²
+/// Σ (ω/K_V)·I_MAC = (K_F·ΣQω + I_0·Σω)/K_V         Σ V_MAC·I_MAC = copper + that
+/// ```
 #[derive(Debug, Default)]
 struct RowSums {
     p_mech: f64,
@@ -637,38 +743,72 @@ struct RowSums {
     i_aux: f64,
 }
 
+/// Σ Q·ω, Σ Q², Σ Q, Σ ω and the count over flat, equally long speed and torque slices.
+fn moments(omega: &[f64], torque: &[f64]) -> [f64; 5] {
+    const L: usize = 4;
+    let mut acc = [[0.0f64; L]; 4];
+    let (wc, qc) = (omega.chunks_exact(L), torque.chunks_exact(L));
+    let (wr, qr) = (wc.remainder(), qc.remainder());
+    for (w, q) in wc.zip(qc) {
+        for l in 0..L {
+            acc[0][l] += q[l] * w[l];
+            acc[1][l] += q[l] * q[l];
+            acc[2][l] += q[l];
+            acc[3][l] += w[l];
+        }
+    }
+    for (l, (&w, &q)) in wr.iter().zip(qr).enumerate() {
+        acc[0][l] += q * w;
+        acc[1][l] += q * q;
+        acc[2][l] += q;
+        acc[3][l] += w;
+    }
+    let lanes = |a: [f64; L]| (a[0] + a[1]) + (a[2] + a[3]);
+    [
+        lanes(acc[0]),
+        lanes(acc[1]),
+        lanes(acc[2]),
+        lanes(acc[3]),
+        omega.len() as f64,
+    ]
+}
+
 impl RowSums {
     fn over(pt: &Powertrain, inputs: &RotorInputs, steps: u64) -> Self {
         let n = inputs.len() as u64;
         let (laps, partial) = (steps / n, (steps % n) as usize);
-        let row_terms = |rows: std::ops::Range<usize>| {
-            let mut t = RowSums::default();
-            for r in rows {
-                // The input-only terms of `loads` do not depend on V_B; any V_B will do.
-                let l = pt.loads(1.0, inputs.omega(r), inputs.torque(r), 0.0);
-                t.p_mech += l.p_mech_w;
-                t.p_copper += l.p_copper_w;
-                t.p_no_load += l.p_no_load_w;
-                t.p_conversion += l.p_conversion_w;
-                t.p_sw += l.p_sw_w;
-                t.i_aux += inputs.i_aux(r).unwrap_or(pt.i_aux_a);
-            }
-            t
-        };
-        let whole = if laps > 0 {
-            row_terms(0..n as usize)
-        } else {
-            RowSums::default()
-        };
-        let part = row_terms(0..partial);
+        let r = inputs.rotors();
         let l = laps as f64;
+        let m = if laps > 0 {
+            moments(&inputs.omega_rad_s, &inputs.torque_nm)
+        } else {
+            [0.0; 5]
+        };
+        let p = moments(
+            &inputs.omega_rad_s[..partial * r],
+            &inputs.torque_nm[..partial * r],
+        );
+        let [s_qw, s_qq, s_q, s_w, cnt] = std::array::from_fn(|j| l * m[j] + p[j]);
+        let i_aux = match &inputs.i_aux_a {
+            Some(a) => {
+                let whole: f64 = if laps > 0 { a.iter().sum() } else { 0.0 };
+                l * whole + a[..partial].iter().sum::<f64>()
+            }
+            None => steps as f64 * pt.i_aux_a,
+        };
+        let (mo, e) = (&pt.motor, &pt.esc);
+        let (kf, i0) = (mo.kf_a_per_nm, mo.i0_a);
+        let s_imac2 = kf * kf * s_qq + 2.0 * kf * i0 * s_q + cnt * i0 * i0;
+        let p_emf = (kf * s_qw + i0 * s_w) * mo.inv_kv;
+        let p_copper = mo.rm_ohm * s_imac2;
+        let s_p = p_copper + p_emf;
         RowSums {
-            p_mech: l * whole.p_mech + part.p_mech,
-            p_copper: l * whole.p_copper + part.p_copper,
-            p_no_load: l * whole.p_no_load + part.p_no_load,
-            p_conversion: l * whole.p_conversion + part.p_conversion,
-            p_sw: l * whole.p_sw + part.p_sw,
-            i_aux: l * whole.i_aux + part.i_aux,
+            p_mech: s_qw,
+            p_copper,
+            p_no_load: p_emf - s_qw,
+            p_conversion: (e.phase_factor - 1.0) * s_p,
+            p_sw: e.half_tsw_f * e.phase_factor * s_p,
+            i_aux,
         }
     }
 }
@@ -709,7 +849,7 @@ impl Acc {
 
     /// Adds step k's contributions (powers; Δt is applied once at the end).
     #[inline(always)]
-    fn add(&mut self, st: &BatteryState, l: &StepLoads, i_aux: f64, r0: f64, thevenin: bool) {
+    fn add<P: Pack>(&mut self, st: &BatteryState, l: &StepLoads, i_aux: f64, r0: f64) {
         let i = l.i_b;
         self.sum_i_b += i;
         if i > self.max_i_b {
@@ -720,7 +860,7 @@ impl Acc {
         }
         self.saturated += u64::from(l.saturated);
         self.e_term += st.v_b * i;
-        if thevenin {
+        if P::THEVENIN {
             self.e_chem += st.v_oc * i;
             self.e_r0 += r0 * st.i_prev * i;
             self.e_rcs -= st.v_s * i;
