@@ -526,12 +526,14 @@ fn run_n<O: Observer, const N: usize>(
         fn call<P: Pack>(self, pack: P) -> RunSummary {
             let mut lane = Lane::new(self.pt, self.inputs, self.opts, pack);
             let mut branches = [Branch::default(); MAX_ROTORS];
+            let mut cur = lane.cur;
             let end = loop {
-                if let Some(end) = lane.step::<O, N>(self.obs, &mut branches) {
+                if let Some(end) = lane.step::<O, N>(&mut cur, self.obs, &mut branches) {
                     break end;
                 }
             };
-            lane.finish(end)
+            lane.cur = cur;
+            lane.finish::<N>(end)
         }
     }
     with_pack(
@@ -553,13 +555,21 @@ struct Lane<'a, P> {
     opts: &'a RunOptions,
     pack: P,
     disc: Discrete,
-    st: BatteryState,
     acc: Acc,
+    cur: Cursor,
+    max_steps: u64,
+    cutoff: f64,
+}
+
+/// What a run changes every step. The loops copy it out of the [`Lane`] into a local
+/// while they run, so that it stays in registers: the lane itself is in memory (its
+/// block flush is a call).
+#[derive(Clone, Copy)]
+struct Cursor {
+    st: BatteryState,
     k: u64,
     row: usize,
     soc_at_lap_start: f64,
-    max_steps: u64,
-    cutoff: f64,
 }
 
 impl<'a, P: Pack> Lane<'a, P> {
@@ -580,10 +590,12 @@ impl<'a, P: Pack> Lane<'a, P> {
             pack,
             disc: pt.battery.discretize(dt),
             acc: Acc::new(st.v_b),
-            st,
-            k: 0,
-            row: 0,
-            soc_at_lap_start: st.soc,
+            cur: Cursor {
+                st,
+                k: 0,
+                row: 0,
+                soc_at_lap_start: st.soc,
+            },
             max_steps,
             cutoff: opts.v_cutoff_v.unwrap_or(f64::NEG_INFINITY),
         }
@@ -594,11 +606,12 @@ impl<'a, P: Pack> Lane<'a, P> {
     #[inline(always)]
     fn step<O: Observer, const N: usize>(
         &mut self,
+        cur: &mut Cursor,
         obs: &mut O,
         branches: &mut [Branch; MAX_ROTORS],
     ) -> Option<EndReason> {
-        let (pt, inputs, st) = (self.pt, self.inputs, &mut self.st);
-        let row = self.row;
+        let (pt, inputs, st) = (self.pt, self.inputs, &mut cur.st);
+        let row = cur.row;
         let (mut omega, mut torque) = (inputs.omega(row), inputs.torque(row));
         if N > 0 {
             omega = &omega[..N];
@@ -610,8 +623,8 @@ impl<'a, P: Pack> Lane<'a, P> {
             pt.branches(st.v_b, omega, torque, branches);
         }
         obs.step(&StepRecord {
-            k: self.k,
-            t_s: self.k as f64 * inputs.dt_s(),
+            k: cur.k,
+            t_s: cur.k as f64 * inputs.dt_s(),
             input_row: row,
             state: st,
             loads: &loads,
@@ -621,10 +634,9 @@ impl<'a, P: Pack> Lane<'a, P> {
                 &[]
             },
         });
-        self.acc.add::<P>(st, &loads, i_aux, self.disc.r0);
+        self.acc.add::<P, N>(st, &loads, i_aux, row, inputs);
         self.pack.advance(st, &self.disc, loads.i_b);
-        self.k += 1;
-        self.acc.v_b_min = self.acc.v_b_min.min(st.v_b);
+        cur.k += 1;
         if st.soc <= self.opts.soc_min {
             return Some(EndReason::SocFloor);
         }
@@ -634,32 +646,34 @@ impl<'a, P: Pack> Lane<'a, P> {
         if st.v_b < self.cutoff {
             return Some(EndReason::VoltageCutoff);
         }
-        if self.k >= self.max_steps {
+        if cur.k >= self.max_steps {
             return Some(EndReason::TimeLimit);
         }
-        self.row += 1;
-        if self.row == inputs.len() {
+        cur.row += 1;
+        if cur.row == inputs.len() {
             if !self.opts.repeat {
                 return Some(EndReason::InputsExhausted);
             }
-            if st.soc >= self.soc_at_lap_start {
+            if st.soc >= cur.soc_at_lap_start {
                 return Some(EndReason::NoDischarge);
             }
-            self.soc_at_lap_start = st.soc;
-            self.row = 0;
+            cur.soc_at_lap_start = st.soc;
+            cur.row = 0;
         }
         None
     }
 
-    fn finish(&self, end: EndReason) -> RunSummary {
-        let rows = RowSums::over(self.pt, self.inputs, self.k);
+    fn finish<const N: usize>(&mut self, end: EndReason) -> RunSummary {
+        self.acc.flush::<P, N>(self.inputs);
+        let rows = RowSums::new(self.pt, &self.acc, self.cur.k);
         self.acc.finish(
+            self.disc.r0,
             self.opts.model,
             end,
-            self.k,
+            self.cur.k,
             self.inputs.dt_s(),
             self.inputs.len(),
-            &self.st,
+            &self.cur.st,
             &rows,
         )
     }
@@ -696,38 +710,35 @@ fn run_pair(a: &Job<'_>, b: &Job<'_>) -> [RunSummary; 2] {
 /// The loop of [`run_pair`].
 fn lockstep<PA: Pack, PB: Pack>(mut la: Lane<'_, PA>, mut lb: Lane<'_, PB>) -> [RunSummary; 2] {
     let mut br = [Branch::default(); MAX_ROTORS];
+    let (mut ca, mut cb) = (la.cur, lb.cur);
     let (mut ea, mut eb) = (None, None);
     while ea.is_none() && eb.is_none() {
-        ea = la.step::<(), 4>(&mut (), &mut br);
-        eb = lb.step::<(), 4>(&mut (), &mut br);
+        ea = la.step::<(), 4>(&mut ca, &mut (), &mut br);
+        eb = lb.step::<(), 4>(&mut cb, &mut (), &mut br);
     }
     while ea.is_none() {
-        ea = la.step::<(), 4>(&mut (), &mut br);
+        ea = la.step::<(), 4>(&mut ca, &mut (), &mut br);
     }
     while eb.is_none() {
-        eb = lb.step::<(), 4>(&mut (), &mut br);
+        eb = lb.step::<(), 4>(&mut cb, &mut (), &mut br);
     }
+    (la.cur, lb.cur) = (ca, cb);
     match (ea, eb) {
-        (Some(x), Some(y)) => [la.finish(x), lb.finish(y)],
+        (Some(x), Some(y)) => [la.finish::<4>(x), lb.finish::<4>(y)],
         // Unreachable: both loops above end only with Some.
         _ => [
-            la.finish(EndReason::TimeLimit),
-            lb.finish(EndReason::TimeLimit),
+            la.finish::<4>(EndReason::TimeLimit),
+            lb.finish::<4>(EndReason::TimeLimit),
         ],
     }
 }
 
 /// Sums over the steps of a run of the terms that depend on the inputs alone (not on the
 /// battery state): shaft power, copper loss, back-EMF power, ΣV_MAC·I_MAC and the
-/// auxiliary current. The loop visits rows 0, 1, …, n−1, 0, 1, … so after `steps` steps
-/// every row was used ⌊steps/n⌋ times and rows below `steps mod n` once more: summing
-/// each row once or twice after the run gives the same totals as summing every step,
-/// without spending registers in the loop on them.
-///
-/// The sums are taken over four raw input moments (Σ Q·ω, Σ Q², Σ Q, Σ ω over all
-/// rotors of the rows), in a flat pass four lanes wide that the compiler vectorises;
-/// with I_MAC = K_F·Q + I_0 (eq. 10) and V_MAC = I_MAC·R_m + ω/K_V (eq. 11) every term
-/// is a combination of them:
+/// auxiliary current. None of them is accumulated in the step loop: the loop's block
+/// flush (see [`Acc`]) sums four raw moments of the rows it used (Σ Q·ω, Σ Q², Σ Q, Σ ω
+/// over all rotors) while they are still in cache, and with I_MAC = K_F·Q + I_0
+/// (eq. 10) and V_MAC = I_MAC·R_m + ω/K_V (eq. 11) every term is a combination of them:
 ///
 /// ```text
 /// Σ I_MAC² = K_F²·ΣQ² + 2·K_F·I_0·ΣQ + n·I_0²      copper = R_m·Σ I_MAC²
@@ -743,59 +754,12 @@ struct RowSums {
     i_aux: f64,
 }
 
-/// Σ Q·ω, Σ Q², Σ Q, Σ ω and the count over flat, equally long speed and torque slices.
-fn moments(omega: &[f64], torque: &[f64]) -> [f64; 5] {
-    const L: usize = 4;
-    let mut acc = [[0.0f64; L]; 4];
-    let (wc, qc) = (omega.chunks_exact(L), torque.chunks_exact(L));
-    let (wr, qr) = (wc.remainder(), qc.remainder());
-    for (w, q) in wc.zip(qc) {
-        for l in 0..L {
-            acc[0][l] += q[l] * w[l];
-            acc[1][l] += q[l] * q[l];
-            acc[2][l] += q[l];
-            acc[3][l] += w[l];
-        }
-    }
-    for (l, (&w, &q)) in wr.iter().zip(qr).enumerate() {
-        acc[0][l] += q * w;
-        acc[1][l] += q * q;
-        acc[2][l] += q;
-        acc[3][l] += w;
-    }
-    let lanes = |a: [f64; L]| (a[0] + a[1]) + (a[2] + a[3]);
-    [
-        lanes(acc[0]),
-        lanes(acc[1]),
-        lanes(acc[2]),
-        lanes(acc[3]),
-        omega.len() as f64,
-    ]
-}
-
 impl RowSums {
-    fn over(pt: &Powertrain, inputs: &RotorInputs, steps: u64) -> Self {
-        let n = inputs.len() as u64;
-        let (laps, partial) = (steps / n, (steps % n) as usize);
-        let r = inputs.rotors();
-        let l = laps as f64;
-        let m = if laps > 0 {
-            moments(&inputs.omega_rad_s, &inputs.torque_nm)
-        } else {
-            [0.0; 5]
-        };
-        let p = moments(
-            &inputs.omega_rad_s[..partial * r],
-            &inputs.torque_nm[..partial * r],
-        );
-        let [s_qw, s_qq, s_q, s_w, cnt] = std::array::from_fn(|j| l * m[j] + p[j]);
-        let i_aux = match &inputs.i_aux_a {
-            Some(a) => {
-                let whole: f64 = if laps > 0 { a.iter().sum() } else { 0.0 };
-                l * whole + a[..partial].iter().sum::<f64>()
-            }
-            None => steps as f64 * pt.i_aux_a,
-        };
+    /// The terms from the input moments the run accumulated over its `steps` steps.
+    fn new(pt: &Powertrain, acc: &Acc, steps: u64) -> Self {
+        let total = |a: [f64; 4]| (a[0] + a[1]) + (a[2] + a[3]);
+        let [s_qw, s_qq, s_q, s_w] = acc.moments.map(total);
+        let cnt = (steps * pt.rotors as u64) as f64;
         let (mo, e) = (&pt.motor, &pt.esc);
         let (kf, i0) = (mo.kf_a_per_nm, mo.i0_a);
         let s_imac2 = kf * kf * s_qq + 2.0 * kf * i0 * s_q + cnt * i0 * i0;
@@ -808,73 +772,169 @@ impl RowSums {
             p_no_load: p_emf - s_qw,
             p_conversion: (e.phase_factor - 1.0) * s_p,
             p_sw: e.half_tsw_f * e.phase_factor * s_p,
-            i_aux,
+            i_aux: acc.sums[8][0] + acc.sums[8][1],
         }
     }
 }
 
+/// Steps whose per-step values are buffered before they are summed (see [`Acc`]).
+const BLOCK: usize = 32;
+
 /// Running sums of a run, in SI (J, A·s).
+///
+/// The step loop only writes each step's values into a small block; every [`BLOCK`]
+/// steps (and at the end) they are summed in a separate pass two steps wide. This keeps
+/// a dozen accumulators out of the registers of the step loop, whose time is set by the
+/// one dependency chain V_B → I_B → SoC → V_OC → V_B. The order of the additions
+/// depends only on the step count, so results stay deterministic.
 struct Acc {
-    sum_i_b: f64,
-    max_i_b: f64,
-    max_i_eps: f64,
-    v_b_min: f64,
+    n: usize,
+    i_b: [f64; BLOCK],
+    i_eps: [f64; BLOCK],
+    v_b: [f64; BLOCK],
+    v_oc: [f64; BLOCK],
+    v_s: [f64; BLOCK],
+    v_l: [f64; BLOCK],
+    i_prev: [f64; BLOCK],
+    i_aux: [f64; BLOCK],
+    p_cond: [f64; BLOCK],
+    /// Input row of each buffered step.
+    row: [usize; BLOCK],
     saturated: u64,
-    e_chem: f64,
-    e_term: f64,
-    e_r0: f64,
-    e_rcs: f64,
-    e_rcl: f64,
-    e_aux: f64,
-    e_cond: f64,
+    /// Sums, two lanes each: Σ I_B, Σ V_B·I_B, Σ V_OC·I_B, Σ I_B,k−1·I_B, Σ V_S·I_B,
+    /// Σ V_L·I_B, Σ V_B·I_aux, Σ P_C, Σ I_aux.
+    sums: [[f64; 2]; 9],
+    /// Input moments Σ Q·ω, Σ Q², Σ Q, Σ ω (see [`RowSums`]), four lanes each.
+    moments: [[f64; 4]; 4],
+    /// Maxima of I_B and I_EPS, minimum of V_B, two lanes each.
+    max_i_b: [f64; 2],
+    max_i_eps: [f64; 2],
+    v_b_min: [f64; 2],
 }
 
 impl Acc {
     fn new(v_b0: f64) -> Self {
         Self {
-            sum_i_b: 0.0,
-            max_i_b: f64::NEG_INFINITY,
-            max_i_eps: f64::NEG_INFINITY,
-            v_b_min: v_b0,
+            n: 0,
+            i_b: [0.0; BLOCK],
+            i_eps: [0.0; BLOCK],
+            v_b: [0.0; BLOCK],
+            v_oc: [0.0; BLOCK],
+            v_s: [0.0; BLOCK],
+            v_l: [0.0; BLOCK],
+            i_prev: [0.0; BLOCK],
+            i_aux: [0.0; BLOCK],
+            p_cond: [0.0; BLOCK],
+            row: [0; BLOCK],
             saturated: 0,
-            e_chem: 0.0,
-            e_term: 0.0,
-            e_r0: 0.0,
-            e_rcs: 0.0,
-            e_rcl: 0.0,
-            e_aux: 0.0,
-            e_cond: 0.0,
+            sums: [[0.0; 2]; 9],
+            moments: [[0.0; 4]; 4],
+            max_i_b: [f64::NEG_INFINITY; 2],
+            max_i_eps: [f64::NEG_INFINITY; 2],
+            v_b_min: [v_b0; 2],
         }
     }
 
-    /// Adds step k's contributions (powers; Δt is applied once at the end).
+    /// Records step k (its state and loads); sums the block when it is full.
     #[inline(always)]
-    fn add<P: Pack>(&mut self, st: &BatteryState, l: &StepLoads, i_aux: f64, r0: f64) {
-        let i = l.i_b;
-        self.sum_i_b += i;
-        if i > self.max_i_b {
-            self.max_i_b = i;
-        }
-        if l.i_eps > self.max_i_eps {
-            self.max_i_eps = l.i_eps;
+    fn add<P: Pack, const N: usize>(
+        &mut self,
+        st: &BatteryState,
+        l: &StepLoads,
+        i_aux: f64,
+        row: usize,
+        inputs: &RotorInputs,
+    ) {
+        let j = self.n;
+        if j < BLOCK {
+            self.row[j] = row;
+            self.i_b[j] = l.i_b;
+            self.i_eps[j] = l.i_eps;
+            self.v_b[j] = st.v_b;
+            self.v_oc[j] = st.v_oc;
+            self.v_s[j] = st.v_s;
+            self.v_l[j] = st.v_l;
+            self.i_prev[j] = st.i_prev;
+            self.i_aux[j] = i_aux;
+            self.p_cond[j] = l.p_cond_w;
         }
         self.saturated += u64::from(l.saturated);
-        self.e_term += st.v_b * i;
-        if P::THEVENIN {
-            self.e_chem += st.v_oc * i;
-            self.e_r0 += r0 * st.i_prev * i;
-            self.e_rcs -= st.v_s * i;
-            self.e_rcl -= st.v_l * i;
-        } else {
-            self.e_chem += st.v_b * i;
+        self.n = j + 1;
+        if self.n >= BLOCK {
+            self.flush::<P, N>(inputs);
         }
-        self.e_aux += st.v_b * i_aux;
-        self.e_cond += l.p_cond_w;
+    }
+
+    /// Sums the buffered steps into the lanes and empties the block; `N` as in
+    /// [`Lane::step`]. The rows the block used are still in cache, so the input
+    /// moments of [`RowSums`] are taken here too.
+    #[inline(never)]
+    fn flush<P: Pack, const N: usize>(&mut self, inputs: &RotorInputs) {
+        let n = self.n.min(BLOCK);
+        let mut s = self.sums;
+        let (mut mx, mut me, mut mn) = (self.max_i_b, self.max_i_eps, self.v_b_min);
+        let mut one = |l: usize, j: usize| {
+            let i = self.i_b[j];
+            let v_oc = if P::THEVENIN {
+                self.v_oc[j]
+            } else {
+                self.v_b[j]
+            };
+            s[0][l] += i;
+            s[1][l] += self.v_b[j] * i;
+            s[2][l] += v_oc * i;
+            if P::THEVENIN {
+                s[3][l] += self.i_prev[j] * i;
+                s[4][l] += self.v_s[j] * i;
+                s[5][l] += self.v_l[j] * i;
+            }
+            s[6][l] += self.v_b[j] * self.i_aux[j];
+            s[7][l] += self.p_cond[j];
+            s[8][l] += self.i_aux[j];
+            if i > mx[l] {
+                mx[l] = i;
+            }
+            if self.i_eps[j] > me[l] {
+                me[l] = self.i_eps[j];
+            }
+            // V_B,k for the block's steps (V_B,0 is the initial minimum; the state after
+            // the last step is folded in by `finish`).
+            if self.v_b[j] < mn[l] {
+                mn[l] = self.v_b[j];
+            }
+        };
+        for p in 0..n / 2 {
+            one(0, 2 * p);
+            one(1, 2 * p + 1);
+        }
+        if n % 2 == 1 {
+            one(0, n - 1);
+        }
+        self.sums = s;
+        (self.max_i_b, self.max_i_eps, self.v_b_min) = (mx, me, mn);
+        // Σ Q·ω, Σ Q², Σ Q, Σ ω over the rotors of the block's rows, one lane per
+        // rotor position modulo 4.
+        let r = if N > 0 { N } else { inputs.rotors() };
+        let mut m = self.moments;
+        for &row in &self.row[..n] {
+            let w = &inputs.omega_rad_s[row * r..(row + 1) * r];
+            let q = &inputs.torque_nm[row * r..(row + 1) * r];
+            for (i, (&w, &q)) in w.iter().zip(q).enumerate() {
+                let l = i & 3;
+                m[0][l] += q * w;
+                m[1][l] += q * q;
+                m[2][l] += q;
+                m[3][l] += w;
+            }
+        }
+        self.moments = m;
+        self.n = 0;
     }
 
     #[allow(clippy::too_many_arguments)]
     fn finish(
         &self,
+        r0: f64,
         model: BatteryModel,
         end: EndReason,
         steps: u64,
@@ -885,6 +945,13 @@ impl Acc {
     ) -> RunSummary {
         let n = steps as f64;
         let wh = dt / 3600.0;
+        let total = |j: usize| self.sums[j][0] + self.sums[j][1];
+        let (sum_i_b, e_term, e_chem) = (total(0), total(1), total(2));
+        let (e_r0, e_rcs, e_rcl) = (r0 * total(3), -total(4), -total(5));
+        let (e_aux, e_cond) = (total(6), total(7));
+        let max_i_b = self.max_i_b[0].max(self.max_i_b[1]);
+        let max_i_eps = self.max_i_eps[0].max(self.max_i_eps[1]);
+        let v_b_min = self.v_b_min[0].min(self.v_b_min[1]).min(st.v_b);
         RunSummary {
             battery_model: model,
             end_reason: end,
@@ -893,23 +960,23 @@ impl Acc {
             flight_time_s: n * dt,
             laps: n / n_in as f64,
             saturated_steps: self.saturated,
-            i_b_max_a: self.max_i_b,
-            i_b_mean_a: self.sum_i_b / n,
-            i_eps_max_a: self.max_i_eps,
-            i_eps_mean_a: (self.sum_i_b - rows.i_aux) / n,
-            charge_ah: self.sum_i_b * wh,
-            energy_wh: self.e_term * wh,
-            v_b_min_v: self.v_b_min,
+            i_b_max_a: max_i_b,
+            i_b_mean_a: sum_i_b / n,
+            i_eps_max_a: max_i_eps,
+            i_eps_mean_a: (sum_i_b - rows.i_aux) / n,
+            charge_ah: sum_i_b * wh,
+            energy_wh: e_term * wh,
+            v_b_min_v: v_b_min,
             v_b_end_v: st.v_b,
             soc_end: st.soc,
             breakdown: EnergyBreakdown {
-                chemical_wh: self.e_chem * wh,
-                r0_wh: self.e_r0 * wh,
-                rc_short_wh: self.e_rcs * wh,
-                rc_long_wh: self.e_rcl * wh,
-                terminal_wh: self.e_term * wh,
-                auxiliary_wh: self.e_aux * wh,
-                esc_conduction_wh: self.e_cond * wh,
+                chemical_wh: e_chem * wh,
+                r0_wh: e_r0 * wh,
+                rc_short_wh: e_rcs * wh,
+                rc_long_wh: e_rcl * wh,
+                terminal_wh: e_term * wh,
+                auxiliary_wh: e_aux * wh,
+                esc_conduction_wh: e_cond * wh,
                 esc_switching_wh: rows.p_sw * wh,
                 phase_conversion_wh: rows.p_conversion * wh,
                 motor_copper_wh: rows.p_copper * wh,
