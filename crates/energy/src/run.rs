@@ -757,8 +757,7 @@ struct RowSums {
 impl RowSums {
     /// The terms from the input moments the run accumulated over its `steps` steps.
     fn new(pt: &Powertrain, acc: &Acc, steps: u64) -> Self {
-        let total = |a: [f64; 4]| (a[0] + a[1]) + (a[2] + a[3]);
-        let [s_qw, s_qq, s_q, s_w] = acc.moments.map(total);
+        let [s_qw, s_qq, s_q, s_w] = acc.moments.map(|a| a[0] + a[1]);
         let cnt = (steps * pt.rotors as u64) as f64;
         let (mo, e) = (&pt.motor, &pt.esc);
         let (kf, i0) = (mo.kf_a_per_nm, mo.i0_a);
@@ -804,8 +803,8 @@ struct Acc {
     /// Sums, two lanes each: Σ I_B, Σ V_B·I_B, Σ V_OC·I_B, Σ I_B,k−1·I_B, Σ V_S·I_B,
     /// Σ V_L·I_B, Σ V_B·I_aux, Σ P_C, Σ I_aux.
     sums: [[f64; 2]; 9],
-    /// Input moments Σ Q·ω, Σ Q², Σ Q, Σ ω (see [`RowSums`]), four lanes each.
-    moments: [[f64; 4]; 4],
+    /// Input moments Σ Q·ω, Σ Q², Σ Q, Σ ω (see [`RowSums`]), two lanes each.
+    moments: [[f64; 2]; 4],
     /// Maxima of I_B and I_EPS, minimum of V_B, two lanes each.
     max_i_b: [f64; 2],
     max_i_eps: [f64; 2],
@@ -828,7 +827,7 @@ impl Acc {
             row: [0; BLOCK],
             saturated: 0,
             sums: [[0.0; 2]; 9],
-            moments: [[0.0; 4]; 4],
+            moments: [[0.0; 2]; 4],
             max_i_b: [f64::NEG_INFINITY; 2],
             max_i_eps: [f64::NEG_INFINITY; 2],
             v_b_min: [v_b0; 2],
@@ -866,71 +865,60 @@ impl Acc {
     }
 
     /// Sums the buffered steps into the lanes and empties the block; `N` as in
-    /// [`Lane::step`]. The rows the block used are still in cache, so the input
+    /// [`Lane::step`]. Each sum is its own two-lane loop over the block (which the
+    /// compiler vectorises). The rows the block used are still in cache, so the input
     /// moments of [`RowSums`] are taken here too.
     #[inline(never)]
     fn flush<P: Pack, const N: usize>(&mut self, inputs: &RotorInputs) {
         let n = self.n.min(BLOCK);
-        let mut s = self.sums;
-        let (mut mx, mut me, mut mn) = (self.max_i_b, self.max_i_eps, self.v_b_min);
-        let mut one = |l: usize, j: usize| {
-            let i = self.i_b[j];
-            let v_oc = if P::THEVENIN {
-                self.v_oc[j]
-            } else {
-                self.v_b[j]
-            };
-            s[0][l] += i;
-            s[1][l] += self.v_b[j] * i;
-            s[2][l] += v_oc * i;
-            if P::THEVENIN {
-                s[3][l] += self.i_prev[j] * i;
-                s[4][l] += self.v_s[j] * i;
-                s[5][l] += self.v_l[j] * i;
-            }
-            s[6][l] += self.v_b[j] * self.i_aux[j];
-            s[7][l] += self.p_cond[j];
-            s[8][l] += self.i_aux[j];
-            if i > mx[l] {
-                mx[l] = i;
-            }
-            if self.i_eps[j] > me[l] {
-                me[l] = self.i_eps[j];
-            }
-            // V_B,k for the block's steps (V_B,0 is the initial minimum; the state after
-            // the last step is folded in by `finish`).
-            if self.v_b[j] < mn[l] {
-                mn[l] = self.v_b[j];
-            }
+        let add = |acc: &mut [f64; 2], x: [f64; 2]| {
+            acc[0] += x[0];
+            acc[1] += x[1];
         };
-        for p in 0..n / 2 {
-            one(0, 2 * p);
-            one(1, 2 * p + 1);
+        let (i_b, v_b) = (&self.i_b[..n], &self.v_b[..n]);
+        add(&mut self.sums[0], lanes_sum(i_b));
+        add(&mut self.sums[1], lanes_dot(v_b, i_b));
+        if P::THEVENIN {
+            add(&mut self.sums[2], lanes_dot(&self.v_oc[..n], i_b));
+            add(&mut self.sums[3], lanes_dot(&self.i_prev[..n], i_b));
+            add(&mut self.sums[4], lanes_dot(&self.v_s[..n], i_b));
+            add(&mut self.sums[5], lanes_dot(&self.v_l[..n], i_b));
+        } else {
+            // Constant model: V_OC is the terminal voltage; no R_0 or RC terms.
+            add(&mut self.sums[2], lanes_dot(v_b, i_b));
         }
-        if n % 2 == 1 {
-            one(0, n - 1);
-        }
-        self.sums = s;
-        (self.max_i_b, self.max_i_eps, self.v_b_min) = (mx, me, mn);
-        // Σ Q·ω, Σ Q², Σ Q, Σ ω over the rotors of the block's rows, one lane per
-        // rotor position modulo 4.
+        add(&mut self.sums[6], lanes_dot(v_b, &self.i_aux[..n]));
+        add(&mut self.sums[7], lanes_sum(&self.p_cond[..n]));
+        add(&mut self.sums[8], lanes_sum(&self.i_aux[..n]));
+        lanes_max(&mut self.max_i_b, i_b);
+        lanes_max(&mut self.max_i_eps, &self.i_eps[..n]);
+        // V_B,k of the block's steps (V_B,0 is the initial minimum; the state after the
+        // last step is folded in by `finish`).
+        lanes_min(&mut self.v_b_min, v_b);
+        // Σ Q·ω, Σ Q², Σ Q, Σ ω over the rotors of the block's rows: one flat range
+        // unless the block wraps around the end of the inputs.
         let r = if N > 0 { N } else { inputs.rotors() };
-        let mut m = self.moments;
-        for &row in &self.row[..n] {
-            let w = &inputs.omega_rad_s[row * r..(row + 1) * r];
-            let q = &inputs.torque_nm[row * r..(row + 1) * r];
-            for (i, (&w, &q)) in w.iter().zip(q).enumerate() {
-                let l = i & 3;
-                m[0][l] += q * w;
-                m[1][l] += q * q;
-                m[2][l] += q;
-                m[3][l] += w;
+        let (om, tq) = (&inputs.omega_rad_s, &inputs.torque_nm);
+        let mut moments = |range: std::ops::Range<usize>| {
+            let (w, q) = (&om[range.clone()], &tq[range]);
+            add(&mut self.moments[0], lanes_dot(q, w));
+            add(&mut self.moments[1], lanes_dot(q, q));
+            add(&mut self.moments[2], lanes_sum(q));
+            add(&mut self.moments[3], lanes_sum(w));
+        };
+        if n > 0 {
+            let (first, last) = (self.row[0], self.row[n - 1]);
+            if last >= first && last - first == n - 1 {
+                moments(first * r..(last + 1) * r);
+            } else {
+                for j in 0..n {
+                    let row = self.row[j];
+                    moments(row * r..(row + 1) * r);
+                }
             }
         }
-        self.moments = m;
         self.n = 0;
     }
-
     #[allow(clippy::too_many_arguments)]
     fn finish(
         &self,
@@ -983,6 +971,65 @@ impl Acc {
                 motor_no_load_wh: rows.p_no_load * wh,
                 mechanical_wh: rows.p_mech * wh,
             },
+        }
+    }
+}
+
+/// Σ a_j·b_j in two lanes (even and odd j).
+#[inline(always)]
+fn lanes_dot(a: &[f64], b: &[f64]) -> [f64; 2] {
+    let mut s = [0.0; 2];
+    for (x, y) in a.chunks_exact(2).zip(b.chunks_exact(2)) {
+        s[0] += x[0] * y[0];
+        s[1] += x[1] * y[1];
+    }
+    if a.len() % 2 == 1 && b.len() == a.len() {
+        let j = a.len() - 1;
+        s[0] += a[j] * b[j];
+    }
+    s
+}
+
+/// Σ a_j in two lanes (even and odd j).
+#[inline(always)]
+fn lanes_sum(a: &[f64]) -> [f64; 2] {
+    let mut s = [0.0; 2];
+    for x in a.chunks_exact(2) {
+        s[0] += x[0];
+        s[1] += x[1];
+    }
+    if let [.., last] = a {
+        if a.len() % 2 == 1 {
+            s[0] += last;
+        }
+    }
+    s
+}
+
+/// Running maximum in two lanes (NaN never replaces a value).
+#[inline(always)]
+fn lanes_max(m: &mut [f64; 2], a: &[f64]) {
+    for x in a.chunks_exact(2) {
+        m[0] = if x[0] > m[0] { x[0] } else { m[0] };
+        m[1] = if x[1] > m[1] { x[1] } else { m[1] };
+    }
+    if let [.., last] = a {
+        if a.len() % 2 == 1 && *last > m[0] {
+            m[0] = *last;
+        }
+    }
+}
+
+/// Running minimum in two lanes (NaN never replaces a value).
+#[inline(always)]
+fn lanes_min(m: &mut [f64; 2], a: &[f64]) {
+    for x in a.chunks_exact(2) {
+        m[0] = if x[0] < m[0] { x[0] } else { m[0] };
+        m[1] = if x[1] < m[1] { x[1] } else { m[1] };
+    }
+    if let [.., last] = a {
+        if a.len() % 2 == 1 && *last < m[0] {
+            m[0] = *last;
         }
     }
 }
