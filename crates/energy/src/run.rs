@@ -4,9 +4,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::battery::{BatteryModel, BatteryState, Discrete};
-use crate::ocv::{estrin8, horner, unit, Kernel};
 use crate::error::InputError;
 use crate::esc::Branch;
+use crate::ocv::{estrin8, horner, unit, Kernel};
 use crate::powertrain::{Powertrain, StepLoads, MAX_ROTORS};
 
 /// Rotor inputs on a uniform time grid, stored row-major (`step * rotors + rotor`).
@@ -911,8 +911,7 @@ impl Acc {
             if last >= first && last - first == n - 1 {
                 moments(first * r..(last + 1) * r);
             } else {
-                for j in 0..n {
-                    let row = self.row[j];
+                for &row in &self.row[..n] {
                     moments(row * r..(row + 1) * r);
                 }
             }
