@@ -3,9 +3,10 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::battery::{BatteryModel, BatteryState};
+use crate::battery::{BatteryModel, BatteryState, Discrete};
 use crate::error::InputError;
 use crate::esc::Branch;
+use crate::ocv::{estrin8, horner, unit, Kernel};
 use crate::powertrain::{Powertrain, StepLoads, MAX_ROTORS};
 
 /// Rotor inputs on a uniform time grid, stored row-major (`step * rotors + rotor`).
@@ -448,6 +449,64 @@ pub fn run<O: Observer>(
     })
 }
 
+/// How the pack advances in a run loop: the battery model, and for the Thévenin model
+/// the OCV curve already matched to its kind, so that the loop is compiled once per
+/// kind with no per-step dispatch.
+trait Pack: Copy {
+    /// Thévenin (chemical energy Σ V_OC·I_B and the RC terms) or constant voltage.
+    const THEVENIN: bool;
+    /// Advances the state by one step under `i_b` (eq. 1–4, or eq. 1 alone).
+    fn advance(&self, st: &mut BatteryState, d: &Discrete, i_b: f64);
+}
+
+/// The constant-voltage baseline.
+#[derive(Clone, Copy)]
+struct ConstantPack;
+
+impl Pack for ConstantPack {
+    const THEVENIN: bool = false;
+    #[inline(always)]
+    fn advance(&self, st: &mut BatteryState, d: &Discrete, i_b: f64) {
+        st.advance_constant(d, i_b);
+    }
+}
+
+/// The Thévenin pack with its OCV as a function of SoC (clamping to [0, 1] included).
+#[derive(Clone, Copy)]
+struct TheveninPack<F>(F);
+
+impl<F: Fn(f64) -> f64 + Copy> Pack for TheveninPack<F> {
+    const THEVENIN: bool = true;
+    #[inline(always)]
+    fn advance(&self, st: &mut BatteryState, d: &Discrete, i_b: f64) {
+        st.advance_thevenin_with(d, self.0, i_b);
+    }
+}
+
+/// Something to do with a [`Pack`] of whatever type the vehicle and model call for.
+trait WithPack {
+    type Out;
+    fn call<P: Pack>(self, pack: P) -> Self::Out;
+}
+
+/// Calls `f` with the pack of `pt` under `model`. The OCV closures give the same values
+/// as [`crate::Ocv::eval`].
+#[inline(always)]
+fn with_pack<W: WithPack>(pt: &Powertrain, model: BatteryModel, f: W) -> W::Out {
+    match model {
+        BatteryModel::Constant => f.call(ConstantPack),
+        BatteryModel::Thevenin => match pt.battery.ocv.kernel() {
+            Kernel::Grid(t) => {
+                let m = t.grid_m();
+                f.call(TheveninPack(move |s: f64| t.eval_grid(unit(s) * m - 0.5)))
+            }
+            Kernel::Search(t) => f.call(TheveninPack(move |s: f64| t.eval_search(unit(s)))),
+            Kernel::Poly8(p) => f.call(TheveninPack(move |s: f64| estrin8(&p, unit(s)))),
+            Kernel::Poly(c) => f.call(TheveninPack(move |s: f64| horner(c, unit(s)))),
+        },
+    }
+}
+
 /// The run loop for `N` rotors (`N = 0`: any number).
 fn run_n<O: Observer, const N: usize>(
     pt: &Powertrain,
@@ -455,34 +514,66 @@ fn run_n<O: Observer, const N: usize>(
     opts: &RunOptions,
     obs: &mut O,
 ) -> RunSummary {
-    let mut lane = Lane::new(pt, inputs, opts);
-    let mut branches = [Branch::default(); MAX_ROTORS];
-    let end = loop {
-        if let Some(end) = lane.step::<O, N>(obs, &mut branches) {
-            break end;
+    struct Single<'a, 'o, O, const N: usize> {
+        pt: &'a Powertrain,
+        inputs: &'a RotorInputs,
+        opts: &'a RunOptions,
+        obs: &'o mut O,
+    }
+    impl<O: Observer, const N: usize> WithPack for Single<'_, '_, O, N> {
+        type Out = RunSummary;
+        #[inline(always)]
+        fn call<P: Pack>(self, pack: P) -> RunSummary {
+            let mut lane = Lane::new(self.pt, self.inputs, self.opts, pack);
+            let mut branches = [Branch::default(); MAX_ROTORS];
+            let mut cur = lane.cur;
+            let end = loop {
+                if let Some(end) = lane.step::<O, N>(&mut cur, self.obs, &mut branches) {
+                    break end;
+                }
+            };
+            lane.cur = cur;
+            lane.finish::<N>(end)
         }
-    };
-    lane.finish(end)
+    }
+    with_pack(
+        pt,
+        opts.model,
+        Single::<O, N> {
+            pt,
+            inputs,
+            opts,
+            obs,
+        },
+    )
 }
 
 /// One run in progress: its inputs, options, battery state and running sums.
-struct Lane<'a> {
+struct Lane<'a, P> {
     pt: &'a Powertrain,
     inputs: &'a RotorInputs,
     opts: &'a RunOptions,
-    disc: crate::battery::Discrete,
-    st: BatteryState,
+    pack: P,
+    disc: Discrete,
     acc: Acc,
+    cur: Cursor,
+    max_steps: u64,
+    cutoff: f64,
+}
+
+/// What a run changes every step. The loops copy it out of the [`Lane`] into a local
+/// while they run, so that it stays in registers: the lane itself is in memory (its
+/// block flush is a call).
+#[derive(Clone, Copy)]
+struct Cursor {
+    st: BatteryState,
     k: u64,
     row: usize,
     soc_at_lap_start: f64,
-    max_steps: u64,
-    cutoff: f64,
-    thevenin: bool,
 }
 
-impl<'a> Lane<'a> {
-    fn new(pt: &'a Powertrain, inputs: &'a RotorInputs, opts: &'a RunOptions) -> Self {
+impl<'a, P: Pack> Lane<'a, P> {
+    fn new(pt: &'a Powertrain, inputs: &'a RotorInputs, opts: &'a RunOptions, pack: P) -> Self {
         let dt = inputs.dt_s();
         let st = pt.battery.initial_state(opts.model, opts.soc_initial);
         let time_limit = opts
@@ -496,15 +587,17 @@ impl<'a> Lane<'a> {
             pt,
             inputs,
             opts,
+            pack,
             disc: pt.battery.discretize(dt),
             acc: Acc::new(st.v_b),
-            st,
-            k: 0,
-            row: 0,
-            soc_at_lap_start: st.soc,
+            cur: Cursor {
+                st,
+                k: 0,
+                row: 0,
+                soc_at_lap_start: st.soc,
+            },
             max_steps,
             cutoff: opts.v_cutoff_v.unwrap_or(f64::NEG_INFINITY),
-            thevenin: opts.model == BatteryModel::Thevenin,
         }
     }
 
@@ -513,11 +606,12 @@ impl<'a> Lane<'a> {
     #[inline(always)]
     fn step<O: Observer, const N: usize>(
         &mut self,
+        cur: &mut Cursor,
         obs: &mut O,
         branches: &mut [Branch; MAX_ROTORS],
     ) -> Option<EndReason> {
-        let (pt, inputs, st) = (self.pt, self.inputs, &mut self.st);
-        let row = self.row;
+        let (pt, inputs, st) = (self.pt, self.inputs, &mut cur.st);
+        let row = cur.row;
         let (mut omega, mut torque) = (inputs.omega(row), inputs.torque(row));
         if N > 0 {
             omega = &omega[..N];
@@ -529,8 +623,8 @@ impl<'a> Lane<'a> {
             pt.branches(st.v_b, omega, torque, branches);
         }
         obs.step(&StepRecord {
-            k: self.k,
-            t_s: self.k as f64 * inputs.dt_s(),
+            k: cur.k,
+            t_s: cur.k as f64 * inputs.dt_s(),
             input_row: row,
             state: st,
             loads: &loads,
@@ -540,16 +634,9 @@ impl<'a> Lane<'a> {
                 &[]
             },
         });
-        self.acc.add(st, &loads, i_aux, self.disc.r0, self.thevenin);
-        if self.thevenin {
-            st.advance_thevenin(&self.disc, &pt.battery.ocv, loads.i_b);
-        } else {
-            st.advance_constant(&self.disc, loads.i_b);
-        }
-        self.k += 1;
-        if st.v_b < self.acc.v_b_min {
-            self.acc.v_b_min = st.v_b;
-        }
+        self.acc.add::<P, N>(st, &loads, i_aux, row, inputs);
+        self.pack.advance(st, &self.disc, loads.i_b);
+        cur.k += 1;
         if st.soc <= self.opts.soc_min {
             return Some(EndReason::SocFloor);
         }
@@ -559,32 +646,34 @@ impl<'a> Lane<'a> {
         if st.v_b < self.cutoff {
             return Some(EndReason::VoltageCutoff);
         }
-        if self.k >= self.max_steps {
+        if cur.k >= self.max_steps {
             return Some(EndReason::TimeLimit);
         }
-        self.row += 1;
-        if self.row == inputs.len() {
+        cur.row += 1;
+        if cur.row == inputs.len() {
             if !self.opts.repeat {
                 return Some(EndReason::InputsExhausted);
             }
-            if st.soc >= self.soc_at_lap_start {
+            if st.soc >= cur.soc_at_lap_start {
                 return Some(EndReason::NoDischarge);
             }
-            self.soc_at_lap_start = st.soc;
-            self.row = 0;
+            cur.soc_at_lap_start = st.soc;
+            cur.row = 0;
         }
         None
     }
 
-    fn finish(&self, end: EndReason) -> RunSummary {
-        let rows = RowSums::over(self.pt, self.inputs, self.k);
+    fn finish<const N: usize>(&mut self, end: EndReason) -> RunSummary {
+        self.acc.flush::<P, N>(self.inputs);
+        let rows = RowSums::new(self.pt, &self.acc, self.cur.k);
         self.acc.finish(
+            self.disc.r0,
             self.opts.model,
             end,
-            self.k,
+            self.cur.k,
             self.inputs.dt_s(),
             self.inputs.len(),
-            &self.st,
+            &self.cur.st,
             &rows,
         )
     }
@@ -595,38 +684,66 @@ impl<'a> Lane<'a> {
 /// does the work of both in little more than the time of one. Bit-identical to running
 /// them one after the other.
 fn run_pair(a: &Job<'_>, b: &Job<'_>) -> [RunSummary; 2] {
-    let (mut la, mut lb) = (
-        Lane::new(a.powertrain, a.inputs, &a.options),
-        Lane::new(b.powertrain, b.inputs, &b.options),
-    );
+    struct First<'j, 'a>(&'j Job<'a>, &'j Job<'a>);
+    struct Second<'j, 'a, P>(&'j Job<'a>, &'j Job<'a>, P);
+    impl WithPack for First<'_, '_> {
+        type Out = [RunSummary; 2];
+        #[inline(always)]
+        fn call<P: Pack>(self, pa: P) -> Self::Out {
+            let b = self.1;
+            with_pack(b.powertrain, b.options.model, Second(self.0, b, pa))
+        }
+    }
+    impl<PA: Pack> WithPack for Second<'_, '_, PA> {
+        type Out = [RunSummary; 2];
+        #[inline(always)]
+        fn call<PB: Pack>(self, pb: PB) -> Self::Out {
+            let (a, b) = (self.0, self.1);
+            let la = Lane::new(a.powertrain, a.inputs, &a.options, self.2);
+            let lb = Lane::new(b.powertrain, b.inputs, &b.options, pb);
+            lockstep(la, lb)
+        }
+    }
+    with_pack(a.powertrain, a.options.model, First(a, b))
+}
+
+/// The loop of [`run_pair`].
+fn lockstep<PA: Pack, PB: Pack>(mut la: Lane<'_, PA>, mut lb: Lane<'_, PB>) -> [RunSummary; 2] {
     let mut br = [Branch::default(); MAX_ROTORS];
+    let (mut ca, mut cb) = (la.cur, lb.cur);
     let (mut ea, mut eb) = (None, None);
     while ea.is_none() && eb.is_none() {
-        ea = la.step::<(), 4>(&mut (), &mut br);
-        eb = lb.step::<(), 4>(&mut (), &mut br);
+        ea = la.step::<(), 4>(&mut ca, &mut (), &mut br);
+        eb = lb.step::<(), 4>(&mut cb, &mut (), &mut br);
     }
     while ea.is_none() {
-        ea = la.step::<(), 4>(&mut (), &mut br);
+        ea = la.step::<(), 4>(&mut ca, &mut (), &mut br);
     }
     while eb.is_none() {
-        eb = lb.step::<(), 4>(&mut (), &mut br);
+        eb = lb.step::<(), 4>(&mut cb, &mut (), &mut br);
     }
+    (la.cur, lb.cur) = (ca, cb);
     match (ea, eb) {
-        (Some(x), Some(y)) => [la.finish(x), lb.finish(y)],
+        (Some(x), Some(y)) => [la.finish::<4>(x), lb.finish::<4>(y)],
         // Unreachable: both loops above end only with Some.
         _ => [
-            la.finish(EndReason::TimeLimit),
-            lb.finish(EndReason::TimeLimit),
+            la.finish::<4>(EndReason::TimeLimit),
+            lb.finish::<4>(EndReason::TimeLimit),
         ],
     }
 }
 
 /// Sums over the steps of a run of the terms that depend on the inputs alone (not on the
 /// battery state): shaft power, copper loss, back-EMF power, ΣV_MAC·I_MAC and the
-/// auxiliary current. The loop visits rows 0, 1, …, n−1, 0, 1, … so after `steps` steps
-/// every row was used ⌊steps/n⌋ times and rows below `steps mod n` once more: summing
-/// each row once or twice after the run gives the same totals as summing every step,
-/// without spending registers in the loop on them.
+/// auxiliary current. None of them is accumulated in the step loop: the loop's block
+/// flush (see [`Acc`]) sums four raw moments of the rows it used (Σ Q·ω, Σ Q², Σ Q, Σ ω
+/// over all rotors) while they are still in cache, and with I_MAC = K_F·Q + I_0
+/// (eq. 10) and V_MAC = I_MAC·R_m + ω/K_V (eq. 11) every term is a combination of them:
+///
+/// ```text
+/// Σ I_MAC² = K_F²·ΣQ² + 2·K_F·I_0·ΣQ + n·I_0²      copper = R_m·Σ I_MAC²
+/// Σ (ω/K_V)·I_MAC = (K_F·ΣQω + I_0·Σω)/K_V         Σ V_MAC·I_MAC = copper + that
+/// ```
 #[derive(Debug, Default)]
 struct RowSums {
     p_mech: f64,
@@ -638,103 +755,173 @@ struct RowSums {
 }
 
 impl RowSums {
-    fn over(pt: &Powertrain, inputs: &RotorInputs, steps: u64) -> Self {
-        let n = inputs.len() as u64;
-        let (laps, partial) = (steps / n, (steps % n) as usize);
-        let row_terms = |rows: std::ops::Range<usize>| {
-            let mut t = RowSums::default();
-            for r in rows {
-                // The input-only terms of `loads` do not depend on V_B; any V_B will do.
-                let l = pt.loads(1.0, inputs.omega(r), inputs.torque(r), 0.0);
-                t.p_mech += l.p_mech_w;
-                t.p_copper += l.p_copper_w;
-                t.p_no_load += l.p_no_load_w;
-                t.p_conversion += l.p_conversion_w;
-                t.p_sw += l.p_sw_w;
-                t.i_aux += inputs.i_aux(r).unwrap_or(pt.i_aux_a);
-            }
-            t
-        };
-        let whole = if laps > 0 {
-            row_terms(0..n as usize)
-        } else {
-            RowSums::default()
-        };
-        let part = row_terms(0..partial);
-        let l = laps as f64;
+    /// The terms from the input moments the run accumulated over its `steps` steps.
+    fn new(pt: &Powertrain, acc: &Acc, steps: u64) -> Self {
+        let [s_qw, s_qq, s_q, s_w] = acc.moments.map(|a| a[0] + a[1]);
+        let cnt = (steps * pt.rotors as u64) as f64;
+        let (mo, e) = (&pt.motor, &pt.esc);
+        let (kf, i0) = (mo.kf_a_per_nm, mo.i0_a);
+        let s_imac2 = kf * kf * s_qq + 2.0 * kf * i0 * s_q + cnt * i0 * i0;
+        let p_emf = (kf * s_qw + i0 * s_w) * mo.inv_kv;
+        let p_copper = mo.rm_ohm * s_imac2;
+        let s_p = p_copper + p_emf;
         RowSums {
-            p_mech: l * whole.p_mech + part.p_mech,
-            p_copper: l * whole.p_copper + part.p_copper,
-            p_no_load: l * whole.p_no_load + part.p_no_load,
-            p_conversion: l * whole.p_conversion + part.p_conversion,
-            p_sw: l * whole.p_sw + part.p_sw,
-            i_aux: l * whole.i_aux + part.i_aux,
+            p_mech: s_qw,
+            p_copper,
+            p_no_load: p_emf - s_qw,
+            p_conversion: (e.phase_factor - 1.0) * s_p,
+            p_sw: e.half_tsw_f * e.phase_factor * s_p,
+            i_aux: acc.sums[8][0] + acc.sums[8][1],
         }
     }
 }
 
+/// Steps whose per-step values are buffered before they are summed (see [`Acc`]).
+const BLOCK: usize = 32;
+
 /// Running sums of a run, in SI (J, A·s).
+///
+/// The step loop only writes each step's values into a small block; every [`BLOCK`]
+/// steps (and at the end) they are summed in a separate pass two steps wide. This keeps
+/// a dozen accumulators out of the registers of the step loop, whose time is set by the
+/// one dependency chain V_B → I_B → SoC → V_OC → V_B. The order of the additions
+/// depends only on the step count, so results stay deterministic.
 struct Acc {
-    sum_i_b: f64,
-    max_i_b: f64,
-    max_i_eps: f64,
-    v_b_min: f64,
+    n: usize,
+    i_b: [f64; BLOCK],
+    i_eps: [f64; BLOCK],
+    v_b: [f64; BLOCK],
+    v_oc: [f64; BLOCK],
+    v_s: [f64; BLOCK],
+    v_l: [f64; BLOCK],
+    i_prev: [f64; BLOCK],
+    i_aux: [f64; BLOCK],
+    p_cond: [f64; BLOCK],
+    /// Input row of each buffered step.
+    row: [usize; BLOCK],
     saturated: u64,
-    e_chem: f64,
-    e_term: f64,
-    e_r0: f64,
-    e_rcs: f64,
-    e_rcl: f64,
-    e_aux: f64,
-    e_cond: f64,
+    /// Sums, two lanes each: Σ I_B, Σ V_B·I_B, Σ V_OC·I_B, Σ I_B,k−1·I_B, Σ V_S·I_B,
+    /// Σ V_L·I_B, Σ V_B·I_aux, Σ P_C, Σ I_aux.
+    sums: [[f64; 2]; 9],
+    /// Input moments Σ Q·ω, Σ Q², Σ Q, Σ ω (see [`RowSums`]), two lanes each.
+    moments: [[f64; 2]; 4],
+    /// Maxima of I_B and I_EPS, minimum of V_B, two lanes each.
+    max_i_b: [f64; 2],
+    max_i_eps: [f64; 2],
+    v_b_min: [f64; 2],
 }
 
 impl Acc {
     fn new(v_b0: f64) -> Self {
         Self {
-            sum_i_b: 0.0,
-            max_i_b: f64::NEG_INFINITY,
-            max_i_eps: f64::NEG_INFINITY,
-            v_b_min: v_b0,
+            n: 0,
+            i_b: [0.0; BLOCK],
+            i_eps: [0.0; BLOCK],
+            v_b: [0.0; BLOCK],
+            v_oc: [0.0; BLOCK],
+            v_s: [0.0; BLOCK],
+            v_l: [0.0; BLOCK],
+            i_prev: [0.0; BLOCK],
+            i_aux: [0.0; BLOCK],
+            p_cond: [0.0; BLOCK],
+            row: [0; BLOCK],
             saturated: 0,
-            e_chem: 0.0,
-            e_term: 0.0,
-            e_r0: 0.0,
-            e_rcs: 0.0,
-            e_rcl: 0.0,
-            e_aux: 0.0,
-            e_cond: 0.0,
+            sums: [[0.0; 2]; 9],
+            moments: [[0.0; 2]; 4],
+            max_i_b: [f64::NEG_INFINITY; 2],
+            max_i_eps: [f64::NEG_INFINITY; 2],
+            v_b_min: [v_b0; 2],
         }
     }
 
-    /// Adds step k's contributions (powers; Δt is applied once at the end).
+    /// Records step k (its state and loads); sums the block when it is full.
     #[inline(always)]
-    fn add(&mut self, st: &BatteryState, l: &StepLoads, i_aux: f64, r0: f64, thevenin: bool) {
-        let i = l.i_b;
-        self.sum_i_b += i;
-        if i > self.max_i_b {
-            self.max_i_b = i;
-        }
-        if l.i_eps > self.max_i_eps {
-            self.max_i_eps = l.i_eps;
+    fn add<P: Pack, const N: usize>(
+        &mut self,
+        st: &BatteryState,
+        l: &StepLoads,
+        i_aux: f64,
+        row: usize,
+        inputs: &RotorInputs,
+    ) {
+        let j = self.n;
+        if j < BLOCK {
+            self.row[j] = row;
+            self.i_b[j] = l.i_b;
+            self.i_eps[j] = l.i_eps;
+            self.v_b[j] = st.v_b;
+            self.v_oc[j] = st.v_oc;
+            self.v_s[j] = st.v_s;
+            self.v_l[j] = st.v_l;
+            self.i_prev[j] = st.i_prev;
+            self.i_aux[j] = i_aux;
+            self.p_cond[j] = l.p_cond_w;
         }
         self.saturated += u64::from(l.saturated);
-        self.e_term += st.v_b * i;
-        if thevenin {
-            self.e_chem += st.v_oc * i;
-            self.e_r0 += r0 * st.i_prev * i;
-            self.e_rcs -= st.v_s * i;
-            self.e_rcl -= st.v_l * i;
-        } else {
-            self.e_chem += st.v_b * i;
+        self.n = j + 1;
+        if self.n >= BLOCK {
+            self.flush::<P, N>(inputs);
         }
-        self.e_aux += st.v_b * i_aux;
-        self.e_cond += l.p_cond_w;
     }
 
+    /// Sums the buffered steps into the lanes and empties the block; `N` as in
+    /// [`Lane::step`]. Each sum is its own two-lane loop over the block (which the
+    /// compiler vectorises). The rows the block used are still in cache, so the input
+    /// moments of [`RowSums`] are taken here too.
+    #[inline(never)]
+    fn flush<P: Pack, const N: usize>(&mut self, inputs: &RotorInputs) {
+        let n = self.n.min(BLOCK);
+        let add = |acc: &mut [f64; 2], x: [f64; 2]| {
+            acc[0] += x[0];
+            acc[1] += x[1];
+        };
+        let (i_b, v_b) = (&self.i_b[..n], &self.v_b[..n]);
+        add(&mut self.sums[0], lanes_sum(i_b));
+        add(&mut self.sums[1], lanes_dot(v_b, i_b));
+        if P::THEVENIN {
+            add(&mut self.sums[2], lanes_dot(&self.v_oc[..n], i_b));
+            add(&mut self.sums[3], lanes_dot(&self.i_prev[..n], i_b));
+            add(&mut self.sums[4], lanes_dot(&self.v_s[..n], i_b));
+            add(&mut self.sums[5], lanes_dot(&self.v_l[..n], i_b));
+        } else {
+            // Constant model: V_OC is the terminal voltage; no R_0 or RC terms.
+            add(&mut self.sums[2], lanes_dot(v_b, i_b));
+        }
+        add(&mut self.sums[6], lanes_dot(v_b, &self.i_aux[..n]));
+        add(&mut self.sums[7], lanes_sum(&self.p_cond[..n]));
+        add(&mut self.sums[8], lanes_sum(&self.i_aux[..n]));
+        lanes_max(&mut self.max_i_b, i_b);
+        lanes_max(&mut self.max_i_eps, &self.i_eps[..n]);
+        // V_B,k of the block's steps (V_B,0 is the initial minimum; the state after the
+        // last step is folded in by `finish`).
+        lanes_min(&mut self.v_b_min, v_b);
+        // Σ Q·ω, Σ Q², Σ Q, Σ ω over the rotors of the block's rows: one flat range
+        // unless the block wraps around the end of the inputs.
+        let r = if N > 0 { N } else { inputs.rotors() };
+        let (om, tq) = (&inputs.omega_rad_s, &inputs.torque_nm);
+        let mut moments = |range: std::ops::Range<usize>| {
+            let (w, q) = (&om[range.clone()], &tq[range]);
+            add(&mut self.moments[0], lanes_dot(q, w));
+            add(&mut self.moments[1], lanes_dot(q, q));
+            add(&mut self.moments[2], lanes_sum(q));
+            add(&mut self.moments[3], lanes_sum(w));
+        };
+        if n > 0 {
+            let (first, last) = (self.row[0], self.row[n - 1]);
+            if last >= first && last - first == n - 1 {
+                moments(first * r..(last + 1) * r);
+            } else {
+                for &row in &self.row[..n] {
+                    moments(row * r..(row + 1) * r);
+                }
+            }
+        }
+        self.n = 0;
+    }
     #[allow(clippy::too_many_arguments)]
     fn finish(
         &self,
+        r0: f64,
         model: BatteryModel,
         end: EndReason,
         steps: u64,
@@ -745,6 +932,13 @@ impl Acc {
     ) -> RunSummary {
         let n = steps as f64;
         let wh = dt / 3600.0;
+        let total = |j: usize| self.sums[j][0] + self.sums[j][1];
+        let (sum_i_b, e_term, e_chem) = (total(0), total(1), total(2));
+        let (e_r0, e_rcs, e_rcl) = (r0 * total(3), -total(4), -total(5));
+        let (e_aux, e_cond) = (total(6), total(7));
+        let max_i_b = self.max_i_b[0].max(self.max_i_b[1]);
+        let max_i_eps = self.max_i_eps[0].max(self.max_i_eps[1]);
+        let v_b_min = self.v_b_min[0].min(self.v_b_min[1]).min(st.v_b);
         RunSummary {
             battery_model: model,
             end_reason: end,
@@ -753,29 +947,88 @@ impl Acc {
             flight_time_s: n * dt,
             laps: n / n_in as f64,
             saturated_steps: self.saturated,
-            i_b_max_a: self.max_i_b,
-            i_b_mean_a: self.sum_i_b / n,
-            i_eps_max_a: self.max_i_eps,
-            i_eps_mean_a: (self.sum_i_b - rows.i_aux) / n,
-            charge_ah: self.sum_i_b * wh,
-            energy_wh: self.e_term * wh,
-            v_b_min_v: self.v_b_min,
+            i_b_max_a: max_i_b,
+            i_b_mean_a: sum_i_b / n,
+            i_eps_max_a: max_i_eps,
+            i_eps_mean_a: (sum_i_b - rows.i_aux) / n,
+            charge_ah: sum_i_b * wh,
+            energy_wh: e_term * wh,
+            v_b_min_v: v_b_min,
             v_b_end_v: st.v_b,
             soc_end: st.soc,
             breakdown: EnergyBreakdown {
-                chemical_wh: self.e_chem * wh,
-                r0_wh: self.e_r0 * wh,
-                rc_short_wh: self.e_rcs * wh,
-                rc_long_wh: self.e_rcl * wh,
-                terminal_wh: self.e_term * wh,
-                auxiliary_wh: self.e_aux * wh,
-                esc_conduction_wh: self.e_cond * wh,
+                chemical_wh: e_chem * wh,
+                r0_wh: e_r0 * wh,
+                rc_short_wh: e_rcs * wh,
+                rc_long_wh: e_rcl * wh,
+                terminal_wh: e_term * wh,
+                auxiliary_wh: e_aux * wh,
+                esc_conduction_wh: e_cond * wh,
                 esc_switching_wh: rows.p_sw * wh,
                 phase_conversion_wh: rows.p_conversion * wh,
                 motor_copper_wh: rows.p_copper * wh,
                 motor_no_load_wh: rows.p_no_load * wh,
                 mechanical_wh: rows.p_mech * wh,
             },
+        }
+    }
+}
+
+/// Σ a_j·b_j in two lanes (even and odd j).
+#[inline(always)]
+fn lanes_dot(a: &[f64], b: &[f64]) -> [f64; 2] {
+    let mut s = [0.0; 2];
+    for (x, y) in a.chunks_exact(2).zip(b.chunks_exact(2)) {
+        s[0] += x[0] * y[0];
+        s[1] += x[1] * y[1];
+    }
+    if a.len() % 2 == 1 && b.len() == a.len() {
+        let j = a.len() - 1;
+        s[0] += a[j] * b[j];
+    }
+    s
+}
+
+/// Σ a_j in two lanes (even and odd j).
+#[inline(always)]
+fn lanes_sum(a: &[f64]) -> [f64; 2] {
+    let mut s = [0.0; 2];
+    for x in a.chunks_exact(2) {
+        s[0] += x[0];
+        s[1] += x[1];
+    }
+    if let [.., last] = a {
+        if a.len() % 2 == 1 {
+            s[0] += last;
+        }
+    }
+    s
+}
+
+/// Running maximum in two lanes (NaN never replaces a value).
+#[inline(always)]
+fn lanes_max(m: &mut [f64; 2], a: &[f64]) {
+    for x in a.chunks_exact(2) {
+        m[0] = if x[0] > m[0] { x[0] } else { m[0] };
+        m[1] = if x[1] > m[1] { x[1] } else { m[1] };
+    }
+    if let [.., last] = a {
+        if a.len() % 2 == 1 && *last > m[0] {
+            m[0] = *last;
+        }
+    }
+}
+
+/// Running minimum in two lanes (NaN never replaces a value).
+#[inline(always)]
+fn lanes_min(m: &mut [f64; 2], a: &[f64]) {
+    for x in a.chunks_exact(2) {
+        m[0] = if x[0] < m[0] { x[0] } else { m[0] };
+        m[1] = if x[1] < m[1] { x[1] } else { m[1] };
+    }
+    if let [.., last] = a {
+        if a.len() % 2 == 1 && *last < m[0] {
+            m[0] = *last;
         }
     }
 }
