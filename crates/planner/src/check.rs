@@ -39,7 +39,7 @@ use crate::mission::{Mission, YawMode, DEFAULT_SOC_RESERVE, DEFAULT_V_CUTOFF_CEL
 use crate::mixer::Mixer;
 use crate::rotor::RotorModel;
 use crate::trajectory::{
-    allocate_times_per_segment, fit_to_limits, FitOptions, State, Trajectory, TrajectoryError,
+    allocate_times_along_move, fit_to_limits, FitOptions, State, Trajectory, TrajectoryError,
 };
 use crate::vehicle::{FlightVehicle, LoadError, RotorCalibration};
 
@@ -143,16 +143,18 @@ impl Piece {
     }
 }
 
-/// Splits every leg longer than `max(SUBDIVIDE_MIN_M, 2v²/a)` into equal straight
+/// Splits every leg longer than `max(SUBDIVIDE_MIN_M, v·SUBDIVIDE_S)` into equal straight
 /// sub-segments, so that the minimum-snap polynomial can cruise along it at nearly
 /// constant speed (a single rest-to-rest 7th-degree segment peaks at 35/16 of its mean
-/// speed, so it would fly a long leg at less than half the cruise speed).
-fn subdivide(wp: &[[f64; 3]], speeds: &[f64], accel_mps2: f64) -> (Vec<[f64; 3]>, Vec<f64>) {
+/// speed, so it would fly a long leg at less than half the cruise speed; with pieces of
+/// much more than two seconds of cruise the polynomial still ripples by 10–20 % about
+/// the cruise speed between its knots).
+fn subdivide(wp: &[[f64; 3]], speeds: &[f64]) -> (Vec<[f64; 3]>, Vec<f64>) {
     let mut w = vec![wp[0]];
     let mut v = Vec::new();
     for (leg, &speed) in wp.windows(2).zip(speeds) {
         let d = v3::norm(v3::sub(leg[1], leg[0]));
-        let max_len = SUBDIVIDE_MIN_M.max(2.0 * speed * speed / accel_mps2);
+        let max_len = SUBDIVIDE_MIN_M.max(speed * SUBDIVIDE_S);
         let parts = ((d / max_len).ceil() as usize).clamp(1, 10_000);
         for p in 1..=parts {
             let f = p as f64 / parts as f64;
@@ -166,6 +168,9 @@ fn subdivide(wp: &[[f64; 3]], speeds: &[f64], accel_mps2: f64) -> (Vec<[f64; 3]>
     }
     (w, v)
 }
+
+/// Cruise time of the longest sub-segment [`subdivide`] makes [s].
+pub const SUBDIVIDE_S: f64 = 2.0;
 
 /// Shortest sub-segment [`subdivide`] makes [m].
 pub const SUBDIVIDE_MIN_M: f64 = 10.0;
@@ -202,12 +207,8 @@ impl Plan {
         let mut start = 0usize;
         for (idx, hold) in mission.rest_points() {
             if idx > start {
-                let (w, v) = subdivide(
-                    &wp[start..=idx],
-                    &mission.leg_speeds_mps[start..idx],
-                    accel_mps2,
-                );
-                let t0 = allocate_times_per_segment(&w, &v, accel_mps2)?;
+                let (w, v) = subdivide(&wp[start..=idx], &mission.leg_speeds_mps[start..idx]);
+                let t0 = allocate_times_along_move(&w, &v, accel_mps2)?;
                 let fit = fit_to_limits(&w, &t0, &v, accel_mps2, &FitOptions::default())?;
                 pieces.push(Piece::Move(fit.trajectory));
             }

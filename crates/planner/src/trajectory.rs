@@ -1025,6 +1025,61 @@ pub fn allocate_times_per_segment(
         .collect())
 }
 
+/// Time of a straight stretch of `d_m` entered at `u0_mps` and left at `u1_mps`, with
+/// cruise cap `v_cap_mps` and acceleration `a_mps2` (accelerate, cruise, decelerate; the
+/// entry and exit speeds must be reachable from each other: |u1² − u0²| ≤ 2·a·d).
+fn stretch_time_s(d_m: f64, u0_mps: f64, u1_mps: f64, v_cap_mps: f64, a_mps2: f64) -> f64 {
+    let peak = v_cap_mps.min(((u0_mps * u0_mps + u1_mps * u1_mps) / 2.0 + a_mps2 * d_m).sqrt());
+    let ramps_m = (2.0 * peak * peak - u0_mps * u0_mps - u1_mps * u1_mps) / (2.0 * a_mps2);
+    (peak - u0_mps) / a_mps2 + (peak - u1_mps) / a_mps2 + (d_m - ramps_m).max(0.0) / peak
+}
+
+/// Initial segment times for [`min_snap`] through the waypoints of one rest-to-rest
+/// move: the waypoint arrival times of a single trapezoidal speed profile along the
+/// polyline, from rest at the first waypoint to rest at the last, capped per segment by
+/// `v_max_mps[i]` (at a waypoint, by the lower of its two segments' caps, the speeds
+/// reachable with `a_max_mps2` found by a forward and a backward pass). Unlike
+/// [`allocate_times_per_segment`], which brings each segment to rest, the inner waypoints
+/// are passed at speed, so a long leg split into pieces is flown as one leg. The times
+/// are not inflated: [`fit_to_limits`] scales them to the limits.
+pub fn allocate_times_along_move(
+    waypoints: &[[f64; 3]],
+    v_max_mps: &[f64],
+    a_max_mps2: f64,
+) -> Result<Vec<f64>, TrajectoryError> {
+    check_waypoints(waypoints)?;
+    let n = waypoints.len() - 1;
+    if v_max_mps.len() != n {
+        return Err(TrajectoryError::LengthMismatch {
+            expected: n,
+            got: v_max_mps.len(),
+        });
+    }
+    check_limit("a_max_mps2", a_max_mps2)?;
+    for &v in v_max_mps {
+        check_limit("v_max_mps", v)?;
+    }
+    let d: Vec<f64> = waypoints
+        .windows(2)
+        .map(|w| norm([w[1][0] - w[0][0], w[1][1] - w[0][1], w[1][2] - w[0][2]]))
+        .collect();
+    // Speed at each waypoint: rest at the ends, the lower neighbouring cap inside, then
+    // what the acceleration allows from either end.
+    let mut u = vec![0.0; n + 1];
+    for i in 1..n {
+        u[i] = v_max_mps[i - 1].min(v_max_mps[i]);
+    }
+    for i in 1..=n {
+        u[i] = u[i].min((u[i - 1] * u[i - 1] + 2.0 * a_max_mps2 * d[i - 1]).sqrt());
+    }
+    for i in (0..n).rev() {
+        u[i] = u[i].min((u[i + 1] * u[i + 1] + 2.0 * a_max_mps2 * d[i]).sqrt());
+    }
+    Ok((0..n)
+        .map(|i| stretch_time_s(d[i], u[i], u[i + 1], v_max_mps[i], a_max_mps2))
+        .collect())
+}
+
 /// Options for [`fit_to_limits`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FitOptions {

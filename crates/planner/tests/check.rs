@@ -271,3 +271,46 @@ fn vehicle_calibration_error_is_kept_and_small() {
     assert_eq!(v.airframe.inertia_kg_m2, [0.0025, 0.0021, 0.0043]);
     assert_eq!(v.airframe.mass_kg, 0.752);
 }
+
+/// A long straight leg is flown as one leg: accelerate, cruise, decelerate. The plan's
+/// duration is close to the trapezoid's d/v + v/a (minimum snap rounds the corners of
+/// the trapezoid, so it takes a little longer, never less), and between the ramps the
+/// speed stays near the cruise speed — no stop at the points where the leg is split.
+#[test]
+fn long_straight_leg_is_flown_at_cruise_speed_without_stops() {
+    use sortie_planner::check::Plan;
+    let dir = tempfile::tempdir().unwrap();
+    for (d, v, a) in [(200.0, 10.0, 4.0), (1000.0, 12.0, 3.0), (200.0, 10.0, 1.0)] {
+        let m = mission(
+            dir.path(),
+            &format!(
+                "waypoints = [[0.0, 0.0, 10.0], [{d}, 0.0, 10.0]]\ncruise_speed_mps = {v}\n\
+                 accel_mps2 = {a}\n"
+            ),
+        );
+        let plan = Plan::build(&m, a).unwrap();
+        let trapezoid = d / v + v / a;
+        let t = plan.duration_s();
+        assert!(
+            t >= trapezoid && t <= 1.25 * trapezoid,
+            "{d} m at {v} m/s, a = {a}: planned {t:.2} s, trapezoid {trapezoid:.2} s"
+        );
+        // Between the ramps (v/a after the start, v/a before the end, plus slack for
+        // the rounded trapezoid) the speed stays within 20 % of cruise.
+        let ramp = 2.0 * v / a;
+        let mut k = 0;
+        loop {
+            let tk = ramp + 0.05 * k as f64;
+            if tk > t - ramp {
+                break;
+            }
+            let s = plan.eval(tk);
+            let speed = s.v.iter().map(|c| c * c).sum::<f64>().sqrt();
+            assert!(
+                speed > 0.8 * v && speed < 1.05 * v,
+                "{d} m at {v} m/s: speed {speed:.2} m/s at t = {tk:.2} s"
+            );
+            k += 1;
+        }
+    }
+}
