@@ -371,8 +371,11 @@ fn bad_mission_study_files_exit_2_naming_the_field() {
             "evaluate",
         ),
         (
-            text.replace("evaluate = \"check\"", "evaluate = \"optimize\""),
-            "evaluate",
+            text.replace(
+                "evaluate = \"check\"",
+                "evaluate = \"optimize\"\noptimize_grid = 1",
+            ),
+            "optimize_grid",
         ),
         (
             text.replace(
@@ -412,7 +415,7 @@ fn bad_mission_study_files_exit_2_naming_the_field() {
         ])
         .stderr
     )
-    .contains("not available yet"));
+    .contains("[20, 5000] grid points"));
 }
 
 #[test]

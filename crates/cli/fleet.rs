@@ -42,7 +42,9 @@ pub fn run_cmd(
             &study,
             electrical_workload(&study, study_path)?,
         )?),
-        Evaluate::Check | Evaluate::Endurance => Box::new(MissionEvaluator::new(&study)?),
+        Evaluate::Check | Evaluate::Endurance | Evaluate::Optimize => {
+            Box::new(MissionEvaluator::new(&study)?)
+        }
     };
     for (p, why) in eval.not_applied() {
         eprintln!(

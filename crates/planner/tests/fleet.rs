@@ -337,7 +337,7 @@ fn bad_study_files_name_the_field() {
             "temperature_c = 20\nair_density_kg_m3 = 1.2",
             "parameters.temperature_c",
         ),
-        ("evaluate = \"optimize\"", "", "evaluate"),
+        ("evaluate = \"optimize\"", "", "workload"),
         ("evaluate = \"simulate\"", "", "evaluate"),
         ("laps = 3", "", "laps"),
         ("missions = [\"survey.toml\"]", "", "missions"),
@@ -609,8 +609,12 @@ fn bad_mission_studies_name_the_field() {
         ),
         ("missions = []\nevaluate = \"check\"", "missions"),
         (
-            "missions = [\"leg.toml\"]\nevaluate = \"optimize\"",
-            "evaluate",
+            "missions = [\"leg.toml\"]\nevaluate = \"optimize\"\noptimize_grid = 5",
+            "optimize_grid",
+        ),
+        (
+            "missions = [\"leg.toml\"]\nevaluate = \"check\"\noptimize_grid = 100",
+            "optimize_grid",
         ),
         ("missions = [\"leg.toml\"]\nevaluate = \"chek\"", "evaluate"),
         (
@@ -653,4 +657,35 @@ fn bad_mission_studies_name_the_field() {
     .unwrap_err();
     assert_eq!(err.field(), Some("missions[1]"), "{err}");
     assert!(err.to_string().contains("broken.toml"), "{err}");
+}
+
+/// `evaluate = "optimize"`: delivery-far is infeasible at its nominal speeds (the
+/// shipped mission's `check` verdict) and flyable with a least-charge speed profile
+/// (issue #6's acceptance); a study sample of a new pack reaches the same two verdicts,
+/// and the optimized flight uses less charge than the nominal one.
+#[test]
+fn an_optimize_sample_flies_what_the_nominal_plan_cannot() {
+    if !data_available() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let far = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../missions/delivery-far.toml");
+    let far = far.display().to_string();
+    let one = |evaluate: &str| {
+        let study = mission_study(
+            tmp.path(),
+            &[far.as_str()],
+            &format!("samples = 1\nevaluate = \"{evaluate}\"\ndt_s = 0.1"),
+            "",
+        );
+        let eval = MissionEvaluator::new(&study).unwrap();
+        eval.evaluate(&study.sample(0)).unwrap()
+    };
+    let nominal = one("check");
+    let optimized = one("optimize");
+    assert!(!nominal.feasible, "nominal plan: {}", nominal.failed);
+    assert!(optimized.feasible, "optimized: failed {}", optimized.failed);
+    assert_eq!(optimized.failed, "none");
+    assert!(optimized.charge_ah < nominal.charge_ah);
+    assert!(optimized.v_b_min_v > nominal.v_b_min_v);
 }

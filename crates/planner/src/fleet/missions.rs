@@ -1,4 +1,4 @@
-//! The mission evaluator (`evaluate = "check"` or `"endurance"`): each sample flies one
+//! The mission evaluator (`evaluate = "check"`, `"endurance"` or `"optimize"`): each sample flies one
 //! of the study's missions through the whole check pipeline (PLANNER.md §1–5: minimum
 //! snap, flatness, mixer, momentum-theory rotors, the paper's electrical model eq. 1–15,
 //! the constraint pass) with its sampled parameters applied.
@@ -21,6 +21,7 @@ use crate::atmosphere::air_density_kg_m3;
 use crate::check::{self, CheckOptions, EffectiveLimits, Plan};
 use crate::flatness::Vec3;
 use crate::mission::{BatteryChoice, Mission};
+use crate::profile::mission::{optimize, OptimizeOptions};
 use crate::trajectory::State;
 use crate::vehicle::FlightVehicle;
 
@@ -66,6 +67,8 @@ pub struct MissionEvaluator {
     compute: Compute,
     battery: BatteryChoice,
     laps: u32,
+    /// `evaluate = "optimize"`: each sample's speed profile is optimized with these.
+    optimize: Option<OptimizeOptions>,
 }
 
 impl MissionEvaluator {
@@ -125,6 +128,10 @@ impl MissionEvaluator {
                 BatteryModel::Constant => BatteryChoice::Constant,
             },
             laps: study.laps,
+            optimize: (study.evaluate == Evaluate::Optimize).then(|| OptimizeOptions {
+                grid_points: study.optimize_grid,
+                ..OptimizeOptions::default()
+            }),
         })
     }
 
@@ -216,6 +223,54 @@ impl Evaluator for MissionEvaluator {
                 });
             }
         }
+        let err = |e: &dyn std::fmt::Display| EvalError {
+            sample: p.index,
+            message: format!("{}: {e}", m.name),
+        };
+        if let Some(opts) = &self.optimize {
+            let res = optimize(&mission, &vehicle, opts).map_err(|e| err(&e))?;
+            return Ok(match &res.optimized {
+                Some(c) => {
+                    let r = &c.result;
+                    let s = &r.summary;
+                    SampleOutcome {
+                        mission: mission_name,
+                        feasible: r.feasible,
+                        flight_time_s: s.flight_time_s,
+                        charge_ah: s.charge_ah,
+                        v_b_min_v: s.v_b_min_v,
+                        soc_end: s.soc_end,
+                        laps: s.laps,
+                        end_reason: Cow::Borrowed(s.end_reason.name()),
+                        failed: Cow::Borrowed(
+                            r.constraints
+                                .iter()
+                                .find(|c| !c.satisfied)
+                                .map_or("none", |c| c.constraint),
+                        ),
+                        steps: s.steps,
+                    }
+                }
+                // No flyable profile: the mission's own plan is what is reported, with
+                // the optimizer's verdict as the failure.
+                None => {
+                    let r = &res.default_allocation;
+                    let s = &r.summary;
+                    SampleOutcome {
+                        mission: mission_name,
+                        feasible: false,
+                        flight_time_s: s.flight_time_s,
+                        charge_ah: s.charge_ah,
+                        v_b_min_v: s.v_b_min_v,
+                        soc_end: s.soc_end,
+                        laps: s.laps,
+                        end_reason: Cow::Borrowed(s.end_reason.name()),
+                        failed: Cow::Borrowed("optimize_no_profile"),
+                        steps: s.steps,
+                    }
+                }
+            });
+        }
         let r = check::evaluate_states(
             &mission,
             &vehicle,
@@ -223,10 +278,7 @@ impl Evaluator for MissionEvaluator {
             &m.states,
             m.duration_s,
         )
-        .map_err(|e| EvalError {
-            sample: p.index,
-            message: format!("{}: {e}", m.name),
-        })?;
+        .map_err(|e| err(&e))?;
         let first_failed = r.constraints.iter().find(|c| !c.satisfied);
         let s = &r.summary;
         let out = match &r.endurance {
@@ -269,6 +321,11 @@ impl Evaluator for MissionEvaluator {
     fn describe(&self) -> String {
         let names: Vec<&str> = self.missions.iter().map(|m| m.name.as_str()).collect();
         let what = match self.compute {
+            Compute::Check if self.optimize.is_some() => format!(
+                "least-charge speed profile (sortie optimize, {} grid points), then the \
+                 check of the optimized flight",
+                self.optimize.as_ref().map_or(0, |o| o.grid_points)
+            ),
             Compute::Check => "mission check (every constraint)".to_string(),
             Compute::Endurance => format!(
                 "mission endurance: laps until a battery stop (feasible ≥ {} lap(s))",

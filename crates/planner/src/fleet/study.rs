@@ -6,7 +6,7 @@
 //! samples = 400                            # ≥ 1
 //! seed = 42                                # any integer in 0..2^63
 //! evaluate = "check"                      # "check" | "endurance" (missions),
-//!                                          # "electrical" ([workload]), "optimize" (n/a)
+//!                                          # "electrical" ([workload]), "optimize" (missions)
 //! battery_model = "thevenin"               # or "constant" (default "thevenin")
 //! sweep = "cycle"                          # how `values` lists combine: "cycle" | "grid"
 //! soc_reserve = 0.2                        # check: feasible only if SoC_end ≥ this
@@ -88,6 +88,10 @@ impl StudyError {
     }
 }
 
+/// Default grid of an `evaluate = "optimize"` sample's speed profile: coarser than
+/// `sortie optimize`'s 500, so that a study of many samples stays affordable.
+pub const DEFAULT_OPTIMIZE_GRID: usize = 100;
+
 /// Which evaluator computes the samples (the study key `evaluate`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -99,6 +103,10 @@ pub enum Evaluate {
     Endurance,
     /// The electrical model alone on the `[workload]` (hover or rotor-inputs laps).
     Electrical,
+    /// Each sample optimizes one mission's speed profile for least charge (`sortie
+    /// optimize`, on a grid of `optimize_grid` points) with its parameters applied, and
+    /// reports the optimized flight.
+    Optimize,
 }
 
 impl Evaluate {
@@ -108,6 +116,7 @@ impl Evaluate {
             Evaluate::Check => "check",
             Evaluate::Endurance => "endurance",
             Evaluate::Electrical => "electrical",
+            Evaluate::Optimize => "optimize",
         }
     }
 }
@@ -345,6 +354,9 @@ pub struct Study {
     pub workload: Option<WorkloadSpec>,
     /// Laps a check flies and an endurance run must reach to count as feasible.
     pub laps: u32,
+    /// Grid points of each sample's speed-profile optimization (`evaluate =
+    /// "optimize"`; default [`DEFAULT_OPTIMIZE_GRID`]).
+    pub optimize_grid: usize,
     /// Air density the workload's rotor inputs belong to [kg/m³].
     pub reference_density_kg_m3: f64,
     /// Number of samples (≥ 1).
@@ -382,6 +394,7 @@ struct StudyFile {
     workload: Option<WorkloadFile>,
     laps: Option<u32>,
     dt_s: Option<f64>,
+    optimize_grid: Option<usize>,
     samples: u64,
     seed: u64,
     evaluate: String,
@@ -444,14 +457,7 @@ impl Study {
             "check" => Evaluate::Check,
             "endurance" => Evaluate::Endurance,
             "electrical" => Evaluate::Electrical,
-            "optimize" => {
-                return Err(field(
-                    "evaluate",
-                    "`optimize` (an optimized speed profile per sample) is not available \
-                     yet; use \"check\", \"endurance\" or \"electrical\""
-                        .into(),
-                ))
-            }
+            "optimize" => Evaluate::Optimize,
             other => {
                 return Err(field(
                     "evaluate",
@@ -504,6 +510,23 @@ impl Study {
         }
         let missions: Vec<PathBuf> = f.missions.iter().map(|m| base.join(m)).collect();
         let mut mission_data = Vec::with_capacity(missions.len());
+        let optimize_grid = match (evaluate, f.optimize_grid) {
+            (Evaluate::Optimize, None) => DEFAULT_OPTIMIZE_GRID,
+            (Evaluate::Optimize, Some(n)) if (20..=5000).contains(&n) => n,
+            (Evaluate::Optimize, Some(n)) => {
+                return Err(field(
+                    "optimize_grid",
+                    format!("must lie in [20, 5000] grid points, got {n}"),
+                ))
+            }
+            (_, Some(_)) => {
+                return Err(field(
+                    "optimize_grid",
+                    "only applies to evaluate = \"optimize\"".into(),
+                ))
+            }
+            (_, None) => 0,
+        };
         let (workload, laps, reference_density_kg_m3, compute) = if evaluate == Evaluate::Electrical
         {
             if !missions.is_empty() {
@@ -593,7 +616,7 @@ impl Study {
             if laps == 0 {
                 return Err(field("laps", "must be at least 1".into()));
             }
-            let compute = if evaluate == Evaluate::Check {
+            let compute = if matches!(evaluate, Evaluate::Check | Evaluate::Optimize) {
                 Compute::Check
             } else {
                 Compute::Endurance
@@ -653,6 +676,7 @@ impl Study {
             samples: f.samples,
             seed: f.seed,
             compute,
+            optimize_grid,
             battery_model,
             sweep,
             soc_reserve,
