@@ -992,17 +992,13 @@ fn trapezoid_time_s(d_m: f64, v_max_mps: f64, a_max_mps2: f64) -> f64 {
     }
 }
 
-/// Initial segment times for [`min_snap`]: per segment the time of a
-/// rest-to-rest trapezoidal (or, for short segments, triangular) velocity
-/// profile over the straight-line distance with that segment's speed limit
-/// `v_max_mps[i]` and the acceleration limit, multiplied by
-/// [`TIME_ALLOCATION_FACTOR`] (1.5), since minimum-snap polynomials peak
-/// above the trapezoid's cruise speed. Refine with [`fit_to_limits`].
-pub fn allocate_times_per_segment(
+/// Validates an allocation request (waypoints, one positive speed cap per segment, a
+/// positive acceleration) and returns the number of segments.
+fn check_allocation(
     waypoints: &[[f64; 3]],
     v_max_mps: &[f64],
     a_max_mps2: f64,
-) -> Result<Vec<f64>, TrajectoryError> {
+) -> Result<usize, TrajectoryError> {
     check_waypoints(waypoints)?;
     let n = waypoints.len() - 1;
     if v_max_mps.len() != n {
@@ -1015,6 +1011,21 @@ pub fn allocate_times_per_segment(
     for &v in v_max_mps {
         check_limit("v_max_mps", v)?;
     }
+    Ok(n)
+}
+
+/// Initial segment times for [`min_snap`]: per segment the time of a
+/// rest-to-rest trapezoidal (or, for short segments, triangular) velocity
+/// profile over the straight-line distance with that segment's speed limit
+/// `v_max_mps[i]` and the acceleration limit, multiplied by
+/// [`TIME_ALLOCATION_FACTOR`] (1.5), since minimum-snap polynomials peak
+/// above the trapezoid's cruise speed. Refine with [`fit_to_limits`].
+pub fn allocate_times_per_segment(
+    waypoints: &[[f64; 3]],
+    v_max_mps: &[f64],
+    a_max_mps2: f64,
+) -> Result<Vec<f64>, TrajectoryError> {
+    check_allocation(waypoints, v_max_mps, a_max_mps2)?;
     Ok(waypoints
         .windows(2)
         .zip(v_max_mps)
@@ -1047,18 +1058,7 @@ pub fn allocate_times_along_move(
     v_max_mps: &[f64],
     a_max_mps2: f64,
 ) -> Result<Vec<f64>, TrajectoryError> {
-    check_waypoints(waypoints)?;
-    let n = waypoints.len() - 1;
-    if v_max_mps.len() != n {
-        return Err(TrajectoryError::LengthMismatch {
-            expected: n,
-            got: v_max_mps.len(),
-        });
-    }
-    check_limit("a_max_mps2", a_max_mps2)?;
-    for &v in v_max_mps {
-        check_limit("v_max_mps", v)?;
-    }
+    let n = check_allocation(waypoints, v_max_mps, a_max_mps2)?;
     let d: Vec<f64> = waypoints
         .windows(2)
         .map(|w| norm([w[1][0] - w[0][0], w[1][1] - w[0][1], w[1][2] - w[0][2]]))

@@ -198,6 +198,31 @@ pub fn wind(base: Vec3, speed: Option<f64>, from_deg: Option<f64>) -> Vec3 {
     [-s * from.sin(), -s * from.cos(), base[2]]
 }
 
+/// The row of a one-pass check result; `failed_instead` marks it infeasible for that
+/// reason instead of the first failed constraint.
+fn one_pass(
+    mission: Cow<'static, str>,
+    r: &check::CheckResult,
+    failed_instead: Option<&'static str>,
+) -> SampleOutcome {
+    let s = &r.summary;
+    let first_failed = r.constraints.iter().find(|c| !c.satisfied);
+    SampleOutcome {
+        mission,
+        feasible: r.feasible && failed_instead.is_none(),
+        flight_time_s: s.flight_time_s,
+        charge_ah: s.charge_ah,
+        v_b_min_v: s.v_b_min_v,
+        soc_end: s.soc_end,
+        laps: s.laps,
+        end_reason: Cow::Borrowed(s.end_reason.name()),
+        failed: Cow::Borrowed(
+            failed_instead.unwrap_or_else(|| first_failed.map_or("none", |c| c.constraint)),
+        ),
+        steps: s.steps,
+    }
+}
+
 impl Evaluator for MissionEvaluator {
     fn evaluate(&self, p: &SampleParams) -> Result<SampleOutcome, EvalError> {
         let m = &self.missions[(p.index % self.missions.len() as u64) as usize];
@@ -229,46 +254,15 @@ impl Evaluator for MissionEvaluator {
         };
         if let Some(opts) = &self.optimize {
             let res = optimize(&mission, &vehicle, opts).map_err(|e| err(&e))?;
+            // No flyable profile: the mission's own plan is what is reported, with the
+            // optimizer's verdict as the failure.
             return Ok(match &res.optimized {
-                Some(c) => {
-                    let r = &c.result;
-                    let s = &r.summary;
-                    SampleOutcome {
-                        mission: mission_name,
-                        feasible: r.feasible,
-                        flight_time_s: s.flight_time_s,
-                        charge_ah: s.charge_ah,
-                        v_b_min_v: s.v_b_min_v,
-                        soc_end: s.soc_end,
-                        laps: s.laps,
-                        end_reason: Cow::Borrowed(s.end_reason.name()),
-                        failed: Cow::Borrowed(
-                            r.constraints
-                                .iter()
-                                .find(|c| !c.satisfied)
-                                .map_or("none", |c| c.constraint),
-                        ),
-                        steps: s.steps,
-                    }
-                }
-                // No flyable profile: the mission's own plan is what is reported, with
-                // the optimizer's verdict as the failure.
-                None => {
-                    let r = &res.default_allocation;
-                    let s = &r.summary;
-                    SampleOutcome {
-                        mission: mission_name,
-                        feasible: false,
-                        flight_time_s: s.flight_time_s,
-                        charge_ah: s.charge_ah,
-                        v_b_min_v: s.v_b_min_v,
-                        soc_end: s.soc_end,
-                        laps: s.laps,
-                        end_reason: Cow::Borrowed(s.end_reason.name()),
-                        failed: Cow::Borrowed("optimize_no_profile"),
-                        steps: s.steps,
-                    }
-                }
+                Some(c) => one_pass(mission_name, &c.result, None),
+                None => one_pass(
+                    mission_name,
+                    &res.default_allocation,
+                    Some("optimize_no_profile"),
+                ),
             });
         }
         let r = check::evaluate_states(
@@ -302,18 +296,7 @@ impl Evaluator for MissionEvaluator {
                     steps: s.steps,
                 }
             }
-            None => SampleOutcome {
-                mission: mission_name,
-                feasible: r.feasible,
-                flight_time_s: s.flight_time_s,
-                charge_ah: s.charge_ah,
-                v_b_min_v: s.v_b_min_v,
-                soc_end: s.soc_end,
-                laps: s.laps,
-                end_reason: Cow::Borrowed(s.end_reason.name()),
-                failed: Cow::Borrowed(first_failed.map_or("none", |c| c.constraint)),
-                steps: s.steps,
-            },
+            None => one_pass(mission_name, &r, None),
         };
         Ok(out)
     }
