@@ -8,6 +8,7 @@ use thiserror::Error;
 
 use super::study::{Compute, Evaluate, Param, SampleParams, Study, StudyError, WorkloadSpec};
 use crate::atmosphere::air_density_kg_m3;
+use sortie_energy::battery::BatteryParams;
 
 /// What one sample yields: the result columns of `samples.csv`.
 #[derive(Debug, Clone, PartialEq)]
@@ -239,15 +240,7 @@ impl Evaluator for ElectricalEvaluator {
             message,
         };
         let mut pt = self.powertrain.clone();
-        let b = &mut pt.battery.params;
-        if let Some(f) = p.get(Param::CapacityFade) {
-            b.capacity_as *= 1.0 - f;
-        }
-        if let Some(g) = p.get(Param::RGrowth) {
-            b.r0_ohm *= g;
-            b.rs_ohm *= g;
-            b.rl_ohm *= g;
-        }
+        age_battery(&mut pt.battery.params, p);
         if let Some(i) = p.get(Param::IAuxA) {
             pt.i_aux_a = i;
         }
@@ -327,5 +320,18 @@ impl Evaluator for ElectricalEvaluator {
             self.workload.description,
             what
         )
+    }
+}
+
+/// Applies a sample's battery ageing, shared by every evaluator: `capacity_fade` f scales
+/// the capacity by (1 − f), `r_growth` g scales R0, R1 (RS) and R2 (RL) by g.
+pub(crate) fn age_battery(b: &mut BatteryParams, p: &SampleParams) {
+    if let Some(f) = p.get(Param::CapacityFade) {
+        b.capacity_as *= 1.0 - f;
+    }
+    if let Some(g) = p.get(Param::RGrowth) {
+        b.r0_ohm *= g;
+        b.rs_ohm *= g;
+        b.rl_ohm *= g;
     }
 }

@@ -167,14 +167,7 @@ impl MissionEvaluator {
             p.get(Param::WindDirDeg),
         );
         let b = &mut vehicle.vehicle.powertrain.battery.params;
-        if let Some(f) = p.get(Param::CapacityFade) {
-            b.capacity_as *= 1.0 - f;
-        }
-        if let Some(g) = p.get(Param::RGrowth) {
-            b.r0_ohm *= g;
-            b.rs_ohm *= g;
-            b.rl_ohm *= g;
-        }
+        super::eval::age_battery(b, p);
         if let Some(s) = p.get(Param::SocInitial) {
             b.soc_initial = s;
         }
