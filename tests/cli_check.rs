@@ -1,31 +1,16 @@
 //! `sortie check` end to end through the real binary; outputs only under temp dirs.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn data_available() -> bool {
-    let dir = match std::env::var_os("SORTIE_DATA_DIR") {
-        Some(d) => PathBuf::from(d),
-        None => repo().join("../shared/data"),
-    };
-    let ok = dir.join("apc_propellers/PER3_5x37E-3.dat").is_file();
-    if !ok {
-        println!("SKIP: APC table not found under {}", dir.display());
-    }
-    ok
-}
+use common::{apc_available as data_available, root as repo};
 
 fn check(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sortie"))
-        .arg("check")
-        .args(args)
-        .current_dir(repo())
-        .output()
-        .expect("run sortie")
+    let mut all = vec!["check"];
+    all.extend_from_slice(args);
+    common::sortie(&all)
 }
 
 fn write_mission(dir: &Path, body: &str) -> PathBuf {

@@ -1,29 +1,12 @@
 //! `sortie fleet` and `sortie fleet-merge` end to end, through the real binary.
 
+mod common;
+
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn sortie(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sortie"))
-        .args(args)
-        .output()
-        .expect("run sortie")
-}
-
-/// Whether the APC table the mission evaluator calibrates its rotors to is available
-/// (`SORTIE_DATA_DIR`, default `../shared/data`); prints SKIP when it is not.
-fn data_available() -> bool {
-    let dir = match std::env::var_os("SORTIE_DATA_DIR") {
-        Some(d) => PathBuf::from(d),
-        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
-    };
-    let ok = dir.join("apc_propellers/PER3_5x37E-3.dat").is_file();
-    if !ok {
-        println!("SKIP: APC table not found under {}", dir.display());
-    }
-    ok
-}
+use common::{apc_available as data_available, sortie};
 
 fn missions() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("missions")

@@ -24,6 +24,18 @@ pub fn data_dir(test: &str) -> Option<PathBuf> {
     }
 }
 
+/// Whether the APC table the rotor model is calibrated to is in the data folder; prints a
+/// `SKIP:` line when it is not.
+pub fn apc_available() -> bool {
+    data_dir("APC table").is_some_and(|d| {
+        let ok = d.join("apc_propellers/PER3_5x37E-3.dat").is_file();
+        if !ok {
+            eprintln!("SKIP: APC table not found under {}", d.display());
+        }
+        ok
+    })
+}
+
 /// Runs `sortie` with `args` from the repository root.
 pub fn sortie(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_sortie"))
