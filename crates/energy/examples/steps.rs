@@ -4,13 +4,15 @@
 //!
 //! ```text
 //! cargo build --release -p sortie-energy --example steps
-//! target/release/examples/steps [--vehicle FILE] [--constant] [--steps N] [--reps R] [--pair]
+//! target/release/examples/steps [--vehicle FILE] [--constant] [--steps N] [--reps R] [--batch J]
 //! ```
 //!
 //! Default: `missions/vehicles/quad-4s2p.toml`, Thévenin, one single-pass run over
 //! 200 000 input rows (no repeat, no voltage cut-off), like `single_run` in the bench.
-//! `--pair` runs two such jobs through `run_batch` on a one-thread pool (the interleaved
-//! pair of `run_pair`) and reports steps per second of the core.
+//! `--batch J` runs J such jobs (input phases 0, 0.1, 0.2, … as in the bench's batch)
+//! through `run_batch` on a one-thread pool (the lockstep lanes) and reports steps per
+//! second of the core; `--pair` is `--batch 2`. Instructions per run-step under
+//! callgrind: (Ir of `run_batch`'s callees) / (J·N).
 use sortie_energy::*;
 
 #[derive(serde::Deserialize)]
@@ -56,7 +58,7 @@ fn main() {
         "/../../missions/vehicles/quad-4s2p.toml"
     )
     .to_string();
-    let (mut model, mut steps, mut reps, mut pair) = (BatteryModel::Thevenin, 200_000, 1, false);
+    let (mut model, mut steps, mut reps, mut batch) = (BatteryModel::Thevenin, 200_000, 1, 0);
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         let mut val = || args.next().expect("a value after the flag");
@@ -65,35 +67,41 @@ fn main() {
             "--constant" => model = BatteryModel::Constant,
             "--steps" => steps = val().parse().expect("--steps N"),
             "--reps" => reps = val().parse().expect("--reps R"),
-            "--pair" => pair = true,
+            "--pair" => batch = 2,
+            "--batch" => batch = val().parse().expect("--batch J"),
             other => panic!("unknown argument {other}"),
         }
     }
     let pt = load(&vehicle);
     let mut opts = RunOptions::for_vehicle(&pt, model);
     opts.v_cutoff_v = None;
-    let (a, b) = (inputs(steps, 0.0), inputs(steps, 0.1));
+    let ins: Vec<RotorInputs> = (0..batch.max(1))
+        .map(|j| inputs(steps, j as f64 * 0.1))
+        .collect();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
         .expect("a one-thread pool");
-    let jobs = [&a, &b].map(|i| Job {
-        powertrain: &pt,
-        inputs: i,
-        options: opts,
-    });
+    let jobs: Vec<Job> = ins
+        .iter()
+        .map(|i| Job {
+            powertrain: &pt,
+            inputs: i,
+            options: opts,
+        })
+        .collect();
     let t0 = std::time::Instant::now();
     let mut total = 0u64;
     let mut last = None;
     for _ in 0..reps {
-        if pair {
+        if batch > 0 {
             for s in pool.install(|| run_batch(&jobs)) {
                 let s = s.unwrap();
                 total += s.steps;
                 last = Some(s);
             }
         } else {
-            let s = run(&pt, &a, &opts, &mut ()).unwrap();
+            let s = run(&pt, &ins[0], &opts, &mut ()).unwrap();
             total += s.steps;
             last = Some(s);
         }

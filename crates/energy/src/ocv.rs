@@ -351,6 +351,13 @@ impl OcvTable {
         self.grid_m
     }
 
+    /// The cubics `[c0, c1, c2, c3]` that [`OcvTable::eval_grid`] indexes (one per grid
+    /// cell for a grid table): the batch lanes gather them per lane.
+    #[inline(always)]
+    pub(crate) fn cells(&self) -> &[[f64; 4]] {
+        &self.coef
+    }
+
     #[inline(always)]
     fn eval(&self, s: f64) -> f64 {
         if self.grid_m > 0.0 {

@@ -9,6 +9,8 @@ use crate::esc::Branch;
 use crate::ocv::{estrin8, horner, unit, Kernel};
 use crate::powertrain::{Powertrain, StepLoads, MAX_ROTORS};
 
+mod lanes;
+
 /// Rotor inputs on a uniform time grid, stored row-major (`step * rotors + rotor`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RotorInputs {
@@ -548,6 +550,18 @@ fn run_n<O: Observer, const N: usize>(
     )
 }
 
+/// Steps after which a run with `opts` and step `dt` [s] stops for its time limit
+/// (`u64::MAX`: none).
+fn step_limit(opts: &RunOptions, dt: f64) -> u64 {
+    let time_limit = opts
+        .max_time_s
+        .or(opts.repeat.then_some(DEFAULT_REPEAT_LIMIT_S));
+    match time_limit {
+        Some(t) => ((t / dt) * (1.0 + 1e-12)).floor().max(1.0) as u64,
+        None => u64::MAX,
+    }
+}
+
 /// One run in progress: its inputs, options, battery state and running sums.
 struct Lane<'a, P> {
     pt: &'a Powertrain,
@@ -576,13 +590,7 @@ impl<'a, P: Pack> Lane<'a, P> {
     fn new(pt: &'a Powertrain, inputs: &'a RotorInputs, opts: &'a RunOptions, pack: P) -> Self {
         let dt = inputs.dt_s();
         let st = pt.battery.initial_state(opts.model, opts.soc_initial);
-        let time_limit = opts
-            .max_time_s
-            .or(opts.repeat.then_some(DEFAULT_REPEAT_LIMIT_S));
-        let max_steps = match time_limit {
-            Some(t) => ((t / dt) * (1.0 + 1e-12)).floor().max(1.0) as u64,
-            None => u64::MAX,
-        };
+        let max_steps = step_limit(opts, dt);
         Self {
             pt,
             inputs,
@@ -676,60 +684,6 @@ impl<'a, P: Pack> Lane<'a, P> {
             &self.cur.st,
             &rows,
         )
-    }
-}
-
-/// Two independent quadrotor runs advanced in lockstep on one thread: their dependency
-/// chains (each step waits for its own division and OCV lookup) interleave, so the core
-/// does the work of both in little more than the time of one. Bit-identical to running
-/// them one after the other.
-fn run_pair(a: &Job<'_>, b: &Job<'_>) -> [RunSummary; 2] {
-    struct First<'j, 'a>(&'j Job<'a>, &'j Job<'a>);
-    struct Second<'j, 'a, P>(&'j Job<'a>, &'j Job<'a>, P);
-    impl WithPack for First<'_, '_> {
-        type Out = [RunSummary; 2];
-        #[inline(always)]
-        fn call<P: Pack>(self, pa: P) -> Self::Out {
-            let b = self.1;
-            with_pack(b.powertrain, b.options.model, Second(self.0, b, pa))
-        }
-    }
-    impl<PA: Pack> WithPack for Second<'_, '_, PA> {
-        type Out = [RunSummary; 2];
-        #[inline(always)]
-        fn call<PB: Pack>(self, pb: PB) -> Self::Out {
-            let (a, b) = (self.0, self.1);
-            let la = Lane::new(a.powertrain, a.inputs, &a.options, self.2);
-            let lb = Lane::new(b.powertrain, b.inputs, &b.options, pb);
-            lockstep(la, lb)
-        }
-    }
-    with_pack(a.powertrain, a.options.model, First(a, b))
-}
-
-/// The loop of [`run_pair`].
-fn lockstep<PA: Pack, PB: Pack>(mut la: Lane<'_, PA>, mut lb: Lane<'_, PB>) -> [RunSummary; 2] {
-    let mut br = [Branch::default(); MAX_ROTORS];
-    let (mut ca, mut cb) = (la.cur, lb.cur);
-    let (mut ea, mut eb) = (None, None);
-    while ea.is_none() && eb.is_none() {
-        ea = la.step::<(), 4>(&mut ca, &mut (), &mut br);
-        eb = lb.step::<(), 4>(&mut cb, &mut (), &mut br);
-    }
-    while ea.is_none() {
-        ea = la.step::<(), 4>(&mut ca, &mut (), &mut br);
-    }
-    while eb.is_none() {
-        eb = lb.step::<(), 4>(&mut cb, &mut (), &mut br);
-    }
-    (la.cur, lb.cur) = (ca, cb);
-    match (ea, eb) {
-        (Some(x), Some(y)) => [la.finish::<4>(x), lb.finish::<4>(y)],
-        // Unreachable: both loops above end only with Some.
-        _ => [
-            la.finish::<4>(EndReason::TimeLimit),
-            lb.finish::<4>(EndReason::TimeLimit),
-        ],
     }
 }
 
@@ -870,6 +824,12 @@ impl Acc {
     /// moments of [`RowSums`] are taken here too.
     #[inline(never)]
     fn flush<P: Pack, const N: usize>(&mut self, inputs: &RotorInputs) {
+        self.flush_rows::<P, N>(&inputs.omega_rad_s, &inputs.torque_nm, inputs.rotors());
+    }
+
+    /// [`Acc::flush`] with the inputs' speeds, torques and rotor count given directly.
+    #[inline(always)]
+    fn flush_rows<P: Pack, const N: usize>(&mut self, om: &[f64], tq: &[f64], rotors: usize) {
         let n = self.n.min(BLOCK);
         let add = |acc: &mut [f64; 2], x: [f64; 2]| {
             acc[0] += x[0];
@@ -897,8 +857,7 @@ impl Acc {
         lanes_min(&mut self.v_b_min, v_b);
         // Σ Q·ω, Σ Q², Σ Q, Σ ω over the rotors of the block's rows: one flat range
         // unless the block wraps around the end of the inputs.
-        let r = if N > 0 { N } else { inputs.rotors() };
-        let (om, tq) = (&inputs.omega_rad_s, &inputs.torque_nm);
+        let r = if N > 0 { N } else { rotors };
         let mut moments = |range: std::ops::Range<usize>| {
             let (w, q) = (&om[range.clone()], &tq[range]);
             add(&mut self.moments[0], lanes_dot(q, w));
@@ -1047,20 +1006,55 @@ pub struct Job<'a> {
 /// Evaluates many independent runs in parallel with rayon (summaries only, in the
 /// order of `jobs`; the result does not depend on the thread count).
 ///
-/// Quadrotor jobs are run two at a time on each thread, interleaved (see `run_pair`),
-/// which gives more vehicle-steps per second per core than one run alone; the summaries
-/// are bit-identical to those of [`run`].
+/// Quadrotor jobs whose pack is the constant baseline, or Thévenin with a grid OCV
+/// table or a polynomial of degree ≤ 7 (the shipped vehicles), are run four at a time
+/// on each thread in lockstep SIMD lanes (see `run/lanes.rs`; AVX when the CPU has
+/// it, SSE2 otherwise), which gives more vehicle-steps per second per core than one
+/// run alone. Every summary is bit-for-bit the one [`run`] gives for that job alone;
+/// other jobs (other rotor counts, other OCV forms, refused options) simply call
+/// [`run`].
 pub fn run_batch(jobs: &[Job<'_>]) -> Vec<Result<RunSummary, InputError>> {
-    let valid = |j: &Job<'_>| {
-        j.powertrain.rotors == 4 && j.inputs.rotors() == 4 && j.options.check().is_ok()
-    };
-    jobs.par_chunks(2)
-        .flat_map_iter(|c| match c {
-            [a, b] if valid(a) && valid(b) => run_pair(a, b).map(Ok).to_vec(),
-            _ => c
+    // Jobs per lane group: enough to keep the lanes full while runs of different
+    // lengths end, small enough to spread a batch over the threads.
+    const GROUP: usize = 4 * lanes::L;
+    let mut classes: Vec<Vec<usize>> = vec![Vec::new(); lanes::Class::ALL.len()];
+    let mut units: Vec<(Option<lanes::Class>, Vec<usize>)> = Vec::new();
+    for (i, j) in jobs.iter().enumerate() {
+        match lanes::Class::of(j) {
+            Some(c) => {
+                let g = lanes::Class::ALL.iter().position(|&x| x == c).unwrap_or(0);
+                classes[g].push(i);
+            }
+            None => units.push((None, vec![i])),
+        }
+    }
+    for (c, idx) in lanes::Class::ALL.iter().zip(&classes) {
+        for chunk in idx.chunks(GROUP) {
+            // A lone run gains nothing from the lanes.
+            let c = (chunk.len() > 1).then_some(*c);
+            units.push((c, chunk.to_vec()));
+        }
+    }
+    let done: Vec<Vec<(usize, Result<RunSummary, InputError>)>> = units
+        .par_iter()
+        .map(|(c, idx)| match c {
+            Some(c) => lanes::run_group(*c, jobs, idx)
+                .into_iter()
+                .map(|(i, s)| (i, Ok(s)))
+                .collect(),
+            None => idx
                 .iter()
-                .map(|j| run(j.powertrain, j.inputs, &j.options, &mut ()))
+                .map(|&i| {
+                    let j = &jobs[i];
+                    (i, run(j.powertrain, j.inputs, &j.options, &mut ()))
+                })
                 .collect(),
         })
-        .collect()
+        .collect();
+    let mut out: Vec<Option<Result<RunSummary, InputError>>> = vec![None; jobs.len()];
+    for (i, r) in done.into_iter().flatten() {
+        out[i] = Some(r);
+    }
+    debug_assert!(out.iter().all(Option::is_some));
+    out.into_iter().flatten().collect()
 }
