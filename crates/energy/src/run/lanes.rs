@@ -273,7 +273,8 @@ struct Block {
     i_aux: [V; BLOCK],
     p_cond: [V; BLOCK],
     row: [[usize; L]; BLOCK],
-    sat: [[bool; L]; BLOCK],
+    /// 1 where the step saturated, else 0.
+    sat: [V; BLOCK],
     /// Input moments Σ Q·ω, Σ Q², Σ Q, Σ ω of the block, even and odd flat index.
     mom: [[V; 2]; 4],
 }
@@ -390,7 +391,7 @@ impl<'a, C: Curve<'a>> Lanes<'a, C> {
                 i_aux: zb,
                 p_cond: zb,
                 row: [[0; L]; BLOCK],
-                sat: [[false; L]; BLOCK],
+                sat: zb,
                 mom: [[z; 2]; 4],
             },
             slots: std::array::from_fn(slot),
@@ -480,24 +481,22 @@ impl<'a, C: Curve<'a>> Lanes<'a, C> {
     #[inline(always)]
     fn step(&mut self, j: usize, st: &mut St, mom: &mut [[V; 2]; 4]) -> bool {
         let z = V::splat(0.0);
-        let (mut w, mut q) = ([z; R], [z; R]);
+        // Each lane's row (one 4-wide load per lane), transposed to one vector per rotor.
         let mut aux = self.aux_c;
+        let (mut rw, mut rq) = ([[0.0; R]; L], [[0.0; R]; L]);
         for l in 0..L {
             let s = &self.slots[l];
             let r = self.row[l];
-            let b = r * R;
-            if let (Some(ws), Some(qs)) = (s.om.get(b..b + R), s.tq.get(b..b + R)) {
-                for i in 0..R {
-                    w[i].0[l] = ws[i];
-                    q[i].0[l] = qs[i];
-                }
-            }
+            rw[l] = row4(s.om, r);
+            rq[l] = row4(s.tq, r);
             if let Some(a) = s.aux {
                 if let Some(&x) = a.get(r) {
                     aux.0[l] = x;
                 }
             }
         }
+        let w: [V; R] = std::array::from_fn(|i| V(std::array::from_fn(|l| rw[l][i])));
+        let q: [V; R] = std::array::from_fn(|i| V(std::array::from_fn(|l| rq[l][i])));
         // eq. (10)–(15) in the totals form of `Powertrain::loads`, same order.
         let (mut s_p, mut s_p2v, mut v_mac_max) = (z, z, z);
         for i in 0..R {
@@ -538,7 +537,13 @@ impl<'a, C: Curve<'a>> Lanes<'a, C> {
             b.i_prev[j] = st.i_prev;
         }
         b.row[j] = self.row;
-        b.sat[j] = std::array::from_fn(|l| v_mac_max.0[l] > lim.0[l]);
+        b.sat[j] = V(std::array::from_fn(|l| {
+            if v_mac_max.0[l] > lim.0[l] {
+                1.0
+            } else {
+                0.0
+            }
+        }));
         // eq. (1)–(4) (`advance_thevenin_with`), or eq. (1) alone.
         st.soc = st.soc - i_b * self.dtc;
         if C::THEVENIN {
@@ -658,7 +663,7 @@ impl<'a, C: Curve<'a>> Lanes<'a, C> {
             let live = self.live[l];
             let n = if live { BLOCK } else { s.n };
             let b = &self.blk;
-            s.acc.saturated += b.sat[..n].iter().map(|x| u64::from(x[l])).sum::<u64>();
+            s.acc.saturated += b.sat[..n].iter().filter(|x| x.0[l] > 0.0).count() as u64;
             let (first, last) = (b.row[0][l], b.row[n - 1][l]);
             let contiguous = last >= first && last - first == n - 1;
             match &sums {
@@ -800,6 +805,15 @@ impl LaneSums {
         acc.max_i_eps = [self.max_i_eps[0].0[l], self.max_i_eps[1].0[l]];
         acc.v_b_min = [self.v_b_min[0].0[l], self.v_b_min[1].0[l]];
         acc.n = 0;
+    }
+}
+
+/// Row `r` of a 4-rotor input column (zeros if out of range, which the lanes never ask).
+#[inline(always)]
+fn row4(v: &[f64], r: usize) -> [f64; R] {
+    match v.get(r * R..r * R + R) {
+        Some(&[a, b, c, d]) => [a, b, c, d],
+        _ => [0.0; R],
     }
 }
 
