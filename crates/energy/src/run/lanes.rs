@@ -843,3 +843,112 @@ fn drive<'a, C: Curve<'a>>(jobs: &[Job<'a>], idx: &[usize]) -> Vec<(usize, RunSu
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    //! The baseline (SSE2) build of the lanes against `run`, whatever the test machine
+    //! dispatches to (the integration tests cover `run_batch` itself).
+    use super::*;
+    use crate::ocv::{Interpolation, Level, OcvConfig};
+    use crate::params::{BatteryConfig, EscConfig, LoadsConfig, MotorConfig};
+    use crate::run::{run, RotorInputs, RunOptions};
+
+    fn pt(ocv: OcvConfig) -> Powertrain {
+        let battery = BatteryConfig {
+            cells_series: 4,
+            cells_parallel: 2,
+            values: Level::Pack,
+            capacity_mah: 4000.0,
+            r0_ohm: 0.020,
+            rs_ohm: 0.010,
+            cs_f: 2500.0,
+            rl_ohm: 0.010,
+            cl_f: 7400.0,
+            v_nominal_cell_v: 3.7,
+            soc_initial: 1.0,
+            soc_min: 0.0,
+            v_cutoff_cell_v: None,
+            v_cutoff_pack_v: None,
+            ocv,
+        };
+        let motor = MotorConfig {
+            kv_rpm_per_v: Some(2600.0),
+            kf_a_per_nm: None,
+            rm_ohm: 0.05,
+            i0_a: 0.3,
+        };
+        let esc = EscConfig {
+            r_on_ohm: 0.0036,
+            t_on_ns: 45.0,
+            t_off_ns: 42.0,
+            f_pwm_hz: 16_000.0,
+            phase_factor: 3f64.sqrt(),
+            duty_max: 0.95,
+        };
+        Powertrain::from_config(4, &battery, &motor, &esc, &LoadsConfig::default()).unwrap()
+    }
+
+    fn inputs(n: usize, phase: f64, aux: bool) -> RotorInputs {
+        let x = |k: usize, r: usize| (k as f64 * 0.01 + r as f64 + phase).sin();
+        let w = (0..4 * n).map(|j| 1200.0 + 300.0 * x(j / 4, j % 4)).collect();
+        let q = (0..4 * n).map(|j| 0.025 + 0.01 * x(j / 4, j % 4)).collect();
+        let a = aux.then(|| (0..n).map(|k| (k % 5) as f64 * 0.3).collect());
+        RotorInputs::new(0.0025, 4, w, q, a).unwrap()
+    }
+
+    #[test]
+    fn baseline_lanes_equal_run_bit_for_bit() {
+        let grid = pt(OcvConfig::Table {
+            level: Level::Pack,
+            soc: (0..=8).map(|i| i as f64 / 8.0).collect(),
+            v: vec![12.0, 13.9, 14.4, 14.8, 15.2, 15.6, 16.0, 16.4, 16.8],
+            interpolation: Interpolation::Pchip,
+            allow_non_monotone: false,
+        });
+        let poly = pt(OcvConfig::Polynomial {
+            level: Level::Cell,
+            coefficients_high_first: vec![84.6, -349.0, 592.0, -534.0, 275.0, -80.3, 12.8, 2.7],
+            allow_non_monotone: true,
+        });
+        let ins: Vec<RotorInputs> = [1usize, 31, 32, 33, 70, 400, 1000]
+            .iter()
+            .enumerate()
+            .map(|(i, &n)| inputs(n, i as f64, i % 2 == 0))
+            .collect();
+        for (p, model, class) in [
+            (&grid, BatteryModel::Thevenin, Class::Grid),
+            (&poly, BatteryModel::Thevenin, Class::Poly8),
+            (&poly, BatteryModel::Constant, Class::Constant),
+        ] {
+            let jobs: Vec<Job> = ins
+                .iter()
+                .enumerate()
+                .map(|(i, inp)| {
+                    let mut o = RunOptions::for_vehicle(p, model);
+                    o.repeat = i % 3 != 0;
+                    o.max_time_s = Some(0.0025 * (150 + 37 * i) as f64);
+                    o.soc_min = if i == 4 { 0.999 } else { 0.0 };
+                    o.v_cutoff_v = (i == 5).then_some(16.3);
+                    Job {
+                        powertrain: p,
+                        inputs: inp,
+                        options: o,
+                    }
+                })
+                .collect();
+            let idx: Vec<usize> = (0..jobs.len()).collect();
+            assert!(jobs.iter().all(|j| Class::of(j) == Some(class)));
+            let lanes = match class {
+                Class::Grid => drive::<GridCurve<'_>>(&jobs, &idx),
+                Class::Poly8 => drive::<PolyCurve>(&jobs, &idx),
+                Class::Constant => drive::<NoCurve>(&jobs, &idx),
+            };
+            assert_eq!(lanes.len(), jobs.len());
+            for (i, s) in lanes {
+                let j = &jobs[i];
+                let alone = run(j.powertrain, j.inputs, &j.options, &mut ()).unwrap();
+                assert_eq!(format!("{s:?}"), format!("{alone:?}"), "{class:?} job {i}");
+            }
+        }
+    }
+}
