@@ -559,7 +559,8 @@ impl<'a, C: Curve<'a>> Lanes<'a, C> {
         let mut stop = false;
         for l in 0..L {
             let (soc, v_b) = (st.soc.0[l], st.v_b.0[l]);
-            stop |= self.live[l] & ((soc <= self.smin.0[l]) | !(v_b > 0.0) | (v_b < self.cut.0[l]));
+            let collapse = v_b.is_nan() | (v_b <= 0.0);
+            stop |= self.live[l] & ((soc <= self.smin.0[l]) | collapse | (v_b < self.cut.0[l]));
         }
         stop
     }
@@ -890,7 +891,9 @@ mod tests {
 
     fn inputs(n: usize, phase: f64, aux: bool) -> RotorInputs {
         let x = |k: usize, r: usize| (k as f64 * 0.01 + r as f64 + phase).sin();
-        let w = (0..4 * n).map(|j| 1200.0 + 300.0 * x(j / 4, j % 4)).collect();
+        let w = (0..4 * n)
+            .map(|j| 1200.0 + 300.0 * x(j / 4, j % 4))
+            .collect();
         let q = (0..4 * n).map(|j| 0.025 + 0.01 * x(j / 4, j % 4)).collect();
         let a = aux.then(|| (0..n).map(|k| (k % 5) as f64 * 0.3).collect());
         RotorInputs::new(0.0025, 4, w, q, a).unwrap()
