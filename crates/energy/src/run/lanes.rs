@@ -459,16 +459,16 @@ impl<'a, C: Curve<'a>> Lanes<'a, C> {
         self.st.v_oc.0[l] = st.v_oc;
         self.st.i_prev.0[l] = st.i_prev;
         self.curve.set(l, pt);
-        let active = job != IDLE;
-        self.live[l] = active;
+        self.live[l] = true;
         self.row[l] = 0;
-        self.inc[l] = usize::from(active);
-        self.ev[l] = if active {
-            self.t.saturating_add(s.max_steps.min(s.len as u64))
-        } else {
-            u64::MAX
-        };
+        self.inc[l] = 1;
+        self.ev[l] = self.t.saturating_add(s.max_steps.min(s.len as u64));
         self.slots[l] = s;
+        if job == IDLE {
+            let mut st = self.st;
+            self.park(l, &mut st);
+            self.st = st;
+        }
     }
 
     fn update_next(&mut self) {
@@ -559,8 +559,9 @@ impl<'a, C: Curve<'a>> Lanes<'a, C> {
         let mut stop = false;
         for l in 0..L {
             let (soc, v_b) = (st.soc.0[l], st.v_b.0[l]);
+            // Parked lanes never stop (see `park`): no mask needed.
             let collapse = v_b.is_nan() | (v_b <= 0.0);
-            stop |= self.live[l] & ((soc <= self.smin.0[l]) | collapse | (v_b < self.cut.0[l]));
+            stop |= (soc <= self.smin.0[l]) | collapse | (v_b < self.cut.0[l]);
         }
         stop
     }
@@ -569,7 +570,7 @@ impl<'a, C: Curve<'a>> Lanes<'a, C> {
     /// in its order, and the lap bookkeeping.
     #[cold]
     #[inline(never)]
-    fn events(&mut self, j: usize, st: St) {
+    fn events(&mut self, j: usize, mut st: St) -> St {
         for l in 0..L {
             if !self.live[l] {
                 continue;
@@ -611,13 +612,39 @@ impl<'a, C: Curve<'a>> Lanes<'a, C> {
                     v_oc: st.v_oc.0[l],
                     i_prev: st.i_prev.0[l],
                 };
-                self.live[l] = false;
-                self.inc[l] = 0;
-                self.row[l] = 0;
-                self.ev[l] = u64::MAX;
+                self.park(l, &mut st);
             }
         }
         self.update_next();
+        st
+    }
+
+    /// Parks lane `l` (its run ended, or it has none): its row stays put, its state no
+    /// longer moves (no charge drawn, RC branches held, no R_0 drop) at a positive
+    /// voltage, and its floors are −∞, so it can meet no stop condition and the step
+    /// loop needs no mask.
+    fn park(&mut self, l: usize, st: &mut St) {
+        self.live[l] = false;
+        self.inc[l] = 0;
+        self.row[l] = 0;
+        self.ev[l] = u64::MAX;
+        for (v, x) in [
+            (&mut self.dtc, 0.0),
+            (&mut self.b_s, 0.0),
+            (&mut self.b_l, 0.0),
+            (&mut self.r0, 0.0),
+            (&mut self.a_s, 1.0),
+            (&mut self.a_l, 1.0),
+            (&mut self.smin, f64::NEG_INFINITY),
+            (&mut self.cut, f64::NEG_INFINITY),
+            (&mut st.soc, 1.0),
+            (&mut st.v_s, 0.0),
+            (&mut st.v_l, 0.0),
+            (&mut st.v_b, 1.0),
+            (&mut st.i_prev, 0.0),
+        ] {
+            v.0[l] = x;
+        }
     }
 
     /// Up to [`BLOCK`] steps of all lanes; stops early when no lane is live. Returns the
@@ -632,7 +659,7 @@ impl<'a, C: Curve<'a>> Lanes<'a, C> {
             let stop = self.step(j, &mut st, &mut mom);
             self.t += 1;
             if stop || self.t == self.t_next {
-                self.events(j, st);
+                st = self.events(j, st);
                 if !self.live.iter().any(|&x| x) {
                     done = j + 1;
                     break;
