@@ -14,7 +14,7 @@ use sortie_planner::mixer::NEUROBEM_SPIN;
 use sortie_planner::rotor::{RotorModel, StaticPoint};
 use sortie_planner::validate::neurobem::{
     apc_ct_per_j, fit, frame_check, geometry_evidence, metrics_rows, FitOptions, InflowThrust,
-    Split, ValidationModel,
+    MomentTerms, Split, ValidationModel,
 };
 use sortie_planner::vehicle::FlightVehicle;
 
@@ -104,7 +104,64 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ev.collective.slope, ev.collective.intercept, ev.collective.r_squared
     );
 
-    let opts = FitOptions::default();
+    // Ablation: the aerodynamic-moment terms, each fitted on the first halves.
+    println!("\nMoment terms (fit on the first halves; pooled train / held-out, then held-out per segment):");
+    for (name, terms) in [
+        ("K v + tau0 (shipped before)", MomentTerms::default()),
+        (
+            "+ T v",
+            MomentTerms {
+                thrust_velocity: true,
+                ..MomentTerms::default()
+            },
+        ),
+        (
+            "+ T v + T",
+            MomentTerms {
+                thrust_velocity: true,
+                thrust: true,
+                quadratic: false,
+            },
+        ),
+        (
+            "+ |v| v",
+            MomentTerms {
+                quadratic: true,
+                ..MomentTerms::default()
+            },
+        ),
+        ("+ T v + T + |v| v", MomentTerms::ALL),
+    ] {
+        let o = FitOptions {
+            moment_terms: terms,
+            ..FitOptions::default()
+        };
+        let r = fit(
+            &refs,
+            &base,
+            Split::FirstFraction {
+                train_fraction: 0.5,
+            },
+            &o,
+        )?;
+        let per: Vec<String> = r
+            .per_log
+            .iter()
+            .filter_map(|l| l.heldout.map(|m| format!("{:.2}", 100.0 * m.rotor_speed_rmse_rel)))
+            .collect();
+        println!(
+            "  {name:28} coefficients {:2} | train {:.2} % held-out {:.2} % | {}",
+            3 + 3 + 3 * (4 + terms.regressors_per_axis()),
+            100.0 * r.train.rotor_speed_rmse_rel,
+            100.0 * r.heldout.rotor_speed_rmse_rel,
+            per.join(" ")
+        );
+    }
+
+    let opts = FitOptions {
+        moment_terms: MomentTerms::ALL,
+        ..FitOptions::default()
+    };
     let half = fit(
         &refs,
         &base,
@@ -150,6 +207,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!(
         "    [airframe.aero_moment] offset_nm = [{:.5}, {:.5}, {:.5}]",
         t0[0], t0[1], t0[2]
+    );
+    let m3 = |k: [[f64; 3]; 3]| {
+        format!(
+            "[[{:.6}, {:.6}, {:.6}], [{:.6}, {:.6}, {:.6}], [{:.6}, {:.6}, {:.6}]]",
+            k[0][0], k[0][1], k[0][2], k[1][0], k[1][1], k[1][2], k[2][0], k[2][1], k[2][2]
+        )
+    };
+    println!(
+        "    [airframe.aero_moment] nm_per_n_m_s = {}",
+        m3(half.aero_moment.nm_per_n_m_s)
+    );
+    let r_t = half.aero_moment.nm_per_n;
+    println!(
+        "    [airframe.aero_moment] nm_per_n = [{:.6}, {:.6}, {:.6}]",
+        r_t[0], r_t[1], r_t[2]
+    );
+    println!(
+        "    [airframe.aero_moment] nm_per_m2_s2 = {}",
+        m3(half.aero_moment.nm_per_m2_s2)
     );
     println!(
         "    [rotor] thrust_coefficient = {:.5}, ct_per_j = {:.4}, ct_per_mu2 = {:.4}, ct_inflow = \"{}\"",

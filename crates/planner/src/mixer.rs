@@ -91,12 +91,26 @@ pub const NEUROBEM_SPIN: [SpinDirection; 4] = [
     SpinDirection::Cw,
 ];
 
-/// Aerodynamic moment on the vehicle, linear in the body-frame air velocity:
-/// `τ_aero = K · v_air,body + τ_0` (N·m, body frame). It models the rotor-flapping
-/// ("rotor drag") moment and the wake interaction of the rotors in translational flight
-/// (leading rotors unloaded, trailing rotors loaded), which the rigid-body torque
-/// J ω̇ + ω × Jω does not contain; the rotors must produce `τ_rigid − τ_aero`
-/// ([`Mixer::allocate_in_air`]). Vehicle files: `[airframe.aero_moment]`.
+/// Aerodynamic moment on the vehicle in translational flight (N·m, body frame), at
+/// body-frame air velocity v and collective rotor thrust T:
+///
+/// ```text
+/// τ_aero = K v + τ_0                      (linear: rotor flapping, wake interaction)
+///        + T (K_T v)                      (thrust × velocity: blade flapping / rotor-drag moment)
+///        + T r_T                          (thrust-proportional: CG offset from the rotors'
+///                                          thrust centre, rotor-to-rotor C_T spread)
+///        + K_Q (|v| v)                    (quadratic: front rotors' wake on the rear ones,
+///                                          body moments at speed)
+/// ```
+///
+/// None of these is in the rigid-body torque J ω̇ + ω × Jω; the rotors must produce
+/// `τ_rigid − τ_aero` ([`Mixer::allocate_in_air`]). Rotor flapping tilts each disk away
+/// from the in-plane airflow by an angle ∝ μ, so its moment about the centre of gravity
+/// scales with thrust × velocity (Bangura & Mahony; NeuroBEM's blade-element model has the
+/// same structure); a thrust-proportional moment is what a centre of gravity off the
+/// rotors' thrust centre, or rotors whose C_T differ by a constant factor, produce.
+/// Vehicle files: `[airframe.aero_moment]` (`nm_per_m_s`, `offset_nm`,
+/// `nm_per_n_m_s`, `nm_per_n`, `nm_per_m2_s2`); missing terms are zero.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AeroMoment {
@@ -104,6 +118,17 @@ pub struct AeroMoment {
     pub nm_per_m_s: [[f64; 3]; 3],
     /// τ_0 (N·m): constant part (CG offset, rotor misalignment).
     pub offset_nm: [f64; 3],
+    /// K_T (N·m per N·m/s = s): moment per unit of collective thrust × air velocity,
+    /// row = moment axis, column = velocity axis.
+    #[serde(default)]
+    pub nm_per_n_m_s: [[f64; 3]; 3],
+    /// r_T (N·m per N = m): moment per unit of collective thrust.
+    #[serde(default)]
+    pub nm_per_n: [f64; 3],
+    /// K_Q (N·m per m²/s²): moment per component of |v|·v, row = moment axis, column =
+    /// velocity axis.
+    #[serde(default)]
+    pub nm_per_m2_s2: [[f64; 3]; 3],
 }
 
 impl AeroMoment {
@@ -111,23 +136,61 @@ impl AeroMoment {
     pub const NONE: AeroMoment = AeroMoment {
         nm_per_m_s: [[0.0; 3]; 3],
         offset_nm: [0.0; 3],
+        nm_per_n_m_s: [[0.0; 3]; 3],
+        nm_per_n: [0.0; 3],
+        nm_per_m2_s2: [[0.0; 3]; 3],
     };
 
-    /// τ_aero (N·m) at body-frame air velocity `v_body_m_s`.
+    /// The thrust-independent part `K v + τ_0 + K_Q (|v| v)` (N·m) at body-frame air
+    /// velocity `v_body_m_s`; equal to [`Self::moment_at_nm`] when K_T and r_T are zero.
     #[inline]
     pub fn moment_nm(&self, v_body_m_s: [f64; 3]) -> [f64; 3] {
         let k = &self.nm_per_m_s;
+        let q = &self.nm_per_m2_s2;
+        let s = (v_body_m_s[0] * v_body_m_s[0]
+            + v_body_m_s[1] * v_body_m_s[1]
+            + v_body_m_s[2] * v_body_m_s[2])
+            .sqrt();
         std::array::from_fn(|i| {
             k[i][0] * v_body_m_s[0]
                 + k[i][1] * v_body_m_s[1]
                 + k[i][2] * v_body_m_s[2]
                 + self.offset_nm[i]
+                + s * (q[i][0] * v_body_m_s[0] + q[i][1] * v_body_m_s[1] + q[i][2] * v_body_m_s[2])
         })
     }
 
-    /// Whether K and τ_0 are all zero.
+    /// The whole moment τ_aero (N·m) at collective rotor thrust `thrust_n` (N) and
+    /// body-frame air velocity `v_body_m_s` (m/s) (the formula of the type's docs).
+    #[inline]
+    pub fn moment_at_nm(&self, thrust_n: f64, v_body_m_s: [f64; 3]) -> [f64; 3] {
+        let base = self.moment_nm(v_body_m_s);
+        let kt = &self.nm_per_n_m_s;
+        std::array::from_fn(|i| {
+            base[i]
+                + thrust_n
+                    * (kt[i][0] * v_body_m_s[0]
+                        + kt[i][1] * v_body_m_s[1]
+                        + kt[i][2] * v_body_m_s[2]
+                        + self.nm_per_n[i])
+        })
+    }
+
+    /// Whether every coefficient is zero.
     pub fn is_none(&self) -> bool {
         *self == AeroMoment::NONE
+    }
+
+    /// Whether every coefficient is finite.
+    pub fn is_finite(&self) -> bool {
+        self.nm_per_m_s
+            .iter()
+            .chain(&self.nm_per_n_m_s)
+            .chain(&self.nm_per_m2_s2)
+            .flatten()
+            .chain(&self.offset_nm)
+            .chain(&self.nm_per_n)
+            .all(|v| v.is_finite())
     }
 }
 
@@ -245,8 +308,9 @@ impl Mixer {
 
     /// Per-rotor thrusts (N) for collective thrust `thrust_n` and rigid-body torque
     /// `torque_nm` in flight at body-frame air velocity `v_air_body_m_s` (m/s): the rotors
-    /// produce the torque minus the aerodynamic moment, `M⁻¹ [T, τ − τ_aero(v)]`. Equal to
-    /// [`Self::allocate`] without an aerodynamic moment.
+    /// produce the torque minus the aerodynamic moment, `M⁻¹ [T, τ − τ_aero(T, v)]`
+    /// ([`AeroMoment::moment_at_nm`]). Equal to [`Self::allocate`] without an
+    /// aerodynamic moment.
     #[inline]
     pub fn allocate_in_air(
         &self,
@@ -254,7 +318,7 @@ impl Mixer {
         torque_nm: [f64; 3],
         v_air_body_m_s: [f64; 3],
     ) -> [f64; 4] {
-        let a = self.aero_moment.moment_nm(v_air_body_m_s);
+        let a = self.aero_moment.moment_at_nm(thrust_n, v_air_body_m_s);
         self.allocate(
             thrust_n,
             [
@@ -362,6 +426,29 @@ mod tests {
     fn same_spin_is_singular() {
         let r = Mixer::quad_x(0.1, NEUROBEM_ORDER, [SpinDirection::Cw; 4], 0.01);
         assert_eq!(r, Err(MixerError::Singular));
+    }
+
+    #[test]
+    fn aero_moment_terms_add_up() {
+        let am = AeroMoment {
+            nm_per_m_s: [[0.0, 0.01, 0.0], [-0.02, 0.0, 0.0], [0.0, 0.0, 0.0]],
+            offset_nm: [0.001, 0.0, -0.002],
+            nm_per_n_m_s: [[0.0, 0.003, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.004]],
+            nm_per_n: [0.0, 0.005, 0.0],
+            nm_per_m2_s2: [[0.0, 0.0, 0.0], [0.0006, 0.0, 0.0], [0.0, 0.0, 0.0]],
+        };
+        // v = (3, 4, 0): |v| = 5; T = 8 N.
+        let m = am.moment_at_nm(8.0, [3.0, 4.0, 0.0]);
+        let want = [
+            0.01 * 4.0 + 0.001 + 8.0 * 0.003 * 4.0,
+            -0.02 * 3.0 + 0.0006 * 5.0 * 3.0 + 8.0 * 0.005,
+            -0.002,
+        ];
+        for k in 0..3 {
+            assert!((m[k] - want[k]).abs() < 1e-15, "{m:?} {want:?}");
+        }
+        assert!(am.is_finite() && !am.is_none());
+        assert!(AeroMoment::NONE.is_none());
     }
 
     #[test]

@@ -124,9 +124,10 @@ pub struct AirframeConfig {
     /// hover Q/T (e.g. identified from logged rotor speeds when the power model's torque
     /// is not the real propeller's).
     pub yaw_torque_ratio_m: Option<f64>,
-    /// Aerodynamic moment linear in the body air velocity (`[airframe.aero_moment]`,
-    /// `nm_per_m_s` 3×3 and `offset_nm`), subtracted from the rigid-body torque before the
-    /// mixer ([`Mixer::allocate_in_air`]); default none.
+    /// Aerodynamic moment (`[airframe.aero_moment]`: `nm_per_m_s` 3×3 and `offset_nm`,
+    /// optional `nm_per_n_m_s` 3×3, `nm_per_n`, `nm_per_m2_s2` 3×3; see [`AeroMoment`]),
+    /// subtracted from the rigid-body torque before the mixer
+    /// ([`Mixer::allocate_in_air`]); default none.
     #[serde(default)]
     pub aero_moment: AeroMoment,
     /// Corner of rotor 1..4 (`back_right`, `front_right`, `back_left`, `front_left`);
@@ -411,9 +412,7 @@ fn validate_flight_sections(file: &VehicleFile) -> Result<(), ParamError> {
             }
         }
         let am = &a.aero_moment;
-        if !(am.nm_per_m_s.iter().flatten().all(|v| v.is_finite())
-            && am.offset_nm.iter().all(|v| v.is_finite()))
-        {
+        if !am.is_finite() {
             return Err(ParamError::new(
                 "airframe.aero_moment",
                 "coefficients must be finite",

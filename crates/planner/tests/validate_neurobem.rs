@@ -81,6 +81,7 @@ fn shipped_model() -> ValidationModel {
     m.aero_moment = AeroMoment {
         nm_per_m_s: AERO_K,
         offset_nm: AERO_TAU0_NM,
+        ..AeroMoment::NONE
     };
     m
 }

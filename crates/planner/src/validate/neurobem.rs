@@ -35,7 +35,8 @@
 //! - [`InflowThrust`]: the thrust coefficient depends on the inflow through the disk
 //!   (blade-element form); `evaluate` takes Ω from the static C_T only.
 //! - [`AeroMoment`]: a body moment linear in the body velocity (rotor flapping / wake
-//!   interaction); the NeuroBEM rotor-speed differences show it clearly.
+//!   interaction), optionally with thrust × velocity, thrust and |v|·v terms
+//!   ([`MomentTerms`]); the NeuroBEM rotor-speed differences show it clearly.
 //!
 //! # Fitting
 //! [`fit`] identifies C_T0, the airspeed terms, the rotor positions |x|, |y|, the yaw
@@ -411,9 +412,53 @@ fn row_input(
     let air_body = v3::mat_t_vec(&r, v3::sub(vel, model.env.wind_m_s));
     Ok(RowInput {
         thrust_n: w.thrust_n,
-        torque_nm: v3::sub(w.torque_nm, model.aero_moment.moment_nm(air_body)),
+        torque_nm: v3::sub(
+            w.torque_nm,
+            model.aero_moment.moment_at_nm(w.thrust_n, air_body),
+        ),
         vel_body_m_s: air_body,
         rates_rad_s: log.ang_vel[i],
+    })
+}
+
+/// The state of one log row as the chain sees it, before the mixer: the required
+/// collective thrust and rigid-body torque (with `model`'s airframe, drag and aero
+/// moment subtracted), the body-frame air velocity and the body rates. For exploring
+/// regressors of the moment and thrust models (`examples/neurobem_regressors.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RowState {
+    /// Required collective thrust T (N).
+    pub thrust_n: f64,
+    /// Torque the rotors must produce (N·m), body frame.
+    pub torque_nm: Vec3,
+    /// Body-frame air velocity (m/s).
+    pub vel_body_m_s: Vec3,
+    /// Body rates (rad/s).
+    pub rates_rad_s: Vec3,
+    /// (V_⊥, V_∥) of each rotor's hub (m/s): `v + ω × r_i` along and across z_b.
+    pub rotor_air_m_s: [[f64; 2]; 4],
+}
+
+/// [`RowState`] of row `i` of `log` under `model`.
+pub fn row_state(
+    log: &NeuroBemLog,
+    model: &ValidationModel,
+    i: usize,
+) -> Result<RowState, ValidationError> {
+    if i >= log.len() {
+        return Err(ValidationError::EmptyRange {
+            start: i,
+            end: i + 1,
+            len: log.len(),
+        });
+    }
+    let input = row_input(log, model, i)?;
+    Ok(RowState {
+        thrust_n: input.thrust_n,
+        torque_nm: input.torque_nm,
+        vel_body_m_s: input.vel_body_m_s,
+        rates_rad_s: input.rates_rad_s,
+        rotor_air_m_s: rotor_airspeeds(model, &input),
     })
 }
 
@@ -670,10 +715,41 @@ pub struct FitOptions {
     pub refine_thrust_coefficient: bool,
     /// Use every `stride`-th training row (1 = all); the reported errors use all rows.
     pub stride: usize,
+    /// Which terms of the [`AeroMoment`] beyond `K v + τ_0` are fitted (with
+    /// `fit_aero_moment`); default none.
+    #[serde(default)]
+    pub moment_terms: MomentTerms,
+}
+
+/// Optional terms of the fitted [`AeroMoment`] (each adds three regressors per torque
+/// axis, except `thrust` which adds one).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct MomentTerms {
+    /// T·v: blade flapping / rotor-drag moment (`nm_per_n_m_s`).
+    pub thrust_velocity: bool,
+    /// T: CG offset, rotor-to-rotor C_T spread (`nm_per_n`).
+    pub thrust: bool,
+    /// |v|·v: quadratic moment (`nm_per_m2_s2`).
+    pub quadratic: bool,
+}
+
+impl MomentTerms {
+    /// All three.
+    pub const ALL: MomentTerms = MomentTerms {
+        thrust_velocity: true,
+        thrust: true,
+        quadratic: true,
+    };
+
+    /// Number of regressors per torque axis these terms add.
+    pub fn regressors_per_axis(&self) -> usize {
+        3 * usize::from(self.thrust_velocity) + usize::from(self.thrust) + 3 * usize::from(self.quadratic)
+    }
 }
 
 impl Default for FitOptions {
-    /// Everything fitted, every row.
+    /// Everything fitted, every row; the aerodynamic moment `K v + τ_0` only
+    /// ([`MomentTerms`] off).
     fn default() -> Self {
         Self {
             fit_inflow: true,
@@ -682,6 +758,7 @@ impl Default for FitOptions {
             fit_aero_moment: true,
             refine_thrust_coefficient: true,
             stride: 1,
+            moment_terms: MomentTerms::default(),
         }
     }
 }
@@ -861,63 +938,6 @@ fn flipped(spins: [SpinDirection; 4]) -> [SpinDirection; 4] {
     })
 }
 
-/// Least squares `y ≈ X b` through the normal equations (N ≤ 5) with column scaling
-/// and Gaussian elimination; also returns R² (about the mean of y). None if singular.
-#[allow(clippy::needless_range_loop)] // index form mirrors the elimination formulas
-fn lsq<const N: usize>(rows: &[([f64; N], f64)]) -> Option<([f64; N], f64)> {
-    let mut scale = [0.0_f64; N];
-    for (x, _) in rows {
-        for j in 0..N {
-            scale[j] = scale[j].max(x[j].abs());
-        }
-    }
-    if rows.len() <= N || scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-        return None;
-    }
-    let mut a = [[0.0; N]; N];
-    let mut b = [0.0; N];
-    for (x, y) in rows {
-        for i in 0..N {
-            b[i] += x[i] / scale[i] * y;
-            for j in 0..N {
-                a[i][j] += x[i] / scale[i] * x[j] / scale[j];
-            }
-        }
-    }
-    for c in 0..N {
-        let p = (c..N).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
-        if a[p][c].abs() < 1e-12 * rows.len() as f64 {
-            return None;
-        }
-        a.swap(c, p);
-        b.swap(c, p);
-        for r in c + 1..N {
-            let f = a[r][c] / a[c][c];
-            for k in c..N {
-                a[r][k] -= f * a[c][k];
-            }
-            b[r] -= f * b[c];
-        }
-    }
-    let mut sol = [0.0; N];
-    for i in (0..N).rev() {
-        let acc: f64 = (i + 1..N).map(|k| a[i][k] * sol[k]).sum();
-        sol[i] = (b[i] - acc) / a[i][i];
-    }
-    for j in 0..N {
-        sol[j] /= scale[j];
-    }
-    let my = rows.iter().map(|r| r.1).sum::<f64>() / rows.len() as f64;
-    let (mut sse, mut sst) = (0.0, 0.0);
-    for (x, y) in rows {
-        let p: f64 = (0..N).map(|j| x[j] * sol[j]).sum();
-        sse += (y - p) * (y - p);
-        sst += (y - my) * (y - my);
-    }
-    let r2 = if sst > 0.0 { 1.0 - sse / sst } else { 0.0 };
-    sol.iter().all(|v| v.is_finite()).then_some((sol, r2))
-}
-
 /// Sign patterns of the roll, pitch and yaw modes over rotors 1..4 (1 BR, 2 FR, 3 BL,
 /// 4 FL): τx = |y|·(T3+T4−T1−T2), τy = |x|·(T1+T3−T2−T4), τz = ±c·(T1+T4−T2−T3).
 const MODES: [[f64; 4]; 3] = [
@@ -928,53 +948,146 @@ const MODES: [[f64; 4]; 3] = [
 
 /// Linear identification of the geometry and the aerodynamic moment: for each axis,
 /// the measured thrust mode u (thrusts from the measured speeds with `model`'s thrust
-/// law) regressed on the rigid-body torque and the body velocity,
-/// `u ≈ τ_axis/ℓ + β·v + β_0` → lever ℓ (|y|, |x|, ±c) and
-/// `τ_aero,axis = −ℓ (β·v + β_0)`. With `fit_aero` false, u ≈ τ_axis/ℓ only.
+/// law) regressed on the rigid-body torque and the body velocity (plus the optional
+/// [`MomentTerms`] regressors T·v, T, |v|·v, with T the required collective thrust),
+/// `u ≈ τ_axis/ℓ + β·v + β_0 + …` → lever ℓ (|y|, |x|, ±c) and
+/// `τ_aero,axis = −ℓ (β·v + β_0 + …)`. With `fit_aero` false, u ≈ τ_axis/ℓ only.
 #[allow(clippy::type_complexity)]
 fn mode_regression(
     rows: &[FitRow],
     model: &ValidationModel,
     fit_aero: bool,
+    terms: MomentTerms,
 ) -> Option<([f64; 3], AeroMoment, [f64; 3])> {
     let mut lever = [0.0; 3];
     let mut am = AeroMoment::NONE;
     let mut r2 = [0.0; 3];
     for axis in 0..3 {
-        let data: Vec<([f64; 5], f64, [f64; 4])> = rows
+        let data: Vec<(Vec<f64>, f64)> = rows
             .iter()
             .map(|r| {
                 let air = rotor_airspeeds(model, &r.input);
                 let u: f64 = (0..4)
                     .map(|k| MODES[axis][k] * model.rotor_thrust_n(r.meas[k], air[k][0], air[k][1]))
                     .sum();
-                let v = r.input.vel_body_m_s;
-                (
-                    [r.input.torque_nm[axis], v[0], v[1], v[2], 1.0],
-                    u,
-                    [0.0; 4],
-                )
+                let mut x = vec![r.input.torque_nm[axis]];
+                if fit_aero {
+                    x.extend(moment_regressors(&r.input, terms));
+                }
+                (x, u)
             })
             .collect();
+        let (b, q) = lsq_dyn(&data)?;
+        let l = 1.0 / b[0];
+        lever[axis] = l;
+        r2[axis] = q;
         if fit_aero {
-            let d: Vec<([f64; 5], f64)> = data.iter().map(|(x, y, _)| (*x, *y)).collect();
-            let (b, q) = lsq::<5>(&d)?;
-            let l = 1.0 / b[0];
-            lever[axis] = l;
-            am.nm_per_m_s[axis] = [-l * b[1], -l * b[2], -l * b[3]];
-            am.offset_nm[axis] = -l * b[4];
-            r2[axis] = q;
-        } else {
-            let d: Vec<([f64; 1], f64)> = data.iter().map(|(x, y, _)| ([x[0]], *y)).collect();
-            let (b, q) = lsq::<1>(&d)?;
-            lever[axis] = 1.0 / b[0];
-            r2[axis] = q;
+            let c: Vec<f64> = b[1..].iter().map(|x| -l * x).collect();
+            am.nm_per_m_s[axis] = [c[0], c[1], c[2]];
+            am.offset_nm[axis] = c[3];
+            let mut j = 4;
+            if terms.thrust_velocity {
+                am.nm_per_n_m_s[axis] = [c[j], c[j + 1], c[j + 2]];
+                j += 3;
+            }
+            if terms.thrust {
+                am.nm_per_n[axis] = c[j];
+                j += 1;
+            }
+            if terms.quadratic {
+                am.nm_per_m2_s2[axis] = [c[j], c[j + 1], c[j + 2]];
+            }
         }
     }
-    lever
-        .iter()
-        .all(|l| l.is_finite())
-        .then_some((lever, am, r2))
+    (lever.iter().all(|l| l.is_finite()) && am.is_finite()).then_some((lever, am, r2))
+}
+
+/// The moment regressors of one row, in [`AeroMoment`] order: v (3), 1, then T·v (3),
+/// T, |v|·v (3) as `terms` asks.
+fn moment_regressors(input: &RowInput, terms: MomentTerms) -> Vec<f64> {
+    let v = input.vel_body_m_s;
+    let t = input.thrust_n;
+    let s = v3::norm(v);
+    let mut x = vec![v[0], v[1], v[2], 1.0];
+    if terms.thrust_velocity {
+        x.extend([t * v[0], t * v[1], t * v[2]]);
+    }
+    if terms.thrust {
+        x.push(t);
+    }
+    if terms.quadratic {
+        x.extend([s * v[0], s * v[1], s * v[2]]);
+    }
+    x
+}
+
+/// Multiplies axis `axis` of every term of `am` by `k`.
+fn scale_axis(am: &mut AeroMoment, axis: usize, k: f64) {
+    am.nm_per_m_s[axis] = am.nm_per_m_s[axis].map(|x| x * k);
+    am.offset_nm[axis] *= k;
+    am.nm_per_n_m_s[axis] = am.nm_per_n_m_s[axis].map(|x| x * k);
+    am.nm_per_n[axis] *= k;
+    am.nm_per_m2_s2[axis] = am.nm_per_m2_s2[axis].map(|x| x * k);
+}
+
+/// Least squares `y ≈ X b` for any number of columns (normal equations, column scaling,
+/// Gaussian elimination with partial pivoting); also returns R² about the mean of y.
+/// None if singular or not finite.
+#[allow(clippy::needless_range_loop)] // index form mirrors the elimination formulas
+fn lsq_dyn(rows: &[(Vec<f64>, f64)]) -> Option<(Vec<f64>, f64)> {
+    let p = rows.first()?.0.len();
+    let mut scale = vec![0.0_f64; p];
+    for (x, _) in rows {
+        for j in 0..p {
+            scale[j] = scale[j].max(x[j].abs());
+        }
+    }
+    if rows.len() <= p || scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+        return None;
+    }
+    let mut a = vec![vec![0.0; p]; p];
+    let mut b = vec![0.0; p];
+    for (x, y) in rows {
+        for i in 0..p {
+            let xi = x[i] / scale[i];
+            b[i] += xi * y;
+            for j in 0..p {
+                a[i][j] += xi * x[j] / scale[j];
+            }
+        }
+    }
+    for c in 0..p {
+        let piv = (c..p).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        if a[piv][c].abs() < 1e-12 * rows.len() as f64 {
+            return None;
+        }
+        a.swap(c, piv);
+        b.swap(c, piv);
+        for r in c + 1..p {
+            let f = a[r][c] / a[c][c];
+            for k in c..p {
+                a[r][k] -= f * a[c][k];
+            }
+            b[r] -= f * b[c];
+        }
+    }
+    let mut sol = vec![0.0; p];
+    for i in (0..p).rev() {
+        let acc: f64 = (i + 1..p).map(|k| a[i][k] * sol[k]).sum();
+        sol[i] = (b[i] - acc) / a[i][i];
+    }
+    for j in 0..p {
+        sol[j] /= scale[j];
+    }
+    let my = rows.iter().map(|r| r.1).sum::<f64>() / rows.len() as f64;
+    let (mut sse, mut sst) = (0.0, 0.0);
+    for (x, y) in rows {
+        let pr: f64 = x.iter().zip(&sol).map(|(a, b)| a * b).sum();
+        sse += (y - pr) * (y - pr);
+        sst += (y - my) * (y - my);
+    }
+    let r2 = if sst > 0.0 { 1.0 - sse / sst } else { 0.0 };
+    sol.iter().all(|v| v.is_finite()).then_some((sol, r2))
 }
 
 /// Fits, on the training rows of `split` only (see `opts` for what is fitted):
@@ -1062,7 +1175,8 @@ pub fn fit(
         if !(opts.fit_geometry || opts.fit_aero_moment) {
             continue;
         }
-        let (lever, am, r2) = mode_regression(&rows, &model, opts.fit_aero_moment)
+        let (lever, am, r2) =
+            mode_regression(&rows, &model, opts.fit_aero_moment, opts.moment_terms)
             .ok_or(ValidationError::Degenerate("torque-mode regression"))?;
         mode_r2 = r2;
         if opts.fit_geometry {
@@ -1088,9 +1202,7 @@ pub fn fit(
                     model.mixer.torque_to_thrust_m(),
                 ];
                 for axis in 0..3 {
-                    let k = kept[axis] / lever[axis];
-                    am.nm_per_m_s[axis] = am.nm_per_m_s[axis].map(|x| x * k);
-                    am.offset_nm[axis] *= k;
+                    scale_axis(&mut am, axis, kept[axis] / lever[axis]);
                 }
             }
             model.aero_moment = am;
@@ -1104,7 +1216,9 @@ pub fn fit(
                 input: RowInput {
                     torque_nm: v3::sub(
                         r.input.torque_nm,
-                        model.aero_moment.moment_nm(r.input.vel_body_m_s),
+                        model
+                            .aero_moment
+                            .moment_at_nm(r.input.thrust_n, r.input.vel_body_m_s),
                     ),
                     ..r.input
                 },
