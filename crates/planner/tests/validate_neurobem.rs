@@ -16,8 +16,8 @@ use sortie_planner::flatness::{flat_to_state, v3, DragModel, FlatState, GRAVITY_
 use sortie_planner::mixer::NEUROBEM_SPIN;
 use sortie_planner::rotor::RotorModel;
 use sortie_planner::validate::neurobem::{
-    fit, frame_check, metrics_rows, validate_log, AeroMoment, FitOptions, InflowThrust, Split,
-    ValidationModel,
+    fit, frame_check, metrics_rows, validate_log, AeroMoment, FitOptions, InflowThrust,
+    MomentTerms, Split, ValidationModel,
 };
 use sortie_planner::vehicle::FlightVehicle;
 
@@ -39,17 +39,17 @@ const AERO_TAU0_NM: [f64; 3] = [0.00479, -0.00423, 0.00415];
 /// Held-out (second half) rotor_speed_rmse_rel reached per segment by the vehicle file
 /// (release run of `examples/validate_neurobem.rs`), rounded up: a regression bound. The
 /// issue's 5 % is met on four of six (README, "Validation against real flights").
+// Held-out (second-half) bounds for the shipped vehicle file, fitted on the first halves
+// (`examples/validate_neurobem.rs`); the figures are what it gives.
 const SEGMENTS: [(&str, f64); 6] = [
-    ("2021-02-18-17-03-20_seg_2", 0.050), // Figure-8_1: 4.4 %
-    ("2021-02-18-17-19-08_seg_2", 0.060), // Race track_1: 5.7 %
-    ("2021-02-18-17-26-00_seg_1", 0.068), // Race track_2: 6.5 %
-    ("2021-02-23-10-48-03_seg_2", 0.050), // Figure-8_2: 1.9 %
-    ("2021-02-23-11-41-38_seg_3", 0.050), // Melon_1: 4.0 %
-    ("2021-02-23-17-27-24_seg_2", 0.077), // Figure-8_4: 7.4 %
+    ("2021-02-18-17-03-20_seg_2", 0.045), // Figure-8_1: 4.0 %
+    ("2021-02-18-17-19-08_seg_2", 0.057), // Race track_1: 5.35 %
+    ("2021-02-18-17-26-00_seg_1", 0.065), // Race track_2: 6.1 %
+    ("2021-02-23-10-48-03_seg_2", 0.020), // Figure-8_2: 1.5 %
+    ("2021-02-23-11-41-38_seg_3", 0.040), // Melon_1: 3.35 %
+    ("2021-02-23-17-27-24_seg_2", 0.069), // Figure-8_4: 6.6 %
 ];
 
-/// The chain of the shipped vehicle file (None without the data folder: its rotor power
-/// is calibrated to the APC table at load).
 fn vehicle_file_model() -> Option<ValidationModel> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let apc = sortie_planner::data::data_dir(&root).join("apc_propellers");
@@ -146,7 +146,10 @@ fn synthetic_log(model: &ValidationModel, n: usize) -> NeuroBemLog {
         let acc_body = v3::mat_t_vec(&r, f);
         let vel_body = v3::mat_t_vec(&r, fs.vel_m_s);
         // Rotors produce the rigid-body torque minus the aerodynamic moment.
-        let tau = v3::sub(out.torque_nm, model.aero_moment.moment_nm(vel_body));
+        let tau = v3::sub(
+            out.torque_nm,
+            model.aero_moment.moment_at_nm(out.thrust_n, vel_body),
+        );
         let thrusts = model.mixer.allocate(out.thrust_n, tau);
         let rotors = model.mixer.rotors();
         let omega: [f64; 4] = std::array::from_fn(|i| {
@@ -257,6 +260,52 @@ fn fit_recovers_synthetic_coefficients() {
     assert!((r.torque_to_thrust_m / TORQUE_TO_THRUST_M - 1.0).abs() < 1e-3);
     assert_eq!(r.spins, NEUROBEM_SPIN);
     assert!(r.heldout.rotor_speed_rmse_rel < 1e-4, "{:?}", r.heldout);
+}
+
+/// A synthetic flight through a model with every aerodynamic-moment term: the fit with
+/// [`MomentTerms::ALL`] must recover the coefficients it was generated with (a linear
+/// least-squares problem with an exact solution) and predict the held-out half exactly;
+/// the fit without the new terms must not.
+#[test]
+fn fit_recovers_thrust_velocity_and_quadratic_moment_terms() {
+    let truth = {
+        let mut m = shipped_model();
+        m.aero_moment = AeroMoment {
+            nm_per_m_s: AERO_K,
+            offset_nm: [0.0; 3],
+            nm_per_n_m_s: [
+                [0.0, 0.0006, 0.0],
+                [-0.0008, 0.0, 0.0002],
+                [0.0, 0.0003, -0.0002],
+            ],
+            nm_per_n: [0.0, -0.0012, 0.0],
+            nm_per_m2_s2: [[0.0002, 0.0, 0.0], [0.0008, -0.0001, 0.0], [0.0, 0.0, 0.0003]],
+        };
+        m
+    };
+    let log = synthetic_log(&truth, 4000);
+    let split = Split::FirstFraction {
+        train_fraction: 0.5,
+    };
+    let all = FitOptions {
+        moment_terms: MomentTerms::ALL,
+        ..FitOptions::default()
+    };
+    let r = fit(&[&log], &truth, split.clone(), &all).expect("fit");
+    println!("{:?} {:?}", r.aero_moment, r.heldout);
+    assert!(r.heldout.rotor_speed_rmse_rel < 1e-4, "{:?}", r.heldout);
+    let (a, t) = (r.aero_moment, truth.aero_moment);
+    for i in 0..3 {
+        for j in 0..3 {
+            assert!((a.nm_per_n_m_s[i][j] - t.nm_per_n_m_s[i][j]).abs() < 2e-5, "{a:?}");
+        }
+    }
+    let plain = fit(&[&log], &truth, split, &FitOptions::default()).expect("fit");
+    assert!(
+        plain.heldout.rotor_speed_rmse_rel > 10.0 * r.heldout.rotor_speed_rmse_rel,
+        "{:?}",
+        plain.heldout
+    );
 }
 
 #[test]

@@ -3,7 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use sortie_planner::vehicle::{LoadError, Vehicle};
+use sortie_planner::mixer::AeroMoment;
+use sortie_planner::vehicle::{FlightVehicle, LoadError, Vehicle};
 
 fn vehicles() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../missions/vehicles")
@@ -84,4 +85,39 @@ fn bad_vehicle_files_are_refused_with_file_and_line_or_field() {
     // SoC outside [0, 1].
     let e = load_text(&good.replace("soc_initial = 1.0", "soc_initial = 1.5"));
     assert!(e.to_string().contains("battery.soc_initial"), "{e}");
+}
+
+/// The aerodynamic-moment keys beyond `nm_per_m_s`/`offset_nm` default to zero: the
+/// shipped planning vehicles have none, the NeuroBEM vehicle has all of them; a
+/// non-finite one is refused naming `airframe.aero_moment`.
+#[test]
+fn aero_moment_keys_default_to_zero_and_are_validated() {
+    let apc = sortie_planner::data::data_dir(&vehicles().join("../..")).join("apc_propellers");
+    if !apc.is_dir() {
+        println!("SKIP: SORTIE_DATA_DIR not found ({})", apc.display());
+        return;
+    }
+    for name in ["quad-4s2p.toml", "m100.toml"] {
+        let v = FlightVehicle::load(&vehicles().join(name)).unwrap();
+        assert_eq!(v.aero_moment, AeroMoment::NONE, "{name}");
+    }
+    let nb = FlightVehicle::load(&vehicles().join("neurobem-quad.toml")).unwrap();
+    let am = nb.aero_moment;
+    assert!(am.nm_per_n_m_s.iter().flatten().any(|v| *v != 0.0));
+    assert!(am.nm_per_m2_s2.iter().flatten().any(|v| *v != 0.0));
+    assert!(am.nm_per_n.iter().any(|v| *v != 0.0));
+    let text = std::fs::read_to_string(vehicles().join("neurobem-quad.toml")).unwrap();
+    let bad = text.replace("nm_per_n = [", "nm_per_n = [nan, ");
+    let bad = bad.replacen("nm_per_n = [nan, -0.000061, ", "nm_per_n = [nan, ", 1);
+    assert!(bad.contains("nm_per_n = [nan, "), "test edit did not apply");
+    let table = apc.join("PER3_5x37E-3.dat");
+    let bad = bad.replace(
+        "apc_table = \"PER3_5x37E-3.dat\"",
+        &format!("apc_table = {:?}", table.display().to_string()),
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("v.toml");
+    std::fs::write(&p, bad).unwrap();
+    let e = FlightVehicle::load(&p).unwrap_err();
+    assert!(e.to_string().contains("airframe.aero_moment"), "{e}");
 }
