@@ -2,20 +2,31 @@
 //!
 //! `cargo run --release -p sortie-planner --example neurobem_regressors`
 //!
-//! Starts from the vehicle file's thrust law and geometry without its aerodynamic moment
-//! and, for several sets of regressors, fits on the first half of every segment
-//! (pooled) and reports the rotor-speed RMSE (relative to the mean measured speed) on the
-//! training and on the held-out halves:
-//! - moment (per torque mode, roll/pitch/yaw: the measured thrust mode against the
-//!   rigid-body torque and the regressors): body velocity v and a constant (the shipped
-//!   model), thrust × velocity T·v (blade flapping / rotor drag moment), thrust T (CG
-//!   offset, rotor-to-rotor C_T spread), body rates ω (rate damping), |v|·v (quadratic
-//!   wake / body moments), Σ±ω̇_i of the *measured* rotors (rotor inertia in yaw: a
-//!   diagnostic only, it uses measured data);
-//! - collective (measured collective thrust minus the required one): T (C_T0 rescale),
-//!   |v|·v_z (body drag along z_b), T^1.5 (a rotor-speed dependence of C_T), |v_xy|²·T.
+//! Starts from the vehicle file's thrust law and geometry *without* its aerodynamic
+//! moment and, for sets of regressors, fits on the first half of every segment (pooled)
+//! and reports the rotor-speed RMSE (relative to the mean measured speed) on the training
+//! and the held-out halves. Every regressor is computed from the logged state (no
+//! measured rotor data) except `DA`, a diagnostic.
 //!
-//! Prints also the held-out error split into collective, roll, pitch and yaw modes.
+//! Moment, per torque mode (the measured thrust mode u_a = Σ±T̂_i against the rigid-body
+//! torque τ_a plus v, 1 — "base", the previous vehicle file — and):
+//! `TV` T·v (blade flapping / rotor drag), `T1` T (CG offset, C_T spread), `VV` |v|·v
+//! (quadratic), `W` body rates (rate damping), `SP` v_x², v_y², `PR` product of the other
+//! two torques, `CV` τ_a·|v|², τ_a·T (lever / yaw ratio varying with speed and thrust),
+//! `HV` other torques × v_x, v_y (rotor H-force moments), `DA` Σ±ω̇_i of the measured
+//! rotors (rotor inertia), `DT` torque rate, `VB` battery voltage, `YQ` the yaw mode in
+//! Ω² instead of thrust.
+//!
+//! Collective (measured collective thrust minus the required one): `t` T (C_T0 rescale),
+//! `z` |v|·v_z (body drag along z_b), `p` T^1.5 (C_T depending on rotor speed), `r` dT/dt
+//! (dynamic inflow), `d` Σω̇_i (measured, diagnostic), `a` T·V_⊥ and V_⊥|V_⊥| (axial
+//! inflow), `q` T·|v|², `b` battery voltage.
+//!
+//! Also prints, for "base" and "TV T1 VV", the held-out error split into collective, roll,
+//! pitch and yaw modes, their per-segment means, and their low-pass parts. `PERM=1`: the
+//! base fit for every permutation of the logged motor columns instead.
+
+#![allow(clippy::needless_range_loop)]
 
 use std::path::{Path, PathBuf};
 
@@ -52,7 +63,7 @@ struct Row {
     dmot: [f64; 4],
     tdot: f64,
     taudot: [f64; 3],
-    sum_that: f64,
+    vbat: f64,
 }
 
 /// Least squares by the normal equations with column scaling.
@@ -123,6 +134,18 @@ fn mode_features(r: &Row, axis: usize, set: &str) -> Vec<f64> {
     if set.contains("DT") {
         f.push(r.taudot[axis]);
     }
+    if set.contains("VB") {
+        f.extend([r.vbat, r.vbat * r.t]);
+    }
+    if set.contains("HV") {
+        let (b, c) = ((axis + 1) % 3, (axis + 2) % 3);
+        f.extend([
+            r.tau[b] * r.v[0],
+            r.tau[b] * r.v[1],
+            r.tau[c] * r.v[0],
+            r.tau[c] * r.v[1],
+        ]);
+    }
     if set.contains("PR") {
         let (b, c) = ((axis + 1) % 3, (axis + 2) % 3);
         f.push(r.tau[b] * r.tau[c] * 100.0);
@@ -156,6 +179,16 @@ fn coll_features(r: &Row, set: &str) -> Vec<f64> {
     }
     if set.contains('r') {
         f.push(r.tdot);
+    }
+    if set.contains('b') {
+        f.extend([r.vbat, r.vbat * r.t]);
+    }
+    if set.contains('a') {
+        let vp = r.air.iter().map(|a| a[0]).sum::<f64>() / 4.0;
+        f.extend([r.t * vp, vp * vp.abs()]);
+    }
+    if set.contains('q') {
+        f.push(r.t * norm(r.v).powi(2));
     }
     if set.contains('c') {
         f.push(1.0);
@@ -209,7 +242,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 dmot: log.dmot_rad_s2[i],
                 tdot,
                 taudot,
-                sum_that: 0.0,
+                vbat: log.vbat_v[i],
             });
         }
         logs.push(log);
@@ -254,7 +287,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let (mut sq, mut ms, mut n) = (0.0, 0.0, 0.0);
             for r in pr.iter().filter(|r| !r.train) {
                 let u: [f64; 3] = std::array::from_fn(|a| {
-                    mode_features(r, a, "base").iter().zip(&coefs[a]).map(|(x, b)| x * b).sum()
+                    mode_features(r, a, "base")
+                        .iter()
+                        .zip(&coefs[a])
+                        .map(|(x, b)| x * b)
+                        .sum()
                 });
                 for k in 0..4 {
                     let ti = 0.25 * (r.t + (0..3).map(|a| MODES[a][k] * u[a]).sum::<f64>());
@@ -264,7 +301,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     n += 1.0;
                 }
             }
-            line += &format!(" held {:.2} % levers {:.4} {:.4} {:.5}", 100.0 * (sq / n).sqrt() / (ms / n), 1.0 / coefs[0][0], 1.0 / coefs[1][0], 1.0 / coefs[2][0]);
+            line += &format!(
+                " held {:.2} % levers {:.4} {:.4} {:.5}",
+                100.0 * (sq / n).sqrt() / (ms / n),
+                1.0 / coefs[0][0],
+                1.0 / coefs[1][0],
+                1.0 / coefs[2][0]
+            );
             println!("{line}");
         }
         return Ok(());
@@ -272,10 +315,34 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let train: Vec<&Row> = rows.iter().filter(|r| r.train).collect();
     println!("rows {} (train {})", rows.len(), train.len());
 
-    let mode_sets = ["base", "PR", "CV", "PR CV", "TV T1 W VV PR CV"];
-    let coll_sets = ["-", "tzp"];
+    let mode_sets = [
+        "base",
+        "TV",
+        "T1",
+        "VV",
+        "W",
+        "SP",
+        "PR",
+        "CV",
+        "HV",
+        "DA",
+        "DT",
+        "VB",
+        "YQ",
+        "TV T1",
+        "TV T1 VV",
+        "TV T1 VV W",
+        "TV T1 VV DA",
+        "TV T1 VV DT",
+        "TV T1 VV HV",
+        "TV T1 VV VB",
+    ];
+    let coll_sets = ["-", "t", "tz", "tp", "tzp", "tr", "td", "ta", "tq", "tb"];
     for cs in coll_sets {
         for ms in mode_sets {
+            if cs != "-" && ms != "base" && ms != "TV T1 VV" {
+                continue;
+            }
 
             // Fit the modes.
             let mut coefs = Vec::new();
@@ -325,7 +392,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         .map(|(x, b)| x * b)
                         .sum()
                 });
-                let dc: f64 = coll_features(r, cs).iter().zip(&cb).map(|(x, b)| x * b).sum();
+                let dc: f64 = coll_features(r, cs)
+                    .iter()
+                    .zip(&cb)
+                    .map(|(x, b)| x * b)
+                    .sum();
                 let tc = r.t + dc;
                 let mut e = [0.0; 4];
                 let yq = ms.contains("YQ");
@@ -384,7 +455,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 line += &format!(" {:.2}", 100.0 * rel(&sums[2 * s]));
             }
             println!("{line}");
-            if ms == "PR CV" {
+            if cs == "-" && (ms == "base" || ms == "TV T1 VV") {
                 let mut l2 = String::from("   held-out modes (coll/roll/pitch/yaw, % of mean):");
                 for s in 0..6 {
                     let n = sums[2 * s + 1][2];
@@ -400,7 +471,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
                 println!("{l2}");
                 // Per-segment mean mode residuals (training half, held-out half), % of mean.
-                let mut l4 = String::from("   mean mode residual train -> held (coll/roll/pitch/yaw):");
+                let mut l4 =
+                    String::from("   mean mode residual train -> held (coll/roll/pitch/yaw):");
                 for sg in 0..6 {
                     let mut m = [[0.0; 4]; 2];
                     let mut cnt = [0.0; 2];
@@ -436,10 +508,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 for h in [4usize, 20, 80] {
                     let mut l3 = format!("   smoothed +-{h} rows, held-out modes:");
                     for sg in 0..6 {
-                        let idx: Vec<usize> =
-                            (0..rows.len()).filter(|&j| rows[j].seg == sg && !rows[j].train).collect();
+                        let idx: Vec<usize> = (0..rows.len())
+                            .filter(|&j| rows[j].seg == sg && !rows[j].train)
+                            .collect();
                         let n = idx.len();
-                        let mean = idx.iter().map(|&j| rows[j].meas.iter().sum::<f64>()).sum::<f64>()
+                        let mean = idx
+                            .iter()
+                            .map(|&j| rows[j].meas.iter().sum::<f64>())
+                            .sum::<f64>()
                             / (4.0 * n as f64);
                         let mut sq = [0.0; 4];
                         for p in 0..n {
@@ -449,7 +525,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                                 let e = evec[j];
                                 m[0] += e.iter().sum::<f64>() / 4.0;
                                 for ax in 0..3 {
-                                    m[ax + 1] += (0..4).map(|k| MODES[ax][k] * e[k]).sum::<f64>() / 4.0;
+                                    m[ax + 1] +=
+                                        (0..4).map(|k| MODES[ax][k] * e[k]).sum::<f64>() / 4.0;
                                 }
                             }
                             for q in 0..4 {
@@ -460,7 +537,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         l3 += &format!(
                             " [{}]",
                             sq.iter()
-                                .map(|q| format!("{:.1}", 100.0 * (q / (4.0 * n as f64)).sqrt() / mean))
+                                .map(|q| format!(
+                                    "{:.1}",
+                                    100.0 * (q / (4.0 * n as f64)).sqrt() / mean
+                                ))
                                 .collect::<Vec<_>>()
                                 .join("/")
                         );

@@ -147,7 +147,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let per: Vec<String> = r
             .per_log
             .iter()
-            .filter_map(|l| l.heldout.map(|m| format!("{:.2}", 100.0 * m.rotor_speed_rmse_rel)))
+            .filter_map(|l| {
+                l.heldout
+                    .map(|m| format!("{:.2}", 100.0 * m.rotor_speed_rmse_rel))
+            })
             .collect();
         println!(
             "  {name:28} coefficients {:2} | train {:.2} % held-out {:.2} % | {}",

@@ -279,7 +279,11 @@ fn fit_recovers_thrust_velocity_and_quadratic_moment_terms() {
                 [0.0, 0.0003, -0.0002],
             ],
             nm_per_n: [0.0, -0.0012, 0.0],
-            nm_per_m2_s2: [[0.0002, 0.0, 0.0], [0.0008, -0.0001, 0.0], [0.0, 0.0, 0.0003]],
+            nm_per_m2_s2: [
+                [0.0002, 0.0, 0.0],
+                [0.0008, -0.0001, 0.0],
+                [0.0, 0.0, 0.0003],
+            ],
         };
         m
     };
@@ -297,7 +301,10 @@ fn fit_recovers_thrust_velocity_and_quadratic_moment_terms() {
     let (a, t) = (r.aero_moment, truth.aero_moment);
     for i in 0..3 {
         for j in 0..3 {
-            assert!((a.nm_per_n_m_s[i][j] - t.nm_per_n_m_s[i][j]).abs() < 2e-5, "{a:?}");
+            assert!(
+                (a.nm_per_n_m_s[i][j] - t.nm_per_n_m_s[i][j]).abs() < 2e-5,
+                "{a:?}"
+            );
         }
     }
     let plain = fit(&[&log], &truth, split, &FitOptions::default()).expect("fit");

@@ -743,7 +743,9 @@ impl MomentTerms {
 
     /// Number of regressors per torque axis these terms add.
     pub fn regressors_per_axis(&self) -> usize {
-        3 * usize::from(self.thrust_velocity) + usize::from(self.thrust) + 3 * usize::from(self.quadratic)
+        3 * usize::from(self.thrust_velocity)
+            + usize::from(self.thrust)
+            + 3 * usize::from(self.quadratic)
     }
 }
 
@@ -1177,7 +1179,7 @@ pub fn fit(
         }
         let (lever, am, r2) =
             mode_regression(&rows, &model, opts.fit_aero_moment, opts.moment_terms)
-            .ok_or(ValidationError::Degenerate("torque-mode regression"))?;
+                .ok_or(ValidationError::Degenerate("torque-mode regression"))?;
         mode_r2 = r2;
         if opts.fit_geometry {
             if !(lever[0] > 0.0 && lever[1] > 0.0 && lever[2] != 0.0) {
