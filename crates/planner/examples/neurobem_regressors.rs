@@ -381,8 +381,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             };
             npar += cb.len();
             // Evaluate.
-            let mut sums = vec![[0.0_f64; 4]; 12]; // [sq, meas, n, -] per seg x train/held
-            let mut modes_sq = vec![[0.0_f64; 4]; 6];
+            let mut sums = [[0.0_f64; 4]; 12]; // [sq, meas, n, -] per seg x train/held
+            let mut modes_sq = [[0.0_f64; 4]; 6];
             let mut evec: Vec<[f64; 4]> = Vec::with_capacity(rows.len());
             for r in &rows {
                 let u: [f64; 3] = std::array::from_fn(|a| {
