@@ -32,12 +32,13 @@ use sortie_energy::{
 use thiserror::Error;
 
 use crate::flatness::{
-    flat_to_state, v3, Airframe, Environment, FlatState, FlatnessError, Vec3, GRAVITY_M_S2,
+    check_airframe_env, flat_core, v3, Airframe, Environment, FlatState, FlatnessError, Vec3,
+    GRAVITY_M_S2,
 };
 use crate::mission::PLANNING_ACCEL_FRACTION;
 use crate::mission::{Mission, YawMode, DEFAULT_SOC_RESERVE, DEFAULT_V_CUTOFF_CELL_V};
 use crate::mixer::Mixer;
-use crate::rotor::RotorModel;
+use crate::rotor::{RotorKernel, RotorModel};
 use crate::trajectory::{
     allocate_times_along_move, fit_to_limits, FitOptions, State, Trajectory, TrajectoryError,
 };
@@ -203,19 +204,34 @@ impl Plan {
     /// acceleration `accel_mps2`.
     pub fn build(mission: &Mission, accel_mps2: f64) -> Result<Self, TrajectoryError> {
         let wp = &mission.file.waypoints;
-        let mut pieces = Vec::new();
+        // (start, end, hold at end) per rest-to-rest move.
+        let mut spans = Vec::new();
         let mut start = 0usize;
         for (idx, hold) in mission.rest_points() {
-            if idx > start {
+            spans.push((start, idx, hold));
+            start = idx;
+        }
+        // The moves are independent: fitted in parallel, kept in order.
+        let moves: Vec<Option<Trajectory>> = spans
+            .par_iter()
+            .map(|&(start, idx, _)| {
+                if idx <= start {
+                    return Ok(None);
+                }
                 let (w, v) = subdivide(&wp[start..=idx], &mission.leg_speeds_mps[start..idx]);
                 let t0 = allocate_times_along_move(&w, &v, accel_mps2)?;
                 let fit = fit_to_limits(&w, &t0, &v, accel_mps2, &FitOptions::default())?;
-                pieces.push(Piece::Move(fit.trajectory));
+                Ok(Some(fit.trajectory))
+            })
+            .collect::<Result<_, TrajectoryError>>()?;
+        let mut pieces = Vec::new();
+        for (&(_, idx, hold), mv) in spans.iter().zip(moves) {
+            if let Some(t) = mv {
+                pieces.push(Piece::Move(t));
             }
             if hold > 0.0 {
                 pieces.push(Piece::Hold(wp[idx], hold));
             }
-            start = idx;
         }
         let mut starts_s = Vec::with_capacity(pieces.len());
         let mut t = 0.0;
@@ -265,6 +281,45 @@ impl Plan {
                 },
             })
             .collect()
+    }
+
+    /// States at t_k = k·`dt_s`, k = `k0`..`k0 + n` (the same values as [`Self::eval`]
+    /// at those times), walking the pieces forward instead of searching per sample.
+    pub fn states(&self, dt_s: f64, k0: usize, n: usize) -> Vec<State> {
+        let mut out = Vec::with_capacity(n);
+        let mut k = k0;
+        let end = k0 + n;
+        while k < end {
+            let t = k as f64 * dt_s;
+            let i = self
+                .starts_s
+                .partition_point(|&s| s <= t)
+                .saturating_sub(1)
+                .min(self.pieces.len().saturating_sub(1));
+            // Samples of this piece: up to the next piece's start (exclusive).
+            let mut m = k + 1;
+            if let Some(&next) = self.starts_s.get(i + 1) {
+                while m < end && ((m as f64) * dt_s) < next {
+                    m += 1;
+                }
+            } else {
+                m = end;
+            }
+            match self.pieces.get(i) {
+                Some(Piece::Move(traj)) => {
+                    let s0 = self.starts_s[i];
+                    // t_k − s0 exactly as `eval` computes it.
+                    traj.eval_times_into((k..m).map(|j| j as f64 * dt_s - s0), &mut out);
+                }
+                Some(Piece::Hold(p, _)) => out.extend((k..m).map(|_| State {
+                    p: *p,
+                    ..State::default()
+                })),
+                None => out.extend((k..m).map(|_| State::default())),
+            }
+            k = m;
+        }
+        out
     }
 
     /// Number of steps of Δt = `dt_s` covering the plan: t_k = k·Δt, k = 0..n−1, the
@@ -598,12 +653,35 @@ fn same_dynamics(a: &State, b: &State) -> bool {
 }
 
 /// The flatness, mixer and rotor chain for one sample.
-struct Chain<'a> {
+struct Chain {
     airframe: Airframe,
     env: Environment,
     mixer: Mixer,
-    rotor: &'a RotorModel,
+    rotor: RotorKernel,
     hubs: [[f64; 2]; 4],
+}
+
+/// Start of the next induced-velocity solve of one rotor: the previous two samples'
+/// v_i, extrapolated linearly (the solve converges to the same root from any start).
+#[derive(Debug, Clone, Copy, Default)]
+struct Warm {
+    last: Option<f64>,
+    before: Option<f64>,
+}
+
+impl Warm {
+    #[inline]
+    fn guess(&self) -> Option<f64> {
+        match (self.last, self.before) {
+            (Some(a), Some(b)) => Some(2.0 * a - b),
+            (a, _) => a,
+        }
+    }
+    #[inline]
+    fn push(&mut self, v: f64) {
+        self.before = self.last;
+        self.last = Some(v);
+    }
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -616,13 +694,13 @@ struct SampleOut {
     attitude_ok: bool,
 }
 
-impl Chain<'_> {
+impl Chain {
     fn sample(
         &self,
         t_s: f64,
         st: &State,
         yaw: [f64; 3],
-        warm: &mut [Option<f64>; 4],
+        warm: &mut [Warm; 4],
     ) -> Result<SampleOut, CheckError> {
         let fs = FlatState {
             pos_m: st.p,
@@ -635,7 +713,13 @@ impl Chain<'_> {
             yaw_acc_rad_s2: yaw[2],
         };
         let model_err = |reason: String| CheckError::Model { t_s, reason };
-        let out = match flat_to_state(&fs, &self.airframe, &self.env) {
+        let finite = |v: Vec3| v.iter().all(|x| x.is_finite());
+        if !(finite(st.v) && finite(st.a) && finite(st.j) && finite(st.s))
+            || !yaw.iter().all(|x| x.is_finite())
+        {
+            return Err(model_err(FlatnessError::NonFinite.to_string()));
+        }
+        let out = match flat_core(&fs, &self.airframe, &self.env) {
             Ok(o) => o,
             Err(FlatnessError::FreeFall { thrust_n }) => {
                 // No attitude can produce this acceleration: an infeasible wrench.
@@ -663,7 +747,7 @@ impl Chain<'_> {
             .allocate_in_air(out.thrust_n, out.torque_nm, u_body);
         let w = out.body_rates_rad_s;
         let mut o = SampleOut {
-            tilt_deg: out.z_b[2].clamp(-1.0, 1.0).acos().to_degrees(),
+            tilt_deg: out.rotation[2][2].clamp(-1.0, 1.0).acos().to_degrees(),
             thrust_n: out.thrust_n,
             rotor_thrust_n: thrusts,
             attitude_ok: true,
@@ -672,19 +756,19 @@ impl Chain<'_> {
         for (i, (hub, &t_i)) in self.hubs.iter().zip(&thrusts).enumerate() {
             let r = [hub[0], hub[1], 0.0];
             let u = v3::add(u_body, v3::cross(w, r));
-            let op = self
-                .rotor
-                .evaluate_warm(
-                    t_i.max(0.0),
-                    u[2],
-                    (u[0] * u[0] + u[1] * u[1]).sqrt(),
-                    self.env.rho_kg_m3,
-                    warm[i],
-                )
-                .map_err(|e| model_err(format!("rotor {}: {e}", i + 1)))?;
-            warm[i] = Some(op.induced_velocity_mps);
-            o.omega[i] = op.omega_rad_s;
-            o.torque[i] = op.torque_nm;
+            let v_par = (u[0] * u[0] + u[1] * u[1]).sqrt();
+            if !(u[2].is_finite() && v_par.is_finite() && t_i.is_finite()) {
+                return Err(model_err(format!(
+                    "rotor {}: non-finite thrust or airspeed",
+                    i + 1
+                )));
+            }
+            let (omega, torque, v_i) =
+                self.rotor
+                    .omega_torque_induced(t_i.max(0.0), u[2], v_par, warm[i].guess());
+            warm[i].push(v_i);
+            o.omega[i] = omega;
+            o.torque[i] = torque;
         }
         Ok(o)
     }
@@ -706,10 +790,9 @@ pub fn evaluate_with(
     let dt = mission.dt_s;
     let n = plan.steps(dt);
     // 1: states at t_k = k·Δt.
-    let states: Vec<State> = (0..n)
+    let states: Vec<State> = (0..n.div_ceil(CHUNK))
         .into_par_iter()
-        .with_min_len(CHUNK)
-        .map(|k| plan.eval(k as f64 * dt))
+        .flat_map_iter(|c| plan.states(dt, c * CHUNK, CHUNK.min(n - c * CHUNK)))
         .collect();
     evaluate_states(mission, vehicle, opts, &states, plan.duration_s())
 }
@@ -759,11 +842,18 @@ pub fn evaluate_states(
     // 2: yaw.
     let yaw = yaw_series(mission, states);
     // 3–6: flatness, mixer, rotors.
+    check_airframe_env(&airframe, &env).map_err(|e| CheckError::Model {
+        t_s: 0.0,
+        reason: e.to_string(),
+    })?;
     let chain = Chain {
         airframe,
         env,
         mixer,
-        rotor,
+        rotor: RotorKernel::new(rotor, rho).map_err(|e| CheckError::Model {
+            t_s: 0.0,
+            reason: e.to_string(),
+        })?,
         hubs,
     };
     // Chunks in parallel, in order. The chain is a pure function of (v, a, j, snap, yaw)
@@ -779,7 +869,7 @@ pub fn evaluate_states(
             // Induced velocities of the chunk's previous sample: the start of the next
             // solve (same root to 1e-13; chunks are fixed, so results do not depend on
             // the number of threads).
-            let mut warm = [None; 4];
+            let mut warm = [Warm::default(); 4];
             for &k in ks {
                 let o = match prev {
                     Some((p, o)) if same_dynamics(&states[p], &states[k]) && yaw[p] == yaw[k] => o,
@@ -791,21 +881,35 @@ pub fn evaluate_states(
             Ok(out)
         })
         .collect::<Result<_, CheckError>>()?;
-    let outs: Vec<SampleOut> = chunks.into_iter().flatten().collect();
-
+    // One pass over the outputs into the per-sample series and the energy inputs.
     let mut samples = Samples {
-        t_s: (0..n).map(|k| k as f64 * dt).collect(),
-        position_m: states.iter().map(|s| s.p).collect(),
-        speed_mps: states.iter().map(|s| v3::norm(s.v)).collect(),
-        accel_mps2: states.iter().map(|s| v3::norm(s.a)).collect(),
-        ..Samples::default()
+        t_s: Vec::with_capacity(n),
+        position_m: Vec::with_capacity(n),
+        speed_mps: Vec::with_capacity(n),
+        accel_mps2: Vec::with_capacity(n),
+        tilt_deg: Vec::with_capacity(n),
+        thrust_n: Vec::with_capacity(n),
+        rotor_thrust_n: Vec::with_capacity(n),
+        omega_rad_s: Vec::with_capacity(n),
+        torque_nm: Vec::with_capacity(n),
+        attitude_ok: Vec::with_capacity(n),
     };
-    samples.tilt_deg = outs.iter().map(|o| o.tilt_deg).collect();
-    samples.thrust_n = outs.iter().map(|o| o.thrust_n).collect();
-    samples.rotor_thrust_n = outs.iter().map(|o| o.rotor_thrust_n).collect();
-    samples.omega_rad_s = outs.iter().map(|o| o.omega).collect();
-    samples.torque_nm = outs.iter().map(|o| o.torque).collect();
-    samples.attitude_ok = outs.iter().map(|o| o.attitude_ok).collect();
+    let mut omega = Vec::with_capacity(4 * n);
+    let mut torque = Vec::with_capacity(4 * n);
+    for (k, (o, st)) in chunks.iter().flatten().zip(states).enumerate() {
+        samples.t_s.push(k as f64 * dt);
+        samples.position_m.push(st.p);
+        samples.speed_mps.push(v3::norm(st.v));
+        samples.accel_mps2.push(v3::norm(st.a));
+        samples.tilt_deg.push(o.tilt_deg);
+        samples.thrust_n.push(o.thrust_n);
+        samples.rotor_thrust_n.push(o.rotor_thrust_n);
+        samples.omega_rad_s.push(o.omega);
+        samples.torque_nm.push(o.torque);
+        samples.attitude_ok.push(o.attitude_ok);
+        omega.extend_from_slice(&o.omega);
+        torque.extend_from_slice(&o.torque);
+    }
     let path_length_m = states
         .windows(2)
         .map(|w| v3::norm(v3::sub(w[1].p, w[0].p)))
@@ -816,8 +920,6 @@ pub fn evaluate_states(
     let loads = &vehicle.vehicle.file.loads;
     pt.i_aux_a = mission.file.i_payload_a.unwrap_or(loads.i_payload_a)
         + mission.file.i_fcs_a.unwrap_or(loads.i_fcs_a);
-    let omega: Vec<f64> = outs.iter().flat_map(|o| o.omega).collect();
-    let torque: Vec<f64> = outs.iter().flat_map(|o| o.torque).collect();
     let inputs = RotorInputs::new(dt, 4, omega, torque, None)?;
     let soc0 = pt.battery.params.soc_initial;
     if opts.endurance && limits.soc_reserve >= soc0 {

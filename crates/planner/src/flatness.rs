@@ -19,10 +19,12 @@
 //!   (Mellinger & Kumar: y_b = z_b × x_c / ‖z_b × x_c‖, x_b = y_b × z_b).
 //!
 //! # Exact derivatives
-//! Rates and angular accelerations are computed *exactly* (to round-off) by forward-mode
-//! differentiation in time: every quantity is carried as a second-order jet
-//! (value, d/dt, d²/dt²) seeded from (v, a, j), (a, j, snap) and (ψ, ψ̇, ψ̈), and the
-//! attitude construction is evaluated on jets. Then `[ω]× = RᵀṘ` and
+//! Rates and angular accelerations are computed *exactly* (to round-off): every vector
+//! of the attitude construction is carried with its first two time derivatives, seeded
+//! from (v, a, j), (a, j, snap) and (ψ, ψ̇, ψ̈), propagated in closed form by the
+//! derivative rules of the cross product and of u/‖u‖ ([`flat_to_state`]);
+//! [`flat_to_state_jet`] does the same by scalar second-order jets (forward-mode
+//! differentiation), as a reference. Then `[ω]× = RᵀṘ` and
 //! `[ω̇]× = skew(RᵀR̈)`. This includes the drag derivatives (nothing neglected) and gives
 //! the exact yaw-rate map, which for the Mellinger & Kumar construction is
 //! `r = (p (z_b·x_c) + ψ̇ (y_b·y_c)) / (x_b·x_c)`, y_c = (−sin ψ, cos ψ, 0)
@@ -446,12 +448,273 @@ pub fn aero_force_n(airframe: &Airframe, rho_kg_m3: f64, v_air_m_s: Vec3, rotati
 /// The flatness map (Mellinger & Kumar 2011; Faessler et al. 2018 for rotor drag):
 /// thrust T, attitude R, body rates ω, angular acceleration ω̇ and torque
 /// τ = J ω̇ + ω × J ω from the flat state. See the module docs for the construction and
-/// the exact differentiation. Allocation-free.
+/// the exact differentiation, here in closed form (the derivative rules of the cross
+/// product and of the unit vector u/‖u‖ applied to whole vectors; equal to round-off
+/// to the jet evaluation [`flat_to_state_jet`]). Allocation-free.
 ///
 /// Errors: [`FlatnessError::FreeFall`] when the required specific force vanishes
 /// (T → 0), [`FlatnessError::HeadingSingular`] when z_b ∥ x_c — no NaN is ever
 /// returned for finite inputs.
 pub fn flat_to_state(
+    state: &FlatState,
+    airframe: &Airframe,
+    env: &Environment,
+) -> Result<FlatOutput, FlatnessError> {
+    check_inputs(state, airframe, env)?;
+    let c = flat_core(state, airframe, env)?;
+    Ok(FlatOutput {
+        thrust_n: c.thrust_n,
+        thrust_rate_n_s: c.thrust_rate_n_s,
+        z_b: v3::column(&c.rotation, 2),
+        rotation: c.rotation,
+        quaternion_wxyz: quaternion_from_rotation(&c.rotation),
+        body_rates_rad_s: c.body_rates_rad_s,
+        body_ang_acc_rad_s2: c.body_ang_acc_rad_s2,
+        torque_nm: c.torque_nm,
+    })
+}
+
+/// Validation of [`flat_to_state`]'s inputs: airframe, density, finite values.
+fn check_inputs(
+    state: &FlatState,
+    airframe: &Airframe,
+    env: &Environment,
+) -> Result<(), FlatnessError> {
+    airframe.validate()?;
+    if !(env.rho_kg_m3.is_finite() && env.rho_kg_m3 > 0.0) {
+        return Err(FlatnessError::InvalidDensity {
+            rho_kg_m3: env.rho_kg_m3,
+        });
+    }
+    let finite = |v: Vec3| v.iter().all(|x| x.is_finite());
+    if !(finite(state.vel_m_s)
+        && finite(state.acc_m_s2)
+        && finite(state.jerk_m_s3)
+        && finite(state.snap_m_s4)
+        && finite(env.wind_m_s)
+        && state.yaw_rad.is_finite()
+        && state.yaw_rate_rad_s.is_finite()
+        && state.yaw_acc_rad_s2.is_finite())
+    {
+        return Err(FlatnessError::NonFinite);
+    }
+    Ok(())
+}
+
+/// [`flat_to_state`] without the quaternion (for the per-sample chain of
+/// [`crate::check`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct FlatCore {
+    pub thrust_n: f64,
+    pub thrust_rate_n_s: f64,
+    pub rotation: Mat3,
+    pub body_rates_rad_s: Vec3,
+    pub body_ang_acc_rad_s2: Vec3,
+    pub torque_nm: Vec3,
+}
+
+/// A world vector and its first two time derivatives.
+#[derive(Debug, Clone, Copy)]
+struct VJet {
+    v: Vec3,
+    d: Vec3,
+    dd: Vec3,
+}
+
+impl VJet {
+    #[inline(always)]
+    fn add_scaled(self, o: VJet, k: f64) -> VJet {
+        VJet {
+            v: v3::add(self.v, v3::scale(o.v, k)),
+            d: v3::add(self.d, v3::scale(o.d, k)),
+            dd: v3::add(self.dd, v3::scale(o.dd, k)),
+        }
+    }
+}
+
+/// (a × b) with derivatives: (a×b)˙ = ȧ×b + a×ḃ, (a×b)¨ = ä×b + 2ȧ×ḃ + a×b̈.
+#[inline(always)]
+fn vj_cross(a: &VJet, b: &VJet) -> VJet {
+    VJet {
+        v: v3::cross(a.v, b.v),
+        d: v3::add(v3::cross(a.d, b.v), v3::cross(a.v, b.d)),
+        dd: v3::add(
+            v3::add(v3::cross(a.dd, b.v), v3::cross(a.v, b.dd)),
+            v3::scale(v3::cross(a.d, b.d), 2.0),
+        ),
+    }
+}
+
+/// u/‖u‖ with derivatives, and ‖u‖: with s = ‖u‖, n = u/s, ṡ = n·u̇,
+/// ṅ = (u̇ − ṡ n)/s, s̈ = n·ü + s‖ṅ‖², n̈ = (ü − s̈ n − 2ṡ ṅ)/s.
+#[inline(always)]
+fn vj_normalize(u: &VJet) -> (VJet, f64) {
+    let s = v3::norm(u.v);
+    let inv = 1.0 / s;
+    let n = v3::scale(u.v, inv);
+    let sd = v3::dot(n, u.d);
+    let nd = v3::scale(v3::sub(u.d, v3::scale(n, sd)), inv);
+    let sdd = v3::dot(n, u.dd) + s * v3::dot(nd, nd);
+    let ndd = v3::scale(
+        v3::sub(
+            v3::sub(u.dd, v3::scale(n, sdd)),
+            v3::scale(nd, 2.0 * sd),
+        ),
+        inv,
+    );
+    (
+        VJet {
+            v: n,
+            d: nd,
+            dd: ndd,
+        },
+        s,
+    )
+}
+
+/// The closed-form flatness map without input validation (callers check the
+/// airframe, density and finiteness once; see [`flat_to_state`]).
+#[inline]
+pub(crate) fn flat_core(
+    state: &FlatState,
+    airframe: &Airframe,
+    env: &Environment,
+) -> Result<FlatCore, FlatnessError> {
+    let m = airframe.mass_kg;
+    // Air-relative velocity u = v − wind (wind constant): u̇ = a, ü = j.
+    let u = VJet {
+        v: v3::sub(state.vel_m_s, env.wind_m_s),
+        d: state.acc_m_s2,
+        dd: state.jerk_m_s3,
+    };
+    // a + g e_z with derivatives (j, snap).
+    let mut base = VJet {
+        v: state.acc_m_s2,
+        d: state.jerk_m_s3,
+        dd: state.snap_m_s4,
+    };
+    base.v[2] += GRAVITY_M_S2;
+
+    let (alpha, beta, gamma) = match airframe.drag {
+        DragModel::None => (base, base, base),
+        DragModel::Quadratic { cd_area_m2 } => {
+            // −f_aero/m = k ‖u‖u, k = ½ρC_dA/m; ‖u‖u is C¹ at u = 0 but not C²: there
+            // it is taken as zero with zero derivatives (documented regularization).
+            let k = 0.5 * env.rho_kg_m3 * cd_area_m2 / m;
+            let speed = v3::norm(u.v);
+            let t = if speed > 1e-9 && k > 0.0 {
+                // s = ‖u‖: ṡ = u·u̇/s, s̈ = (u̇·u̇ + u·ü − ṡ²)/s; (s u)˙ = ṡu + su̇,
+                // (s u)¨ = s̈u + 2ṡu̇ + sü.
+                let sd = v3::dot(u.v, u.d) / speed;
+                let sdd = (v3::dot(u.d, u.d) + v3::dot(u.v, u.dd) - sd * sd) / speed;
+                let f = VJet {
+                    v: v3::scale(u.v, speed),
+                    d: v3::add(v3::scale(u.v, sd), v3::scale(u.d, speed)),
+                    dd: v3::add(
+                        v3::add(v3::scale(u.v, sdd), v3::scale(u.d, 2.0 * sd)),
+                        v3::scale(u.dd, speed),
+                    ),
+                };
+                base.add_scaled(f, k)
+            } else {
+                base
+            };
+            (t, t, t)
+        }
+        DragModel::LinearRotorDrag { dx, dy, dz } => (
+            base.add_scaled(u, dx),
+            base.add_scaled(u, dy),
+            base.add_scaled(u, dz),
+        ),
+    };
+
+    let beta_norm = v3::norm(beta.v);
+    let alpha_norm = v3::norm(alpha.v);
+    if beta_norm < FREE_FALL_SPECIFIC_FORCE_M_S2 || alpha_norm < FREE_FALL_SPECIFIC_FORCE_M_S2 {
+        return Err(FlatnessError::FreeFall {
+            thrust_n: m * beta_norm,
+        });
+    }
+
+    // Heading vector x_c = (cos ψ, sin ψ, 0) with derivatives.
+    let (sn, cs) = state.yaw_rad.sin_cos();
+    let w = state.yaw_rate_rad_s;
+    let wd = state.yaw_acc_rad_s2;
+    let x_c = VJet {
+        v: [cs, sn, 0.0],
+        d: [-sn * w, cs * w, 0.0],
+        dd: [-cs * w * w - sn * wd, -sn * w * w + cs * wd, 0.0],
+    };
+
+    // y_b = β × x_c / ‖·‖ (≡ z_b × x_c / ‖·‖ when β ∥ z_b).
+    let y_raw = vj_cross(&beta, &x_c);
+    let y_norm = v3::norm(y_raw.v);
+    if y_norm < HEADING_SINGULARITY_TOL * beta_norm {
+        return Err(FlatnessError::HeadingSingular {
+            cross_norm: y_norm / beta_norm,
+        });
+    }
+    let (y_b, _) = vj_normalize(&y_raw);
+    // x_b = y_b × α / ‖·‖ (≡ y_b × z_b).
+    let x_raw = vj_cross(&y_b, &alpha);
+    let x_norm = v3::norm(x_raw.v);
+    if x_norm < HEADING_SINGULARITY_TOL * alpha_norm {
+        return Err(FlatnessError::HeadingSingular {
+            cross_norm: x_norm / alpha_norm,
+        });
+    }
+    let (x_b, _) = vj_normalize(&x_raw);
+    let z_b = vj_cross(&x_b, &y_b);
+    let thrust = m * v3::dot(z_b.v, gamma.v);
+    if thrust < m * FREE_FALL_SPECIFIC_FORCE_M_S2 {
+        return Err(FlatnessError::FreeFall { thrust_n: thrust });
+    }
+    let thrust_rate = m * (v3::dot(z_b.d, gamma.v) + v3::dot(z_b.v, gamma.d));
+
+    let (xb, yb, zb) = (x_b.v, y_b.v, z_b.v);
+    let (xd, yd, zd) = (x_b.d, y_b.d, z_b.d);
+    let (xdd, ydd, zdd) = (x_b.dd, y_b.dd, z_b.dd);
+    // [ω]× = RᵀṘ (antisymmetric part), [ω̇]× = skew(RᵀR̈).
+    let rates = [
+        0.5 * (v3::dot(zb, yd) - v3::dot(yb, zd)),
+        0.5 * (v3::dot(xb, zd) - v3::dot(zb, xd)),
+        0.5 * (v3::dot(yb, xd) - v3::dot(xb, yd)),
+    ];
+    let ang_acc = [
+        0.5 * (v3::dot(zb, ydd) - v3::dot(yb, zdd)),
+        0.5 * (v3::dot(xb, zdd) - v3::dot(zb, xdd)),
+        0.5 * (v3::dot(yb, xdd) - v3::dot(xb, ydd)),
+    ];
+    let rotation = [
+        [xb[0], yb[0], zb[0]],
+        [xb[1], yb[1], zb[1]],
+        [xb[2], yb[2], zb[2]],
+    ];
+    Ok(FlatCore {
+        thrust_n: thrust,
+        thrust_rate_n_s: thrust_rate,
+        rotation,
+        body_rates_rad_s: rates,
+        body_ang_acc_rad_s2: ang_acc,
+        torque_nm: rigid_body_torque_nm(airframe.inertia_kg_m2, rates, ang_acc),
+    })
+}
+
+/// Validates what [`flat_core`] assumes once for a whole series: airframe and density.
+pub(crate) fn check_airframe_env(airframe: &Airframe, env: &Environment) -> Result<(), FlatnessError> {
+    airframe.validate()?;
+    if !(env.rho_kg_m3.is_finite() && env.rho_kg_m3 > 0.0) {
+        return Err(FlatnessError::InvalidDensity {
+            rho_kg_m3: env.rho_kg_m3,
+        });
+    }
+    Ok(())
+}
+
+/// Reference implementation of [`flat_to_state`] by second-order jets (forward-mode
+/// differentiation of every scalar operation): the same construction, kept to test
+/// the closed form against (they agree to round-off). Slower; same errors.
+pub fn flat_to_state_jet(
     state: &FlatState,
     airframe: &Airframe,
     env: &Environment,

@@ -746,6 +746,117 @@ impl RotorModel {
     }
 }
 
+/// [`RotorModel::evaluate_warm`] with everything that depends only on the model and
+/// the air density computed once (for evaluating one rotor at many samples, as
+/// [`crate::check`] does): the same equations and the same result to round-off
+/// (≤ 1e-12 relative), without the per-call input validation — thrust must be finite
+/// and ≥ 0, the airspeed components finite.
+#[derive(Debug, Clone, Copy)]
+pub struct RotorKernel {
+    model: RotorModel,
+    rho: f64,
+    area: f64,
+    radius: f64,
+    /// 2π / √(C_T ρ D⁴): Ω = this · √T (static law).
+    omega_per_sqrt_t: f64,
+    /// ρA σC_d0 / 8.
+    profile: f64,
+    /// ln T_ref of the κ(T) law.
+    ln_ref: f64,
+}
+
+impl RotorKernel {
+    /// Precomputes the constants of `model` at density `rho_kg_m3` (validated).
+    pub fn new(model: &RotorModel, rho_kg_m3: f64) -> Result<Self, RotorError> {
+        model.validate()?;
+        if !(rho_kg_m3.is_finite() && rho_kg_m3 > 0.0) {
+            return Err(RotorError::InvalidDensity { rho_kg_m3 });
+        }
+        let area = model.disk_area_m2();
+        let d2 = model.diameter_m * model.diameter_m;
+        Ok(Self {
+            model: *model,
+            rho: rho_kg_m3,
+            area,
+            radius: model.radius_m(),
+            omega_per_sqrt_t: 2.0 * PI / (model.thrust_coefficient * rho_kg_m3 * d2 * d2).sqrt(),
+            profile: rho_kg_m3 * area * model.sigma_cd0 / 8.0,
+            ln_ref: fast_ln(model.kappa_ref_thrust_n),
+        })
+    }
+
+    /// Rotor speed Ω (rad/s), shaft torque Q (N·m) and induced velocity v_i (m/s) at
+    /// thrust `thrust_n` (finite, ≥ 0) and airspeed (`v_perp_mps` into the disk,
+    /// `v_par_mps` in plane), starting the v_i solve from `induced_guess_mps`.
+    #[inline]
+    pub fn omega_torque_induced(
+        &self,
+        thrust_n: f64,
+        v_perp_mps: f64,
+        v_par_mps: f64,
+        induced_guess_mps: Option<f64>,
+    ) -> (f64, f64, f64) {
+        let m = &self.model;
+        let v_i = glauert_induced_velocity_warm_mps(
+            thrust_n,
+            self.area,
+            self.rho,
+            v_perp_mps,
+            v_par_mps,
+            induced_guess_mps,
+        );
+        let omega = if m.inflow.is_static() {
+            self.omega_per_sqrt_t * thrust_n.max(0.0).sqrt()
+        } else {
+            let v_h = (thrust_n / (2.0 * self.rho * self.area)).sqrt();
+            m.omega_inflow_rad_s(thrust_n, v_perp_mps, v_par_mps, v_i, v_h, self.rho)
+        };
+        let tip = omega * self.radius;
+        let kappa = if m.kappa1 == 0.0 && m.kappa2 == 0.0 {
+            m.kappa0
+        } else {
+            let [lo, hi] = m.kappa_log_range;
+            let l = if thrust_n > 0.0 {
+                (fast_ln(thrust_n) - self.ln_ref).clamp(lo, hi)
+            } else {
+                lo
+            };
+            m.kappa0 + l * (m.kappa1 + l * m.kappa2)
+        };
+        let induced = kappa * thrust_n * (v_perp_mps + v_i).max(0.0);
+        let profile = self.profile * tip * (tip * tip + m.k_mu * v_par_mps * v_par_mps);
+        let power = induced + profile;
+        let torque = if omega > 0.0 { power / omega } else { 0.0 };
+        (omega, torque, v_i)
+    }
+}
+
+/// Natural logarithm to within a few ulp without a library call: x = 2^e·m with
+/// m ∈ [√½, √2), ln m = 2 atanh(f), f = (m − 1)/(m + 1), |f| ≤ 0.172, by its series to
+/// f¹⁹ (truncation < 1e-17 relative). Falls back to `f64::ln` for zero, negative,
+/// subnormal and non-finite x.
+#[inline]
+pub fn fast_ln(x: f64) -> f64 {
+    let bits = x.to_bits();
+    let exp = ((bits >> 52) & 0x7ff) as i64;
+    if x.is_sign_negative() || exp == 0 || exp == 0x7ff {
+        return x.ln();
+    }
+    let mut e = exp - 1023;
+    let mut m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
+    if m > std::f64::consts::SQRT_2 {
+        m *= 0.5;
+        e += 1;
+    }
+    let f = (m - 1.0) / (m + 1.0);
+    let f2 = f * f;
+    let mut p = 1.0 / 19.0;
+    for k in (0..9).rev() {
+        p = p * f2 + 1.0 / (2 * k + 1) as f64;
+    }
+    e as f64 * std::f64::consts::LN_2 + 2.0 * f * p
+}
+
 /// The plain two-parameter momentum-theory fit (constant κ) of [`RotorModel::calibrate`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TwoParameterFit {
@@ -873,6 +984,7 @@ pub fn glauert_induced_velocity_warm_mps(
             v = g;
             from_below = true;
         }
+        let tol = 1e-13 * vh;
         for _ in 0..60 {
             let w = v_perp_mps + v;
             let s = (vpar2 + w * w).sqrt();
@@ -881,13 +993,19 @@ pub fn glauert_induced_velocity_warm_mps(
                 return v;
             }
             from_below = false;
-            let df = s + if s > 0.0 { v * w / s } else { 0.0 };
+            let inv_s = if s > 0.0 { 1.0 / s } else { 0.0 };
+            let df = s + v * w * inv_s;
             if df.is_nan() || df <= 0.0 {
                 break;
             }
-            let step = f / df;
+            let inv_df = 1.0 / df;
+            let step = f * inv_df;
             let next = (v - step).max(v_lo);
-            if step.abs() <= 1e-13 * vh || next == v {
+            // Newton's error after the step is g''(ξ)/(2g') e² with e ≈ step, and
+            // g'' = 2w/s + v V_∥²/s³ ≤ 2 + v/s on this branch (|w| ≤ s, V_∥ ≤ s): stop
+            // when that bound, with a factor 4 of margin, is below the tolerance.
+            let bound = 2.0 * (2.0 + v * inv_s) * step * step * inv_df;
+            if step.abs() <= tol || bound <= tol || next == v {
                 return next;
             }
             v = next;

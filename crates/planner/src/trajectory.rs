@@ -13,9 +13,9 @@
 //! positions, rest end conditions) are fixed and one symmetric positive
 //! definite linear system is solved for the free inner-waypoint derivatives
 //! `(v, a, j)`. The matrix is the same for x, y and z, so it is factored once
-//! (faer sparse Cholesky; the matrix is block-tridiagonal, so the cost grows
-//! linearly with the number of waypoints) and solved for three right-hand
-//! sides. The optimum is
+//! (banded Cholesky: the matrix is block-tridiagonal with half-bandwidth 5, so
+//! the cost grows linearly with the number of waypoints and needs no symbolic
+//! analysis) and solved for three right-hand sides. The optimum is
 //! continuous up to the 6th derivative at inner waypoints.
 //!
 //! Conditioning: each segment polynomial lives in normalized time
@@ -29,9 +29,6 @@
 //! and the uniform-in-arc-length [`PathGrid`] used by the speed-profile
 //! optimizer.
 
-use faer::prelude::*;
-use faer::sparse::{SparseColMat, Triplet};
-use faer::{Mat, Side};
 use thiserror::Error;
 
 /// Number of polynomial coefficients per segment and axis (7th degree).
@@ -287,10 +284,11 @@ pub fn min_snap(
 
     if n_free > 0 {
         let h = endpoint_hessian();
-        // Block-tridiagonal (half-bandwidth 5): assembled as sparse triplets.
-        let mut trip: Vec<Triplet<usize, usize, f64>> = Vec::with_capacity(36 * n_seg);
-        let mut diag = vec![0.0; n_free];
-        let mut rhs = Mat::<f64>::zeros(n_free, 3);
+        // Block-tridiagonal, half-bandwidth 5 (three free derivatives per inner
+        // waypoint, coupled to the neighbours' only): the lower band is stored
+        // as `band[r][d] = K[r][r − d]`, d = 0..=5.
+        let mut band = vec![[0.0_f64; BAND + 1]; n_free];
+        let mut rhs = vec![[0.0_f64; 3]; n_free];
         // Global free index of slot m of segment i (None if fixed).
         let free_index = |i: usize, m: usize| -> Option<usize> {
             let order = SLOT_ORDER[m] as usize;
@@ -317,10 +315,9 @@ pub fn min_snap(
                     let kmn = pw[(SLOT_ORDER[m] + SLOT_ORDER[n]) as usize] * h[m][n];
                     match free_index(i, n) {
                         Some(gn) => {
-                            if gm == gn {
-                                diag[gm] += kmn;
+                            if gn <= gm {
+                                band[gm][gm - gn] += kmn;
                             }
-                            trip.push(Triplet::new(gm, gn, kmn));
                         }
                         None => {
                             // Fixed slots: positions (end v = a = j are 0).
@@ -330,7 +327,7 @@ pub fn min_snap(
                             if n == 4 {
                                 let k_dp = 0.5 * (kmn - pw[SLOT_ORDER[m] as usize] * h[m][0]);
                                 for k in 0..3 {
-                                    rhs[(gm, k)] -= k_dp * (waypoints[i + 1][k] - waypoints[i][k]);
+                                    rhs[gm][k] -= k_dp * (waypoints[i + 1][k] - waypoints[i][k]);
                                 }
                             }
                         }
@@ -340,32 +337,30 @@ pub fn min_snap(
         }
         // Symmetric diagonal equilibration: K̃ = D^-½ K D^-½.
         let mut scale = vec![0.0; n_free];
-        for (s, &d) in scale.iter_mut().zip(&diag) {
+        for (s, b) in scale.iter_mut().zip(&band) {
+            let d = b[0];
             if !(d.is_finite() && d > 0.0) {
                 return Err(TrajectoryError::SingularSystem);
             }
             *s = 1.0 / d.sqrt();
         }
-        for t in &mut trip {
-            t.val *= scale[t.row] * scale[t.col];
-        }
-        for k in 0..3 {
-            for (r, &sr) in scale.iter().enumerate() {
-                rhs[(r, k)] *= sr;
+        for r in 0..n_free {
+            for d in 0..=BAND.min(r) {
+                band[r][d] *= scale[r] * scale[r - d];
+            }
+            for k in 0..3 {
+                rhs[r][k] *= scale[r];
             }
         }
-        // Sparse Cholesky K̃ = L Lᵀ (faer), then L Lᵀ y = b̃ for x, y, z at once.
-        let kff = SparseColMat::<usize, f64>::try_new_from_triplets(n_free, n_free, &trip)
-            .map_err(|_| TrajectoryError::SingularSystem)?;
-        let llt = kff
-            .sp_cholesky(Side::Lower)
-            .map_err(|_| TrajectoryError::SingularSystem)?;
-        llt.solve_in_place(rhs.as_mut());
+        // Banded Cholesky K̃ = L Lᵀ in place (O(n·BAND²)), then L Lᵀ y = b̃ for
+        // x, y, z at once.
+        banded_cholesky(&mut band)?;
+        banded_solve(&band, &mut rhs);
         for g in 0..n_free {
             let w = g / 3 + 1;
             let order = g % 3 + 1;
             for k in 0..3 {
-                let x = rhs[(g, k)] * scale[g];
+                let x = rhs[g][k] * scale[g];
                 if !x.is_finite() {
                     return Err(TrajectoryError::SingularSystem);
                 }
@@ -378,6 +373,63 @@ pub fn min_snap(
         &derivs,
         segment_times_s,
     ))
+}
+
+/// Half-bandwidth of the minimum-snap system (three free derivatives per
+/// inner waypoint; neighbours coupled).
+const BAND: usize = 5;
+
+/// In-place Cholesky factorization of a symmetric positive-definite band
+/// matrix stored as `band[r][d] = A[r][r − d]`: afterwards
+/// `band[r][d] = L[r][r − d]`. Errors when a pivot is not positive.
+fn banded_cholesky(band: &mut [[f64; BAND + 1]]) -> Result<(), TrajectoryError> {
+    let n = band.len();
+    for r in 0..n {
+        let lo = r.saturating_sub(BAND);
+        for c in lo..=r {
+            // s = A[r][c] − Σ_{k<c} L[r][k] L[c][k]
+            let mut s = band[r][r - c];
+            let klo = lo.max(c.saturating_sub(BAND));
+            for k in klo..c {
+                s -= band[r][r - k] * band[c][c - k];
+            }
+            if c == r {
+                if !(s.is_finite() && s > 0.0) {
+                    return Err(TrajectoryError::SingularSystem);
+                }
+                band[r][0] = s.sqrt();
+            } else {
+                band[r][r - c] = s / band[c][0];
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Solves `L Lᵀ x = b` (three right-hand sides) with the factor of
+/// [`banded_cholesky`], in place.
+fn banded_solve(band: &[[f64; BAND + 1]], b: &mut [[f64; 3]]) {
+    let n = band.len();
+    for r in 0..n {
+        let mut s = b[r];
+        for k in r.saturating_sub(BAND)..r {
+            let l = band[r][r - k];
+            for (sj, bj) in s.iter_mut().zip(&b[k]) {
+                *sj -= l * bj;
+            }
+        }
+        b[r] = s.map(|x| x / band[r][0]);
+    }
+    for r in (0..n).rev() {
+        let mut s = b[r];
+        for k in r + 1..(r + BAND + 1).min(n) {
+            let l = band[k][k - r];
+            for (sj, bj) in s.iter_mut().zip(&b[k]) {
+                *sj -= l * bj;
+            }
+        }
+        b[r] = s.map(|x| x / band[r][0]);
+    }
 }
 
 /// `FALLING[m][n] = n!/(n − m)!` (0 for n < m): factor of the m-th
@@ -402,17 +454,17 @@ const FALLING: [[f64; N_COEFFS]; 5] = {
     f
 };
 
-/// Value and first four derivatives of `Σ c_n xⁿ` given the powers
-/// `xp[n] = xⁿ`.
+/// Taylor coefficients of order 0..=4 of `Σ c_n xⁿ` about `x`: the value and
+/// the first four derivatives divided by m! (repeated synthetic division, Horner).
 #[inline(always)]
-fn poly_derivs(c: &[f64; N_COEFFS], xp: &[f64; N_COEFFS]) -> [f64; 5] {
+fn taylor5(c: &[f64; N_COEFFS], x: f64) -> [f64; 5] {
+    let mut b = *c;
     let mut d = [0.0; 5];
     for (m, dm) in d.iter_mut().enumerate() {
-        let mut acc = 0.0;
-        for n in m..N_COEFFS {
-            acc += FALLING[m][n] * c[n] * xp[n - m];
+        for n in (m + 1..N_COEFFS).rev() {
+            b[n - 1] += x * b[n];
         }
-        *dm = acc;
+        *dm = b[m];
     }
     d
 }
@@ -521,32 +573,84 @@ impl Trajectory {
         let t = seg.duration_s;
         let tau = ((t_s - self.knots_s[i]) / t).clamp(0.0, 1.0);
         let inv_t = 1.0 / t;
-        let inv = [
-            1.0,
-            inv_t,
-            inv_t * inv_t,
-            inv_t * inv_t * inv_t,
-            inv_t * inv_t * inv_t * inv_t,
-        ];
+        let inv2 = inv_t * inv_t;
+        // Factorials of the Taylor coefficients times T^−m.
+        let scale = [inv_t, 2.0 * inv2, 6.0 * inv2 * inv_t, 24.0 * inv2 * inv2];
         let mut st = State::default();
         let (cs, x) = if tau <= 0.5 {
             (&seg.coeffs, tau)
         } else {
             (&seg.coeffs_end, tau - 1.0)
         };
-        let mut xp = [1.0; N_COEFFS];
-        for n in 1..N_COEFFS {
-            xp[n] = xp[n - 1] * x;
-        }
         for (k, ck) in cs.iter().enumerate() {
-            let d = poly_derivs(ck, &xp);
+            let d = taylor5(ck, x);
             st.p[k] = d[0];
-            st.v[k] = d[1] * inv[1];
-            st.a[k] = d[2] * inv[2];
-            st.j[k] = d[3] * inv[3];
-            st.s[k] = d[4] * inv[4];
+            st.v[k] = d[1] * scale[0];
+            st.a[k] = d[2] * scale[1];
+            st.j[k] = d[3] * scale[2];
+            st.s[k] = d[4] * scale[3];
         }
         st
+    }
+
+    /// Velocity and acceleration only (for the limit fit), in segment `i` at
+    /// normalized time `tau` ∈ [0, 1]: Horner on the derivative polynomials.
+    #[inline]
+    fn vel_acc_in_segment(&self, i: usize, tau: f64) -> ([f64; 3], [f64; 3]) {
+        let seg = &self.segments[i];
+        let inv_t = 1.0 / seg.duration_s;
+        let (cs, x) = if tau <= 0.5 {
+            (&seg.coeffs, tau)
+        } else {
+            (&seg.coeffs_end, tau - 1.0)
+        };
+        let mut v = [0.0; 3];
+        let mut a = [0.0; 3];
+        for (k, c) in cs.iter().enumerate() {
+            let mut dv = 7.0 * c[7];
+            let mut da = 42.0 * c[7];
+            for n in (2..N_COEFFS - 1).rev() {
+                dv = dv * x + FALLING[1][n] * c[n];
+                da = da * x + FALLING[2][n] * c[n];
+            }
+            dv = dv * x + c[1];
+            v[k] = dv * inv_t;
+            a[k] = da * inv_t * inv_t;
+        }
+        (v, a)
+    }
+
+    /// States at `t_k = t0_s + k·dt_s`, `k = 0..n`; see [`Self::eval_times_into`].
+    pub fn eval_sequence(&self, t0_s: f64, dt_s: f64, n: usize) -> Vec<State> {
+        let mut out = Vec::with_capacity(n);
+        self.eval_times_into((0..n).map(|k| t0_s + k as f64 * dt_s), &mut out);
+        out
+    }
+
+    /// Appends to `out` the states at `times_s`, each clamped to `[0, duration]`
+    /// (NaN as 0): the same values as [`Self::eval`] at those times, found by
+    /// walking the segments forward while the times increase (a search only when
+    /// they go back).
+    pub fn eval_times_into(&self, times_s: impl IntoIterator<Item = f64>, out: &mut Vec<State>) {
+        let dur = self.duration();
+        let n_seg = self.segments.len();
+        let mut seg = None;
+        for raw in times_s {
+            let t = if raw.is_nan() { 0.0 } else { raw.clamp(0.0, dur) };
+            // Same segment as `segment_index` (a boundary belongs to the later one).
+            let i = match seg {
+                Some(i) if self.knots_s[i] <= t => {
+                    let mut i = i;
+                    while i + 1 < n_seg && self.knots_s[i + 1] <= t {
+                        i += 1;
+                    }
+                    i
+                }
+                _ => self.segment_index(t),
+            };
+            seg = Some(i);
+            out.push(self.eval_in_segment(i, t));
+        }
     }
 
     /// State (p, v, a, j, snap) at time `t_s`, clamped to `[0, duration]`.
@@ -1119,12 +1223,17 @@ fn limit_ratios(traj: &Trajectory, v_max_mps: &[f64], a_max_mps2: f64, samples: 
         .map(|i| {
             let t0 = traj.knots_s[i];
             let t = traj.segments[i].duration_s;
-            (0..n)
-                .map(|k| {
-                    let st = traj.eval_in_segment(i, t0 + t * k as f64 / (n - 1) as f64);
-                    (norm(st.v) / v_max_mps[i]).max((norm(st.a) / a_max_mps2).sqrt())
-                })
-                .fold(0.0, f64::max)
+            // max ‖v‖ and max ‖a‖ first (squared norms: sqrt and division by a
+            // positive constant are monotone, so the ratio is the same).
+            let (mut v2, mut a2) = (0.0_f64, 0.0_f64);
+            for k in 0..n {
+                let ts = t0 + t * k as f64 / (n - 1) as f64;
+                let tau = ((ts - t0) / t).clamp(0.0, 1.0);
+                let (v, a) = traj.vel_acc_in_segment(i, tau);
+                v2 = v2.max(dot(v, v));
+                a2 = a2.max(dot(a, a));
+            }
+            (v2.sqrt() / v_max_mps[i]).max((a2.sqrt() / a_max_mps2).sqrt())
         })
         .collect()
 }

@@ -5,7 +5,7 @@
 
 use approx::assert_relative_eq;
 use sortie_planner::flatness::{
-    flat_to_state, quaternion_from_rotation, rotation_from_quaternion, v3, wrench_from_measured,
+    flat_to_state, flat_to_state_jet, quaternion_from_rotation, rotation_from_quaternion, v3, wrench_from_measured,
     Airframe, DragModel, Environment, FlatOutput, FlatState, FlatnessError, Mat3, Vec3,
     GRAVITY_M_S2,
 };
@@ -383,4 +383,95 @@ fn quaternion_round_trip_including_half_turns() {
         }
         assert!(q2[0] >= 0.0);
     }
+}
+
+/// Deterministic uniform numbers in [−1, 1) (64-bit LCG, Knuth's constants).
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+    fn vec(&mut self, scale: f64) -> Vec3 {
+        [
+            scale * self.next(),
+            scale * self.next(),
+            scale * self.next(),
+        ]
+    }
+}
+
+/// The closed-form flatness map against the independent scalar-jet evaluation of the
+/// same construction, at random states and all three drag models: thrust, Ṫ, attitude,
+/// rates, angular acceleration and torques agree to 1e-9 (relative to the size of each
+/// quantity, floor 1).
+#[test]
+fn closed_form_matches_jet_evaluation_at_random_states() {
+    let mut rng = Lcg(0x5eed_2026);
+    let drags = [
+        DragModel::None,
+        DragModel::Quadratic { cd_area_m2: 0.02 },
+        DragModel::LinearRotorDrag {
+            dx: 0.3,
+            dy: 0.25,
+            dz: 0.05,
+        },
+    ];
+    let close = |a: f64, b: f64, what: &str| {
+        let tol = 1e-9 * a.abs().max(b.abs()).max(1.0);
+        assert!((a - b).abs() <= tol, "{what}: closed form {a} vs jets {b}");
+    };
+    let mut compared = 0;
+    for i in 0..3000 {
+        let drag = drags[i % 3];
+        let af = Airframe {
+            mass_kg: 0.5 + 1.5 * (rng.next() + 1.0),
+            inertia_kg_m2: [0.003, 0.0025, 0.005],
+            drag,
+        };
+        let env = Environment {
+            wind_m_s: rng.vec(6.0),
+            rho_kg_m3: 1.1 + 0.1 * rng.next(),
+        };
+        let s = FlatState {
+            pos_m: rng.vec(100.0),
+            vel_m_s: rng.vec(15.0),
+            acc_m_s2: rng.vec(8.0),
+            jerk_m_s3: rng.vec(20.0),
+            snap_m_s4: rng.vec(80.0),
+            yaw_rad: 3.2 * rng.next(),
+            yaw_rate_rad_s: 2.0 * rng.next(),
+            yaw_acc_rad_s2: 5.0 * rng.next(),
+        };
+        let (a, b) = match (flat_to_state(&s, &af, &env), flat_to_state_jet(&s, &af, &env)) {
+            (Ok(a), Ok(b)) => (a, b),
+            (Err(a), Err(b)) => {
+                assert_eq!(
+                    std::mem::discriminant(&a),
+                    std::mem::discriminant(&b),
+                    "{a:?} vs {b:?}"
+                );
+                continue;
+            }
+            (a, b) => panic!("closed form {a:?} vs jets {b:?}"),
+        };
+        compared += 1;
+        close(a.thrust_n, b.thrust_n, "thrust");
+        close(a.thrust_rate_n_s, b.thrust_rate_n_s, "thrust rate");
+        for r in 0..3 {
+            for c in 0..3 {
+                close(a.rotation[r][c], b.rotation[r][c], "rotation");
+            }
+            close(a.body_rates_rad_s[r], b.body_rates_rad_s[r], "rates");
+            close(a.body_ang_acc_rad_s2[r], b.body_ang_acc_rad_s2[r], "ang acc");
+            close(a.torque_nm[r], b.torque_nm[r], "torque");
+        }
+        for q in 0..4 {
+            close(a.quaternion_wxyz[q], b.quaternion_wxyz[q], "quaternion");
+        }
+    }
+    assert!(compared > 2900, "only {compared} regular states");
 }

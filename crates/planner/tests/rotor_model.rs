@@ -4,7 +4,10 @@
 
 use proptest::prelude::*;
 use sortie_planner::atmosphere::air_density_kg_m3;
-use sortie_planner::rotor::{glauert_induced_velocity_mps, RotorModel};
+use sortie_planner::rotor::{
+    fast_ln, glauert_induced_velocity_mps, glauert_induced_velocity_warm_mps, InflowThrust,
+    RotorKernel, RotorModel,
+};
 
 const RHO: f64 = 1.225;
 const D_M: f64 = 5.0 * 0.0254;
@@ -195,5 +198,92 @@ fn inflow_thrust_law_closed_form_and_inverse() {
                 "{vp} {vq} {g}: {warm} {cold}"
             );
         }
+    }
+}
+
+/// `fast_ln` against `f64::ln` over many decades: within 4e-16 absolute or 2 ulp-ish
+/// relative (the κ(T) law needs far less).
+#[test]
+fn fast_ln_matches_std_ln() {
+    let mut x = 1e-30_f64;
+    while x < 1e30 {
+        for f in [1.0, 1.000_000_1, 1.2, 1.414_213_56, 1.414_213_57, 1.7, 1.999_999] {
+            let y = x * f;
+            let (a, b) = (fast_ln(y), y.ln());
+            assert!(
+                (a - b).abs() <= 4e-16_f64.max(4.0 * f64::EPSILON * b.abs()),
+                "ln({y}) = {b}, fast {a}"
+            );
+        }
+        x *= 3.7;
+    }
+    assert!(fast_ln(0.0) == f64::NEG_INFINITY);
+    assert!(fast_ln(-1.0).is_nan());
+    assert_eq!(fast_ln(1.0), 0.0);
+}
+
+/// The precomputed [`RotorKernel`] against [`RotorModel::evaluate`] across the
+/// envelope (thrust 0–30 N, climb and descent ±12 m/s, in-plane 0–25 m/s; a κ(T) law
+/// with curvature and the inflow-thrust terms): Ω, Q and v_i agree to 1e-12 relative,
+/// whatever the starting value of the v_i solve.
+#[test]
+fn rotor_kernel_matches_evaluate_across_the_envelope() {
+    let mut curved = nominal();
+    curved.kappa1 = 0.04;
+    curved.kappa2 = -0.01;
+    curved.kappa_ref_thrust_n = 2.0;
+    curved.kappa_log_range = [-2.5, 2.0];
+    let mut inflow = curved;
+    inflow.inflow = InflowThrust {
+        ct_per_j: -0.08,
+        ct_per_mu2: 0.05,
+        induced: true,
+    };
+    for m in [nominal(), curved, inflow] {
+        let k = RotorKernel::new(&m, 1.1).expect("valid");
+        for ti in 0..=30 {
+            let t = ti as f64;
+            for vp in [-12.0, -6.0, -2.0, -0.3, 0.0, 0.4, 3.0, 12.0] {
+                for vq in [0.0, 0.5, 4.0, 12.0, 25.0] {
+                    let op = m.evaluate(t, vp, vq, 1.1).expect("valid");
+                    for guess in [None, Some(0.0), Some(0.9 * op.induced_velocity_mps), Some(50.0)]
+                    {
+                        let (w, q, vi) = k.omega_torque_induced(t, vp, vq, guess);
+                        let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-9);
+                        assert!(rel(w, op.omega_rad_s) < 1e-12, "omega {w} vs {op:?}");
+                        assert!(rel(q, op.torque_nm) < 1e-12, "torque {q} vs {op:?}");
+                        assert!(
+                            (vi - op.induced_velocity_mps).abs() < 1e-12 * (1.0 + vi),
+                            "v_i {vi} vs {op:?} (T {t}, V_perp {vp}, V_par {vq}, {guess:?})"
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The warm-started solve (linear extrapolation of the previous samples, as `check`
+/// uses it) satisfies the Glauert equation to 1e-12 along a slowly varying series.
+#[test]
+fn warm_started_solve_satisfies_glauert_along_a_series() {
+    let m = nominal();
+    let area = m.disk_area_m2();
+    let (mut last, mut before): (Option<f64>, Option<f64>) = (None, None);
+    for k in 0..5000 {
+        let x = k as f64 * 0.01;
+        let t = 2.0 + 1.5 * (0.3 * x).sin();
+        let vp = 3.0 * (0.11 * x).cos();
+        let vq = 8.0 + 6.0 * (0.07 * x).sin();
+        let guess = match (last, before) {
+            (Some(a), Some(b)) => Some(2.0 * a - b),
+            (a, _) => a,
+        };
+        let vi = glauert_induced_velocity_warm_mps(t, area, RHO, vp, vq, guess);
+        let vh2 = t / (2.0 * RHO * area);
+        let res = (vi * vq.hypot(vp + vi) - vh2).abs() / vh2;
+        assert!(res < 1e-12, "residual {res} at step {k}");
+        before = last;
+        last = Some(vi);
     }
 }
