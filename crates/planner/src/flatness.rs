@@ -655,16 +655,23 @@ pub(crate) fn flat_core(
         });
     }
     let (y_b, _) = vj_normalize(&y_raw);
-    // x_b = y_b × α / ‖·‖ (≡ y_b × z_b).
-    let x_raw = vj_cross(&y_b, &alpha);
-    let x_norm = v3::norm(x_raw.v);
-    if x_norm < HEADING_SINGULARITY_TOL * alpha_norm {
-        return Err(FlatnessError::HeadingSingular {
-            cross_norm: x_norm / alpha_norm,
-        });
-    }
-    let (x_b, _) = vj_normalize(&x_raw);
-    let z_b = vj_cross(&x_b, &y_b);
+    let (x_b, z_b) = if matches!(airframe.drag, DragModel::LinearRotorDrag { .. }) {
+        // x_b = y_b × α / ‖·‖ (≡ y_b × z_b).
+        let x_raw = vj_cross(&y_b, &alpha);
+        let x_norm = v3::norm(x_raw.v);
+        if x_norm < HEADING_SINGULARITY_TOL * alpha_norm {
+            return Err(FlatnessError::HeadingSingular {
+                cross_norm: x_norm / alpha_norm,
+            });
+        }
+        let (x_b, _) = vj_normalize(&x_raw);
+        (x_b, vj_cross(&x_b, &y_b))
+    } else {
+        // α = β: y_b ⊥ α, so y_b × α / ‖·‖ = y_b × z_b with z_b = α/‖α‖ (the same
+        // frame, one cross product fewer; ‖y_b × α‖ = ‖α‖ is never singular).
+        let (z_b, _) = vj_normalize(&alpha);
+        (vj_cross(&y_b, &z_b), z_b)
+    };
     let thrust = m * v3::dot(z_b.v, gamma.v);
     if thrust < m * FREE_FALL_SPECIFIC_FORCE_M_S2 {
         return Err(FlatnessError::FreeFall { thrust_n: thrust });

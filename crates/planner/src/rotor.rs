@@ -963,48 +963,50 @@ pub fn glauert_induced_velocity_warm_mps(
     if !vh2.is_finite() || vh2 <= 0.0 {
         return 0.0;
     }
-    let vh = vh2.sqrt();
     let vpar2 = v_par_mps * v_par_mps;
     let s_at = |v: f64| {
         let w = v_perp_mps + v;
         (vpar2 + w * w).sqrt()
     };
     let v_lo = (-v_perp_mps).max(0.0);
-    if v_lo * s_at(v_lo) - vh2 <= 0.0 {
+    if v_perp_mps >= 0.0 || v_lo * s_at(v_lo) - vh2 <= 0.0 {
         // Normal working state: Newton, monotone from above after at most one step.
-        let mut v = v_lo + vh;
-        if v_perp_mps >= 0.0 {
-            v = v.min(vh);
-        }
-        if v_par_mps.abs() > 0.0 {
-            v = v.min((vh2 / v_par_mps.abs()).max(v_lo));
-        }
-        let mut from_below = false;
-        if let Some(g) = guess_mps.filter(|g| g.is_finite() && *g > v_lo && *g < v) {
-            v = g;
-            from_below = true;
-        }
+        // Upper bounds of the root: v_lo + v_h, and v_h in climb; a guess inside
+        // (v_lo, bound) is taken as it is (from below, the first step lands above the
+        // root, capped at the bound; from above the iteration decreases monotonically).
+        let vh = vh2.sqrt();
+        let cap = if v_perp_mps >= 0.0 { vh } else { v_lo + vh };
+        let (mut v, mut from_below) =
+            match guess_mps.filter(|g| g.is_finite() && *g > v_lo && *g < cap) {
+                Some(g) => (g, true),
+                None if v_par_mps.abs() > 0.0 => {
+                    (cap.min((vh2 / v_par_mps.abs()).max(v_lo)), false)
+                }
+                None => (cap, false),
+            };
         let tol = 1e-13 * vh;
         for _ in 0..60 {
             let w = v_perp_mps + v;
-            let s = (vpar2 + w * w).sqrt();
+            let s2 = vpar2 + w * w;
+            let s = s2.sqrt();
             let f = v * s - vh2;
             if f == 0.0 || (f < 0.0 && !from_below) {
                 return v;
             }
             from_below = false;
-            let inv_s = if s > 0.0 { 1.0 / s } else { 0.0 };
-            let df = s + v * w * inv_s;
-            if df.is_nan() || df <= 0.0 {
+            // g' = s + v w / s = (s² + v w)/s: one division per step.
+            let den = s2 + v * w;
+            if den.is_nan() || den <= 0.0 {
                 break;
             }
-            let inv_df = 1.0 / df;
-            let step = f * inv_df;
-            let next = (v - step).max(v_lo);
+            let q = 1.0 / den;
+            let step = f * s * q;
+            let next = (v - step).max(v_lo).min(cap);
             // Newton's error after the step is g''(ξ)/(2g') e² with e ≈ step, and
             // g'' = 2w/s + v V_∥²/s³ ≤ 2 + v/s on this branch (|w| ≤ s, V_∥ ≤ s): stop
-            // when that bound, with a factor 4 of margin, is below the tolerance.
-            let bound = 2.0 * (2.0 + v * inv_s) * step * step * inv_df;
+            // when that bound, 2(2 + v/s) e²/g' = 2(2s + v) e²/(s² + v w) (a factor 4
+            // of margin), is below the tolerance.
+            let bound = 2.0 * (2.0 * s + v) * step * step * q;
             if step.abs() <= tol || bound <= tol || next == v {
                 return next;
             }
@@ -1012,6 +1014,7 @@ pub fn glauert_induced_velocity_warm_mps(
         }
         return v;
     }
+    let vh = vh2.sqrt();
     // Windmill state: the root lies in [0, v_lo].
     let (mut lo, mut hi) = (0.0, v_lo);
     let mut v = vh.clamp(lo, hi);

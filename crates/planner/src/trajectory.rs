@@ -593,33 +593,6 @@ impl Trajectory {
         st
     }
 
-    /// Velocity and acceleration only (for the limit fit), in segment `i` at
-    /// normalized time `tau` ∈ [0, 1]: Horner on the derivative polynomials.
-    #[inline]
-    fn vel_acc_in_segment(&self, i: usize, tau: f64) -> ([f64; 3], [f64; 3]) {
-        let seg = &self.segments[i];
-        let inv_t = 1.0 / seg.duration_s;
-        let (cs, x) = if tau <= 0.5 {
-            (&seg.coeffs, tau)
-        } else {
-            (&seg.coeffs_end, tau - 1.0)
-        };
-        let mut v = [0.0; 3];
-        let mut a = [0.0; 3];
-        for (k, c) in cs.iter().enumerate() {
-            let mut dv = 7.0 * c[7];
-            let mut da = 42.0 * c[7];
-            for n in (2..N_COEFFS - 1).rev() {
-                dv = dv * x + FALLING[1][n] * c[n];
-                da = da * x + FALLING[2][n] * c[n];
-            }
-            dv = dv * x + c[1];
-            v[k] = dv * inv_t;
-            a[k] = da * inv_t * inv_t;
-        }
-        (v, a)
-    }
-
     /// States at `t_k = t0_s + k·dt_s`, `k = 0..n`; see [`Self::eval_times_into`].
     pub fn eval_sequence(&self, t0_s: f64, dt_s: f64, n: usize) -> Vec<State> {
         let mut out = Vec::with_capacity(n);
@@ -1219,19 +1192,58 @@ pub struct FittedTrajectory {
 /// sqrt(‖a‖/a_max))`: scaling segment time by `r_i` would make it tight.
 fn limit_ratios(traj: &Trajectory, v_max_mps: &[f64], a_max_mps2: f64, samples: usize) -> Vec<f64> {
     let n = samples.max(2);
+    // Derivative polynomials of one expansion, per axis: v(x)·T = Σ dv[n] xⁿ,
+    // a(x)·T² = Σ da[n] xⁿ.
+    let derivs = |cs: &[[f64; N_COEFFS]; 3]| {
+        let mut dv = [[0.0; N_COEFFS - 1]; 3];
+        let mut da = [[0.0; N_COEFFS - 2]; 3];
+        for k in 0..3 {
+            for i in 0..N_COEFFS - 1 {
+                dv[k][i] = FALLING[1][i + 1] * cs[k][i + 1];
+            }
+            for i in 0..N_COEFFS - 2 {
+                da[k][i] = FALLING[2][i + 2] * cs[k][i + 2];
+            }
+        }
+        (dv, da)
+    };
     (0..traj.segments.len())
         .map(|i| {
+            let seg = &traj.segments[i];
             let t0 = traj.knots_s[i];
-            let t = traj.segments[i].duration_s;
+            let t = seg.duration_s;
+            let inv_t = 1.0 / t;
+            let start = derivs(&seg.coeffs);
+            let end = derivs(&seg.coeffs_end);
             // max ‖v‖ and max ‖a‖ first (squared norms: sqrt and division by a
             // positive constant are monotone, so the ratio is the same).
             let (mut v2, mut a2) = (0.0_f64, 0.0_f64);
             for k in 0..n {
                 let ts = t0 + t * k as f64 / (n - 1) as f64;
                 let tau = ((ts - t0) / t).clamp(0.0, 1.0);
-                let (v, a) = traj.vel_acc_in_segment(i, tau);
-                v2 = v2.max(dot(v, v));
-                a2 = a2.max(dot(a, a));
+                // The expansion about the nearer end, as `eval` uses it.
+                let ((dv, da), x) = if tau <= 0.5 {
+                    (&start, tau)
+                } else {
+                    (&end, tau - 1.0)
+                };
+                let (mut sv, mut sa) = (0.0, 0.0);
+                for ax in 0..3 {
+                    let p = &dv[ax];
+                    let q = &da[ax];
+                    let v = ((((((p[6] * x + p[5]) * x + p[4]) * x + p[3]) * x + p[2]) * x
+                        + p[1])
+                        * x
+                        + p[0])
+                        * inv_t;
+                    let a = (((((q[5] * x + q[4]) * x + q[3]) * x + q[2]) * x + q[1]) * x
+                        + q[0])
+                        * (inv_t * inv_t);
+                    sv += v * v;
+                    sa += a * a;
+                }
+                v2 = v2.max(sv);
+                a2 = a2.max(sa);
             }
             (v2.sqrt() / v_max_mps[i]).max((a2.sqrt() / a_max_mps2).sqrt())
         })
