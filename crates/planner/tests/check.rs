@@ -63,9 +63,14 @@ fn hover_thrust_rotor_speed_and_flight_time() {
         assert_relative_eq!(r.samples.thrust_n[k], mg, max_relative = 1e-12);
         for (i, ti) in t.iter().enumerate() {
             assert_relative_eq!(*ti, mg / 4.0, max_relative = 1e-12);
-            // Rotor inputs equal RotorModel::evaluate(mg/4, 0, 0, ρ).
-            assert_eq!(r.samples.omega_rad_s[k][i], op.omega_rad_s);
-            assert_eq!(r.samples.torque_nm[k][i], op.torque_nm);
+            // Rotor inputs equal RotorModel::evaluate(mg/4, 0, 0, ρ) (check uses the
+            // precomputed RotorKernel: the same equations, to round-off).
+            assert_relative_eq!(
+                r.samples.omega_rad_s[k][i],
+                op.omega_rad_s,
+                max_relative = 1e-13
+            );
+            assert_relative_eq!(r.samples.torque_nm[k][i], op.torque_nm, max_relative = 1e-12);
         }
         assert_eq!(r.samples.tilt_deg[k], 0.0);
     }
