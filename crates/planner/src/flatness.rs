@@ -556,10 +556,7 @@ fn vj_normalize(u: &VJet) -> (VJet, f64) {
     let nd = v3::scale(v3::sub(u.d, v3::scale(n, sd)), inv);
     let sdd = v3::dot(n, u.dd) + s * v3::dot(nd, nd);
     let ndd = v3::scale(
-        v3::sub(
-            v3::sub(u.dd, v3::scale(n, sdd)),
-            v3::scale(nd, 2.0 * sd),
-        ),
+        v3::sub(v3::sub(u.dd, v3::scale(n, sdd)), v3::scale(nd, 2.0 * sd)),
         inv,
     );
     (
@@ -708,7 +705,10 @@ pub(crate) fn flat_core(
 }
 
 /// Validates what [`flat_core`] assumes once for a whole series: airframe and density.
-pub(crate) fn check_airframe_env(airframe: &Airframe, env: &Environment) -> Result<(), FlatnessError> {
+pub(crate) fn check_airframe_env(
+    airframe: &Airframe,
+    env: &Environment,
+) -> Result<(), FlatnessError> {
     airframe.validate()?;
     if !(env.rho_kg_m3.is_finite() && env.rho_kg_m3 > 0.0) {
         return Err(FlatnessError::InvalidDensity {

@@ -976,14 +976,13 @@ pub fn glauert_induced_velocity_warm_mps(
         // root, capped at the bound; from above the iteration decreases monotonically).
         let vh = vh2.sqrt();
         let cap = if v_perp_mps >= 0.0 { vh } else { v_lo + vh };
-        let (mut v, mut from_below) =
-            match guess_mps.filter(|g| g.is_finite() && *g > v_lo && *g < cap) {
-                Some(g) => (g, true),
-                None if v_par_mps.abs() > 0.0 => {
-                    (cap.min((vh2 / v_par_mps.abs()).max(v_lo)), false)
-                }
-                None => (cap, false),
-            };
+        let (mut v, mut from_below) = match guess_mps
+            .filter(|g| g.is_finite() && *g > v_lo && *g < cap)
+        {
+            Some(g) => (g, true),
+            None if v_par_mps.abs() > 0.0 => (cap.min((vh2 / v_par_mps.abs()).max(v_lo)), false),
+            None => (cap, false),
+        };
         let tol = 1e-13 * vh;
         for _ in 0..60 {
             let w = v_perp_mps + v;

@@ -609,7 +609,11 @@ impl Trajectory {
         let n_seg = self.segments.len();
         let mut seg = None;
         for raw in times_s {
-            let t = if raw.is_nan() { 0.0 } else { raw.clamp(0.0, dur) };
+            let t = if raw.is_nan() {
+                0.0
+            } else {
+                raw.clamp(0.0, dur)
+            };
             // Same segment as `segment_index` (a boundary belongs to the later one).
             let i = match seg {
                 Some(i) if self.knots_s[i] <= t => {
@@ -1207,45 +1211,54 @@ fn limit_ratios(traj: &Trajectory, v_max_mps: &[f64], a_max_mps2: f64, samples: 
         }
         (dv, da)
     };
+    // Sample points τ_k = k/(n − 1), expanded about the nearer end as `eval` does:
+    // x = τ for τ ≤ ½ (the first `split` samples), x = τ − 1 after.
+    let taus: Vec<f64> = (0..n).map(|k| k as f64 / (n - 1) as f64).collect();
+    let split = taus.partition_point(|&t| t <= 0.5);
+    let xs: Vec<f64> = taus
+        .iter()
+        .map(|&t| if t <= 0.5 { t } else { t - 1.0 })
+        .collect();
+    let mut sv = vec![0.0; n];
+    let mut sa = vec![0.0; n];
     (0..traj.segments.len())
         .map(|i| {
             let seg = &traj.segments[i];
-            let t0 = traj.knots_s[i];
-            let t = seg.duration_s;
-            let inv_t = 1.0 / t;
-            let start = derivs(&seg.coeffs);
-            let end = derivs(&seg.coeffs_end);
-            // max ‖v‖ and max ‖a‖ first (squared norms: sqrt and division by a
-            // positive constant are monotone, so the ratio is the same).
-            let (mut v2, mut a2) = (0.0_f64, 0.0_f64);
-            for k in 0..n {
-                let ts = t0 + t * k as f64 / (n - 1) as f64;
-                let tau = ((ts - t0) / t).clamp(0.0, 1.0);
-                // The expansion about the nearer end, as `eval` uses it.
-                let ((dv, da), x) = if tau <= 0.5 {
-                    (&start, tau)
-                } else {
-                    (&end, tau - 1.0)
-                };
-                let (mut sv, mut sa) = (0.0, 0.0);
+            let inv_t = 1.0 / seg.duration_s;
+            sv.fill(0.0);
+            sa.fill(0.0);
+            // Σ over axes of (T·v)² and (T²·a)², sample by sample (a loop the compiler
+            // can vectorize over samples).
+            for (range, (dv, da)) in [
+                (0..split, derivs(&seg.coeffs)),
+                (split..n, derivs(&seg.coeffs_end)),
+            ] {
                 for ax in 0..3 {
                     let p = &dv[ax];
                     let q = &da[ax];
-                    let v = ((((((p[6] * x + p[5]) * x + p[4]) * x + p[3]) * x + p[2]) * x
-                        + p[1])
-                        * x
-                        + p[0])
-                        * inv_t;
-                    let a = (((((q[5] * x + q[4]) * x + q[3]) * x + q[2]) * x + q[1]) * x
-                        + q[0])
-                        * (inv_t * inv_t);
-                    sv += v * v;
-                    sa += a * a;
+                    for ((v2, a2), &x) in sv[range.clone()]
+                        .iter_mut()
+                        .zip(sa[range.clone()].iter_mut())
+                        .zip(&xs[range.clone()])
+                    {
+                        let v = (((((p[6] * x + p[5]) * x + p[4]) * x + p[3]) * x + p[2]) * x
+                            + p[1])
+                            * x
+                            + p[0];
+                        let a = ((((q[5] * x + q[4]) * x + q[3]) * x + q[2]) * x + q[1]) * x + q[0];
+                        *v2 += v * v;
+                        *a2 += a * a;
+                    }
                 }
-                v2 = v2.max(sv);
-                a2 = a2.max(sa);
             }
-            (v2.sqrt() / v_max_mps[i]).max((a2.sqrt() / a_max_mps2).sqrt())
+            // max ‖v‖ and max ‖a‖ first (sqrt and scaling by a positive constant are
+            // monotone, so the ratio is the same as the maximum of the per-sample
+            // ratios).
+            let v2 = sv.iter().copied().fold(0.0, f64::max);
+            let a2 = sa.iter().copied().fold(0.0, f64::max);
+            let v_max = v2.sqrt() * inv_t;
+            let a_max = a2.sqrt() * (inv_t * inv_t);
+            (v_max / v_max_mps[i]).max((a_max / a_max_mps2).sqrt())
         })
         .collect()
 }

@@ -70,7 +70,11 @@ fn hover_thrust_rotor_speed_and_flight_time() {
                 op.omega_rad_s,
                 max_relative = 1e-13
             );
-            assert_relative_eq!(r.samples.torque_nm[k][i], op.torque_nm, max_relative = 1e-12);
+            assert_relative_eq!(
+                r.samples.torque_nm[k][i],
+                op.torque_nm,
+                max_relative = 1e-12
+            );
         }
         assert_eq!(r.samples.tilt_deg[k], 0.0);
     }

@@ -5,9 +5,9 @@
 
 use approx::assert_relative_eq;
 use sortie_planner::flatness::{
-    flat_to_state, flat_to_state_jet, quaternion_from_rotation, rotation_from_quaternion, v3, wrench_from_measured,
-    Airframe, DragModel, Environment, FlatOutput, FlatState, FlatnessError, Mat3, Vec3,
-    GRAVITY_M_S2,
+    flat_to_state, flat_to_state_jet, quaternion_from_rotation, rotation_from_quaternion, v3,
+    wrench_from_measured, Airframe, DragModel, Environment, FlatOutput, FlatState, FlatnessError,
+    Mat3, Vec3, GRAVITY_M_S2,
 };
 
 const G: f64 = GRAVITY_M_S2;
@@ -446,7 +446,10 @@ fn closed_form_matches_jet_evaluation_at_random_states() {
             yaw_rate_rad_s: 2.0 * rng.next(),
             yaw_acc_rad_s2: 5.0 * rng.next(),
         };
-        let (a, b) = match (flat_to_state(&s, &af, &env), flat_to_state_jet(&s, &af, &env)) {
+        let (a, b) = match (
+            flat_to_state(&s, &af, &env),
+            flat_to_state_jet(&s, &af, &env),
+        ) {
             (Ok(a), Ok(b)) => (a, b),
             (Err(a), Err(b)) => {
                 assert_eq!(
@@ -466,7 +469,11 @@ fn closed_form_matches_jet_evaluation_at_random_states() {
                 close(a.rotation[r][c], b.rotation[r][c], "rotation");
             }
             close(a.body_rates_rad_s[r], b.body_rates_rad_s[r], "rates");
-            close(a.body_ang_acc_rad_s2[r], b.body_ang_acc_rad_s2[r], "ang acc");
+            close(
+                a.body_ang_acc_rad_s2[r],
+                b.body_ang_acc_rad_s2[r],
+                "ang acc",
+            );
             close(a.torque_nm[r], b.torque_nm[r], "torque");
         }
         for q in 0..4 {

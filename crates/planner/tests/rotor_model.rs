@@ -207,7 +207,15 @@ fn inflow_thrust_law_closed_form_and_inverse() {
 fn fast_ln_matches_std_ln() {
     let mut x = 1e-30_f64;
     while x < 1e30 {
-        for f in [1.0, 1.000_000_1, 1.2, 1.414_213_56, 1.414_213_57, 1.7, 1.999_999] {
+        for f in [
+            1.0,
+            1.000_000_1,
+            1.2,
+            1.414_213_56,
+            1.414_213_57,
+            1.7,
+            1.999_999,
+        ] {
             let y = x * f;
             let (a, b) = (fast_ln(y), y.ln());
             assert!(
@@ -246,8 +254,12 @@ fn rotor_kernel_matches_evaluate_across_the_envelope() {
             for vp in [-12.0, -6.0, -2.0, -0.3, 0.0, 0.4, 3.0, 12.0] {
                 for vq in [0.0, 0.5, 4.0, 12.0, 25.0] {
                     let op = m.evaluate(t, vp, vq, 1.1).expect("valid");
-                    for guess in [None, Some(0.0), Some(0.9 * op.induced_velocity_mps), Some(50.0)]
-                    {
+                    for guess in [
+                        None,
+                        Some(0.0),
+                        Some(0.9 * op.induced_velocity_mps),
+                        Some(50.0),
+                    ] {
                         let (w, q, vi) = k.omega_torque_induced(t, vp, vq, guess);
                         let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-9);
                         assert!(rel(w, op.omega_rad_s) < 1e-12, "omega {w} vs {op:?}");
