@@ -714,9 +714,12 @@ impl Chain {
         };
         let model_err = |reason: String| CheckError::Model { t_s, reason };
         let finite = |v: Vec3| v.iter().all(|x| x.is_finite());
-        if !(finite(st.v) && finite(st.a) && finite(st.j) && finite(st.s))
-            || !yaw.iter().all(|x| x.is_finite())
-        {
+        let all_finite = finite(st.v)
+            && finite(st.a)
+            && finite(st.j)
+            && finite(st.s)
+            && yaw.iter().all(|x| x.is_finite());
+        if !all_finite {
             return Err(model_err(FlatnessError::NonFinite.to_string()));
         }
         let out = match flat_core(&fs, &self.airframe, &self.env) {

@@ -348,8 +348,8 @@ pub fn min_snap(
             for d in 0..=BAND.min(r) {
                 band[r][d] *= scale[r] * scale[r - d];
             }
-            for k in 0..3 {
-                rhs[r][k] *= scale[r];
+            for x in rhs[r].iter_mut() {
+                *x *= scale[r];
             }
         }
         // Banded Cholesky K̃ = L Lᵀ in place (O(n·BAND²)), then L Lᵀ y = b̃ for

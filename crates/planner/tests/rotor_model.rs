@@ -207,12 +207,14 @@ fn inflow_thrust_law_closed_form_and_inverse() {
 fn fast_ln_matches_std_ln() {
     let mut x = 1e-30_f64;
     while x < 1e30 {
+        let r2 = std::f64::consts::SQRT_2;
         for f in [
             1.0,
             1.000_000_1,
             1.2,
-            1.414_213_56,
-            1.414_213_57,
+            r2 * (1.0 - 1e-9),
+            r2,
+            r2 * (1.0 + 1e-9),
             1.7,
             1.999_999,
         ] {
