@@ -591,7 +591,11 @@ impl ThrustLimit {
         Ok(Self { thrust_n, v_mac_v })
     }
 
-    fn at(&self, v_avail: f64) -> f64 {
+    /// The thrust at available voltage `v_avail`; `hint` is the grid index found by
+    /// the previous call (a walk from it instead of a binary search: V_B changes
+    /// slowly from step to step). The same index as a binary search for the first
+    /// grid voltage above `v_avail`, so the same value whatever the hint.
+    fn at(&self, v_avail: f64, hint: &mut usize) -> f64 {
         let n = self.v_mac_v.len();
         if v_avail <= self.v_mac_v[0] {
             return 0.0;
@@ -599,10 +603,16 @@ impl ThrustLimit {
         if v_avail >= self.v_mac_v[n - 1] {
             return self.thrust_n[n - 1];
         }
-        let j = self
-            .v_mac_v
-            .partition_point(|&v| v <= v_avail)
-            .clamp(1, n - 1);
+        // First j with v_mac[j] > v_avail (v_mac is non-decreasing).
+        let mut j = (*hint).min(n);
+        while j < n && self.v_mac_v[j] <= v_avail {
+            j += 1;
+        }
+        while j > 0 && self.v_mac_v[j - 1] > v_avail {
+            j -= 1;
+        }
+        *hint = j;
+        let j = j.clamp(1, n - 1);
         let (v0, v1) = (self.v_mac_v[j - 1], self.v_mac_v[j]);
         let (t0, t1) = (self.thrust_n[j - 1], self.thrust_n[j]);
         if v1 > v0 {
@@ -951,10 +961,11 @@ pub fn evaluate_states(
     let summary = run(&pt, &inputs, &run_opts, &mut trace)?;
 
     let tl = ThrustLimit::new(rotor, &pt, rho)?;
+    let mut hint = 0;
     let thrust_max_n: Vec<f64> = trace
         .v_b
         .iter()
-        .map(|&v| tl.at(limits.duty_max * v))
+        .map(|&v| tl.at(limits.duty_max * v, &mut hint))
         .collect();
 
     let ctx = Ctx {
