@@ -315,3 +315,156 @@ fn min_snap_path_grid_works() {
     assert!(prof.total_time_s.is_finite() && prof.total_time_s > grid.length_m / 12.0);
     assert!(prof.v_mps.iter().all(|&v| v <= 12.0 * (1.0 + 1e-6)));
 }
+
+/// The exact time-optimal profile of a straight line on a grid under `b ≤ v_max²` and
+/// `|b_{k+1} − b_k| ≤ 2 a_max Δs_k` (the phase-plane method: a forward pass from `b_0`
+/// at +a_max, a backward pass from `b_N` at −a_max, capped by v_max²). Every feasible
+/// profile lies point-wise below it, and the time `Σ 2Δs/(√b_k + √b_{k+1})` decreases in
+/// every b_k, so it is the optimum of the discrete programme.
+fn phase_plane(s: &[f64], v_max: f64, a_max: f64, b0: f64, bn: f64) -> Vec<f64> {
+    let n = s.len();
+    let mut b = vec![v_max * v_max; n];
+    b[0] = b0;
+    for k in 0..n - 1 {
+        b[k + 1] = b[k + 1].min(b[k] + 2.0 * a_max * (s[k + 1] - s[k]));
+    }
+    b[n - 1] = b[n - 1].min(bn);
+    for k in (0..n - 1).rev() {
+        b[k] = b[k].min(b[k + 1] + 2.0 * a_max * (s[k + 1] - s[k]));
+    }
+    b
+}
+
+fn grid_time(s: &[f64], b: &[f64]) -> f64 {
+    (0..s.len() - 1)
+        .map(|k| 2.0 * (s[k + 1] - s[k]) / (b[k].sqrt() + b[k + 1].sqrt()))
+        .sum()
+}
+
+#[test]
+fn straight_line_matches_the_phase_plane_profile_on_the_same_grid() {
+    // (L, v_max, a_max, v_start, v_end, grid points): trapezoids, triangles, moving ends.
+    let cases = [
+        (100.0, 10.0, 2.0, 0.0, 0.0, 500),
+        (37.0, 12.0, 3.0, 0.0, 0.0, 123),
+        (250.0, 15.0, 1.5, 4.0, 9.0, 500),
+        (60.0, 14.0, 2.5, 7.0, 0.0, 301),
+    ];
+    for (l, v, a, v0, vn, n) in cases {
+        let path = straight_line([0.0, 1.0, 2.0], [1.0, -1.0, 0.5], l, n).unwrap();
+        let params = ProfileParams {
+            v_start_mps: v0,
+            v_end_mps: vn,
+            ..line_params(v, a)
+        };
+        let prof = time_optimal(&path, &params).unwrap();
+        let want_b = phase_plane(&path.s_m, v, a, v0 * v0, vn * vn);
+        let want_t = grid_time(&path.s_m, &want_b);
+        let e = rel_err(prof.total_time_s, want_t);
+        println!(
+            "line L={l} N={n}: T={:.7} phase plane {want_t:.7}",
+            prof.total_time_s
+        );
+        assert!(
+            e < 1e-5,
+            "L={l}: T={} phase plane {want_t}",
+            prof.total_time_s
+        );
+        let db = prof
+            .b
+            .iter()
+            .zip(&want_b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(db < 1e-4 * v * v, "L={l}: max |b − b_pp| = {db}");
+    }
+}
+
+#[test]
+fn curved_path_meets_the_full_acceleration_norm_and_implied_limits_change_nothing() {
+    use sortie_planner::trajectory::{allocate_times, min_snap};
+    let wps = [
+        [0.0, 0.0, 5.0],
+        [60.0, 0.0, 5.0],
+        [60.0, 40.0, 12.0],
+        [0.0, 40.0, 8.0],
+        [-20.0, 10.0, 5.0],
+    ];
+    let times = allocate_times(&wps, 10.0, 3.0).unwrap();
+    let traj = min_snap(&wps, &times).unwrap();
+    let grid = PathGrid::new(&traj, 400);
+    let (m, dd, a_max, v_max) = (0.752, 0.5 * 1.225 * 0.02, 5.0, 15.0);
+    let params = ProfileParams {
+        v_max_mps: Some(v_max),
+        a_max_mps2: Some(a_max),
+        tilt_max_rad: Some(35f64.to_radians()),
+        drag_kg_per_m: dd,
+        ..ProfileParams::new(m)
+    };
+    let prof = time_optimal(&grid, &params).unwrap();
+    // ‖r′a_k + r″b_k‖ from the path's vectors (not the solver's decomposition).
+    let n = grid.s_m.len();
+    let mut acc_max: f64 = 0.0;
+    for k in 0..n {
+        let j = k.min(n - 2);
+        let (rp, rpp) = (grid.tangent[k], grid.curvature_per_m[k]);
+        let acc: f64 = (0..3)
+            .map(|i| (rp[i] * prof.a_mps2[j] + rpp[i] * prof.b[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(acc <= a_max * (1.0 + 1e-5), "point {k}: ‖acc‖ = {acc}");
+        acc_max = acc_max.max(acc);
+    }
+    assert!(
+        acc_max > 0.999 * a_max,
+        "the acceleration limit binds ({acc_max})"
+    );
+    // A thrust limit above m·a_max + D·v_max² + m g is implied: same profile, and the
+    // thrust along it is below the limit.
+    let t_max = m * a_max + dd * v_max * v_max + m * GRAVITY_M_S2 + 0.01;
+    let with_thrust = ProfileParams {
+        thrust_max_n: Some(t_max),
+        ..params
+    };
+    let pt = time_optimal(&grid, &with_thrust).unwrap();
+    assert!(rel_err(pt.total_time_s, prof.total_time_s) < 1e-9);
+    // A binding thrust limit (below it) is kept and met.
+    let tight = ProfileParams {
+        thrust_max_n: Some(1.2 * m * GRAVITY_M_S2),
+        ..params
+    };
+    let pk = time_optimal(&grid, &tight).unwrap();
+    assert!(pk.total_time_s > prof.total_time_s * 1.001);
+    for k in 0..n {
+        let j = k.min(n - 2);
+        let (rp, rpp) = (grid.tangent[k], grid.curvature_per_m[k]);
+        let t: f64 = (0..3)
+            .map(|i| {
+                let g = if i == 2 { m * GRAVITY_M_S2 } else { 0.0 };
+                (m * (rp[i] * pk.a_mps2[j] + rpp[i] * pk.b[k]) + dd * pk.b[k] * rp[i] + g).powi(2)
+            })
+            .sum::<f64>()
+            .sqrt();
+        assert!(
+            t <= 1.2 * m * GRAVITY_M_S2 * (1.0 + 1e-5),
+            "point {k}: ‖t‖ = {t}"
+        );
+    }
+    // An implied tilt limit (R = m a_max + D v_max² ≤ m g sin θ) changes nothing either.
+    let gentle = ProfileParams {
+        a_max_mps2: Some(2.0),
+        v_max_mps: Some(8.0),
+        tilt_max_rad: None,
+        ..params
+    };
+    let pg = time_optimal(&grid, &gentle).unwrap();
+    let pg_tilt = time_optimal(
+        &grid,
+        &ProfileParams {
+            tilt_max_rad: Some(40f64.to_radians()),
+            ..gentle
+        },
+    )
+    .unwrap();
+    assert!(rel_err(pg_tilt.total_time_s, pg.total_time_s) < 1e-9);
+}

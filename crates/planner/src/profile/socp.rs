@@ -136,6 +136,34 @@ impl SocpProblem {
         self.h.len()
     }
 
+    /// Number of nonzeros of the constraint matrix G (before duplicates are summed).
+    pub fn n_nonzeros(&self) -> usize {
+        self.vals.len()
+    }
+
+    /// Number of cones handed to Clarabel (consecutive zero / nonnegative rows form one).
+    pub fn n_cones(&self) -> usize {
+        self.blocks.len()
+    }
+
+    /// The triplets (rows, columns, values) of G, where each row reads `s = h − Gx`.
+    pub fn triplets(&self) -> (&[usize], &[usize], &[f64]) {
+        (&self.rows, &self.cols, &self.vals)
+    }
+
+    /// The cones in row order: `(is_second_order, dimension)`.
+    pub fn cone_dims(&self) -> Vec<(bool, usize)> {
+        self.blocks
+            .iter()
+            .map(|b| (b.cone == Cone::Soc, b.dim))
+            .collect()
+    }
+
+    /// Number of second-order cones.
+    pub fn n_soc(&self) -> usize {
+        self.blocks.iter().filter(|b| b.cone == Cone::Soc).count()
+    }
+
     /// Adds `n` variables; returns the index of the first.
     pub fn add_vars(&mut self, n: usize) -> usize {
         let first = self.n_vars;
@@ -247,13 +275,7 @@ pub fn solve_socp(problem: &SocpProblem, options: &SolveOptions) -> Result<Solut
             "empty SOCP: no variables or no constraints".into(),
         ));
     }
-    let g = CscMatrix::new_from_triplets(
-        m,
-        n,
-        problem.rows.clone(),
-        problem.cols.clone(),
-        problem.vals.clone(),
-    );
+    let g = assemble_csc(m, n, &problem.rows, &problem.cols, &problem.vals);
     let p = CscMatrix::zeros((n, n));
     let cones: Vec<SupportedConeT<f64>> = problem
         .blocks
@@ -317,6 +339,57 @@ pub fn solve_socp(problem: &SocpProblem, options: &SolveOptions) -> Result<Solut
         iterations: sol.iterations,
         solve_time_s: sol.solve_time,
     })
+}
+
+/// The `m × n` CSC matrix of the triplets, duplicate entries summed (as
+/// `CscMatrix::new_from_triplets`, without its comparison sort). Rows are pushed in increasing order,
+/// so a stable counting sort by column leaves every column sorted by row and puts
+/// duplicates next to each other: O(nnz + n), no comparison sort.
+fn assemble_csc(
+    m: usize,
+    n: usize,
+    rows: &[usize],
+    cols: &[usize],
+    vals: &[f64],
+) -> CscMatrix<f64> {
+    let mut colptr = vec![0usize; n + 1];
+    for &c in cols {
+        colptr[c + 1] += 1;
+    }
+    for j in 0..n {
+        colptr[j + 1] += colptr[j];
+    }
+    let nnz = vals.len();
+    let mut next = colptr.clone();
+    let mut rowval = vec![0usize; nnz];
+    let mut nzval = vec![0.0; nnz];
+    for ((&r, &c), &v) in rows.iter().zip(cols).zip(vals) {
+        let at = next[c];
+        rowval[at] = r;
+        nzval[at] = v;
+        next[c] += 1;
+    }
+    // Sum duplicates (adjacent within a column) and compact.
+    let mut out = 0;
+    let mut start = 0;
+    for j in 0..n {
+        let end = colptr[j + 1];
+        let col_start = out;
+        for i in start..end {
+            if out > col_start && rowval[out - 1] == rowval[i] {
+                nzval[out - 1] += nzval[i];
+            } else {
+                rowval[out] = rowval[i];
+                nzval[out] = nzval[i];
+                out += 1;
+            }
+        }
+        start = end;
+        colptr[j + 1] = out;
+    }
+    rowval.truncate(out);
+    nzval.truncate(out);
+    CscMatrix::new(m, n, colptr, rowval, nzval)
 }
 
 /// Reads a primal-infeasibility certificate `z` (`Gᵀz = 0`, `hᵀz < 0`, `z ∈ K*`):

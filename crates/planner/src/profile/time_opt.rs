@@ -38,10 +38,14 @@
 //!   - tilt (SOC, dim 3): `‖(t_x, t_y)‖ ≤ tan θ_max · t_z`;
 //!   - thrust (SOC, dim 4): `‖t‖ ≤ T_max`;
 //!   - upward thrust (nonnegative): `t_z ≥ 0`, only when there is no tilt limit
-//!     (the tilt cone implies it).
+//!     (the tilt cone implies it);
+//!   - a thrust or tilt limit that the speed and acceleration limits imply on every
+//!     path is left out (`ImpliedLimits`: the feasible set is the same, the SOCP a
+//!     fifth smaller per limit).
 //!
 //! Objective of [`time_optimal`]: `min Σ_k 2Δs·d_k`. The matrix is assembled once from
-//! triplets (≈ 40 nonzeros per grid point), no dense matrix.
+//! triplets (≈ 28 nonzeros and 13 rows per grid point with acceleration and tilt
+//! limits: 4 second-order cones), no dense matrix.
 
 use super::socp::{solve_socp, RowTag, SocpProblem, Solution, SolveOptions};
 use super::{
@@ -154,8 +158,11 @@ impl KinematicSocp {
                 RowTag::at(ConstraintKind::TimeEpigraph, k),
             );
         }
-        // Point-wise limits (see `EvaluationPoints`).
-        let tan_tilt = params.tilt_max_rad.map(f64::tan);
+        // Point-wise limits (see `EvaluationPoints`). A limit implied by the others on
+        // every point is left out (exact: the feasible set does not change).
+        let implied = ImpliedLimits::of(params);
+        let tan_tilt = params.tilt_max_rad.map(f64::tan).filter(|_| !implied.tilt);
+        let thrust_max = params.thrust_max_n.filter(|_| !implied.thrust);
         for k in 0..np {
             let rp = path.tangent[k];
             let rpp = path.curvature_per_m[k];
@@ -174,11 +181,13 @@ impl KinematicSocp {
                     }
                 };
                 if let Some(amax) = params.a_max_mps2 {
-                    let ax = ab(rp[0], rpp[0]);
-                    let ay = ab(rp[1], rpp[1]);
-                    let az = ab(rp[2], rpp[2]);
+                    // ‖r′a + r″b‖² = (ρa + αb)² + κ²b² with ρ = ‖r′‖, u = r′/ρ,
+                    // α = u·r″, κ = ‖r″ − αu‖: a 3-dim cone instead of a 4-dim one.
+                    let (rho, alpha, kappa) = tangential_normal(rp, rpp);
+                    let along = ab(rho, alpha);
+                    let normal = ab(0.0, kappa);
                     p.add_soc(
-                        &[(&[], amax), (&ax, 0.0), (&ay, 0.0), (&az, 0.0)],
+                        &[(&[], amax), (&along, 0.0), (&normal, 0.0)],
                         RowTag::at(ConstraintKind::Acceleration, k),
                     );
                 }
@@ -194,9 +203,11 @@ impl KinematicSocp {
                             RowTag::at(ConstraintKind::Tilt, k),
                         );
                     }
+                    // Upward thrust is implied by an implied tilt limit.
+                    None if implied.tilt => {}
                     None => p.add_nonneg((&tz, mg), RowTag::at(ConstraintKind::ThrustUpward, k)),
                 }
-                if let Some(tmax) = params.thrust_max_n {
+                if let Some(tmax) = thrust_max {
                     p.add_soc(
                         &[(&[], tmax), (&tx, 0.0), (&ty, 0.0), (&tz, mg)],
                         RowTag::at(ConstraintKind::Thrust, k),
@@ -280,6 +291,46 @@ impl KinematicSocp {
         }
         let prof = SpeedProfile::from_b(&self.s_m, &b)?;
         Ok((prof, sol))
+    }
+}
+
+/// `(ρ, α, κ)` of the decomposition `r′a + r″b = u(ρa + αb) + (r″ − αu)b`, `ρ = ‖r′‖`,
+/// `u = r′/ρ`, `α = u·r″`, `κ = ‖r″ − αu‖`, so that `‖r′a + r″b‖² = (ρa + αb)² + κ²b²`.
+fn tangential_normal(rp: [f64; 3], rpp: [f64; 3]) -> (f64, f64, f64) {
+    let rho = (rp[0] * rp[0] + rp[1] * rp[1] + rp[2] * rp[2]).sqrt();
+    let u = rp.map(|x| x / rho);
+    let alpha = u[0] * rpp[0] + u[1] * rpp[1] + u[2] * rpp[2];
+    let n = [0, 1, 2].map(|i| rpp[i] - alpha * u[i]);
+    (rho, alpha, (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt())
+}
+
+/// Point-wise limits implied by the acceleration and speed limits on every path
+/// (left out of the SOCP). With `‖r′‖ = 1`, `‖r′a + r″b‖ ≤ a_max` and `b ≤ v_max²`, the
+/// thrust `t = m(r′a + r″b) + D b r′ + m g e_z` lies in the ball of radius
+/// `R = m a_max + D v_max²` around `m g e_z`, so
+/// * the thrust limit `‖t‖ ≤ T_max` holds when `R + m g ≤ T_max`;
+/// * the tilt limit `‖t_xy‖ ≤ tan θ · t_z` (and `t_z ≥ 0`) holds when `R ≤ m g sin θ`
+///   (the distance from `m g e_z` to the cone's boundary).
+///
+/// A tolerance of 1e-6 of the unit-tangent check is allowed for by a factor 1 + 1e-6.
+#[derive(Debug, Clone, Copy, Default)]
+struct ImpliedLimits {
+    thrust: bool,
+    tilt: bool,
+}
+
+impl ImpliedLimits {
+    fn of(params: &ProfileParams) -> Self {
+        let (Some(amax), Some(vmax)) = (params.a_max_mps2, params.v_max_mps) else {
+            return Self::default();
+        };
+        let m = params.mass_kg;
+        let mg = m * GRAVITY_M_S2;
+        let r = (m * amax + params.drag_kg_per_m * vmax * vmax) * (1.0 + 1e-6);
+        Self {
+            thrust: params.thrust_max_n.is_some_and(|t| r + mg <= t),
+            tilt: params.tilt_max_rad.is_some_and(|th| r <= mg * th.sin()),
+        }
     }
 }
 

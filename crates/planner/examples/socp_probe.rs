@@ -1,0 +1,120 @@
+//! One time-optimal SOCP on the benchmark's 500-point path, for profiling
+//! (`valgrind --tool=callgrind`): prints the problem size, IPM iterations and time.
+//!
+//! `cargo run -p sortie-planner --release --example socp_probe [N] [REPS]`
+
+use sortie_planner::flatness::GRAVITY_M_S2;
+use sortie_planner::profile::{time_optimal_with, KinematicSocp, ProfileParams};
+use sortie_planner::trajectory::{allocate_times, min_snap, PathGrid};
+use std::time::Instant;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let n: usize = args.next().map(|s| s.parse()).transpose()?.unwrap_or(500);
+    let reps: usize = args.next().map(|s| s.parse()).transpose()?.unwrap_or(1);
+    let wps = [
+        [0.0, 0.0, 5.0],
+        [60.0, 0.0, 5.0],
+        [60.0, 40.0, 12.0],
+        [0.0, 40.0, 8.0],
+        [-20.0, 10.0, 5.0],
+    ];
+    let times = allocate_times(&wps, 10.0, 3.0)?;
+    let traj = min_snap(&wps, &times)?;
+    let mut params = ProfileParams {
+        v_max_mps: Some(15.0),
+        a_max_mps2: Some(5.0),
+        tilt_max_rad: Some(35f64.to_radians()),
+        thrust_max_n: Some(2.0 * 0.752 * GRAVITY_M_S2),
+        drag_kg_per_m: 0.5 * 1.225 * 0.02,
+        ..ProfileParams::new(0.752)
+    };
+    params.solver.verbose = std::env::var_os("PROFILE_VERBOSE").is_some();
+    let grid = PathGrid::new(&traj, n);
+    let k = KinematicSocp::new(&grid, &params)?;
+    println!(
+        "N = {n}: {} variables, {} rows, {} cones ({} second-order)",
+        k.problem.n_vars(),
+        k.problem.n_rows(),
+        k.problem.n_cones(),
+        k.problem.n_soc(),
+    );
+    {
+        // Fill of the KKT factor [εI Gᵀ; G −H] (H: a dense block per cone of dim ≤ 4).
+        use clarabel::algebra::CscMatrix;
+        use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettings};
+        let nv = k.problem.n_vars();
+        let (r, c, v) = k.problem.triplets();
+        let (mut ri, mut ci, mut vi) = (Vec::new(), Vec::new(), Vec::new());
+        for j in 0..nv {
+            ri.push(j);
+            ci.push(j);
+            vi.push(1e-8);
+        }
+        for ((&r, &c), &v) in r.iter().zip(c).zip(v) {
+            ri.push(c);
+            ci.push(nv + r);
+            vi.push(v);
+        }
+        let mut row = 0;
+        for (soc, dim) in k.problem.cone_dims() {
+            for a in 0..dim {
+                for b in 0..dim {
+                    if a <= b && (a == b || soc) {
+                        ri.push(nv + row + a);
+                        ci.push(nv + row + b);
+                        vi.push(if a == b { -2.0 } else { -0.1 });
+                    }
+                }
+            }
+            row += dim;
+        }
+        let nk = nv + row;
+        let kkt = CscMatrix::new_from_triplets(nk, nk, ri, ci, vi);
+        let mut signs = vec![1i8; nv];
+        signs.extend(std::iter::repeat_n(-1i8, row));
+        let t0 = Instant::now();
+        let mut f = QDLDLFactorisation::new(
+            &kkt,
+            Some(QDLDLSettings {
+                Dsigns: Some(signs),
+                ..QDLDLSettings::default()
+            }),
+        )?;
+        println!(
+            "KKT {nk}×{nk}: nnz(triu KKT) = {}, nnz(L) = {} (AMD), {:.2} ms",
+            kkt.nnz(),
+            f.nnzL(),
+            1e3 * t0.elapsed().as_secs_f64()
+        );
+        let t0 = Instant::now();
+        for _ in 0..100 {
+            f.refactor()?;
+        }
+        let tf = t0.elapsed().as_secs_f64() / 100.0;
+        let mut rhs = vec![1.0; nk];
+        let t0 = Instant::now();
+        for _ in 0..100 {
+            f.solve(&mut rhs);
+        }
+        let ts = t0.elapsed().as_secs_f64() / 100.0;
+        println!("  refactor {:.3} ms, solve {:.3} ms", 1e3 * tf, 1e3 * ts);
+    }
+    let mut best = f64::INFINITY;
+    for _ in 0..reps {
+        let t0 = Instant::now();
+        let (prof, sol) = time_optimal_with(&grid, &params)?;
+        let dt = t0.elapsed().as_secs_f64();
+        best = best.min(dt);
+        println!(
+            "T = {:.6} s, objective {:.6}, {} IPM iterations, Clarabel {:.2} ms, total {:.2} ms",
+            prof.total_time_s,
+            sol.objective,
+            sol.iterations,
+            1e3 * sol.solve_time_s,
+            1e3 * dt
+        );
+    }
+    println!("best of {reps}: {:.2} ms", 1e3 * best);
+    Ok(())
+}
