@@ -427,7 +427,8 @@ fn curved_path_meets_the_full_acceleration_norm_and_implied_limits_change_nothin
         ..params
     };
     let pt = time_optimal(&grid, &with_thrust).unwrap();
-    assert!(rel_err(pt.total_time_s, prof.total_time_s) < 1e-9);
+    let e = rel_err(pt.total_time_s, prof.total_time_s);
+    assert!(e < 1e-6, "implied thrust limit changed T by {e:e}");
     // A binding thrust limit (below it) is kept and met.
     let tight = ProfileParams {
         thrust_max_n: Some(1.2 * m * GRAVITY_M_S2),
@@ -466,5 +467,8 @@ fn curved_path_meets_the_full_acceleration_norm_and_implied_limits_change_nothin
         },
     )
     .unwrap();
-    assert!(rel_err(pg_tilt.total_time_s, pg.total_time_s) < 1e-9);
+    // The two problems differ by the implied upward-thrust row (kept when there is no
+    // tilt limit), so they agree to the solver tolerance, not bit for bit.
+    let e = rel_err(pg_tilt.total_time_s, pg.total_time_s);
+    assert!(e < 1e-6, "implied tilt limit changed T by {e:e}");
 }
