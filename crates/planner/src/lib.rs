@@ -11,6 +11,7 @@ pub mod check;
 pub mod data;
 pub mod flatness;
 pub mod fleet;
+mod linalg;
 pub mod m100;
 pub mod mission;
 pub mod mixer;

@@ -14,7 +14,7 @@
 //! ```
 //!
 //! i.e. `[T, τx, τy, τz]ᵀ = M [T_1 … T_4]ᵀ`. M is inverted once at construction
-//! (Gauss–Jordan with partial pivoting); [`Mixer::allocate`] and [`Mixer::wrench`] are
+//! (faer LU with partial pivoting, refused when σ_min/σ_max ≤ 1e-12); [`Mixer::allocate`] and [`Mixer::wrench`] are
 //! then 4×4 matrix–vector products.
 //!
 //! # Default: NeuroBEM
@@ -242,7 +242,7 @@ impl Mixer {
             m[2][i] = -r.position_m[0];
             m[3][i] = r.spin.yaw_sign() * torque_to_thrust_m;
         }
-        let inverse = invert4(&m).ok_or(MixerError::Singular)?;
+        let inverse = crate::linalg::inverse(&m).ok_or(MixerError::Singular)?;
         Ok(Self {
             rotors,
             torque_to_thrust_m,
@@ -378,44 +378,6 @@ impl Mixer {
 
 fn mat4_vec(m: &[[f64; 4]; 4], x: &[f64; 4]) -> [f64; 4] {
     std::array::from_fn(|i| m[i].iter().zip(x).map(|(a, b)| a * b).sum())
-}
-
-/// Gauss–Jordan inverse with partial pivoting; None if (numerically) singular.
-fn invert4(m: &[[f64; 4]; 4]) -> Option<[[f64; 4]; 4]> {
-    let scale = m.iter().flatten().fold(0.0_f64, |acc, x| acc.max(x.abs()));
-    if scale.is_nan() || scale <= 0.0 {
-        return None;
-    }
-    let mut a = *m;
-    let mut inv = [[0.0; 4]; 4];
-    for (i, row) in inv.iter_mut().enumerate() {
-        row[i] = 1.0;
-    }
-    for col in 0..4 {
-        let pivot = (col..4).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
-        if a[pivot][col].abs() <= 1e-12 * scale {
-            return None;
-        }
-        a.swap(col, pivot);
-        inv.swap(col, pivot);
-        let p = a[col][col];
-        for k in 0..4 {
-            a[col][k] /= p;
-            inv[col][k] /= p;
-        }
-        for row in 0..4 {
-            if row != col {
-                let f = a[row][col];
-                if f != 0.0 {
-                    for k in 0..4 {
-                        a[row][k] -= f * a[col][k];
-                        inv[row][k] -= f * inv[col][k];
-                    }
-                }
-            }
-        }
-    }
-    Some(inv)
 }
 
 #[cfg(test)]

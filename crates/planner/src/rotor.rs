@@ -1053,59 +1053,16 @@ fn rms(e: &[f64]) -> f64 {
     (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt()
 }
 
-/// Least squares min ‖X b − y‖ through the N×N normal equations (small N), solved by
-/// Gaussian elimination with partial pivoting after column scaling. None if singular.
-#[allow(clippy::needless_range_loop)] // index form mirrors the elimination formulas
+/// Least squares min ‖X b − y‖ (small N) by `linalg::lstsq` (column-pivoted QR of the
+/// column-scaled design matrix); None if singular or too few rows.
 fn least_squares<const N: usize>(rows: &[[f64; N]], y: &[f64]) -> Option<[f64; N]> {
-    // Column scaling for conditioning.
-    let mut scale = [0.0_f64; N];
-    for r in rows {
-        for j in 0..N {
-            scale[j] = scale[j].max(r[j].abs());
-        }
-    }
-    if scale.iter().any(|s| s.is_nan() || *s <= 0.0) {
-        return None;
-    }
-    let mut a = [[0.0; N]; N];
-    let mut b = [0.0; N];
-    for (r, &yi) in rows.iter().zip(y) {
-        for i in 0..N {
-            let ri = r[i] / scale[i];
-            b[i] += ri * yi;
-            for j in 0..N {
-                a[i][j] += ri * r[j] / scale[j];
-            }
-        }
-    }
-    for col in 0..N {
-        let piv = (col..N).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
-        if a[piv][col].abs() < 1e-14 {
-            return None;
-        }
-        a.swap(col, piv);
-        b.swap(col, piv);
-        for row in col + 1..N {
-            let f = a[row][col] / a[col][col];
-            for k in col..N {
-                a[row][k] -= f * a[col][k];
-            }
-            b[row] -= f * b[col];
-        }
-    }
-    let mut x = [0.0; N];
-    for i in (0..N).rev() {
-        let s: f64 = (i + 1..N).map(|k| a[i][k] * x[k]).sum();
-        x[i] = (b[i] - s) / a[i][i];
-    }
-    for j in 0..N {
-        x[j] /= scale[j];
-    }
-    if x.iter().all(|v| v.is_finite()) {
-        Some(x)
-    } else {
-        None
-    }
+    let data: Vec<(Vec<f64>, f64)> = rows
+        .iter()
+        .zip(y)
+        .map(|(r, &yi)| (r.to_vec(), yi))
+        .collect();
+    let (b, _) = crate::linalg::lstsq(&data)?;
+    Some(std::array::from_fn(|j| b[j]))
 }
 
 #[cfg(test)]

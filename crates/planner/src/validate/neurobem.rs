@@ -873,35 +873,7 @@ fn thrust_regression(
     if !with_inflow {
         return (ata[0][0] > 0.0).then(|| [atb[0] / ata[0][0], 0.0, 0.0]);
     }
-    solve3(ata, atb)
-}
-
-/// Solves a 3×3 system by Cramer's rule after diagonal scaling; None if singular.
-fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
-    let s: [f64; 3] = std::array::from_fn(|i| a[i][i].abs().sqrt());
-    if s.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
-        return None;
-    }
-    let m: [[f64; 3]; 3] =
-        std::array::from_fn(|i| std::array::from_fn(|j| a[i][j] / (s[i] * s[j])));
-    let r: [f64; 3] = std::array::from_fn(|i| b[i] / s[i]);
-    let det = |m: &[[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let d = det(&m);
-    if d.is_nan() || d.abs() <= 1e-14 {
-        return None;
-    }
-    let x: [f64; 3] = std::array::from_fn(|c| {
-        let mut mc = m;
-        for (i, row) in mc.iter_mut().enumerate() {
-            row[c] = r[i];
-        }
-        det(&mc) / d / s[c]
-    });
-    x.iter().all(|v| v.is_finite()).then_some(x)
+    crate::linalg::solve_normal(ata, atb)
 }
 
 /// Golden-section minimization of `f` on [lo, hi] (unimodal assumed), on a log scale.
@@ -979,7 +951,7 @@ fn mode_regression(
                 (x, u)
             })
             .collect();
-        let (b, q) = lsq_dyn(&data)?;
+        let (b, q) = crate::linalg::lstsq(&data)?;
         let l = 1.0 / b[0];
         lever[axis] = l;
         r2[axis] = q;
@@ -1030,66 +1002,6 @@ fn scale_axis(am: &mut AeroMoment, axis: usize, k: f64) {
     am.nm_per_n_m_s[axis] = am.nm_per_n_m_s[axis].map(|x| x * k);
     am.nm_per_n[axis] *= k;
     am.nm_per_m2_s2[axis] = am.nm_per_m2_s2[axis].map(|x| x * k);
-}
-
-/// Least squares `y ≈ X b` for any number of columns (normal equations, column scaling,
-/// Gaussian elimination with partial pivoting); also returns R² about the mean of y.
-/// None if singular or not finite.
-#[allow(clippy::needless_range_loop)] // index form mirrors the elimination formulas
-fn lsq_dyn(rows: &[(Vec<f64>, f64)]) -> Option<(Vec<f64>, f64)> {
-    let p = rows.first()?.0.len();
-    let mut scale = vec![0.0_f64; p];
-    for (x, _) in rows {
-        for j in 0..p {
-            scale[j] = scale[j].max(x[j].abs());
-        }
-    }
-    if rows.len() <= p || scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-        return None;
-    }
-    let mut a = vec![vec![0.0; p]; p];
-    let mut b = vec![0.0; p];
-    for (x, y) in rows {
-        for i in 0..p {
-            let xi = x[i] / scale[i];
-            b[i] += xi * y;
-            for j in 0..p {
-                a[i][j] += xi * x[j] / scale[j];
-            }
-        }
-    }
-    for c in 0..p {
-        let piv = (c..p).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
-        if a[piv][c].abs() < 1e-12 * rows.len() as f64 {
-            return None;
-        }
-        a.swap(c, piv);
-        b.swap(c, piv);
-        for r in c + 1..p {
-            let f = a[r][c] / a[c][c];
-            for k in c..p {
-                a[r][k] -= f * a[c][k];
-            }
-            b[r] -= f * b[c];
-        }
-    }
-    let mut sol = vec![0.0; p];
-    for i in (0..p).rev() {
-        let acc: f64 = (i + 1..p).map(|k| a[i][k] * sol[k]).sum();
-        sol[i] = (b[i] - acc) / a[i][i];
-    }
-    for j in 0..p {
-        sol[j] /= scale[j];
-    }
-    let my = rows.iter().map(|r| r.1).sum::<f64>() / rows.len() as f64;
-    let (mut sse, mut sst) = (0.0, 0.0);
-    for (x, y) in rows {
-        let pr: f64 = x.iter().zip(&sol).map(|(a, b)| a * b).sum();
-        sse += (y - pr) * (y - pr);
-        sst += (y - my) * (y - my);
-    }
-    let r2 = if sst > 0.0 { 1.0 - sse / sst } else { 0.0 };
-    sol.iter().all(|v| v.is_finite()).then_some((sol, r2))
 }
 
 /// Fits, on the training rows of `split` only (see `opts` for what is fitted):
