@@ -92,6 +92,38 @@ impl RotorInputs {
         })
     }
 
+    /// [`Self::new`] without auxiliary currents, for long generated inputs (the
+    /// planner's `check`): the same checks, refusals and errors, but the values are
+    /// tested in one branch-free pass that the compiler vectorises; the search for the
+    /// offending value (to name its step and rotor) runs only when that pass fails.
+    pub fn from_rows(
+        dt_s: f64,
+        rotors: usize,
+        omega_rad_s: Vec<f64>,
+        torque_nm: Vec<f64>,
+    ) -> Result<Self, InputError> {
+        let lengths_ok = rotors > 0
+            && !omega_rad_s.is_empty()
+            && omega_rad_s.len() % rotors == 0
+            && torque_nm.len() == omega_rad_s.len();
+        if dt_s.is_finite()
+            && dt_s > 0.0
+            && lengths_ok
+            && all_finite_non_negative(&omega_rad_s)
+            && all_finite_non_negative(&torque_nm)
+        {
+            return Ok(Self {
+                dt_s,
+                rotors,
+                omega_rad_s,
+                torque_nm,
+                i_aux_a: None,
+            });
+        }
+        // Something is refused: `new` finds and names it.
+        Self::new(dt_s, rotors, omega_rad_s, torque_nm, None)
+    }
+
     /// Δt [s].
     pub fn dt_s(&self) -> f64 {
         self.dt_s
@@ -123,6 +155,15 @@ impl RotorInputs {
     pub fn i_aux(&self, k: usize) -> Option<f64> {
         self.i_aux_a.as_ref().map(|a| a[k])
     }
+}
+
+/// Whether every value is finite and ≥ 0 (NaN fails both comparisons), without an
+/// early exit so that the loop vectorises.
+fn all_finite_non_negative(v: &[f64]) -> bool {
+    v.chunks(64).all(|c| {
+        c.iter()
+            .fold(true, |ok, &x| ok & (x >= 0.0) & (x < f64::INFINITY))
+    })
 }
 
 /// Why a run ended.

@@ -869,167 +869,174 @@ pub fn evaluate_states(
         })?,
         hubs,
     };
-    // Chunks in parallel, in order. The chain is a pure function of (v, a, j, snap, yaw)
-    // (position does not enter: no ground effect), so a sample whose derivatives equal its
-    // predecessor's (hovers, rests, constant-velocity cruise) reuses its output: identical
-    // results whatever the chunking.
-    let chunks: Vec<Vec<SampleOut>> = (0..n)
-        .collect::<Vec<usize>>()
-        .par_chunks(CHUNK)
-        .map(|ks| {
-            let mut out = Vec::with_capacity(ks.len());
-            let mut prev: Option<(usize, SampleOut)> = None;
+    // Chunks in parallel, in order, each written in place. The chain is a pure function
+    // of (v, a, j, snap, yaw) (position does not enter: no ground effect), so a sample
+    // whose derivatives equal its predecessor's (hovers, rests, constant-velocity
+    // cruise) reuses its output: identical results whatever the chunking.
+    let mut outs = vec![SampleOut::default(); n];
+    outs.par_chunks_mut(CHUNK)
+        .enumerate()
+        .try_for_each(|(c, out)| {
+            let k0 = c * CHUNK;
             // Induced velocities of the chunk's previous sample: the start of the next
             // solve (same root to 1e-13; chunks are fixed, so results do not depend on
             // the number of threads).
             let mut warm = [Warm::default(); 4];
-            for &k in ks {
-                let o = match prev {
-                    Some((p, o)) if same_dynamics(&states[p], &states[k]) && yaw[p] == yaw[k] => o,
-                    _ => chain.sample(k as f64 * dt, &states[k], yaw[k], &mut warm)?,
-                };
-                prev = Some((k, o));
-                out.push(o);
+            for j in 0..out.len() {
+                let k = k0 + j;
+                out[j] =
+                    if j > 0 && same_dynamics(&states[k - 1], &states[k]) && yaw[k - 1] == yaw[k] {
+                        out[j - 1]
+                    } else {
+                        chain.sample(k as f64 * dt, &states[k], yaw[k], &mut warm)?
+                    };
             }
-            Ok(out)
-        })
-        .collect::<Result<_, CheckError>>()?;
-    // One pass over the outputs into the per-sample series and the energy inputs.
-    let mut samples = Samples {
-        t_s: Vec::with_capacity(n),
-        position_m: Vec::with_capacity(n),
-        speed_mps: Vec::with_capacity(n),
-        accel_mps2: Vec::with_capacity(n),
-        tilt_deg: Vec::with_capacity(n),
-        thrust_n: Vec::with_capacity(n),
-        rotor_thrust_n: Vec::with_capacity(n),
-        omega_rad_s: Vec::with_capacity(n),
-        torque_nm: Vec::with_capacity(n),
-        attitude_ok: Vec::with_capacity(n),
-    };
-    let mut omega = Vec::with_capacity(4 * n);
-    let mut torque = Vec::with_capacity(4 * n);
-    for (k, (o, st)) in chunks.iter().flatten().zip(states).enumerate() {
-        samples.t_s.push(k as f64 * dt);
-        samples.position_m.push(st.p);
-        samples.speed_mps.push(v3::norm(st.v));
-        samples.accel_mps2.push(v3::norm(st.a));
-        samples.tilt_deg.push(o.tilt_deg);
-        samples.thrust_n.push(o.thrust_n);
-        samples.rotor_thrust_n.push(o.rotor_thrust_n);
-        samples.omega_rad_s.push(o.omega);
-        samples.torque_nm.push(o.torque);
-        samples.attitude_ok.push(o.attitude_ok);
-        omega.extend_from_slice(&o.omega);
-        torque.extend_from_slice(&o.torque);
-    }
-    let path_length_m = states
-        .windows(2)
-        .map(|w| v3::norm(v3::sub(w[1].p, w[0].p)))
-        .sum();
+            Ok::<(), CheckError>(())
+        })?;
+    let outs = &outs[..];
+    let soc0 = vehicle.vehicle.powertrain.battery.params.soc_initial;
+    let ctx_samples = SampleView { states, outs, dt };
+    // The electrical model and the constraints on its trace (one thread), while the
+    // other builds the per-sample series and checks the kinematic constraints: neither
+    // needs the other's results, and each side computes exactly what the sequential
+    // version did, so the bytes out do not change.
+    let (energy_side, (samples, path_length_m, kinematic)) = rayon::join(
+        || -> Result<_, CheckError> {
+            let mut omega = Vec::with_capacity(4 * n);
+            let mut torque = Vec::with_capacity(4 * n);
+            for o in outs {
+                omega.extend_from_slice(&o.omega);
+                torque.extend_from_slice(&o.torque);
+            }
+            let mut pt = vehicle.vehicle.powertrain.clone();
+            let loads = &vehicle.vehicle.file.loads;
+            pt.i_aux_a = mission.file.i_payload_a.unwrap_or(loads.i_payload_a)
+                + mission.file.i_fcs_a.unwrap_or(loads.i_fcs_a);
+            let inputs = RotorInputs::from_rows(dt, 4, omega, torque)?;
+            if opts.endurance && limits.soc_reserve >= soc0 {
+                return Err(field_err(
+                    "constraints.soc_reserve",
+                    format!(
+                        "{} is not below the vehicle's initial SoC {soc0}",
+                        limits.soc_reserve
+                    ),
+                )
+                .into());
+            }
+            let run_opts = RunOptions {
+                model: mission.file.battery_model.into(),
+                repeat: opts.endurance,
+                max_time_s: None,
+                soc_initial: soc0,
+                soc_min: if opts.endurance {
+                    limits.soc_reserve
+                } else {
+                    0.0
+                },
+                v_cutoff_v: opts.endurance.then_some(limits.v_cutoff_v),
+            };
+            let mut trace = Trace::with_capacity(4, n);
+            let summary = run(&pt, &inputs, &run_opts, &mut trace)?;
 
-    // The electrical model.
-    let mut pt = vehicle.vehicle.powertrain.clone();
-    let loads = &vehicle.vehicle.file.loads;
-    pt.i_aux_a = mission.file.i_payload_a.unwrap_or(loads.i_payload_a)
-        + mission.file.i_fcs_a.unwrap_or(loads.i_fcs_a);
-    let inputs = RotorInputs::new(dt, 4, omega, torque, None)?;
-    let soc0 = pt.battery.params.soc_initial;
-    if opts.endurance && limits.soc_reserve >= soc0 {
-        return Err(field_err(
-            "constraints.soc_reserve",
-            format!(
-                "{} is not below the vehicle's initial SoC {soc0}",
-                limits.soc_reserve
-            ),
-        )
-        .into());
-    }
-    let run_opts = RunOptions {
-        model: mission.file.battery_model.into(),
-        repeat: opts.endurance,
-        max_time_s: None,
-        soc_initial: soc0,
-        soc_min: if opts.endurance {
-            limits.soc_reserve
-        } else {
-            0.0
+            let tl = ThrustLimit::new(rotor, &pt, rho)?;
+            let mut hint = 0;
+            let thrust_max_n: Vec<f64> = trace
+                .v_b
+                .iter()
+                .map(|&v| tl.at(limits.duty_max * v, &mut hint))
+                .collect();
+            let ctx = Ctx {
+                samples: ctx_samples,
+                trace: &trace,
+                thrust_max_n: &thrust_max_n,
+                limits: &limits,
+            };
+            let mut constraints = Vec::new();
+            let mut endurance = None;
+            if opts.endurance {
+                let hard = ctx.first_saturation();
+                let end_k = hard.map_or(trace.len(), |(k, _)| k);
+                let laps = end_k as f64 / n as f64;
+                let laps_completed = (end_k / n) as u64;
+                let end_reason = match hard {
+                    Some((_, why)) => why,
+                    None => summary.end_reason.name(),
+                };
+                endurance = Some(Endurance {
+                    laps_completed,
+                    laps,
+                    flight_time_s: end_k as f64 * dt,
+                    end_reason,
+                    lap_time_s: n as f64 * dt,
+                });
+                let pos = |k: usize| states[trace.input_row.get(k).copied().unwrap_or(0)].p;
+                let ok = laps_completed >= 1;
+                constraints.push(ConstraintResult {
+                    constraint: "endurance_laps",
+                    unit: "laps",
+                    sense: "min",
+                    value: laps,
+                    limit: 1.0,
+                    margin: laps - 1.0,
+                    t_s: end_k as f64 * dt,
+                    position_m: pos(end_k.saturating_sub(1)),
+                    satisfied: ok,
+                    first_violation_t_s: (!ok).then_some(end_k as f64 * dt),
+                    violating_steps: u64::from(!ok),
+                });
+            } else {
+                constraints.push(ctx.battery_voltage(&summary));
+                constraints.push(ctx.soc_reserve(&summary));
+                constraints.push(ctx.mission_complete(&summary, n));
+                constraints.push(ctx.esc_duty());
+                constraints.push(ctx.rotor_thrust_max());
+            }
+            Ok((summary, trace, thrust_max_n, constraints, endurance))
         },
-        v_cutoff_v: opts.endurance.then_some(limits.v_cutoff_v),
-    };
-    let mut trace = Trace::with_capacity(4, n);
-    let summary = run(&pt, &inputs, &run_opts, &mut trace)?;
-
-    let tl = ThrustLimit::new(rotor, &pt, rho)?;
-    let mut hint = 0;
-    let thrust_max_n: Vec<f64> = trace
-        .v_b
-        .iter()
-        .map(|&v| tl.at(limits.duty_max * v, &mut hint))
-        .collect();
-
-    let ctx = Ctx {
-        samples: &samples,
-        trace: &trace,
-        thrust_max_n: &thrust_max_n,
-        limits: &limits,
-    };
-    let mut constraints = Vec::new();
-    let mut endurance = None;
-    if opts.endurance {
-        let hard = ctx.first_saturation();
-        let end_k = hard.map_or(trace.len(), |(k, _)| k);
-        let laps = end_k as f64 / n as f64;
-        let laps_completed = (end_k / n) as u64;
-        let end_reason = match hard {
-            Some((_, why)) => why,
-            None => summary.end_reason.name(),
-        };
-        endurance = Some(Endurance {
-            laps_completed,
-            laps,
-            flight_time_s: end_k as f64 * dt,
-            end_reason,
-            lap_time_s: n as f64 * dt,
-        });
-        let pos = |k: usize| samples.position_m[trace.input_row.get(k).copied().unwrap_or(0)];
-        let ok = laps_completed >= 1;
-        constraints.push(ConstraintResult {
-            constraint: "endurance_laps",
-            unit: "laps",
-            sense: "min",
-            value: laps,
-            limit: 1.0,
-            margin: laps - 1.0,
-            t_s: end_k as f64 * dt,
-            position_m: pos(end_k.saturating_sub(1)),
-            satisfied: ok,
-            first_violation_t_s: (!ok).then_some(end_k as f64 * dt),
-            violating_steps: u64::from(!ok),
-        });
-    } else {
-        constraints.push(ctx.battery_voltage(&summary));
-        constraints.push(ctx.soc_reserve(&summary));
-        constraints.push(ctx.mission_complete(&summary, n));
-        constraints.push(ctx.esc_duty());
-        constraints.push(ctx.rotor_thrust_max());
-    }
-    constraints.push(ctx.rotor_thrust_min());
-    constraints.push(ctx.kinematic("tilt", "deg", &samples.tilt_deg, limits.max_tilt_deg, 0.0));
-    constraints.push(ctx.kinematic(
-        "speed",
-        "m/s",
-        &samples.speed_mps,
-        limits.max_speed_mps,
-        KINEMATIC_TOLERANCE,
-    ));
-    constraints.push(ctx.kinematic(
-        "acceleration",
-        "m/s²",
-        &samples.accel_mps2,
-        limits.max_accel_mps2,
-        KINEMATIC_TOLERANCE,
-    ));
+        || {
+            // One pass per series (each a simple loop the compiler can vectorise).
+            let samples = Samples {
+                t_s: (0..n).map(|k| k as f64 * dt).collect(),
+                position_m: states.iter().map(|st| st.p).collect(),
+                speed_mps: states.iter().map(|st| v3::norm(st.v)).collect(),
+                accel_mps2: states.iter().map(|st| v3::norm(st.a)).collect(),
+                tilt_deg: outs.iter().map(|o| o.tilt_deg).collect(),
+                thrust_n: outs.iter().map(|o| o.thrust_n).collect(),
+                rotor_thrust_n: outs.iter().map(|o| o.rotor_thrust_n).collect(),
+                omega_rad_s: outs.iter().map(|o| o.omega).collect(),
+                torque_nm: outs.iter().map(|o| o.torque).collect(),
+                attitude_ok: outs.iter().map(|o| o.attitude_ok).collect(),
+            };
+            let path_length_m: f64 = states
+                .windows(2)
+                .map(|w| v3::norm(v3::sub(w[1].p, w[0].p)))
+                .sum();
+            let ks = KinematicScan {
+                samples: ctx_samples,
+            };
+            let kinematic = [
+                ks.rotor_thrust_min(),
+                ks.kinematic("tilt", "deg", &samples.tilt_deg, limits.max_tilt_deg, 0.0),
+                ks.kinematic(
+                    "speed",
+                    "m/s",
+                    &samples.speed_mps,
+                    limits.max_speed_mps,
+                    KINEMATIC_TOLERANCE,
+                ),
+                ks.kinematic(
+                    "acceleration",
+                    "m/s²",
+                    &samples.accel_mps2,
+                    limits.max_accel_mps2,
+                    KINEMATIC_TOLERANCE,
+                ),
+            ];
+            (samples, path_length_m, kinematic)
+        },
+    );
+    let (summary, trace, thrust_max_n, mut constraints, endurance) = energy_side?;
+    constraints.extend(kinematic);
     let feasible = constraints.iter().all(|c| c.satisfied);
     Ok(CheckResult {
         feasible,
@@ -1054,9 +1061,90 @@ pub fn evaluate_states(
     })
 }
 
-/// What the constraint evaluators look at.
+/// The per-sample inputs of the constraint evaluators: t_k = k·Δt (the same values as
+/// [`Samples::t_s`]), positions from the states, and the chain's outputs.
+#[derive(Clone, Copy)]
+struct SampleView<'a> {
+    states: &'a [State],
+    outs: &'a [SampleOut],
+    dt: f64,
+}
+
+impl SampleView<'_> {
+    #[inline]
+    fn t(&self, i: usize) -> f64 {
+        i as f64 * self.dt
+    }
+    #[inline]
+    fn pos(&self, i: usize) -> Vec3 {
+        self.states[i].p
+    }
+
+    /// A constraint judged per sample (index `w.idx` is a sample).
+    fn result(
+        &self,
+        name: &'static str,
+        unit: &'static str,
+        sense: &'static str,
+        w: Worst,
+    ) -> ConstraintResult {
+        ConstraintResult {
+            constraint: name,
+            unit,
+            sense,
+            value: w.value,
+            limit: w.limit,
+            margin: w.margin,
+            t_s: self.t(w.idx),
+            position_m: self.pos(w.idx),
+            satisfied: w.count == 0,
+            first_violation_t_s: w.first.map(|k| self.t(k)),
+            violating_steps: w.count,
+        }
+    }
+}
+
+/// The constraints that need only the samples (no electrical trace).
+struct KinematicScan<'a> {
+    samples: SampleView<'a>,
+}
+
+impl KinematicScan<'_> {
+    fn rotor_thrust_min(&self) -> ConstraintResult {
+        let mut w = Worst::new();
+        for (i, o) in self.samples.outs.iter().enumerate() {
+            let t = o
+                .rotor_thrust_n
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min);
+            let ok = o.attitude_ok;
+            // No attitude (free fall, heading singular) counts as an infeasible wrench.
+            let m = if ok { t } else { t.min(0.0) };
+            w.see(i, t, 0.0, m, t < 0.0 || !ok);
+        }
+        self.samples.result("rotor_thrust_min", "N", "min", w)
+    }
+
+    fn kinematic(
+        &self,
+        name: &'static str,
+        unit: &'static str,
+        values: &[f64],
+        lim: f64,
+        tol: f64,
+    ) -> ConstraintResult {
+        let mut w = Worst::new();
+        for (i, &v) in values.iter().enumerate() {
+            w.see(i, v, lim, lim - v, v > lim * (1.0 + tol));
+        }
+        self.samples.result(name, unit, "max", w)
+    }
+}
+
+/// What the constraint evaluators on the electrical trace look at.
 struct Ctx<'a> {
-    samples: &'a Samples,
+    samples: SampleView<'a>,
     trace: &'a Trace,
     thrust_max_n: &'a [f64],
     limits: &'a EffectiveLimits,
@@ -1106,27 +1194,14 @@ impl Ctx<'_> {
         self.trace.t_s.get(k).copied().unwrap_or(0.0)
     }
 
+    /// A constraint judged per electrical step (index `w.idx` is a step).
     fn result(
         &self,
         name: &'static str,
         unit: &'static str,
         sense: &'static str,
         w: Worst,
-        by_step: bool,
     ) -> ConstraintResult {
-        let (t, p, first) = if by_step {
-            (
-                self.t_step(w.idx),
-                self.samples.position_m[self.row(w.idx)],
-                w.first.map(|k| self.t_step(k)),
-            )
-        } else {
-            (
-                self.samples.t_s[w.idx],
-                self.samples.position_m[w.idx],
-                w.first.map(|k| self.samples.t_s[k]),
-            )
-        };
         ConstraintResult {
             constraint: name,
             unit,
@@ -1134,10 +1209,10 @@ impl Ctx<'_> {
             value: w.value,
             limit: w.limit,
             margin: w.margin,
-            t_s: t,
-            position_m: p,
+            t_s: self.t_step(w.idx),
+            position_m: self.samples.pos(self.row(w.idx)),
             satisfied: w.count == 0,
-            first_violation_t_s: first,
+            first_violation_t_s: w.first.map(|k| self.t_step(k)),
             violating_steps: w.count,
         }
     }
@@ -1148,7 +1223,7 @@ impl Ctx<'_> {
         for (k, &v) in self.trace.v_b.iter().enumerate() {
             w.see(k, v, lim, v - lim, v < lim);
         }
-        let mut r = self.result("battery_voltage", "V", "min", w, true);
+        let mut r = self.result("battery_voltage", "V", "min", w);
         // The state after the last step is part of the flight too.
         if s.v_b_end_v - lim < r.margin {
             r.value = s.v_b_end_v;
@@ -1166,7 +1241,7 @@ impl Ctx<'_> {
 
     fn end_position(&self) -> Vec3 {
         let k = self.trace.len().saturating_sub(1);
-        self.samples.position_m[self.row(k)]
+        self.samples.pos(self.row(k))
     }
 
     fn soc_reserve(&self, s: &RunSummary) -> ConstraintResult {
@@ -1225,51 +1300,32 @@ impl Ctx<'_> {
 
     fn esc_duty(&self) -> ConstraintResult {
         let lim = self.limits.duty_max;
+        // Largest duty per step, column by column (max is exact: the same value as a
+        // fold over the rotors of each step).
+        let mut d_max = vec![0.0f64; self.trace.len()];
+        for col in &self.trace.duty {
+            for (m, &d) in d_max.iter_mut().zip(col) {
+                *m = m.max(d);
+            }
+        }
         let mut w = Worst::new();
-        for k in 0..self.trace.len() {
-            let d = self.trace.duty.iter().map(|c| c[k]).fold(0.0, f64::max);
+        for (k, &d) in d_max.iter().enumerate() {
             w.see(k, d, lim, lim - d, d > lim);
         }
-        self.result("esc_duty", "", "max", w, true)
+        self.result("esc_duty", "", "max", w)
     }
 
     fn rotor_thrust_max(&self) -> ConstraintResult {
         let mut w = Worst::new();
         for (k, &tmax) in self.thrust_max_n.iter().enumerate() {
-            let t = self.samples.rotor_thrust_n[self.row(k)]
+            let t = self.samples.outs[self.row(k)]
+                .rotor_thrust_n
                 .iter()
                 .copied()
                 .fold(f64::NEG_INFINITY, f64::max);
             w.see(k, t, tmax, tmax - t, t > tmax);
         }
-        self.result("rotor_thrust_max", "N", "max", w, true)
-    }
-
-    fn rotor_thrust_min(&self) -> ConstraintResult {
-        let mut w = Worst::new();
-        for (i, t) in self.samples.rotor_thrust_n.iter().enumerate() {
-            let t = t.iter().copied().fold(f64::INFINITY, f64::min);
-            let ok = self.samples.attitude_ok[i];
-            // No attitude (free fall, heading singular) counts as an infeasible wrench.
-            let m = if ok { t } else { t.min(0.0) };
-            w.see(i, t, 0.0, m, t < 0.0 || !ok);
-        }
-        self.result("rotor_thrust_min", "N", "min", w, false)
-    }
-
-    fn kinematic(
-        &self,
-        name: &'static str,
-        unit: &'static str,
-        values: &[f64],
-        lim: f64,
-        tol: f64,
-    ) -> ConstraintResult {
-        let mut w = Worst::new();
-        for (i, &v) in values.iter().enumerate() {
-            w.see(i, v, lim, lim - v, v > lim * (1.0 + tol));
-        }
-        self.result(name, unit, "max", w, false)
+        self.result("rotor_thrust_max", "N", "max", w)
     }
 
     /// First step where the ESC saturates or a rotor needs more than its maximum
@@ -1280,7 +1336,8 @@ impl Ctx<'_> {
             if self.trace.duty.iter().any(|c| c[k] > lim) {
                 return Some((k, "esc_saturation"));
             }
-            let t = self.samples.rotor_thrust_n[self.row(k)]
+            let t = self.samples.outs[self.row(k)]
+                .rotor_thrust_n
                 .iter()
                 .copied()
                 .fold(f64::NEG_INFINITY, f64::max);
