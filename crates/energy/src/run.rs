@@ -157,12 +157,15 @@ impl RotorInputs {
     }
 }
 
-/// Whether every value is finite and ≥ 0 (NaN fails both comparisons), without an
+/// Whether every value is finite and ≥ 0 (0 ≤ x ≤ f64::MAX; NaN fails both), without an
 /// early exit so that the loop vectorises.
 fn all_finite_non_negative(v: &[f64]) -> bool {
-    v.chunks(64).all(|c| {
-        c.iter()
-            .fold(true, |ok, &x| ok & (x >= 0.0) & (x < f64::INFINITY))
+    v.chunks(256).all(|c| {
+        let mut good = 1u64;
+        for &x in c {
+            good &= u64::from(x >= 0.0) & u64::from(x <= f64::MAX);
+        }
+        good == 1
     })
 }
 

@@ -873,27 +873,45 @@ pub fn evaluate_states(
     // of (v, a, j, snap, yaw) (position does not enter: no ground effect), so a sample
     // whose derivatives equal its predecessor's (hovers, rests, constant-velocity
     // cruise) reuses its output: identical results whatever the chunking.
-    let mut outs = vec![SampleOut::default(); n];
-    outs.par_chunks_mut(CHUNK)
+    // The energy model's inputs (row-major, 4 per sample) are written by the same tasks;
+    // the outputs stay in their chunks (no serial copy or initialisation of them).
+    let mut omega = vec![0.0; 4 * n];
+    let mut torque = vec![0.0; 4 * n];
+    let chunks: Vec<Vec<SampleOut>> = omega
+        .par_chunks_mut(4 * CHUNK)
+        .zip(torque.par_chunks_mut(4 * CHUNK))
         .enumerate()
-        .try_for_each(|(c, out)| {
+        .map(|(c, (om, tq))| {
             let k0 = c * CHUNK;
+            let len = om.len() / 4;
+            let mut out: Vec<SampleOut> = Vec::with_capacity(len);
             // Induced velocities of the chunk's previous sample: the start of the next
             // solve (same root to 1e-13; chunks are fixed, so results do not depend on
             // the number of threads).
             let mut warm = [Warm::default(); 4];
-            for j in 0..out.len() {
-                let k = k0 + j;
-                out[j] =
-                    if j > 0 && same_dynamics(&states[k - 1], &states[k]) && yaw[k - 1] == yaw[k] {
-                        out[j - 1]
-                    } else {
-                        chain.sample(k as f64 * dt, &states[k], yaw[k], &mut warm)?
-                    };
+            for k in k0..k0 + len {
+                let o = match out.last() {
+                    Some(&p)
+                        if same_dynamics(&states[k - 1], &states[k]) && yaw[k - 1] == yaw[k] =>
+                    {
+                        p
+                    }
+                    _ => chain.sample(k as f64 * dt, &states[k], yaw[k], &mut warm)?,
+                };
+                out.push(o);
             }
-            Ok::<(), CheckError>(())
-        })?;
-    let outs = &outs[..];
+            for ((o, w), q) in out
+                .iter()
+                .zip(om.chunks_exact_mut(4))
+                .zip(tq.chunks_exact_mut(4))
+            {
+                w.copy_from_slice(&o.omega);
+                q.copy_from_slice(&o.torque);
+            }
+            Ok(out)
+        })
+        .collect::<Result<_, CheckError>>()?;
+    let outs = Outs(&chunks);
     let soc0 = vehicle.vehicle.powertrain.battery.params.soc_initial;
     let ctx_samples = SampleView { states, outs, dt };
     // The electrical model and the constraints on its trace (one thread), while the
@@ -902,12 +920,6 @@ pub fn evaluate_states(
     // version did, so the bytes out do not change.
     let (energy_side, (samples, path_length_m, kinematic)) = rayon::join(
         || -> Result<_, CheckError> {
-            let mut omega = Vec::with_capacity(4 * n);
-            let mut torque = Vec::with_capacity(4 * n);
-            for o in outs {
-                omega.extend_from_slice(&o.omega);
-                torque.extend_from_slice(&o.torque);
-            }
             let mut pt = vehicle.vehicle.powertrain.clone();
             let loads = &vehicle.vehicle.file.loads;
             pt.i_aux_a = mission.file.i_payload_a.unwrap_or(loads.i_payload_a)
@@ -994,18 +1006,24 @@ pub fn evaluate_states(
             Ok((summary, trace, thrust_max_n, constraints, endurance))
         },
         || {
-            // One pass per series (each a simple loop the compiler can vectorise).
+            // One pass per series; `col` sizes each column once (a flattened iterator
+            // does not know its length).
+            fn col<T>(n: usize, it: impl Iterator<Item = T>) -> Vec<T> {
+                let mut v = Vec::with_capacity(n);
+                v.extend(it);
+                v
+            }
             let samples = Samples {
                 t_s: (0..n).map(|k| k as f64 * dt).collect(),
                 position_m: states.iter().map(|st| st.p).collect(),
                 speed_mps: states.iter().map(|st| v3::norm(st.v)).collect(),
                 accel_mps2: states.iter().map(|st| v3::norm(st.a)).collect(),
-                tilt_deg: outs.iter().map(|o| o.tilt_deg).collect(),
-                thrust_n: outs.iter().map(|o| o.thrust_n).collect(),
-                rotor_thrust_n: outs.iter().map(|o| o.rotor_thrust_n).collect(),
-                omega_rad_s: outs.iter().map(|o| o.omega).collect(),
-                torque_nm: outs.iter().map(|o| o.torque).collect(),
-                attitude_ok: outs.iter().map(|o| o.attitude_ok).collect(),
+                tilt_deg: col(n, outs.iter().map(|o| o.tilt_deg)),
+                thrust_n: col(n, outs.iter().map(|o| o.thrust_n)),
+                rotor_thrust_n: col(n, outs.iter().map(|o| o.rotor_thrust_n)),
+                omega_rad_s: col(n, outs.iter().map(|o| o.omega)),
+                torque_nm: col(n, outs.iter().map(|o| o.torque)),
+                attitude_ok: col(n, outs.iter().map(|o| o.attitude_ok)),
             };
             let path_length_m: f64 = states
                 .windows(2)
@@ -1066,8 +1084,24 @@ pub fn evaluate_states(
 #[derive(Clone, Copy)]
 struct SampleView<'a> {
     states: &'a [State],
-    outs: &'a [SampleOut],
+    outs: Outs<'a>,
     dt: f64,
+}
+
+/// The chain's outputs, in their chunks of [`CHUNK`] samples.
+#[derive(Clone, Copy)]
+struct Outs<'a>(&'a [Vec<SampleOut>]);
+
+impl<'a> Outs<'a> {
+    /// Output of sample `k`.
+    #[inline]
+    fn get(&self, k: usize) -> &'a SampleOut {
+        &self.0[k / CHUNK][k % CHUNK]
+    }
+    /// All outputs in sample order.
+    fn iter(&self) -> impl Iterator<Item = &'a SampleOut> + 'a {
+        self.0.iter().flatten()
+    }
 }
 
 impl SampleView<'_> {
@@ -1318,7 +1352,10 @@ impl Ctx<'_> {
     fn rotor_thrust_max(&self) -> ConstraintResult {
         let mut w = Worst::new();
         for (k, &tmax) in self.thrust_max_n.iter().enumerate() {
-            let t = self.samples.outs[self.row(k)]
+            let t = self
+                .samples
+                .outs
+                .get(self.row(k))
                 .rotor_thrust_n
                 .iter()
                 .copied()
@@ -1336,7 +1373,10 @@ impl Ctx<'_> {
             if self.trace.duty.iter().any(|c| c[k] > lim) {
                 return Some((k, "esc_saturation"));
             }
-            let t = self.samples.outs[self.row(k)]
+            let t = self
+                .samples
+                .outs
+                .get(self.row(k))
                 .rotor_thrust_n
                 .iter()
                 .copied()
