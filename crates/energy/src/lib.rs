@@ -38,5 +38,5 @@ pub use params::{BatteryConfig, EscConfig, LoadsConfig, MotorConfig};
 pub use powertrain::{Powertrain, StepLoads, MAX_ROTORS};
 pub use run::{
     run, run_batch, EndReason, EnergyBreakdown, Job, Observer, RotorInputs, RunOptions, RunSummary,
-    StepRecord, Trace,
+    ScalarTrace, StepRecord, Trace,
 };

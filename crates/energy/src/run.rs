@@ -469,6 +469,63 @@ impl Observer for Trace {
     }
 }
 
+/// Records a [`Trace`] without its per-branch columns (`duty`, `i_eps`), which
+/// [`Trace::fill_branches`] computes afterwards from the recorded V_B,k and the inputs,
+/// in parallel and with the same values: the step loop then neither evaluates the
+/// branches (eq. 5–14 per rotor) nor writes them.
+#[derive(Debug)]
+pub struct ScalarTrace<'a>(pub &'a mut Trace);
+
+impl Observer for ScalarTrace<'_> {
+    const WANTS_BRANCHES: bool = false;
+    #[inline(always)]
+    fn step(&mut self, r: &StepRecord<'_>) {
+        let t = &mut *self.0;
+        t.t_s.push(r.t_s);
+        t.input_row.push(r.input_row);
+        t.soc.push(r.state.soc);
+        t.v_b.push(r.state.v_b);
+        t.i_b.push(r.loads.i_b);
+        t.v_oc.push(r.state.v_oc);
+        t.v_s.push(r.state.v_s);
+        t.v_l.push(r.state.v_l);
+        t.i_eps_total.push(r.loads.i_eps);
+        t.saturated.push(r.loads.saturated);
+    }
+}
+
+impl Trace {
+    /// Fills `duty` and `i_eps` (one column per rotor) from the recorded `v_b` and
+    /// `input_row` of a run of `pt` over `inputs` recorded with [`ScalarTrace`]: the
+    /// values [`Powertrain::branches`] gives the step loop (eq. 5–14 at V_B,k), one
+    /// rotor per rayon task.
+    pub fn fill_branches(&mut self, pt: &Powertrain, inputs: &RotorInputs) {
+        let r = inputs.rotors();
+        let (v_b, rows) = (&self.v_b, &self.input_row);
+        let cols: Vec<(Vec<f64>, Vec<f64>)> = (0..r)
+            .into_par_iter()
+            .map(|i| {
+                let mut duty = Vec::with_capacity(v_b.len());
+                let mut i_eps = Vec::with_capacity(v_b.len());
+                for (&v, &row) in v_b.iter().zip(rows) {
+                    let inv = 1.0 / v;
+                    let b = pt.esc.branch(
+                        &pt.motor,
+                        inputs.omega(row)[i],
+                        inputs.torque(row)[i],
+                        v,
+                        inv,
+                    );
+                    duty.push(b.duty);
+                    i_eps.push(b.i_eps_a);
+                }
+                (duty, i_eps)
+            })
+            .collect();
+        (self.duty, self.i_eps) = cols.into_iter().unzip();
+    }
+}
+
 /// Runs the model over `inputs` until a stop condition (MODEL.md "the run"):
 /// SoC ≤ floor, V_B < cut-off, V_B ≤ 0, inputs exhausted (no repeat), time limit.
 /// Allocates nothing per step; `obs` sees every step.

@@ -27,7 +27,8 @@
 use rayon::prelude::*;
 use serde::Serialize;
 use sortie_energy::{
-    run, EndReason, InputError, ParamError, Powertrain, RotorInputs, RunOptions, RunSummary, Trace,
+    run, EndReason, InputError, ParamError, Powertrain, RotorInputs, RunOptions, RunSummary,
+    ScalarTrace, Trace,
 };
 use thiserror::Error;
 
@@ -947,8 +948,11 @@ pub fn evaluate_states(
                 },
                 v_cutoff_v: opts.endurance.then_some(limits.v_cutoff_v),
             };
-            let mut trace = Trace::with_capacity(4, n);
-            let summary = run(&pt, &inputs, &run_opts, &mut trace)?;
+            // The per-rotor duty and branch current are filled after the run, in
+            // parallel (the same values the step loop would have recorded).
+            let mut trace = Trace::with_capacity(0, n);
+            let summary = run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace))?;
+            trace.fill_branches(&pt, &inputs);
 
             let tl = ThrustLimit::new(rotor, &pt, rho)?;
             let mut hint = 0;
