@@ -92,6 +92,10 @@ fn scalar_trace_with_filled_branches_is_the_full_trace() {
         let i_mac = pt.motor.current_a(q);
         let v_mac = i_mac * pt.motor.rm_ohm + w / pt.motor.kv_rad_s_per_v;
         let d = v_mac / full.v_b[k];
-        assert!((scalar.duty[2][k] - d).abs() < 1e-12 * d, "{} {d}", scalar.duty[2][k]);
+        assert!(
+            (scalar.duty[2][k] - d).abs() < 1e-12 * d,
+            "{} {d}",
+            scalar.duty[2][k]
+        );
     }
 }
