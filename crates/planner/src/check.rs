@@ -19,9 +19,14 @@
 //!    V_∥ = ‖(u_i,x, u_i,y)‖;
 //! 6. [`RotorModel::evaluate`] → rotor speed Ω_i and shaft torque Q_i = P_i/Ω_i.
 //!
-//! Steps 1–6 run in parallel (rayon, fixed order of results: deterministic). Then the
-//! electrical model ([`sortie_energy::run`], paper eq. 1–15) runs sequentially over the
-//! samples and every constraint is evaluated on the result. Neglected: rotor inertia
+//! Steps 1–6 run in parallel (rayon, fixed chunks and order of results: deterministic);
+//! the same tasks write the energy model's row-major inputs. Then the electrical model
+//! ([`sortie_energy::run`], paper eq. 1–15, recorded by [`ScalarTrace`], the per-rotor
+//! duty and branch current filled afterwards per rotor in parallel by
+//! [`Trace::fill_branches`]) runs sequentially over the samples and its constraints are
+//! evaluated on the trace, while a second task builds the per-sample series and
+//! evaluates the kinematic constraints (`rayon::join`; neither side reads the other's
+//! results, so the outputs are those of a sequential evaluation, bit for bit). Neglected: rotor inertia
 //! (motor acceleration torque), rotor–rotor and ground interference, payload inertia.
 
 use rayon::prelude::*;
