@@ -500,6 +500,16 @@ impl Trace {
     /// values [`Powertrain::branches`] gives the step loop (eq. 5–14 at V_B,k), one
     /// rotor per rayon task.
     pub fn fill_branches(&mut self, pt: &Powertrain, inputs: &RotorInputs) {
+        (self.duty, self.i_eps) = self.branch_columns(pt, inputs);
+    }
+
+    /// The columns [`Self::fill_branches`] stores, `(duty, i_eps)`, without touching
+    /// the trace (so that a caller can compute them while it reads other columns).
+    pub fn branch_columns(
+        &self,
+        pt: &Powertrain,
+        inputs: &RotorInputs,
+    ) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
         let r = inputs.rotors();
         let (v_b, rows) = (&self.v_b, &self.input_row);
         let cols: Vec<(Vec<f64>, Vec<f64>)> = (0..r)
@@ -522,7 +532,7 @@ impl Trace {
                 (duty, i_eps)
             })
             .collect();
-        (self.duty, self.i_eps) = cols.into_iter().unzip();
+        cols.into_iter().unzip()
     }
 }
 

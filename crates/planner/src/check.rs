@@ -953,19 +953,26 @@ pub fn evaluate_states(
                 },
                 v_cutoff_v: opts.endurance.then_some(limits.v_cutoff_v),
             };
-            // The per-rotor duty and branch current are filled after the run, in
-            // parallel (the same values the step loop would have recorded).
+            // The per-rotor duty and branch current are computed after the run, one
+            // rotor per task (the same values the step loop would have recorded), while
+            // the rotor thrust limit at each step's V_B is looked up.
             let mut trace = Trace::with_capacity(0, n);
             let summary = run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace))?;
-            trace.fill_branches(&pt, &inputs);
-
-            let tl = ThrustLimit::new(rotor, &pt, rho)?;
-            let mut hint = 0;
-            let thrust_max_n: Vec<f64> = trace
-                .v_b
-                .iter()
-                .map(|&v| tl.at(limits.duty_max * v, &mut hint))
-                .collect();
+            let (thrust_max_n, (duty, i_eps)) = rayon::join(
+                || -> Result<Vec<f64>, CheckError> {
+                    let tl = ThrustLimit::new(rotor, &pt, rho)?;
+                    let mut hint = 0;
+                    Ok(trace
+                        .v_b
+                        .iter()
+                        .map(|&v| tl.at(limits.duty_max * v, &mut hint))
+                        .collect())
+                },
+                || trace.branch_columns(&pt, &inputs),
+            );
+            let thrust_max_n = thrust_max_n?;
+            trace.duty = duty;
+            trace.i_eps = i_eps;
             let ctx = Ctx {
                 samples: ctx_samples,
                 trace: &trace,
@@ -1006,11 +1013,19 @@ pub fn evaluate_states(
                     violating_steps: u64::from(!ok),
                 });
             } else {
-                constraints.push(ctx.battery_voltage(&summary));
-                constraints.push(ctx.soc_reserve(&summary));
-                constraints.push(ctx.mission_complete(&summary, n));
-                constraints.push(ctx.esc_duty());
-                constraints.push(ctx.rotor_thrust_max());
+                let (first, thrust) = rayon::join(
+                    || {
+                        [
+                            ctx.battery_voltage(&summary),
+                            ctx.soc_reserve(&summary),
+                            ctx.mission_complete(&summary, n),
+                            ctx.esc_duty(),
+                        ]
+                    },
+                    || ctx.rotor_thrust_max(),
+                );
+                constraints.extend(first);
+                constraints.push(thrust);
             }
             Ok((summary, trace, thrust_max_n, constraints, endurance))
         },
