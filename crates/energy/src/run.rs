@@ -92,6 +92,38 @@ impl RotorInputs {
         })
     }
 
+    /// [`Self::new`] without auxiliary currents, for long generated inputs (the
+    /// planner's `check`): the same checks, refusals and errors, but the values are
+    /// tested in one branch-free pass that the compiler vectorises; the search for the
+    /// offending value (to name its step and rotor) runs only when that pass fails.
+    pub fn from_rows(
+        dt_s: f64,
+        rotors: usize,
+        omega_rad_s: Vec<f64>,
+        torque_nm: Vec<f64>,
+    ) -> Result<Self, InputError> {
+        let lengths_ok = rotors > 0
+            && !omega_rad_s.is_empty()
+            && omega_rad_s.len() % rotors == 0
+            && torque_nm.len() == omega_rad_s.len();
+        if dt_s.is_finite()
+            && dt_s > 0.0
+            && lengths_ok
+            && all_finite_non_negative(&omega_rad_s)
+            && all_finite_non_negative(&torque_nm)
+        {
+            return Ok(Self {
+                dt_s,
+                rotors,
+                omega_rad_s,
+                torque_nm,
+                i_aux_a: None,
+            });
+        }
+        // Something is refused: `new` finds and names it.
+        Self::new(dt_s, rotors, omega_rad_s, torque_nm, None)
+    }
+
     /// Δt [s].
     pub fn dt_s(&self) -> f64 {
         self.dt_s
@@ -123,6 +155,18 @@ impl RotorInputs {
     pub fn i_aux(&self, k: usize) -> Option<f64> {
         self.i_aux_a.as_ref().map(|a| a[k])
     }
+}
+
+/// Whether every value is finite and ≥ 0 (0 ≤ x ≤ f64::MAX; NaN fails both), without an
+/// early exit so that the loop vectorises.
+fn all_finite_non_negative(v: &[f64]) -> bool {
+    v.chunks(256).all(|c| {
+        let mut good = 1u64;
+        for &x in c {
+            good &= u64::from(x >= 0.0) & u64::from(x <= f64::MAX);
+        }
+        good == 1
+    })
 }
 
 /// Why a run ended.
@@ -422,6 +466,73 @@ impl Observer for Trace {
             d.push(b.duty);
             e.push(b.i_eps_a);
         }
+    }
+}
+
+/// Records a [`Trace`] without its per-branch columns (`duty`, `i_eps`), which
+/// [`Trace::fill_branches`] computes afterwards from the recorded V_B,k and the inputs,
+/// in parallel and with the same values: the step loop then neither evaluates the
+/// branches (eq. 5–14 per rotor) nor writes them.
+#[derive(Debug)]
+pub struct ScalarTrace<'a>(pub &'a mut Trace);
+
+impl Observer for ScalarTrace<'_> {
+    const WANTS_BRANCHES: bool = false;
+    #[inline(always)]
+    fn step(&mut self, r: &StepRecord<'_>) {
+        let t = &mut *self.0;
+        t.t_s.push(r.t_s);
+        t.input_row.push(r.input_row);
+        t.soc.push(r.state.soc);
+        t.v_b.push(r.state.v_b);
+        t.i_b.push(r.loads.i_b);
+        t.v_oc.push(r.state.v_oc);
+        t.v_s.push(r.state.v_s);
+        t.v_l.push(r.state.v_l);
+        t.i_eps_total.push(r.loads.i_eps);
+        t.saturated.push(r.loads.saturated);
+    }
+}
+
+impl Trace {
+    /// Fills `duty` and `i_eps` (one column per rotor) from the recorded `v_b` and
+    /// `input_row` of a run of `pt` over `inputs` recorded with [`ScalarTrace`]: the
+    /// values [`Powertrain::branches`] gives the step loop (eq. 5–14 at V_B,k), one
+    /// rotor per rayon task.
+    pub fn fill_branches(&mut self, pt: &Powertrain, inputs: &RotorInputs) {
+        (self.duty, self.i_eps) = self.branch_columns(pt, inputs);
+    }
+
+    /// The columns [`Self::fill_branches`] stores, `(duty, i_eps)`, without touching
+    /// the trace (so that a caller can compute them while it reads other columns).
+    pub fn branch_columns(
+        &self,
+        pt: &Powertrain,
+        inputs: &RotorInputs,
+    ) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+        let r = inputs.rotors();
+        let (v_b, rows) = (&self.v_b, &self.input_row);
+        let cols: Vec<(Vec<f64>, Vec<f64>)> = (0..r)
+            .into_par_iter()
+            .map(|i| {
+                let mut duty = Vec::with_capacity(v_b.len());
+                let mut i_eps = Vec::with_capacity(v_b.len());
+                for (&v, &row) in v_b.iter().zip(rows) {
+                    let inv = 1.0 / v;
+                    let b = pt.esc.branch(
+                        &pt.motor,
+                        inputs.omega(row)[i],
+                        inputs.torque(row)[i],
+                        v,
+                        inv,
+                    );
+                    duty.push(b.duty);
+                    i_eps.push(b.i_eps_a);
+                }
+                (duty, i_eps)
+            })
+            .collect();
+        cols.into_iter().unzip()
     }
 }
 
