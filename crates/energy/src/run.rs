@@ -445,9 +445,10 @@ impl Trace {
     }
 }
 
-impl Observer for Trace {
-    const WANTS_BRANCHES: bool = true;
-    fn step(&mut self, r: &StepRecord<'_>) {
+impl Trace {
+    /// Appends one step's scalar columns (everything but the per-branch `duty`, `i_eps`).
+    #[inline(always)]
+    fn push_scalars(&mut self, r: &StepRecord<'_>) {
         self.t_s.push(r.t_s);
         self.input_row.push(r.input_row);
         self.soc.push(r.state.soc);
@@ -458,6 +459,13 @@ impl Observer for Trace {
         self.v_l.push(r.state.v_l);
         self.i_eps_total.push(r.loads.i_eps);
         self.saturated.push(r.loads.saturated);
+    }
+}
+
+impl Observer for Trace {
+    const WANTS_BRANCHES: bool = true;
+    fn step(&mut self, r: &StepRecord<'_>) {
+        self.push_scalars(r);
         if self.duty.len() < r.branches.len() {
             self.duty.resize_with(r.branches.len(), Vec::new);
             self.i_eps.resize_with(r.branches.len(), Vec::new);
@@ -480,17 +488,7 @@ impl Observer for ScalarTrace<'_> {
     const WANTS_BRANCHES: bool = false;
     #[inline(always)]
     fn step(&mut self, r: &StepRecord<'_>) {
-        let t = &mut *self.0;
-        t.t_s.push(r.t_s);
-        t.input_row.push(r.input_row);
-        t.soc.push(r.state.soc);
-        t.v_b.push(r.state.v_b);
-        t.i_b.push(r.loads.i_b);
-        t.v_oc.push(r.state.v_oc);
-        t.v_s.push(r.state.v_s);
-        t.v_l.push(r.state.v_l);
-        t.i_eps_total.push(r.loads.i_eps);
-        t.saturated.push(r.loads.saturated);
+        self.0.push_scalars(r);
     }
 }
 

@@ -1146,19 +1146,7 @@ impl SampleView<'_> {
         sense: &'static str,
         w: Worst,
     ) -> ConstraintResult {
-        ConstraintResult {
-            constraint: name,
-            unit,
-            sense,
-            value: w.value,
-            limit: w.limit,
-            margin: w.margin,
-            t_s: self.t(w.idx),
-            position_m: self.pos(w.idx),
-            satisfied: w.count == 0,
-            first_violation_t_s: w.first.map(|k| self.t(k)),
-            violating_steps: w.count,
-        }
+        w.result(name, unit, sense, |k| self.t(k), self.pos(w.idx))
     }
 }
 
@@ -1209,6 +1197,7 @@ struct Ctx<'a> {
 }
 
 /// Running worst value of a constraint.
+#[derive(Clone, Copy)]
 struct Worst {
     idx: usize,
     value: f64,
@@ -1242,6 +1231,30 @@ impl Worst {
             self.limit = limit;
         }
     }
+    /// The verdict of constraint `name`: `t` maps an index of this scan to its time,
+    /// `position_m` is where the worst value was seen.
+    fn result(
+        self,
+        name: &'static str,
+        unit: &'static str,
+        sense: &'static str,
+        t: impl Fn(usize) -> f64,
+        position_m: Vec3,
+    ) -> ConstraintResult {
+        ConstraintResult {
+            constraint: name,
+            unit,
+            sense,
+            value: self.value,
+            limit: self.limit,
+            margin: self.margin,
+            t_s: t(self.idx),
+            position_m,
+            satisfied: self.count == 0,
+            first_violation_t_s: self.first.map(t),
+            violating_steps: self.count,
+        }
+    }
 }
 
 impl Ctx<'_> {
@@ -1260,19 +1273,13 @@ impl Ctx<'_> {
         sense: &'static str,
         w: Worst,
     ) -> ConstraintResult {
-        ConstraintResult {
-            constraint: name,
+        w.result(
+            name,
             unit,
             sense,
-            value: w.value,
-            limit: w.limit,
-            margin: w.margin,
-            t_s: self.t_step(w.idx),
-            position_m: self.samples.pos(self.row(w.idx)),
-            satisfied: w.count == 0,
-            first_violation_t_s: w.first.map(|k| self.t_step(k)),
-            violating_steps: w.count,
-        }
+            |k| self.t_step(k),
+            self.samples.pos(self.row(w.idx)),
+        )
     }
 
     fn battery_voltage(&self, s: &RunSummary) -> ConstraintResult {
