@@ -431,6 +431,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .map(|f| format!("{:+.2}", corr(f, &ma)))
                 .collect();
             let rms = (ey.iter().map(|e| e * e).sum::<f64>() / ey.len() as f64).sqrt();
+            if std::env::var("BINS").is_ok() {
+                // 2 s means: yaw-mode error, height, mean speed, yaw rate proxy (heading).
+                for c in (0..ey.len()).step_by(800) {
+                    let e = (c + 800).min(ey.len());
+                    let m = |f: &dyn Fn(&Row) -> f64| {
+                        rs[c..e].iter().map(|r| f(r)).sum::<f64>() / (e - c) as f64
+                    };
+                    println!(
+                        "    bin t {:6.1} s: yaw err {:+.2} %  z {:.2} m  W {:.0}  vbat {:.2}  x {:+.2} y {:+.2}",
+                        rs[c].time,
+                        ey[c..e].iter().sum::<f64>() / (e - c) as f64,
+                        m(&|r| r.pos[2]),
+                        m(&|r| r.meas.iter().sum::<f64>() / 4.0),
+                        m(&|r| r.vbat),
+                        m(&|r| r.pos[0]),
+                        m(&|r| r.pos[1])
+                    );
+                }
+            }
             println!(
                 "  {name:13} {:>6} rms {rms:.2} % | {} | {}",
                 if half { "train" } else { "held" },
@@ -439,6 +458,39 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
         let _ = seg;
+    }
+    println!("\nNear the ground (logged height z < 0.5 m: the landings at the ends of segments 1-3, held-out halves only), linear model:");
+    for (si, (_, name)) in SEGMENTS.iter().enumerate() {
+        let (mut sq, mut ms, mut n, mut low, mut ylow) =
+            ([0.0; 2], [0.0; 2], [0.0; 2], 0usize, 0.0);
+        for r in rows.iter().filter(|r| r.seg == si && !r.train) {
+            let w = predict(&model, &rotor, Yaw::Linear, &lin, c_lin, r);
+            let g = usize::from(r.pos[2] < 0.5);
+            if g == 1 {
+                low += 1;
+                ylow += (0..4)
+                    .map(|k| MODES[2][k] * (w[k] - r.meas[k]))
+                    .sum::<f64>()
+                    / 4.0;
+            }
+            for k in 0..4 {
+                sq[0] += (w[k] - r.meas[k]).powi(2);
+                ms[0] += r.meas[k];
+                n[0] += 1.0;
+                if g == 0 {
+                    sq[1] += (w[k] - r.meas[k]).powi(2);
+                    ms[1] += r.meas[k];
+                    n[1] += 1.0;
+                }
+            }
+        }
+        let rel = |h: usize| 100.0 * (sq[h] / n[h]).sqrt() / (ms[h] / n[h]);
+        println!(
+            "  {name:13} held-out {:.2} %, without the {low} rows below 0.5 m {:.2} % (their mean yaw-mode error {:+.1} rad/s)",
+            rel(0),
+            rel(1),
+            if low > 0 { ylow / low as f64 } else { 0.0 }
+        );
     }
     println!("\nMean collective error (sum (W_i - W^_i)/4, % of the mean speed) by recording day:");
     for (si, (seg, name)) in SEGMENTS.iter().enumerate() {

@@ -314,6 +314,70 @@ fn fit_recovers_thrust_velocity_and_quadratic_moment_terms() {
     );
 }
 
+/// Gauss–Newton on the rotor-speed residual ([`FitOptions::speed_gauss_newton_iterations`])
+/// on a synthetic flight whose "measured" rotor speeds carry a ±2 % deterministic
+/// disturbance, independent per rotor and row: the truth belongs to the model family, so
+/// the least-squares optimum on the training rows cannot be worse than the truth there;
+/// the refinement must reach it (within 0.1 %), never raise its own error, and not do
+/// worse than the linear fit it starts from.
+#[test]
+fn gauss_newton_reaches_the_speed_least_squares_optimum() {
+    let truth = {
+        let mut m = shipped_model();
+        m.aero_moment.nm_per_n_m_s = [
+            [0.0, 0.0006, 0.0],
+            [-0.0008, 0.0, 0.0002],
+            [0.0, 0.0003, -0.0002],
+        ];
+        m.aero_moment.nm_per_n = [0.0, -0.0012, 0.0];
+        m
+    };
+    let mut log = synthetic_log(&truth, 3000);
+    for (i, w) in log.mot_rad_s.iter_mut().enumerate() {
+        for (k, wk) in w.iter_mut().enumerate() {
+            let u = ((i * 4 + k) as f64 * 12.9898).sin() * 43758.5453;
+            *wk *= 1.0 + 0.04 * (u - u.floor() - 0.5);
+        }
+    }
+    let split = Split::FirstFraction {
+        train_fraction: 0.5,
+    };
+    let lin_opts = FitOptions {
+        moment_terms: MomentTerms::ALL,
+        ..FitOptions::default()
+    };
+    let gn_opts = FitOptions {
+        speed_gauss_newton_iterations: 10,
+        ..lin_opts
+    };
+    let lin = fit(&[&log], &truth, split.clone(), &lin_opts).expect("fit");
+    let gn = fit(&[&log], &truth, split, &gn_opts).expect("fit");
+    let true_train = metrics_rows(&log, &truth, 0..1500).expect("metrics");
+    println!(
+        "truth {:.6} linear {:.6} Gauss-Newton {:.6} history {:?}",
+        true_train.rotor_speed_rmse_rad_s,
+        lin.train.rotor_speed_rmse_rad_s,
+        gn.train.rotor_speed_rmse_rad_s,
+        gn.gauss_newton_rmse_rad_s
+    );
+    assert!(lin.gauss_newton_rmse_rad_s.is_empty());
+    let h = &gn.gauss_newton_rmse_rad_s;
+    assert!(h.len() >= 2, "{h:?}");
+    assert!(h.windows(2).all(|p| p[1] <= p[0]), "{h:?}");
+    // The history is the training error of the final model.
+    assert!((h[h.len() - 1] / gn.train.rotor_speed_rmse_rad_s - 1.0).abs() < 1e-9);
+    assert!(gn.train.rotor_speed_rmse_rad_s <= lin.train.rotor_speed_rmse_rad_s);
+    assert!(
+        gn.train.rotor_speed_rmse_rad_s <= 1.001 * true_train.rotor_speed_rmse_rad_s,
+        "{} vs truth {}",
+        gn.train.rotor_speed_rmse_rad_s,
+        true_train.rotor_speed_rmse_rad_s
+    );
+    // (No held-out comparison: this short circle does not excite the 39 coefficients
+    // independently, and with the disturbance both fits extrapolate the collinear
+    // combinations badly to the second half; the real segments are what is held out.)
+}
+
 #[test]
 fn real_segments_held_out_rotor_speed_error() {
     let Some(dir) = neurobem_dir() else {
