@@ -4,7 +4,8 @@
 //!
 //! Prints: the frame-convention check, regression evidence for the geometry, the
 //! APC-calibrated model (no fit) per segment, the fit on the first half of every segment
-//! with its held-out errors, a 3-vs-3 segment fit, and the per-segment table.
+//! with its held-out errors (the moment-term ablation and the Gauss–Newton refinement on
+//! the rotor speeds), a 3-vs-3 segment fit, and the per-segment table.
 
 use std::path::{Path, PathBuf};
 
@@ -158,6 +159,44 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             100.0 * r.train.rotor_speed_rmse_rel,
             100.0 * r.heldout.rotor_speed_rmse_rel,
             per.join(" ")
+        );
+    }
+
+    // Item 1 of the accuracy study: the same 39 coefficients refined by Gauss–Newton on
+    // the training halves' rotor-speed residual (the metric's own space).
+    {
+        let o = FitOptions {
+            moment_terms: MomentTerms::ALL,
+            speed_gauss_newton_iterations: 25,
+            ..FitOptions::default()
+        };
+        let r = fit(
+            &refs,
+            &base,
+            Split::FirstFraction {
+                train_fraction: 0.5,
+            },
+            &o,
+        )?;
+        let per: Vec<String> = r
+            .per_log
+            .iter()
+            .filter_map(|l| {
+                l.heldout
+                    .map(|m| format!("{:.2}", 100.0 * m.rotor_speed_rmse_rel))
+            })
+            .collect();
+        println!(
+            "  {:28} coefficients 39 | train {:.2} % held-out {:.2} % | {} ({} steps; |x| = {:.4} m, |y| = {:.4} m, c = {:.5} m, k_mu = {:.4})",
+            "all three, Gauss-Newton",
+            100.0 * r.train.rotor_speed_rmse_rel,
+            100.0 * r.heldout.rotor_speed_rmse_rel,
+            per.join(" "),
+            r.gauss_newton_rmse_rad_s.len().saturating_sub(1),
+            r.rotor_xy_m[0],
+            r.rotor_xy_m[1],
+            r.torque_to_thrust_m,
+            r.inflow.ct_per_mu2
         );
     }
 
