@@ -382,7 +382,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // Diagnostics of the linear model's yaw and collective modes.
     println!("\nYaw-mode error of the linear model (sum s_i (W_i - W^_i)/4, % of the segment's mean speed): correlation r");
     println!("  {:13} {:>6} | {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} | same, 0.4 s moving average", "segment", "half", "sin psi", "cos psi", "x", "y", "z", "time", "mean W", "vbat");
-    let mut coll = vec![[0.0f64; 2]; 6];
+    let mut coll = [[0.0f64; 2]; 6];
     for (si, (seg, name)) in SEGMENTS.iter().enumerate() {
         for half in [true, false] {
             let rs: Vec<&Row> = rows

@@ -1058,7 +1058,7 @@ fn gn_apply(model: &ValidationModel, opts: &FitOptions, p: &[f64]) -> Option<Val
         j += 2;
     }
     if opts.fit_geometry {
-        if !(p[j + 2] > 0.0) {
+        if p[j + 2] <= 0.0 {
             return None;
         }
         m = m
