@@ -15,7 +15,8 @@
 //! linear model, the correlation of the yaw-mode error (Σ s_i (Ω_i − Ω̂_i)/4, % of the mean
 //! speed, and its 0.4 s moving average) with heading, arena position, height, time since
 //! the start of the segment, the mean rotor speed and the battery voltage; and the mean
-//! collective error per segment with its recording day.
+//! collective error per segment with its recording day, the collective error's correlations,
+//! and the held-out rows near the ground.
 
 #![allow(clippy::needless_range_loop)]
 
@@ -383,6 +384,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("\nYaw-mode error of the linear model (sum s_i (W_i - W^_i)/4, % of the segment's mean speed): correlation r");
     println!("  {:13} {:>6} | {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} | same, 0.4 s moving average", "segment", "half", "sin psi", "cos psi", "x", "y", "z", "time", "mean W", "vbat");
     let mut coll = [[0.0f64; 2]; 6];
+    let mut coll_corr: Vec<(usize, bool, Vec<f64>, Vec<&Row>)> = Vec::new();
     for (si, (seg, name)) in SEGMENTS.iter().enumerate() {
         for half in [true, false] {
             let rs: Vec<&Row> = rows
@@ -395,13 +397,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .sum::<f64>()
                 / rs.len() as f64;
             let mut ey = Vec::with_capacity(rs.len());
+            let mut ecs = Vec::with_capacity(rs.len());
             let mut ec = 0.0;
             for r in &rs {
                 let w = predict(&model, &rotor, Yaw::Linear, &lin, c_lin, r);
                 let e: [f64; 4] = std::array::from_fn(|k| w[k] - r.meas[k]);
                 ey.push(100.0 * (0..4).map(|k| MODES[2][k] * e[k]).sum::<f64>() / 4.0 / mean_w);
                 ec += 100.0 * e.iter().sum::<f64>() / 4.0 / mean_w;
+                ecs.push(100.0 * e.iter().sum::<f64>() / 4.0 / mean_w);
             }
+            coll_corr.push((si, half, ecs.clone(), rs.clone()));
             coll[si][usize::from(!half)] = ec / rs.len() as f64;
             let h = 100; // ±0.2 s at 400 Hz
             let ma: Vec<f64> = (0..ey.len())
@@ -458,6 +463,31 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
         let _ = seg;
+    }
+    println!("\nCollective-mode error (sum (W_i - W^_i)/4, %): rms and correlation r with T, |v|, v_z (body), mean V_perp, |v|^2, T |v|^2, z");
+    for (si, half, ec, rs) in &coll_corr {
+        let f = |g: &dyn Fn(&Row) -> f64| -> Vec<f64> { rs.iter().map(|r| g(r)).collect() };
+        let sp = |r: &Row| (r.v[0] * r.v[0] + r.v[1] * r.v[1] + r.v[2] * r.v[2]).sqrt();
+        let feats: [Vec<f64>; 7] = [
+            f(&|r| r.t),
+            f(&|r| sp(r)),
+            f(&|r| r.v[2]),
+            f(&|r| r.air.iter().map(|a| a[0]).sum::<f64>() / 4.0),
+            f(&|r| sp(r) * sp(r)),
+            f(&|r| r.t * sp(r) * sp(r)),
+            f(&|r| r.pos[2]),
+        ];
+        let c: Vec<String> = feats
+            .iter()
+            .map(|x| format!("{:+.2}", corr(x, ec)))
+            .collect();
+        let rms = (ec.iter().map(|e| e * e).sum::<f64>() / ec.len() as f64).sqrt();
+        println!(
+            "  {:13} {:>5} rms {rms:.2} % | {}",
+            SEGMENTS[*si].1,
+            if *half { "train" } else { "held" },
+            c.join(" ")
+        );
     }
     println!("\nNear the ground (logged height z < 0.5 m: the landings at the ends of segments 1-3, held-out halves only), linear model:");
     for (si, (_, name)) in SEGMENTS.iter().enumerate() {
