@@ -16,7 +16,8 @@
 //! speed, and its 0.4 s moving average) with heading, arena position, height, time since
 //! the start of the segment, the mean rotor speed and the battery voltage; and the mean
 //! collective error per segment with its recording day, the collective error's correlations,
-//! and the held-out rows near the ground.
+//! and the held-out rows near the ground. `BINS=1`: also 2 s means of the yaw-mode error
+//! with height, speed, voltage and position.
 
 #![allow(clippy::needless_range_loop)]
 
