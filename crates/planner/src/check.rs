@@ -38,9 +38,10 @@ use sortie_energy::{
 use thiserror::Error;
 
 use crate::flatness::{
-    check_airframe_env, flat_core, v3, Airframe, Environment, FlatState, FlatnessError, Vec3,
-    GRAVITY_M_S2,
+    check_airframe_env, flat_core, v3, Airframe, Environment, FlatCore, FlatState, FlatnessError,
+    Vec3, GRAVITY_M_S2,
 };
+use crate::lanes::{flat_core_x4, L};
 use crate::mission::PLANNING_ACCEL_FRACTION;
 use crate::mission::{Mission, YawMode, DEFAULT_SOC_RESERVE, DEFAULT_V_CUTOFF_CELL_V};
 use crate::mixer::Mixer;
@@ -793,6 +794,176 @@ impl Chain {
     }
 }
 
+impl Chain {
+    /// Steps 4–6 of [`Self::sample`] after the flatness map `out` (already known to be
+    /// regular for `st`), with the four rotor solves on lanes
+    /// ([`RotorKernel::omega_torque_induced_x4`]): the same operations as the scalar
+    /// loop, so the same output bit for bit.
+    #[inline(always)]
+    fn finish(
+        &self,
+        t_s: f64,
+        st: &State,
+        out: &FlatCore,
+        warm: &mut [Warm; 4],
+    ) -> Result<SampleOut, CheckError> {
+        let v_air = v3::sub(st.v, self.env.wind_m_s);
+        let u_body = v3::mat_t_vec(&out.rotation, v_air);
+        let thrusts = self
+            .mixer
+            .allocate_in_air(out.thrust_n, out.torque_nm, u_body);
+        let w = out.body_rates_rad_s;
+        let mut v_perp = [0.0; 4];
+        let mut v_par = [0.0; 4];
+        for (i, hub) in self.hubs.iter().enumerate() {
+            let r = [hub[0], hub[1], 0.0];
+            let u = v3::add(u_body, v3::cross(w, r));
+            v_perp[i] = u[2];
+            v_par[i] = (u[0] * u[0] + u[1] * u[1]).sqrt();
+        }
+        for i in 0..4 {
+            if !(v_perp[i].is_finite() && v_par[i].is_finite() && thrusts[i].is_finite()) {
+                return Err(CheckError::Model {
+                    t_s,
+                    reason: format!("rotor {}: non-finite thrust or airspeed", i + 1),
+                });
+            }
+        }
+        let (omega, torque, v_i) = self.rotor.omega_torque_induced_x4(
+            thrusts.map(|t| t.max(0.0)),
+            v_perp,
+            v_par,
+            [
+                warm[0].guess(),
+                warm[1].guess(),
+                warm[2].guess(),
+                warm[3].guess(),
+            ],
+        );
+        for (wm, &v) in warm.iter_mut().zip(&v_i) {
+            wm.push(v);
+        }
+        Ok(SampleOut {
+            tilt_deg: out.rotation[2][2].clamp(-1.0, 1.0).acos().to_degrees(),
+            thrust_n: out.thrust_n,
+            rotor_thrust_n: thrusts,
+            omega,
+            torque,
+            attitude_ok: true,
+        })
+    }
+
+    /// The chain for samples `k0..k0 + len` (one task's chunk), in order: a sample whose
+    /// derivatives and yaw equal its predecessor's in the chunk reuses its output; the
+    /// others go through the flatness map four at a time ([`flat_core_x4`]), then
+    /// through [`Self::finish`] in sample order (the rotors' warm starts follow the
+    /// samples); a sample the lanes cannot take goes through [`Self::sample`].
+    fn chunk(
+        &self,
+        states: &[State],
+        yaw: &[[f64; 3]],
+        k0: usize,
+        len: usize,
+        dt: f64,
+    ) -> Result<Vec<SampleOut>, CheckError> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx") {
+                // SAFETY: the CPU has AVX, checked just above.
+                return unsafe { self.chunk_avx(states, yaw, k0, len, dt) };
+            }
+        }
+        self.chunk_lanes(states, yaw, k0, len, dt)
+    }
+
+    /// [`Self::chunk_lanes`] compiled with AVX enabled (4-lane packed arithmetic; no
+    /// FMA, so the same results as without).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn chunk_avx(
+        &self,
+        states: &[State],
+        yaw: &[[f64; 3]],
+        k0: usize,
+        len: usize,
+        dt: f64,
+    ) -> Result<Vec<SampleOut>, CheckError> {
+        self.chunk_lanes(states, yaw, k0, len, dt)
+    }
+
+    #[inline(always)]
+    fn chunk_lanes(
+        &self,
+        states: &[State],
+        yaw: &[[f64; 3]],
+        k0: usize,
+        len: usize,
+        dt: f64,
+    ) -> Result<Vec<SampleOut>, CheckError> {
+        /// Samples per block: the flatness of a block's new samples is evaluated
+        /// first (four at a time), then the block's outputs in order.
+        const B: usize = 64;
+        let flat = |k: usize| FlatState {
+            pos_m: states[k].p,
+            vel_m_s: states[k].v,
+            acc_m_s2: states[k].a,
+            jerk_m_s3: states[k].j,
+            snap_m_s4: states[k].s,
+            yaw_rad: yaw[k][0],
+            yaw_rate_rad_s: yaw[k][1],
+            yaw_acc_rad_s2: yaw[k][2],
+        };
+        let mut out: Vec<SampleOut> = Vec::with_capacity(len);
+        // Induced velocities of the chunk's previous sample: the start of the next
+        // solve (same root to 1e-13; chunks are fixed, so results do not depend on
+        // the number of threads).
+        let mut warm = [Warm::default(); 4];
+        let end = k0 + len;
+        let mut k = k0;
+        while k < end {
+            let stop = (k + B).min(end);
+            let mut idx = [0usize; B];
+            let mut nn = 0;
+            for j in k..stop {
+                if j == k0 || !(same_dynamics(&states[j - 1], &states[j]) && yaw[j - 1] == yaw[j])
+                {
+                    idx[nn] = j;
+                    nn += 1;
+                }
+            }
+            let mut cores: [Option<FlatCore>; B] = [None; B];
+            for g in (0..nn).step_by(L) {
+                let at = |l: usize| flat(idx[(g + l).min(nn - 1)]);
+                let fs: [FlatState; L] = [at(0), at(1), at(2), at(3)];
+                let r = flat_core_x4(&fs, &self.airframe, &self.env);
+                for (l, c) in r.into_iter().enumerate() {
+                    if g + l < nn {
+                        cores[g + l] = c;
+                    }
+                }
+            }
+            let mut c = 0;
+            for j in k..stop {
+                let o = if c < nn && idx[c] == j {
+                    let t_s = j as f64 * dt;
+                    let o = match &cores[c] {
+                        Some(core) => self.finish(t_s, &states[j], core, &mut warm)?,
+                        None => self.sample(t_s, &states[j], yaw[j], &mut warm)?,
+                    };
+                    c += 1;
+                    o
+                } else {
+                    // Same inputs as the previous sample (j > k0 here).
+                    out[out.len() - 1]
+                };
+                out.push(o);
+            }
+            k = stop;
+        }
+        Ok(out)
+    }
+}
+
 /// Checks `mission` on `vehicle` with `opts` (no I/O).
 pub fn evaluate_with(
     mission: &Mission,
@@ -890,22 +1061,7 @@ pub fn evaluate_states(
         .map(|(c, (om, tq))| {
             let k0 = c * CHUNK;
             let len = om.len() / 4;
-            let mut out: Vec<SampleOut> = Vec::with_capacity(len);
-            // Induced velocities of the chunk's previous sample: the start of the next
-            // solve (same root to 1e-13; chunks are fixed, so results do not depend on
-            // the number of threads).
-            let mut warm = [Warm::default(); 4];
-            for k in k0..k0 + len {
-                let o = match out.last() {
-                    Some(&p)
-                        if same_dynamics(&states[k - 1], &states[k]) && yaw[k - 1] == yaw[k] =>
-                    {
-                        p
-                    }
-                    _ => chain.sample(k as f64 * dt, &states[k], yaw[k], &mut warm)?,
-                };
-                out.push(o);
-            }
+            let out = chain.chunk(states, &yaw, k0, len, dt)?;
             for ((o, w), q) in out
                 .iter()
                 .zip(om.chunks_exact_mut(4))

@@ -14,6 +14,7 @@ pub mod fleet;
 mod linalg;
 pub mod m100;
 pub mod mission;
+mod lanes;
 pub mod mixer;
 pub mod profile;
 pub mod replay;

@@ -831,6 +831,236 @@ impl RotorKernel {
     }
 }
 
+impl RotorKernel {
+    /// [`Self::omega_torque_induced`] for four rotors at once (`[f64; 4]` lanes that
+    /// compile to packed SIMD; no FMA, no reassociation): lane `l` is bit-for-bit
+    /// `omega_torque_induced(thrust_n[l], v_perp_mps[l], v_par_mps[l], guess[l])`. The
+    /// Glauert Newton iteration runs on all lanes with a per-lane certified stop (a lane
+    /// that has stopped keeps its value; the loop ends when all four have). Lanes
+    /// outside the normal working state (or at zero thrust) take the scalar solve.
+    #[inline(always)]
+    pub fn omega_torque_induced_x4(
+        &self,
+        thrust_n: [f64; 4],
+        v_perp_mps: [f64; 4],
+        v_par_mps: [f64; 4],
+        induced_guess_mps: [Option<f64>; 4],
+    ) -> ([f64; 4], [f64; 4], [f64; 4]) {
+        let m = &self.model;
+        let v_i = glauert_induced_velocity_x4(
+            thrust_n,
+            self.area,
+            self.rho,
+            v_perp_mps,
+            v_par_mps,
+            induced_guess_mps,
+        );
+        let mut omega = [0.0; 4];
+        if m.inflow.is_static() {
+            for l in 0..4 {
+                omega[l] = self.omega_per_sqrt_t * thrust_n[l].max(0.0).sqrt();
+            }
+        } else {
+            for l in 0..4 {
+                let v_h = (thrust_n[l] / (2.0 * self.rho * self.area)).sqrt();
+                omega[l] = m.omega_inflow_rad_s(
+                    thrust_n[l],
+                    v_perp_mps[l],
+                    v_par_mps[l],
+                    v_i[l],
+                    v_h,
+                    self.rho,
+                );
+            }
+        }
+        let kappa = if m.kappa1 == 0.0 && m.kappa2 == 0.0 {
+            [m.kappa0; 4]
+        } else {
+            let [lo, hi] = m.kappa_log_range;
+            let ln = fast_ln_x4(thrust_n);
+            let mut kappa = [0.0; 4];
+            for l in 0..4 {
+                let x = if thrust_n[l] > 0.0 {
+                    (ln[l] - self.ln_ref).clamp(lo, hi)
+                } else {
+                    lo
+                };
+                kappa[l] = m.kappa0 + x * (m.kappa1 + x * m.kappa2);
+            }
+            kappa
+        };
+        let mut torque = [0.0; 4];
+        for l in 0..4 {
+            let tip = omega[l] * self.radius;
+            let induced = kappa[l] * thrust_n[l] * (v_perp_mps[l] + v_i[l]).max(0.0);
+            let profile =
+                self.profile * tip * (tip * tip + m.k_mu * v_par_mps[l] * v_par_mps[l]);
+            let power = induced + profile;
+            torque[l] = if omega[l] > 0.0 { power / omega[l] } else { 0.0 };
+        }
+        (omega, torque, v_i)
+    }
+}
+
+/// [`fast_ln`] on four lanes (the same operations per lane; lanes that `fast_ln` sends
+/// to `f64::ln` make the whole call take the scalar function per lane).
+#[inline(always)]
+pub fn fast_ln_x4(x: [f64; 4]) -> [f64; 4] {
+    let regular = |x: f64| {
+        let exp = (x.to_bits() >> 52) & 0x7ff;
+        !(x.is_sign_negative() || exp == 0 || exp == 0x7ff)
+    };
+    if !x.iter().all(|&x| regular(x)) {
+        return x.map(fast_ln);
+    }
+    let mut e = [0.0; 4];
+    let mut f = [0.0; 4];
+    for l in 0..4 {
+        let bits = x[l].to_bits();
+        let exp = ((bits >> 52) & 0x7ff) as i64;
+        let m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
+        let big = m > std::f64::consts::SQRT_2;
+        let m = if big { m * 0.5 } else { m };
+        e[l] = (exp - 1023 + i64::from(big)) as f64;
+        f[l] = (m - 1.0) / (m + 1.0);
+    }
+    let f2 = f.map(|f| f * f);
+    let mut p = [1.0 / 19.0; 4];
+    for k in (0..9).rev() {
+        let c = 1.0 / (2 * k + 1) as f64;
+        for l in 0..4 {
+            p[l] = p[l] * f2[l] + c;
+        }
+    }
+    let mut out = [0.0; 4];
+    for l in 0..4 {
+        out[l] = e[l] * std::f64::consts::LN_2 + 2.0 * f[l] * p[l];
+    }
+    out
+}
+
+/// [`glauert_induced_velocity_warm_mps`] for four rotors: lane `l` is bit-for-bit the
+/// scalar result. When every lane is in the normal working state at positive thrust,
+/// the Newton iteration runs on the lanes together, each lane stopping by the scalar
+/// rule (its certified error bound) and keeping its value while the others go on;
+/// otherwise each lane takes the scalar function.
+#[inline(always)]
+pub fn glauert_induced_velocity_x4(
+    thrust_n: [f64; 4],
+    disk_area_m2: f64,
+    rho_kg_m3: f64,
+    v_perp_mps: [f64; 4],
+    v_par_mps: [f64; 4],
+    guess_mps: [Option<f64>; 4],
+) -> [f64; 4] {
+    let scalar = || {
+        std::array::from_fn(|l| {
+            glauert_induced_velocity_warm_mps(
+                thrust_n[l],
+                disk_area_m2,
+                rho_kg_m3,
+                v_perp_mps[l],
+                v_par_mps[l],
+                guess_mps[l],
+            )
+        })
+    };
+    let mut vh2 = [0.0; 4];
+    let mut vpar2 = [0.0; 4];
+    let mut v_lo = [0.0; 4];
+    let mut vh = [0.0; 4];
+    let mut normal = true;
+    for l in 0..4 {
+        vh2[l] = thrust_n[l] / (2.0 * rho_kg_m3 * disk_area_m2);
+        vpar2[l] = v_par_mps[l] * v_par_mps[l];
+        v_lo[l] = (-v_perp_mps[l]).max(0.0);
+        vh[l] = vh2[l].sqrt();
+        let vp = v_perp_mps[l];
+        let w = vp + v_lo[l];
+        let s = (vpar2[l] + w * w).sqrt();
+        normal &= vh2[l].is_finite() && vh2[l] > 0.0 && (vp >= 0.0 || v_lo[l] * s - vh2[l] <= 0.0);
+    }
+    if !normal {
+        return scalar();
+    }
+    let mut cap = [0.0; 4];
+    let mut v = [0.0; 4];
+    let mut from_below = [false; 4];
+    let mut tol = [0.0; 4];
+    for l in 0..4 {
+        cap[l] = if v_perp_mps[l] >= 0.0 {
+            vh[l]
+        } else {
+            v_lo[l] + vh[l]
+        };
+        (v[l], from_below[l]) = match guess_mps[l]
+            .filter(|g| g.is_finite() && *g > v_lo[l] && *g < cap[l])
+        {
+            Some(g) => (g, true),
+            None if v_par_mps[l].abs() > 0.0 => (
+                cap[l].min((vh2[l] / v_par_mps[l].abs()).max(v_lo[l])),
+                false,
+            ),
+            None => (cap[l], false),
+        };
+        tol[l] = 1e-13 * vh[l];
+    }
+    let mut done = [false; 4];
+    let mut out = [0.0; 4];
+    for _ in 0..60 {
+        let mut w = [0.0; 4];
+        let mut s2 = [0.0; 4];
+        let mut s = [0.0; 4];
+        let mut f = [0.0; 4];
+        let mut den = [0.0; 4];
+        let mut step = [0.0; 4];
+        let mut next = [0.0; 4];
+        let mut bound = [0.0; 4];
+        for l in 0..4 {
+            w[l] = v_perp_mps[l] + v[l];
+            s2[l] = vpar2[l] + w[l] * w[l];
+            s[l] = s2[l].sqrt();
+            f[l] = v[l] * s[l] - vh2[l];
+            den[l] = s2[l] + v[l] * w[l];
+            let q = 1.0 / den[l];
+            step[l] = f[l] * s[l] * q;
+            next[l] = (v[l] - step[l]).max(v_lo[l]).min(cap[l]);
+            bound[l] = 2.0 * (2.0 * s[l] + v[l]) * step[l] * step[l] * q;
+        }
+        for l in 0..4 {
+            if done[l] {
+                continue;
+            }
+            if f[l] == 0.0 || (f[l] < 0.0 && !from_below[l]) {
+                out[l] = v[l];
+                done[l] = true;
+                continue;
+            }
+            from_below[l] = false;
+            if den[l].is_nan() || den[l] <= 0.0 {
+                out[l] = v[l];
+                done[l] = true;
+                continue;
+            }
+            if step[l].abs() <= tol[l] || bound[l] <= tol[l] || next[l] == v[l] {
+                out[l] = next[l];
+                done[l] = true;
+                continue;
+            }
+            v[l] = next[l];
+        }
+        if done.iter().all(|&d| d) {
+            return out;
+        }
+    }
+    for l in 0..4 {
+        if !done[l] {
+            out[l] = v[l];
+        }
+    }
+    out
+}
+
 /// Natural logarithm to within a few ulp without a library call: x = 2^e·m with
 /// m ∈ [√½, √2), ln m = 2 atanh(f), f = (m − 1)/(m + 1), |f| ≤ 0.172, by its series to
 /// f¹⁹ (truncation < 1e-17 relative). Falls back to `f64::ln` for zero, negative,
