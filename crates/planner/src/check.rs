@@ -925,8 +925,7 @@ impl Chain {
             let mut idx = [0usize; B];
             let mut nn = 0;
             for j in k..stop {
-                if j == k0 || !(same_dynamics(&states[j - 1], &states[j]) && yaw[j - 1] == yaw[j])
-                {
+                if j == k0 || !(same_dynamics(&states[j - 1], &states[j]) && yaw[j - 1] == yaw[j]) {
                     idx[nn] = j;
                     nn += 1;
                 }

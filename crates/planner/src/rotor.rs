@@ -893,10 +893,13 @@ impl RotorKernel {
         for l in 0..4 {
             let tip = omega[l] * self.radius;
             let induced = kappa[l] * thrust_n[l] * (v_perp_mps[l] + v_i[l]).max(0.0);
-            let profile =
-                self.profile * tip * (tip * tip + m.k_mu * v_par_mps[l] * v_par_mps[l]);
+            let profile = self.profile * tip * (tip * tip + m.k_mu * v_par_mps[l] * v_par_mps[l]);
             let power = induced + profile;
-            torque[l] = if omega[l] > 0.0 { power / omega[l] } else { 0.0 };
+            torque[l] = if omega[l] > 0.0 {
+                power / omega[l]
+            } else {
+                0.0
+            };
         }
         (omega, torque, v_i)
     }
@@ -993,16 +996,15 @@ pub fn glauert_induced_velocity_x4(
         } else {
             v_lo[l] + vh[l]
         };
-        (v[l], from_below[l]) = match guess_mps[l]
-            .filter(|g| g.is_finite() && *g > v_lo[l] && *g < cap[l])
-        {
-            Some(g) => (g, true),
-            None if v_par_mps[l].abs() > 0.0 => (
-                cap[l].min((vh2[l] / v_par_mps[l].abs()).max(v_lo[l])),
-                false,
-            ),
-            None => (cap[l], false),
-        };
+        (v[l], from_below[l]) =
+            match guess_mps[l].filter(|g| g.is_finite() && *g > v_lo[l] && *g < cap[l]) {
+                Some(g) => (g, true),
+                None if v_par_mps[l].abs() > 0.0 => (
+                    cap[l].min((vh2[l] / v_par_mps[l].abs()).max(v_lo[l])),
+                    false,
+                ),
+                None => (cap[l], false),
+            };
         tol[l] = 1e-13 * vh[l];
     }
     let mut done = [false; 4];
