@@ -29,6 +29,8 @@
 //! results, so the outputs are those of a sequential evaluation, bit for bit). Neglected: rotor inertia
 //! (motor acceleration torque), rotor–rotor and ground interference, payload inertia.
 
+use std::mem::MaybeUninit;
+
 use rayon::prelude::*;
 use serde::Serialize;
 use sortie_energy::{
@@ -329,11 +331,58 @@ impl Plan {
         out
     }
 
+    /// State at t_k = k·`dt_s` (the value of [`Self::states`] for that k), with the
+    /// piece and segment searches started from `hint`, the position of the previous
+    /// call (for increasing k a forward walk), which it updates.
+    #[inline]
+    pub fn state_at_step(&self, dt_s: f64, k: usize, hint: &mut StepHint) -> State {
+        if self.pieces.is_empty() {
+            return State::default();
+        }
+        let t = k as f64 * dt_s;
+        let last = self.pieces.len() - 1;
+        // The piece `partition_point(|&s| s <= t) − 1` (clamped) finds.
+        let i = match hint.piece {
+            Some(i) if i <= last && self.starts_s[i] <= t => {
+                let mut i = i;
+                while i < last && self.starts_s[i + 1] <= t {
+                    i += 1;
+                }
+                i
+            }
+            _ => self
+                .starts_s
+                .partition_point(|&s| s <= t)
+                .saturating_sub(1)
+                .min(last),
+        };
+        if hint.piece != Some(i) {
+            hint.piece = Some(i);
+            hint.segment = None;
+        }
+        match self.pieces.get(i) {
+            // t_k − s0 exactly as `eval` computes it.
+            Some(Piece::Move(traj)) => traj.eval_hinted(t - self.starts_s[i], &mut hint.segment),
+            Some(Piece::Hold(p, _)) => State {
+                p: *p,
+                ..State::default()
+            },
+            None => State::default(),
+        }
+    }
+
     /// Number of steps of Δt = `dt_s` covering the plan: t_k = k·Δt, k = 0..n−1, the
     /// last one at or just before the end.
     pub fn steps(&self, dt_s: f64) -> usize {
         (self.duration_s / dt_s + 1e-9).floor() as usize + 1
     }
+}
+
+/// Where [`Plan::state_at_step`] found the previous step: a start for the next search.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StepHint {
+    piece: Option<usize>,
+    segment: Option<usize>,
 }
 
 /// The flight, per sample (one lap): what the flatness and rotor chain computed.
@@ -794,6 +843,36 @@ impl Chain {
     }
 }
 
+/// One task's share of the chain's output columns (samples `k0..k0 + len`), not yet
+/// initialised: [`Chain::chunk`] writes every element (or fails).
+struct ChainCols<'a> {
+    tilt: &'a mut [MaybeUninit<f64>],
+    thrust: &'a mut [MaybeUninit<f64>],
+    rotor_thrust: &'a mut [MaybeUninit<[f64; 4]>],
+    omega: &'a mut [MaybeUninit<[f64; 4]>],
+    torque: &'a mut [MaybeUninit<[f64; 4]>],
+    attitude_ok: &'a mut [MaybeUninit<bool>],
+    /// Ω and Q again, row-major (the energy model's inputs).
+    omega_rows: &'a mut [MaybeUninit<f64>],
+    torque_rows: &'a mut [MaybeUninit<f64>],
+}
+
+impl ChainCols<'_> {
+    #[inline(always)]
+    fn put(&mut self, i: usize, o: &SampleOut) {
+        self.tilt[i].write(o.tilt_deg);
+        self.thrust[i].write(o.thrust_n);
+        self.rotor_thrust[i].write(o.rotor_thrust_n);
+        self.omega[i].write(o.omega);
+        self.torque[i].write(o.torque);
+        self.attitude_ok[i].write(o.attitude_ok);
+        for r in 0..4 {
+            self.omega_rows[4 * i + r].write(o.omega[r]);
+            self.torque_rows[4 * i + r].write(o.torque[r]);
+        }
+    }
+}
+
 impl Chain {
     /// Steps 4–6 of [`Self::sample`] after the flatness map `out` (already known to be
     /// regular for `st`), with the four rotor solves on lanes
@@ -863,17 +942,17 @@ impl Chain {
         states: &[State],
         yaw: &[[f64; 3]],
         k0: usize,
-        len: usize,
         dt: f64,
-    ) -> Result<Vec<SampleOut>, CheckError> {
+        cols: ChainCols<'_>,
+    ) -> Result<(), CheckError> {
         #[cfg(target_arch = "x86_64")]
         {
             if std::is_x86_feature_detected!("avx") {
                 // SAFETY: the CPU has AVX, checked just above.
-                return unsafe { self.chunk_avx(states, yaw, k0, len, dt) };
+                return unsafe { self.chunk_avx(states, yaw, k0, dt, cols) };
             }
         }
-        self.chunk_lanes(states, yaw, k0, len, dt)
+        self.chunk_lanes(states, yaw, k0, dt, cols)
     }
 
     /// [`Self::chunk_lanes`] compiled with AVX enabled (4-lane packed arithmetic; no
@@ -885,10 +964,10 @@ impl Chain {
         states: &[State],
         yaw: &[[f64; 3]],
         k0: usize,
-        len: usize,
         dt: f64,
-    ) -> Result<Vec<SampleOut>, CheckError> {
-        self.chunk_lanes(states, yaw, k0, len, dt)
+        cols: ChainCols<'_>,
+    ) -> Result<(), CheckError> {
+        self.chunk_lanes(states, yaw, k0, dt, cols)
     }
 
     #[inline(always)]
@@ -897,9 +976,10 @@ impl Chain {
         states: &[State],
         yaw: &[[f64; 3]],
         k0: usize,
-        len: usize,
         dt: f64,
-    ) -> Result<Vec<SampleOut>, CheckError> {
+        mut cols: ChainCols<'_>,
+    ) -> Result<(), CheckError> {
+        let len = cols.tilt.len();
         /// Samples per block: the flatness of a block's new samples is evaluated
         /// first (four at a time), then the block's outputs in order.
         const B: usize = 64;
@@ -913,7 +993,7 @@ impl Chain {
             yaw_rate_rad_s: yaw[k][1],
             yaw_acc_rad_s2: yaw[k][2],
         };
-        let mut out: Vec<SampleOut> = Vec::with_capacity(len);
+        let mut last = SampleOut::default();
         // Induced velocities of the chunk's previous sample: the start of the next
         // solve (same root to 1e-13; chunks are fixed, so results do not depend on
         // the number of threads).
@@ -953,13 +1033,14 @@ impl Chain {
                     o
                 } else {
                     // Same inputs as the previous sample (j > k0 here).
-                    out[out.len() - 1]
+                    last
                 };
-                out.push(o);
+                cols.put(j - k0, &o);
+                last = o;
             }
             k = stop;
         }
-        Ok(out)
+        Ok(())
     }
 }
 
@@ -978,11 +1059,14 @@ pub fn evaluate_with(
     })?;
     let dt = mission.dt_s;
     let n = plan.steps(dt);
-    // 1: states at t_k = k·Δt.
-    let states: Vec<State> = (0..n.div_ceil(CHUNK))
+    // 1: states at t_k = k·Δt, written in place (tasks of at least CHUNK samples, each
+    // walking the pieces forward from its first sample's).
+    let mut states: Vec<State> = Vec::with_capacity(n);
+    (0..n)
         .into_par_iter()
-        .flat_map_iter(|c| plan.states(dt, c * CHUNK, CHUNK.min(n - c * CHUNK)))
-        .collect();
+        .with_min_len(CHUNK)
+        .map_init(StepHint::default, |h, k| plan.state_at_step(dt, k, h))
+        .collect_into_vec(&mut states);
     evaluate_states(mission, vehicle, opts, &states, plan.duration_s())
 }
 
@@ -1051,188 +1135,229 @@ pub fn evaluate_states(
     // cruise) reuses its output: identical results whatever the chunking.
     // The energy model's inputs (row-major, 4 per sample) are written by the same tasks;
     // the outputs stay in their chunks (no serial copy or initialisation of them).
-    let mut omega = vec![0.0; 4 * n];
-    let mut torque = vec![0.0; 4 * n];
-    let chunks: Vec<Vec<SampleOut>> = omega
-        .par_chunks_mut(4 * CHUNK)
-        .zip(torque.par_chunks_mut(4 * CHUNK))
+    // The output columns are written in place by the tasks, without a serial
+    // initialisation pass: each task writes every element of its share.
+    let mut tilt_deg: Vec<f64> = Vec::with_capacity(n);
+    let mut thrust_n: Vec<f64> = Vec::with_capacity(n);
+    let mut rotor_thrust_n: Vec<[f64; 4]> = Vec::with_capacity(n);
+    let mut omega_rad_s: Vec<[f64; 4]> = Vec::with_capacity(n);
+    let mut torque_nm: Vec<[f64; 4]> = Vec::with_capacity(n);
+    let mut attitude_ok: Vec<bool> = Vec::with_capacity(n);
+    let mut omega: Vec<f64> = Vec::with_capacity(4 * n);
+    let mut torque: Vec<f64> = Vec::with_capacity(4 * n);
+    let done: Vec<Result<(), CheckError>> = (
+        tilt_deg.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
+        thrust_n.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
+        rotor_thrust_n.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
+        omega_rad_s.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
+        torque_nm.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
+        attitude_ok.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
+        omega.spare_capacity_mut()[..4 * n].par_chunks_mut(4 * CHUNK),
+        torque.spare_capacity_mut()[..4 * n].par_chunks_mut(4 * CHUNK),
+    )
+        .into_par_iter()
         .enumerate()
-        .map(|(c, (om, tq))| {
-            let k0 = c * CHUNK;
-            let len = om.len() / 4;
-            let out = chain.chunk(states, &yaw, k0, len, dt)?;
-            for ((o, w), q) in out
-                .iter()
-                .zip(om.chunks_exact_mut(4))
-                .zip(tq.chunks_exact_mut(4))
-            {
-                w.copy_from_slice(&o.omega);
-                q.copy_from_slice(&o.torque);
-            }
-            Ok(out)
+        .map(|(c, (tilt, thrust, rotor_thrust, om, tq, ok, omr, tqr))| {
+            let cols = ChainCols {
+                tilt,
+                thrust,
+                rotor_thrust,
+                omega: om,
+                torque: tq,
+                attitude_ok: ok,
+                omega_rows: omr,
+                torque_rows: tqr,
+            };
+            chain.chunk(states, &yaw, c * CHUNK, dt, cols)
         })
-        .collect::<Result<_, CheckError>>()?;
-    let outs = Outs(&chunks);
+        .collect();
+    // The first failing sample's error, whatever the scheduling.
+    done.into_iter().collect::<Result<(), CheckError>>()?;
+    // SAFETY: every task returned Ok, so every element 0..n (0..4n for the rows) of
+    // each column was written (`Chain::chunk_lanes` puts each sample of its share).
+    unsafe {
+        tilt_deg.set_len(n);
+        thrust_n.set_len(n);
+        rotor_thrust_n.set_len(n);
+        omega_rad_s.set_len(n);
+        torque_nm.set_len(n);
+        attitude_ok.set_len(n);
+        omega.set_len(4 * n);
+        torque.set_len(4 * n);
+    }
+    let outs = Outs {
+        rotor_thrust_n: &rotor_thrust_n,
+        attitude_ok: &attitude_ok,
+    };
     let soc0 = vehicle.vehicle.powertrain.battery.params.soc_initial;
     let ctx_samples = SampleView { states, outs, dt };
     // The electrical model and the constraints on its trace (one thread), while the
     // other builds the per-sample series and checks the kinematic constraints: neither
     // needs the other's results, and each side computes exactly what the sequential
     // version did, so the bytes out do not change.
-    let (energy_side, (samples, path_length_m, kinematic)) = rayon::join(
-        || -> Result<_, CheckError> {
-            let mut pt = vehicle.vehicle.powertrain.clone();
-            let loads = &vehicle.vehicle.file.loads;
-            pt.i_aux_a = mission.file.i_payload_a.unwrap_or(loads.i_payload_a)
-                + mission.file.i_fcs_a.unwrap_or(loads.i_fcs_a);
-            let inputs = RotorInputs::from_rows(dt, 4, omega, torque)?;
-            if opts.endurance && limits.soc_reserve >= soc0 {
-                return Err(field_err(
-                    "constraints.soc_reserve",
-                    format!(
-                        "{} is not below the vehicle's initial SoC {soc0}",
+    let (energy_side, ((t_s, position_m, speed_mps, accel_mps2), path_length_m, kinematic)) =
+        rayon::join(
+            || -> Result<_, CheckError> {
+                let mut pt = vehicle.vehicle.powertrain.clone();
+                let loads = &vehicle.vehicle.file.loads;
+                pt.i_aux_a = mission.file.i_payload_a.unwrap_or(loads.i_payload_a)
+                    + mission.file.i_fcs_a.unwrap_or(loads.i_fcs_a);
+                let inputs = RotorInputs::from_rows(dt, 4, omega, torque)?;
+                if opts.endurance && limits.soc_reserve >= soc0 {
+                    return Err(field_err(
+                        "constraints.soc_reserve",
+                        format!(
+                            "{} is not below the vehicle's initial SoC {soc0}",
+                            limits.soc_reserve
+                        ),
+                    )
+                    .into());
+                }
+                let run_opts = RunOptions {
+                    model: mission.file.battery_model.into(),
+                    repeat: opts.endurance,
+                    max_time_s: None,
+                    soc_initial: soc0,
+                    soc_min: if opts.endurance {
                         limits.soc_reserve
-                    ),
-                )
-                .into());
-            }
-            let run_opts = RunOptions {
-                model: mission.file.battery_model.into(),
-                repeat: opts.endurance,
-                max_time_s: None,
-                soc_initial: soc0,
-                soc_min: if opts.endurance {
-                    limits.soc_reserve
-                } else {
-                    0.0
-                },
-                v_cutoff_v: opts.endurance.then_some(limits.v_cutoff_v),
-            };
-            // The per-rotor duty and branch current are computed after the run, one
-            // rotor per task (the same values the step loop would have recorded), while
-            // the rotor thrust limit at each step's V_B is looked up.
-            let mut trace = Trace::with_capacity(0, n);
-            let summary = run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace))?;
-            let (thrust_max_n, (duty, i_eps)) = rayon::join(
-                || -> Result<Vec<f64>, CheckError> {
-                    let tl = ThrustLimit::new(rotor, &pt, rho)?;
-                    let mut hint = 0;
-                    Ok(trace
-                        .v_b
-                        .iter()
-                        .map(|&v| tl.at(limits.duty_max * v, &mut hint))
-                        .collect())
-                },
-                || trace.branch_columns(&pt, &inputs),
-            );
-            let thrust_max_n = thrust_max_n?;
-            trace.duty = duty;
-            trace.i_eps = i_eps;
-            let ctx = Ctx {
-                samples: ctx_samples,
-                trace: &trace,
-                thrust_max_n: &thrust_max_n,
-                limits: &limits,
-            };
-            let mut constraints = Vec::new();
-            let mut endurance = None;
-            if opts.endurance {
-                let hard = ctx.first_saturation();
-                let end_k = hard.map_or(trace.len(), |(k, _)| k);
-                let laps = end_k as f64 / n as f64;
-                let laps_completed = (end_k / n) as u64;
-                let end_reason = match hard {
-                    Some((_, why)) => why,
-                    None => summary.end_reason.name(),
-                };
-                endurance = Some(Endurance {
-                    laps_completed,
-                    laps,
-                    flight_time_s: end_k as f64 * dt,
-                    end_reason,
-                    lap_time_s: n as f64 * dt,
-                });
-                let pos = |k: usize| states[trace.input_row.get(k).copied().unwrap_or(0)].p;
-                let ok = laps_completed >= 1;
-                constraints.push(ConstraintResult {
-                    constraint: "endurance_laps",
-                    unit: "laps",
-                    sense: "min",
-                    value: laps,
-                    limit: 1.0,
-                    margin: laps - 1.0,
-                    t_s: end_k as f64 * dt,
-                    position_m: pos(end_k.saturating_sub(1)),
-                    satisfied: ok,
-                    first_violation_t_s: (!ok).then_some(end_k as f64 * dt),
-                    violating_steps: u64::from(!ok),
-                });
-            } else {
-                let (first, thrust) = rayon::join(
-                    || {
-                        [
-                            ctx.battery_voltage(&summary),
-                            ctx.soc_reserve(&summary),
-                            ctx.mission_complete(&summary, n),
-                            ctx.esc_duty(),
-                        ]
+                    } else {
+                        0.0
                     },
-                    || ctx.rotor_thrust_max(),
+                    v_cutoff_v: opts.endurance.then_some(limits.v_cutoff_v),
+                };
+                // The per-rotor duty and branch current are computed after the run, one
+                // rotor per task (the same values the step loop would have recorded), while
+                // the rotor thrust limit at each step's V_B is looked up.
+                let mut trace = Trace::with_capacity(0, n);
+                let summary = run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace))?;
+                let (thrust_max_n, (duty, i_eps)) = rayon::join(
+                    || -> Result<Vec<f64>, CheckError> {
+                        let tl = ThrustLimit::new(rotor, &pt, rho)?;
+                        let mut hint = 0;
+                        Ok(trace
+                            .v_b
+                            .iter()
+                            .map(|&v| tl.at(limits.duty_max * v, &mut hint))
+                            .collect())
+                    },
+                    || trace.branch_columns(&pt, &inputs),
                 );
-                constraints.extend(first);
-                constraints.push(thrust);
-            }
-            Ok((summary, trace, thrust_max_n, constraints, endurance))
-        },
-        || {
-            // One pass per series; `col` sizes each column once (a flattened iterator
-            // does not know its length).
-            fn col<T>(n: usize, it: impl Iterator<Item = T>) -> Vec<T> {
-                let mut v = Vec::with_capacity(n);
-                v.extend(it);
-                v
-            }
-            let samples = Samples {
-                t_s: (0..n).map(|k| k as f64 * dt).collect(),
-                position_m: states.iter().map(|st| st.p).collect(),
-                speed_mps: states.iter().map(|st| v3::norm(st.v)).collect(),
-                accel_mps2: states.iter().map(|st| v3::norm(st.a)).collect(),
-                tilt_deg: col(n, outs.iter().map(|o| o.tilt_deg)),
-                thrust_n: col(n, outs.iter().map(|o| o.thrust_n)),
-                rotor_thrust_n: col(n, outs.iter().map(|o| o.rotor_thrust_n)),
-                omega_rad_s: col(n, outs.iter().map(|o| o.omega)),
-                torque_nm: col(n, outs.iter().map(|o| o.torque)),
-                attitude_ok: col(n, outs.iter().map(|o| o.attitude_ok)),
-            };
-            let path_length_m: f64 = states
-                .windows(2)
-                .map(|w| v3::norm(v3::sub(w[1].p, w[0].p)))
-                .sum();
-            let ks = KinematicScan {
-                samples: ctx_samples,
-            };
-            let kinematic = [
-                ks.rotor_thrust_min(),
-                ks.kinematic("tilt", "deg", &samples.tilt_deg, limits.max_tilt_deg, 0.0),
-                ks.kinematic(
-                    "speed",
-                    "m/s",
-                    &samples.speed_mps,
-                    limits.max_speed_mps,
-                    KINEMATIC_TOLERANCE,
-                ),
-                ks.kinematic(
-                    "acceleration",
-                    "m/s²",
-                    &samples.accel_mps2,
-                    limits.max_accel_mps2,
-                    KINEMATIC_TOLERANCE,
-                ),
-            ];
-            (samples, path_length_m, kinematic)
-        },
-    );
+                let thrust_max_n = thrust_max_n?;
+                trace.duty = duty;
+                trace.i_eps = i_eps;
+                let ctx = Ctx {
+                    samples: ctx_samples,
+                    trace: &trace,
+                    thrust_max_n: &thrust_max_n,
+                    limits: &limits,
+                };
+                let mut constraints = Vec::new();
+                let mut endurance = None;
+                if opts.endurance {
+                    let hard = ctx.first_saturation();
+                    let end_k = hard.map_or(trace.len(), |(k, _)| k);
+                    let laps = end_k as f64 / n as f64;
+                    let laps_completed = (end_k / n) as u64;
+                    let end_reason = match hard {
+                        Some((_, why)) => why,
+                        None => summary.end_reason.name(),
+                    };
+                    endurance = Some(Endurance {
+                        laps_completed,
+                        laps,
+                        flight_time_s: end_k as f64 * dt,
+                        end_reason,
+                        lap_time_s: n as f64 * dt,
+                    });
+                    let pos = |k: usize| states[trace.input_row.get(k).copied().unwrap_or(0)].p;
+                    let ok = laps_completed >= 1;
+                    constraints.push(ConstraintResult {
+                        constraint: "endurance_laps",
+                        unit: "laps",
+                        sense: "min",
+                        value: laps,
+                        limit: 1.0,
+                        margin: laps - 1.0,
+                        t_s: end_k as f64 * dt,
+                        position_m: pos(end_k.saturating_sub(1)),
+                        satisfied: ok,
+                        first_violation_t_s: (!ok).then_some(end_k as f64 * dt),
+                        violating_steps: u64::from(!ok),
+                    });
+                } else {
+                    let (first, thrust) = rayon::join(
+                        || {
+                            [
+                                ctx.battery_voltage(&summary),
+                                ctx.soc_reserve(&summary),
+                                ctx.mission_complete(&summary, n),
+                                ctx.esc_duty(),
+                            ]
+                        },
+                        || ctx.rotor_thrust_max(),
+                    );
+                    constraints.extend(first);
+                    constraints.push(thrust);
+                }
+                Ok((summary, trace, thrust_max_n, constraints, endurance))
+            },
+            || {
+                // One pass per series; `col` sizes each column once (a flattened iterator
+                // does not know its length).
+                fn col<T>(n: usize, it: impl Iterator<Item = T>) -> Vec<T> {
+                    let mut v = Vec::with_capacity(n);
+                    v.extend(it);
+                    v
+                }
+                let t_s: Vec<f64> = col(n, (0..n).map(|k| k as f64 * dt));
+                let position_m: Vec<Vec3> = col(n, states.iter().map(|st| st.p));
+                let speed_mps: Vec<f64> = col(n, states.iter().map(|st| v3::norm(st.v)));
+                let accel_mps2: Vec<f64> = col(n, states.iter().map(|st| v3::norm(st.a)));
+                let path_length_m: f64 = states
+                    .windows(2)
+                    .map(|w| v3::norm(v3::sub(w[1].p, w[0].p)))
+                    .sum();
+                let ks = KinematicScan {
+                    samples: ctx_samples,
+                };
+                let kinematic = [
+                    ks.rotor_thrust_min(),
+                    ks.kinematic("tilt", "deg", &tilt_deg, limits.max_tilt_deg, 0.0),
+                    ks.kinematic(
+                        "speed",
+                        "m/s",
+                        &speed_mps,
+                        limits.max_speed_mps,
+                        KINEMATIC_TOLERANCE,
+                    ),
+                    ks.kinematic(
+                        "acceleration",
+                        "m/s²",
+                        &accel_mps2,
+                        limits.max_accel_mps2,
+                        KINEMATIC_TOLERANCE,
+                    ),
+                ];
+                (
+                    (t_s, position_m, speed_mps, accel_mps2),
+                    path_length_m,
+                    kinematic,
+                )
+            },
+        );
     let (summary, trace, thrust_max_n, mut constraints, endurance) = energy_side?;
+    let samples = Samples {
+        t_s,
+        position_m,
+        speed_mps,
+        accel_mps2,
+        tilt_deg,
+        thrust_n,
+        rotor_thrust_n,
+        omega_rad_s,
+        torque_nm,
+        attitude_ok,
+    };
     constraints.extend(kinematic);
     let feasible = constraints.iter().all(|c| c.satisfied);
     Ok(CheckResult {
@@ -1267,20 +1392,11 @@ struct SampleView<'a> {
     dt: f64,
 }
 
-/// The chain's outputs, in their chunks of [`CHUNK`] samples.
+/// The chain's outputs the constraint evaluators read.
 #[derive(Clone, Copy)]
-struct Outs<'a>(&'a [Vec<SampleOut>]);
-
-impl<'a> Outs<'a> {
-    /// Output of sample `k`.
-    #[inline]
-    fn get(&self, k: usize) -> &'a SampleOut {
-        &self.0[k / CHUNK][k % CHUNK]
-    }
-    /// All outputs in sample order.
-    fn iter(&self) -> impl Iterator<Item = &'a SampleOut> + 'a {
-        self.0.iter().flatten()
-    }
+struct Outs<'a> {
+    rotor_thrust_n: &'a [[f64; 4]],
+    attitude_ok: &'a [bool],
 }
 
 impl SampleView<'_> {
@@ -1313,13 +1429,9 @@ struct KinematicScan<'a> {
 impl KinematicScan<'_> {
     fn rotor_thrust_min(&self) -> ConstraintResult {
         let mut w = Worst::new();
-        for (i, o) in self.samples.outs.iter().enumerate() {
-            let t = o
-                .rotor_thrust_n
-                .iter()
-                .copied()
-                .fold(f64::INFINITY, f64::min);
-            let ok = o.attitude_ok;
+        let outs = self.samples.outs;
+        for (i, (rt, &ok)) in outs.rotor_thrust_n.iter().zip(outs.attitude_ok).enumerate() {
+            let t = rt.iter().copied().fold(f64::INFINITY, f64::min);
             // No attitude (free fall, heading singular) counts as an infeasible wrench.
             let m = if ok { t } else { t.min(0.0) };
             w.see(i, t, 0.0, m, t < 0.0 || !ok);
@@ -1538,11 +1650,7 @@ impl Ctx<'_> {
     fn rotor_thrust_max(&self) -> ConstraintResult {
         let mut w = Worst::new();
         for (k, &tmax) in self.thrust_max_n.iter().enumerate() {
-            let t = self
-                .samples
-                .outs
-                .get(self.row(k))
-                .rotor_thrust_n
+            let t = self.samples.outs.rotor_thrust_n[self.row(k)]
                 .iter()
                 .copied()
                 .fold(f64::NEG_INFINITY, f64::max);
@@ -1559,11 +1667,7 @@ impl Ctx<'_> {
             if self.trace.duty.iter().any(|c| c[k] > lim) {
                 return Some((k, "esc_saturation"));
             }
-            let t = self
-                .samples
-                .outs
-                .get(self.row(k))
-                .rotor_thrust_n
+            let t = self.samples.outs.rotor_thrust_n[self.row(k)]
                 .iter()
                 .copied()
                 .fold(f64::NEG_INFINITY, f64::max);

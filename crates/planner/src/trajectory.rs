@@ -605,29 +605,37 @@ impl Trajectory {
     /// walking the segments forward while the times increase (a search only when
     /// they go back).
     pub fn eval_times_into(&self, times_s: impl IntoIterator<Item = f64>, out: &mut Vec<State>) {
-        let dur = self.duration();
-        let n_seg = self.segments.len();
         let mut seg = None;
         for raw in times_s {
-            let t = if raw.is_nan() {
-                0.0
-            } else {
-                raw.clamp(0.0, dur)
-            };
-            // Same segment as `segment_index` (a boundary belongs to the later one).
-            let i = match seg {
-                Some(i) if self.knots_s[i] <= t => {
-                    let mut i = i;
-                    while i + 1 < n_seg && self.knots_s[i + 1] <= t {
-                        i += 1;
-                    }
-                    i
-                }
-                _ => self.segment_index(t),
-            };
-            seg = Some(i);
-            out.push(self.eval_in_segment(i, t));
+            out.push(self.eval_hinted(raw, &mut seg));
         }
+    }
+
+    /// State at `t_s` (clamped to `[0, duration]`, NaN as 0): the same value as
+    /// [`Self::eval`], with the segment search started from `seg`, the segment of the
+    /// previous call (a forward walk when the time has not gone back; `None`: a
+    /// search), which it updates.
+    #[inline]
+    pub fn eval_hinted(&self, t_s: f64, seg: &mut Option<usize>) -> State {
+        let t = if t_s.is_nan() {
+            0.0
+        } else {
+            t_s.clamp(0.0, self.duration())
+        };
+        let n_seg = self.segments.len();
+        // Same segment as `segment_index` (a boundary belongs to the later one).
+        let i = match *seg {
+            Some(i) if i < n_seg && self.knots_s[i] <= t => {
+                let mut i = i;
+                while i + 1 < n_seg && self.knots_s[i + 1] <= t {
+                    i += 1;
+                }
+                i
+            }
+            _ => self.segment_index(t),
+        };
+        *seg = Some(i);
+        self.eval_in_segment(i, t)
     }
 
     /// State (p, v, a, j, snap) at time `t_s`, clamped to `[0, duration]`.
