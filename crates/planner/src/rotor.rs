@@ -237,6 +237,13 @@ impl RotorModel {
                 return Err(RotorError::InvalidParameter { name, value });
             }
         }
+        // κ's ℓ range must be ordered (it is a clamp range).
+        if self.kappa_log_range[0] > self.kappa_log_range[1] {
+            return Err(RotorError::InvalidParameter {
+                name: "kappa_log_range",
+                value: self.kappa_log_range[0],
+            });
+        }
         Ok(())
     }
 
@@ -878,13 +885,14 @@ impl RotorKernel {
         } else {
             let [lo, hi] = m.kappa_log_range;
             let ln = fast_ln_x4(thrust_n);
+            // lo ≤ hi: `RotorKernel::new` validated the model.
             let mut kappa = [0.0; 4];
             for l in 0..4 {
-                let x = if thrust_n[l] > 0.0 {
-                    (ln[l] - self.ln_ref).clamp(lo, hi)
-                } else {
-                    lo
-                };
+                // `clamp` written out (the same comparisons), as selects.
+                let c = ln[l] - self.ln_ref;
+                let c = if c < lo { lo } else { c };
+                let c = if c > hi { hi } else { c };
+                let x = if thrust_n[l] > 0.0 { c } else { lo };
                 kappa[l] = m.kappa0 + x * (m.kappa1 + x * m.kappa2);
             }
             kappa
@@ -895,11 +903,8 @@ impl RotorKernel {
             let induced = kappa[l] * thrust_n[l] * (v_perp_mps[l] + v_i[l]).max(0.0);
             let profile = self.profile * tip * (tip * tip + m.k_mu * v_par_mps[l] * v_par_mps[l]);
             let power = induced + profile;
-            torque[l] = if omega[l] > 0.0 {
-                power / omega[l]
-            } else {
-                0.0
-            };
+            let q = power / omega[l];
+            torque[l] = if omega[l] > 0.0 { q } else { 0.0 };
         }
         (omega, torque, v_i)
     }
@@ -1007,58 +1012,43 @@ pub fn glauert_induced_velocity_x4(
             };
         tol[l] = 1e-13 * vh[l];
     }
+    // Branch-free per lane (selects, so that the loop compiles to packed arithmetic):
+    // a lane that has stopped keeps `out` and stays stopped; the others take the
+    // scalar loop's step.
     let mut done = [false; 4];
     let mut out = [0.0; 4];
     for _ in 0..60 {
-        let mut w = [0.0; 4];
-        let mut s2 = [0.0; 4];
-        let mut s = [0.0; 4];
-        let mut f = [0.0; 4];
-        let mut den = [0.0; 4];
-        let mut step = [0.0; 4];
-        let mut next = [0.0; 4];
-        let mut bound = [0.0; 4];
         for l in 0..4 {
-            w[l] = v_perp_mps[l] + v[l];
-            s2[l] = vpar2[l] + w[l] * w[l];
-            s[l] = s2[l].sqrt();
-            f[l] = v[l] * s[l] - vh2[l];
-            den[l] = s2[l] + v[l] * w[l];
-            let q = 1.0 / den[l];
-            step[l] = f[l] * s[l] * q;
-            next[l] = (v[l] - step[l]).max(v_lo[l]).min(cap[l]);
-            bound[l] = 2.0 * (2.0 * s[l] + v[l]) * step[l] * step[l] * q;
-        }
-        for l in 0..4 {
-            if done[l] {
-                continue;
-            }
-            if f[l] == 0.0 || (f[l] < 0.0 && !from_below[l]) {
-                out[l] = v[l];
-                done[l] = true;
-                continue;
-            }
+            let v_l = v[l];
+            let w = v_perp_mps[l] + v_l;
+            let s2 = vpar2[l] + w * w;
+            let s = s2.sqrt();
+            let f = v_l * s - vh2[l];
+            let den = s2 + v_l * w;
+            let q = 1.0 / den;
+            let step = f * s * q;
+            let next = (v_l - step).max(v_lo[l]).min(cap[l]);
+            let bound = 2.0 * (2.0 * s + v_l) * step * step * q;
+            // The scalar loop's exits, in its order: the value is already the root (or
+            // above it after a step from below), g' is not positive, the step is
+            // certified.
+            let at_root = f == 0.0 || (f < 0.0 && !from_below[l]);
+            let flat = den.is_nan() || den <= 0.0;
+            let certified = step.abs() <= tol[l] || bound <= tol[l] || next == v_l;
+            let stop = at_root || flat || certified;
+            let value = if at_root || flat { v_l } else { next };
+            let active = !done[l];
+            out[l] = if active && stop { value } else { out[l] };
+            v[l] = if active && !stop { next } else { v_l };
+            done[l] = done[l] || stop;
             from_below[l] = false;
-            if den[l].is_nan() || den[l] <= 0.0 {
-                out[l] = v[l];
-                done[l] = true;
-                continue;
-            }
-            if step[l].abs() <= tol[l] || bound[l] <= tol[l] || next[l] == v[l] {
-                out[l] = next[l];
-                done[l] = true;
-                continue;
-            }
-            v[l] = next[l];
         }
-        if done.iter().all(|&d| d) {
+        if done[0] && done[1] && done[2] && done[3] {
             return out;
         }
     }
     for l in 0..4 {
-        if !done[l] {
-            out[l] = v[l];
-        }
+        out[l] = if done[l] { out[l] } else { v[l] };
     }
     out
 }
