@@ -679,35 +679,59 @@ impl ThrustLimit {
     }
 }
 
-/// Yaw ψ, ψ̇, ψ̈ per sample.
-fn yaw_series(mission: &Mission, states: &[State]) -> Vec<[f64; 3]> {
-    let psi0 = mission.file.yaw_deg.to_radians();
-    match mission.file.yaw {
-        YawMode::Constant => vec![[psi0, 0.0, 0.0]; states.len()],
-        YawMode::AlongVelocity => {
-            let vmin2 = YAW_MIN_SPEED_MPS * YAW_MIN_SPEED_MPS;
-            let h2 = |s: &State| s.v[0] * s.v[0] + s.v[1] * s.v[1];
-            let mut hold = states
+/// Yaw ψ, ψ̇, ψ̈ sample by sample from any sample on (so that each task of the chain
+/// makes its own): constant, or along the horizontal velocity, holding the last
+/// heading below [`YAW_MIN_SPEED_MPS`] (before the first such heading, the first one).
+#[derive(Debug, Clone, Copy)]
+struct YawGen {
+    along: bool,
+    psi0: f64,
+    hold: f64,
+}
+
+impl YawGen {
+    #[inline]
+    fn h2(s: &State) -> f64 {
+        s.v[0] * s.v[0] + s.v[1] * s.v[1]
+    }
+
+    /// The generator for samples `k0..` of `states`: the heading held at `k0` is that
+    /// of the last sample before it fast enough to have one, else of the first.
+    fn starting_at(mission: &Mission, states: &[State], k0: usize) -> Self {
+        let psi0 = mission.file.yaw_deg.to_radians();
+        let along = mission.file.yaw == YawMode::AlongVelocity;
+        let vmin2 = YAW_MIN_SPEED_MPS * YAW_MIN_SPEED_MPS;
+        let heading = |s: &State| s.v[1].atan2(s.v[0]);
+        let hold = if along {
+            states[..k0]
                 .iter()
-                .find(|s| h2(s) >= vmin2)
-                .map_or(psi0, |s| s.v[1].atan2(s.v[0]));
-            states
-                .iter()
-                .map(|s| {
-                    let q = h2(s);
-                    if q < vmin2 {
-                        return [hold, 0.0, 0.0];
-                    }
-                    let (vx, vy, ax, ay, jx, jy) = (s.v[0], s.v[1], s.a[0], s.a[1], s.j[0], s.j[1]);
-                    let psi = vy.atan2(vx);
-                    let num = vx * ay - vy * ax;
-                    let dnum = vx * jy - vy * jx;
-                    let dq = 2.0 * (vx * ax + vy * ay);
-                    hold = psi;
-                    [psi, num / q, (dnum * q - num * dq) / (q * q)]
-                })
-                .collect()
+                .rev()
+                .find(|s| Self::h2(s) >= vmin2)
+                .or_else(|| states[k0..].iter().find(|s| Self::h2(s) >= vmin2))
+                .map_or(psi0, heading)
+        } else {
+            psi0
+        };
+        Self { along, psi0, hold }
+    }
+
+    /// ψ, ψ̇, ψ̈ of the next sample `s`.
+    #[inline]
+    fn next(&mut self, s: &State) -> [f64; 3] {
+        if !self.along {
+            return [self.psi0, 0.0, 0.0];
         }
+        let q = Self::h2(s);
+        if q < YAW_MIN_SPEED_MPS * YAW_MIN_SPEED_MPS {
+            return [self.hold, 0.0, 0.0];
+        }
+        let (vx, vy, ax, ay, jx, jy) = (s.v[0], s.v[1], s.a[0], s.a[1], s.j[0], s.j[1]);
+        let psi = vy.atan2(vx);
+        let num = vx * ay - vy * ax;
+        let dnum = vx * jy - vy * jx;
+        let dq = 2.0 * (vx * ax + vy * ay);
+        self.hold = psi;
+        [psi, num / q, (dnum * q - num * dq) / (q * q)]
     }
 }
 
@@ -940,7 +964,7 @@ impl Chain {
     fn chunk(
         &self,
         states: &[State],
-        yaw: &[[f64; 3]],
+        yaw0: YawGen,
         k0: usize,
         dt: f64,
         cols: ChainCols<'_>,
@@ -949,10 +973,10 @@ impl Chain {
         {
             if std::is_x86_feature_detected!("avx") {
                 // SAFETY: the CPU has AVX, checked just above.
-                return unsafe { self.chunk_avx(states, yaw, k0, dt, cols) };
+                return unsafe { self.chunk_avx(states, yaw0, k0, dt, cols) };
             }
         }
-        self.chunk_lanes(states, yaw, k0, dt, cols)
+        self.chunk_lanes(states, yaw0, k0, dt, cols)
     }
 
     /// [`Self::chunk_lanes`] compiled with AVX enabled (4-lane packed arithmetic; no
@@ -962,19 +986,19 @@ impl Chain {
     fn chunk_avx(
         &self,
         states: &[State],
-        yaw: &[[f64; 3]],
+        yaw0: YawGen,
         k0: usize,
         dt: f64,
         cols: ChainCols<'_>,
     ) -> Result<(), CheckError> {
-        self.chunk_lanes(states, yaw, k0, dt, cols)
+        self.chunk_lanes(states, yaw0, k0, dt, cols)
     }
 
     #[inline(always)]
     fn chunk_lanes(
         &self,
         states: &[State],
-        yaw: &[[f64; 3]],
+        yaw0: YawGen,
         k0: usize,
         dt: f64,
         mut cols: ChainCols<'_>,
@@ -983,16 +1007,18 @@ impl Chain {
         /// Samples per block: the flatness of a block's new samples is evaluated
         /// first (four at a time), then the block's outputs in order.
         const B: usize = 64;
-        let flat = |k: usize| FlatState {
+        let flat = |k: usize, yaw: [f64; 3]| FlatState {
             pos_m: states[k].p,
             vel_m_s: states[k].v,
             acc_m_s2: states[k].a,
             jerk_m_s3: states[k].j,
             snap_m_s4: states[k].s,
-            yaw_rad: yaw[k][0],
-            yaw_rate_rad_s: yaw[k][1],
-            yaw_acc_rad_s2: yaw[k][2],
+            yaw_rad: yaw[0],
+            yaw_rate_rad_s: yaw[1],
+            yaw_acc_rad_s2: yaw[2],
         };
+        let mut yaw_gen = yaw0;
+        let mut yaw_prev = [0.0; 3];
         let mut last = SampleOut::default();
         // Induced velocities of the chunk's previous sample: the start of the next
         // solve (same root to 1e-13; chunks are fixed, so results do not depend on
@@ -1003,16 +1029,23 @@ impl Chain {
         while k < end {
             let stop = (k + B).min(end);
             let mut idx = [0usize; B];
+            let mut yaws = [[0.0; 3]; B];
             let mut nn = 0;
             for j in k..stop {
-                if j == k0 || !(same_dynamics(&states[j - 1], &states[j]) && yaw[j - 1] == yaw[j]) {
+                let yaw = yaw_gen.next(&states[j]);
+                if j == k0 || !(same_dynamics(&states[j - 1], &states[j]) && yaw_prev == yaw) {
                     idx[nn] = j;
+                    yaws[nn] = yaw;
                     nn += 1;
                 }
+                yaw_prev = yaw;
             }
             let mut cores: [Option<FlatCore>; B] = [None; B];
             for g in (0..nn).step_by(L) {
-                let at = |l: usize| flat(idx[(g + l).min(nn - 1)]);
+                let at = |l: usize| {
+                    let i = (g + l).min(nn - 1);
+                    flat(idx[i], yaws[i])
+                };
                 let fs: [FlatState; L] = [at(0), at(1), at(2), at(3)];
                 let r = flat_core_x4(&fs, &self.airframe, &self.env);
                 for (l, c) in r.into_iter().enumerate() {
@@ -1027,7 +1060,7 @@ impl Chain {
                     let t_s = j as f64 * dt;
                     let o = match &cores[c] {
                         Some(core) => self.finish(t_s, &states[j], core, &mut warm)?,
-                        None => self.sample(t_s, &states[j], yaw[j], &mut warm)?,
+                        None => self.sample(t_s, &states[j], yaws[c], &mut warm)?,
                     };
                     c += 1;
                     o
@@ -1112,8 +1145,7 @@ pub fn evaluate_states(
             reason: e.to_string(),
         })?;
 
-    // 2: yaw.
-    let yaw = yaw_series(mission, states);
+    // 2: yaw, made by each task of the chain for its samples (`YawGen`).
     // 3–6: flatness, mixer, rotors.
     check_airframe_env(&airframe, &env).map_err(|e| CheckError::Model {
         t_s: 0.0,
@@ -1168,7 +1200,8 @@ pub fn evaluate_states(
                 omega_rows: omr,
                 torque_rows: tqr,
             };
-            chain.chunk(states, &yaw, c * CHUNK, dt, cols)
+            let yaw0 = YawGen::starting_at(mission, states, c * CHUNK);
+            chain.chunk(states, yaw0, c * CHUNK, dt, cols)
         })
         .collect();
     // The first failing sample's error, whatever the scheduling.
