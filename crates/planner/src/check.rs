@@ -1055,12 +1055,12 @@ impl Chain {
                 }
             }
             let mut c = 0;
-            for j in k..stop {
+            for (j, st) in states.iter().enumerate().take(stop).skip(k) {
                 let o = if c < nn && idx[c] == j {
                     let t_s = j as f64 * dt;
                     let o = match &cores[c] {
-                        Some(core) => self.finish(t_s, &states[j], core, &mut warm)?,
-                        None => self.sample(t_s, &states[j], yaws[c], &mut warm)?,
+                        Some(core) => self.finish(t_s, st, core, &mut warm)?,
+                        None => self.sample(t_s, st, yaws[c], &mut warm)?,
                     };
                     c += 1;
                     o

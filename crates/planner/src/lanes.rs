@@ -271,8 +271,8 @@ pub(crate) fn flat_core_x4(
 
     let mut sn = F4::splat(0.0);
     let mut cs = F4::splat(0.0);
-    for l in 0..L {
-        (sn.0[l], cs.0[l]) = states[l].yaw_rad.sin_cos();
+    for (l, s) in states.iter().enumerate() {
+        (sn.0[l], cs.0[l]) = s.yaw_rad.sin_cos();
     }
     let mut w = F4::splat(0.0);
     let mut wd = F4::splat(0.0);
