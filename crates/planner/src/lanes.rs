@@ -199,16 +199,18 @@ pub(crate) fn flat_core_x4(
     airframe: &Airframe,
     env: &Environment,
 ) -> [Option<FlatCore>; L] {
-    let mut bad: [bool; L] = std::array::from_fn(|l| {
-        let s = &states[l];
-        !(s.vel_m_s
-            .iter()
-            .chain(&s.acc_m_s2)
-            .chain(&s.jerk_m_s3)
-            .chain(&s.snap_m_s4)
-            .chain(&[s.yaw_rad, s.yaw_rate_rad_s, s.yaw_acc_rad_s2])
-            .all(|x| x.is_finite()))
-    });
+    let mut bad = [false; L];
+    for (b, s) in bad.iter_mut().zip(states) {
+        let mut finite =
+            s.yaw_rad.is_finite() && s.yaw_rate_rad_s.is_finite() && s.yaw_acc_rad_s2.is_finite();
+        for c in 0..3 {
+            finite &= s.vel_m_s[c].is_finite()
+                && s.acc_m_s2[c].is_finite()
+                && s.jerk_m_s3[c].is_finite()
+                && s.snap_m_s4[c].is_finite();
+        }
+        *b = !finite;
+    }
     let mut vel = [F4::splat(0.0); 3];
     let mut acc = vel;
     let mut jerk = vel;
@@ -329,7 +331,7 @@ pub(crate) fn flat_core_x4(
         bad[l] |= b_ff[l] || a_ff[l] || y_sing[l] || x_sing[l] || t_ff[l];
     }
     let lane = |v: V, l: usize| -> [f64; 3] { [v[0].0[l], v[1].0[l], v[2].0[l]] };
-    std::array::from_fn(|l| {
+    let out = |l: usize| {
         if bad[l] {
             return None;
         }
@@ -346,7 +348,8 @@ pub(crate) fn flat_core_x4(
             body_ang_acc_rad_s2: lane(ang_acc, l),
             torque_nm: lane(torque, l),
         })
-    })
+    };
+    [out(0), out(1), out(2), out(3)]
 }
 
 #[cfg(test)]
