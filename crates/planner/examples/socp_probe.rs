@@ -30,6 +30,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ..ProfileParams::new(0.752)
     };
     params.solver.verbose = std::env::var_os("PROFILE_VERBOSE").is_some();
+    if let Some(t) = std::env::var_os("SOCP_TOL") {
+        params.solver.tol = t.to_string_lossy().parse()?;
+    }
     let grid = PathGrid::new(&traj, n);
     let k = KinematicSocp::new(&grid, &params)?;
     println!(
@@ -107,7 +110,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let dt = t0.elapsed().as_secs_f64();
         best = best.min(dt);
         println!(
-            "T = {:.6} s, objective {:.6}, {} IPM iterations, Clarabel {:.2} ms, total {:.2} ms",
+            "T = {:.9} s, objective {:.9}, {} IPM iterations, Clarabel {:.2} ms, total {:.2} ms",
             prof.total_time_s,
             sol.objective,
             sol.iterations,
@@ -116,5 +119,46 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     println!("best of {reps}: {:.2} ms", 1e3 * best);
+    if std::env::var_os("SOCP_ANALYSE").is_some() {
+        analyse(&grid, &params)?;
+    }
+    Ok(())
+}
+
+/// Active constraints at the time-optimal solution and points where the tilt limit is
+/// implied by the speed and acceleration limits (development aid).
+fn analyse(grid: &PathGrid, params: &ProfileParams) -> Result<(), Box<dyn std::error::Error>> {
+    let (prof, _) = time_optimal_with(grid, params)?;
+    let (m, dd) = (params.mass_kg, params.drag_kg_per_m);
+    let mg = m * GRAVITY_M_S2;
+    let (vmax, amax, th) = (15.0f64, 5.0f64, 35f64.to_radians());
+    let ni = prof.a_mps2.len();
+    let (mut act_v, mut act_a, mut act_t, mut implied, mut vimp) = (0, 0, 0, 0, 0);
+    for k in 0..grid.s_m.len() {
+        let a = prof.a_mps2[k.min(ni - 1)];
+        let b = prof.b[k];
+        let rp = grid.tangent[k];
+        let rpp = grid.curvature_per_m[k];
+        let acc: Vec<f64> = (0..3).map(|i| rp[i] * a + rpp[i] * b).collect();
+        let an = acc.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let t: Vec<f64> = (0..3)
+            .map(|i| m * acc[i] + dd * b * rp[i] + if i == 2 { mg } else { 0.0 })
+            .collect();
+        let tilt = t[0].hypot(t[1]) / t[2];
+        let kap = {
+            let rho = rp.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let al = (0..3).map(|i| rp[i] * rpp[i]).sum::<f64>() / rho;
+            (0..3).map(|i| (rpp[i] - al * rp[i] / rho).powi(2)).sum::<f64>().sqrt()
+        };
+        let bmax = (vmax * vmax).min(amax / kap);
+        if amax / kap <= vmax * vmax { vimp += 1; }
+        let ok = |p: [f64; 3]| p[2] * th.sin() - p[0].hypot(p[1]) * th.cos() >= m * amax * (1.0 + 1e-6);
+        let p2 = [dd * bmax * rp[0], dd * bmax * rp[1], mg + dd * bmax * rp[2]];
+        if ok([0.0, 0.0, mg]) && ok(p2) { implied += 1; }
+        act_v += (b >= vmax * vmax * (1.0 - 1e-4)) as usize;
+        act_a += (an >= amax * (1.0 - 1e-4)) as usize;
+        act_t += (tilt >= th.tan() * (1.0 - 1e-4)) as usize;
+    }
+    println!("active: speed {act_v}, accel {act_a}, tilt {act_t}; tilt implied at {implied}, speed implied by curvature at {vimp}");
     Ok(())
 }

@@ -132,6 +132,10 @@ impl KinematicSocp {
         // Speed limit.
         if let Some(vmax) = params.v_max_mps {
             for k in 0..np {
+                // Implied by the acceleration cone at k (κ_k b_k ≤ a_max ≤ κ_k v_max²).
+                if speed_implied(params, path.tangent[k], path.curvature_per_m[k]) {
+                    continue;
+                }
                 p.add_le(
                     &[(b0 + k, 1.0)],
                     vmax * vmax,
@@ -140,8 +144,23 @@ impl KinematicSocp {
             }
         }
         // Time epigraph.
+        // Where b_k is fixed (the boundary points and rest points) the cone c_k² ≤ b_k
+        // would have no interior (b_k = 0 pins it to its apex); c_k = √b_k is fixed
+        // instead (an equality row), which leaves the optimal c, d and T unchanged.
+        let mut fixed_b: Vec<(usize, f64)> = vec![
+            (0, params.v_start_mps * params.v_start_mps),
+            (ni, params.v_end_mps * params.v_end_mps),
+        ];
+        fixed_b.extend(path.rest_points.iter().map(|&k| (k, 0.0)));
         for k in 0..np {
             let (b, c) = (b0 + k, c0 + k);
+            if let Some(&(_, bk)) = fixed_b.iter().find(|e| e.0 == k) {
+                p.add_eq(
+                    (&[(c, 1.0)], -bk.sqrt()),
+                    RowTag::at(ConstraintKind::TimeEpigraph, k),
+                );
+                continue;
+            }
             p.add_soc(
                 &[(&[(b, 1.0)], 1.0), (&[(c, 2.0)], 0.0), (&[(b, 1.0)], -1.0)],
                 RowTag::at(ConstraintKind::TimeEpigraph, k),
@@ -160,12 +179,13 @@ impl KinematicSocp {
         }
         // Point-wise limits (see `EvaluationPoints`). A limit implied by the others on
         // every point is left out (exact: the feasible set does not change).
-        let implied = ImpliedLimits::of(params);
-        let tan_tilt = params.tilt_max_rad.map(f64::tan).filter(|_| !implied.tilt);
-        let thrust_max = params.thrust_max_n.filter(|_| !implied.thrust);
+        let global = ImpliedLimits::of(params);
         for k in 0..np {
             let rp = path.tangent[k];
             let rpp = path.curvature_per_m[k];
+            let implied = global.or_at_point(params, rp, rpp);
+            let tan_tilt = params.tilt_max_rad.map(f64::tan).filter(|_| !implied.tilt);
+            let thrust_max = params.thrust_max_n.filter(|_| !implied.thrust);
             let intervals = match params.evaluation {
                 EvaluationPoints::IntervalEnds => [k.checked_sub(1), (k < ni).then_some(k)],
                 EvaluationPoints::IntervalStarts => [Some(k.min(ni - 1)), None],
@@ -320,6 +340,112 @@ struct ImpliedLimits {
 }
 
 impl ImpliedLimits {
+    /// `self` (the path-independent check) or the per-point check [`Self::at_point`].
+    fn or_at_point(self, params: &ProfileParams, rp: [f64; 3], rpp: [f64; 3]) -> Self {
+        let needs_tilt = params.tilt_max_rad.is_some() && !self.tilt;
+        let needs_thrust = params.thrust_max_n.is_some() && !self.thrust;
+        if !(needs_tilt || needs_thrust) {
+            return self;
+        }
+        let at = Self::at_point(params, rp, rpp);
+        Self {
+            tilt: self.tilt || at.tilt,
+            thrust: self.thrust || at.thrust,
+        }
+    }
+
+    /// Per-point check: the tilt / thrust limit at a grid point with tangent `r′` and
+    /// `r″` holds for every `(a, b)` that the acceleration cone
+    /// `‖r′a + r″b‖ ≤ a_max` and `0 ≤ b ≤ v_max²` allow there (the same `(a_j, b_k)`
+    /// pair enters all three cones), so leaving it out does not change the feasible set.
+    ///
+    /// With `u = r′/ρ`, `α = u·r″`, `κ = ‖r″ − αu‖` and `x = (ρa + αb)/a_max`, the
+    /// thrust is affine in `(x, b)`: `t = m g e_z + U x + V b`, `U = m a_max u`,
+    /// `V = m(r″ − αu) + D r′`, and the allowed set is `x² + (κb/a_max)² ≤ 1`,
+    /// `0 ≤ b ≤ v_max²`. Both limits are convex in `t` (`cos θ‖t_xy‖ − sin θ t_z ≤ 0`,
+    /// `‖t‖ ≤ T_max`), so their maximum over any polygon containing the allowed set is
+    /// at a vertex. Two polygons are tried: the box `|x| ≤ 1`, `0 ≤ b ≤ v_max²`, and
+    /// (κ > 0) the half-disk in `(x, y = κb/a_max)` circumscribed by a 32-gon and cut at
+    /// `y = κv_max²/a_max`. A limit counts as implied when it holds at every vertex with
+    /// a margin of 1e-9·m g.
+    fn at_point(params: &ProfileParams, rp: [f64; 3], rpp: [f64; 3]) -> Self {
+        let Some(amax) = params.a_max_mps2 else {
+            return Self::default();
+        };
+        let bv = params.v_max_mps.map_or(f64::INFINITY, |v| v * v);
+        let m = params.mass_kg;
+        let mg = m * GRAVITY_M_S2;
+        let rho = norm3(rp);
+        if !(rho > 0.0) {
+            return Self::default();
+        }
+        let u = rp.map(|x| x / rho);
+        let alpha = u[0] * rpp[0] + u[1] * rpp[1] + u[2] * rpp[2];
+        let nrm = [0, 1, 2].map(|i| rpp[i] - alpha * u[i]);
+        let kappa = norm3(nrm);
+        let uu = u.map(|x| m * amax * x);
+        let vv = [0, 1, 2].map(|i| m * nrm[i] + params.drag_kg_per_m * rp[i]);
+        let thrust_at = |x: f64, b: f64| [0, 1, 2].map(|i| uu[i] * x + vv[i] * b);
+        let margin = 1e-9 * mg;
+        let tilt = params.tilt_max_rad.map(|th| {
+            let (sn, cs) = th.sin_cos();
+            move |t: [f64; 3]| cs * t[0].hypot(t[1]) - sn * (t[2] + mg) <= -margin
+        });
+        let thrust = params.thrust_max_n.map(|tmax| {
+            move |t: [f64; 3]| t[0].hypot(t[1]).hypot(t[2] + mg) <= tmax - margin
+        });
+        // Vertices of the box, then of the clipped 32-gon around the half-disk.
+        let mut vertices: Vec<(f64, f64)> = Vec::with_capacity(40);
+        let all_hold = |vertices: &[(f64, f64)]| {
+            let ok = |f: &dyn Fn([f64; 3]) -> bool| {
+                vertices.iter().all(|&(x, b)| f(thrust_at(x, b)))
+            };
+            Self {
+                tilt: tilt.as_ref().is_some_and(|f| ok(f)),
+                thrust: thrust.as_ref().is_some_and(|f| ok(f)),
+            }
+        };
+        let mut best = Self::default();
+        if bv.is_finite() {
+            vertices.extend([(-1.0, 0.0), (1.0, 0.0), (-1.0, bv), (1.0, bv)]);
+            best = all_hold(&vertices);
+        }
+        if (best.tilt || tilt.is_none()) && (best.thrust || thrust.is_none()) {
+            return best;
+        }
+        if kappa > 1e-12 * rho.max(1.0) {
+            const SIDES: usize = 32;
+            let r = 1.0 / (std::f64::consts::PI / (2.0 * SIDES as f64)).cos();
+            let y1 = kappa * bv / amax;
+            let pts: Vec<(f64, f64)> = (0..=SIDES)
+                .map(|i| {
+                    let psi = std::f64::consts::PI * i as f64 / SIDES as f64;
+                    (r * psi.cos(), if i == SIDES { 0.0 } else { r * psi.sin() })
+                })
+                .collect();
+            vertices.clear();
+            for w in pts.windows(2) {
+                let ((x0, y0), (x1, yy1)) = (w[0], w[1]);
+                if y0 <= y1 {
+                    vertices.push((x0, y0));
+                }
+                if (y0 - y1) * (yy1 - y1) < 0.0 {
+                    let f = (y1 - y0) / (yy1 - y0);
+                    vertices.push((x0 + f * (x1 - x0), y1));
+                }
+            }
+            vertices.push(pts[SIDES]);
+            let scale = amax / kappa;
+            for v in &mut vertices {
+                v.1 *= scale;
+            }
+            let poly = all_hold(&vertices);
+            best.tilt |= poly.tilt;
+            best.thrust |= poly.thrust;
+        }
+        best
+    }
+
     fn of(params: &ProfileParams) -> Self {
         let (Some(amax), Some(vmax)) = (params.a_max_mps2, params.v_max_mps) else {
             return Self::default();
@@ -332,6 +458,23 @@ impl ImpliedLimits {
             tilt: params.tilt_max_rad.is_some_and(|th| r <= mg * th.sin()),
         }
     }
+}
+
+/// Euclidean norm of a 3-vector.
+fn norm3(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+/// Whether the speed limit `b_k ≤ v_max²` at a grid point is implied by its
+/// acceleration cone `‖r′a + r″b‖ ≤ a_max`, which gives `κ b ≤ a_max` (κ the
+/// curvature normal to the tangent, see [`tangential_normal`]): true when
+/// `a_max ≤ κ v_max²`, with a relative margin of 1e-9.
+fn speed_implied(params: &ProfileParams, rp: [f64; 3], rpp: [f64; 3]) -> bool {
+    let (Some(amax), Some(vmax)) = (params.a_max_mps2, params.v_max_mps) else {
+        return false;
+    };
+    let (_, _, kappa) = tangential_normal(rp, rpp);
+    amax * (1.0 + 1e-9) <= kappa * vmax * vmax
 }
 
 /// The time-optimal speed profile along `path` under `params` (one SOCP, see the
