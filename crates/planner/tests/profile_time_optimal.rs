@@ -472,3 +472,92 @@ fn curved_path_meets_the_full_acceleration_norm_and_implied_limits_change_nothin
     let e = rel_err(pg_tilt.total_time_s, pg.total_time_s);
     assert!(e < 1e-6, "implied tilt limit changed T by {e:e}");
 }
+
+/// Tilt cones left out per point (`ImpliedLimits::at_point`) are only those the tilt
+/// limit cannot bind at: a brute-force scan of the allowed `(a, b)` set of every point
+/// finds where the tilt can be exceeded, and at least that many tilt cones must remain.
+/// The epigraph objective equals the profile's time (c_k fixed where b_k is).
+#[test]
+fn per_point_drops_keep_every_bindable_tilt_cone_and_objective_is_the_time() {
+    use sortie_planner::profile::time_optimal_with;
+    use sortie_planner::trajectory::{allocate_times, min_snap};
+    let wps = [
+        [0.0, 0.0, 5.0],
+        [60.0, 0.0, 5.0],
+        [60.0, 40.0, 12.0],
+        [0.0, 40.0, 8.0],
+        [-20.0, 10.0, 5.0],
+    ];
+    let times = allocate_times(&wps, 10.0, 3.0).unwrap();
+    let traj = min_snap(&wps, &times).unwrap();
+    let grid = PathGrid::new(&traj, 300);
+    let (m, dd, a_max, v_max, th) = (0.752, 0.5 * 1.225 * 0.02, 5.0, 15.0, 35f64.to_radians());
+    let params = ProfileParams {
+        v_max_mps: Some(v_max),
+        a_max_mps2: Some(a_max),
+        tilt_max_rad: Some(th),
+        drag_kg_per_m: dd,
+        ..ProfileParams::new(m)
+    };
+    let n = grid.s_m.len();
+    let mg = m * GRAVITY_M_S2;
+    // Brute force: (a, b) on a 200 × 200 grid of [−a_max − 20, a_max + 20] × [0, v_max²].
+    let mut bindable = 0;
+    for k in 0..n {
+        let (rp, rpp) = (grid.tangent[k], grid.curvature_per_m[k]);
+        let mut can_bind = false;
+        'scan: for ia in 0..=200 {
+            let a = -(a_max + 20.0) + 2.0 * (a_max + 20.0) * ia as f64 / 200.0;
+            for ib in 0..=200 {
+                let b = v_max * v_max * ib as f64 / 200.0;
+                let acc: f64 = (0..3)
+                    .map(|i| (rp[i] * a + rpp[i] * b).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                if acc > a_max {
+                    continue;
+                }
+                let t: Vec<f64> = (0..3)
+                    .map(|i| {
+                        let g = if i == 2 { mg } else { 0.0 };
+                        m * (rp[i] * a + rpp[i] * b) + dd * b * rp[i] + g
+                    })
+                    .collect();
+                if t[0].hypot(t[1]) > th.tan() * t[2] {
+                    can_bind = true;
+                    break 'scan;
+                }
+            }
+        }
+        bindable += can_bind as usize;
+    }
+    let ks = KinematicSocp::new(&grid, &params).unwrap();
+    // Second-order cones: N + 1 − 2 epigraph cones c² ≤ b (b fixed at both ends), N
+    // interval cones, N + 1 acceleration cones, the rest tilt.
+    let tilt_cones = ks.problem.n_soc() - (n - 2) - (n - 1) - n;
+    assert!(
+        tilt_cones >= bindable,
+        "{tilt_cones} tilt cones kept, tilt can bind at {bindable} points"
+    );
+    assert!(
+        tilt_cones < n,
+        "some tilt cones are implied on this path ({tilt_cones} of {n} kept)"
+    );
+    assert!(bindable > n / 2, "the scan finds bindable points ({bindable})");
+    let (prof, sol) = time_optimal_with(&grid, &params).unwrap();
+    let e = rel_err(sol.objective, prof.total_time_s);
+    assert!(e < 1e-7, "epigraph objective vs time: {e:e}");
+    // The tilt holds at every evaluation point of the solution.
+    for k in 0..n {
+        let j = k.min(n - 2);
+        let (rp, rpp) = (grid.tangent[k], grid.curvature_per_m[k]);
+        let t: Vec<f64> = (0..3)
+            .map(|i| {
+                let g = if i == 2 { mg } else { 0.0 };
+                m * (rp[i] * prof.a_mps2[j] + rpp[i] * prof.b[k]) + dd * prof.b[k] * rp[i] + g
+            })
+            .collect();
+        let tilt = t[0].hypot(t[1]).atan2(t[2]);
+        assert!(tilt <= th * (1.0 + 1e-5), "point {k}: tilt {tilt} rad");
+    }
+}
