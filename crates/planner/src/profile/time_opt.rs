@@ -20,11 +20,18 @@
 //!   (fewer variables and KKT rows for Clarabel);
 //! * boundary (zero cone): `b_0 = v_start²`, `b_N = v_end²`, and `b_k = 0` at the
 //!   path's rest points (`PathGrid::rest_points`);
-//! * speed (nonnegative cone): `b_k ≤ v_max²`;
+//! * speed (nonnegative cone): `b_k ≤ v_max²`, left out where the acceleration cone
+//!   at k implies it (`κ_k b_k ≤ a_max ≤ κ_k v_max²`, κ the curvature normal to the
+//!   tangent);
 //! * time epigraph (Lipp & Boyd 2014, Eqs. (11)–(12)): `‖(2c_k, b_k − 1)‖ ≤ b_k + 1`
 //!   (⇔ c_k² ≤ b_k) and `‖(2, c_k + c_{k+1} − d_k)‖ ≤ c_k + c_{k+1} + d_k`
 //!   (⇔ d_k (c_k + c_{k+1}) ≥ 1, both factors ≥ 0); then
-//!   `T = Σ 2Δs/(√b_k + √b_{k+1}) ≤ Σ 2Δs·d_k`, tight at the optimum;
+//!   `T = Σ 2Δs/(√b_k + √b_{k+1}) ≤ Σ 2Δs·d_k`, tight at the optimum. Where b_k is
+//!   fixed (both ends, rest points) the cone is replaced by the equality
+//!   `c_k = √b_k`: with `b_k = 0` the cone would be pinned to its apex (no strictly
+//!   feasible point), which cost the interior-point method 22 instead of 16
+//!   iterations on the 500-point benchmark and left the epigraph 2e-4 s above the
+//!   profile's time;
 //! * point-wise limits. `a_k` is the constant s̈ on `[s_k, s_{k+1}]`. With
 //!   [`EvaluationPoints::IntervalEnds`] the profile is evaluated at both ends of every
 //!   interval: at grid point k with each adjacent interval j ∈ {k−1, k}, with
@@ -39,13 +46,16 @@
 //!   - thrust (SOC, dim 4): `‖t‖ ≤ T_max`;
 //!   - upward thrust (nonnegative): `t_z ≥ 0`, only when there is no tilt limit
 //!     (the tilt cone implies it);
-//!   - a thrust or tilt limit that the speed and acceleration limits imply on every
-//!     path is left out (`ImpliedLimits`: the feasible set is the same, the SOCP a
-//!     fifth smaller per limit).
+//!   - a thrust or tilt limit that the speed and acceleration limits imply is left
+//!     out: on every path (`ImpliedLimits::of`), or at one grid point, when it holds
+//!     for every `(a, b)` the acceleration cone and the speed limit allow there
+//!     (`ImpliedLimits::at_point`, a polygon around that set). The feasible set is the
+//!     same; on the 500-point benchmark 104 of 501 tilt cones and 116 of 501 speed
+//!     rows go.
 //!
 //! Objective of [`time_optimal`]: `min Σ_k 2Δs·d_k`. The matrix is assembled once from
-//! triplets (≈ 28 nonzeros and 13 rows per grid point with acceleration and tilt
-//! limits: 4 second-order cones), no dense matrix.
+//! triplets (at most ≈ 28 nonzeros and 13 rows per grid point with acceleration and
+//! tilt limits: 4 second-order cones), no dense matrix.
 
 use super::socp::{solve_socp, RowTag, SocpProblem, Solution, SolveOptions};
 use super::{
@@ -389,10 +399,10 @@ impl ImpliedLimits {
         let margin = 1e-9 * mg;
         let tilt = params.tilt_max_rad.map(|th| {
             let (sn, cs) = th.sin_cos();
-            move |t: [f64; 3]| cs * t[0].hypot(t[1]) - sn * (t[2] + mg) <= -margin
+            move |t: [f64; 3]| cs * (t[0] * t[0] + t[1] * t[1]).sqrt() - sn * (t[2] + mg) <= -margin
         });
         let thrust = params.thrust_max_n.map(|tmax| {
-            move |t: [f64; 3]| t[0].hypot(t[1]).hypot(t[2] + mg) <= tmax - margin
+            move |t: [f64; 3]| norm3([t[0], t[1], t[2] + mg]) <= tmax - margin
         });
         // Vertices of the box, then of the clipped 32-gon around the half-disk.
         let mut vertices: Vec<(f64, f64)> = Vec::with_capacity(40);
@@ -417,12 +427,16 @@ impl ImpliedLimits {
             const SIDES: usize = 32;
             let r = 1.0 / (std::f64::consts::PI / (2.0 * SIDES as f64)).cos();
             let y1 = kappa * bv / amax;
-            let pts: Vec<(f64, f64)> = (0..=SIDES)
-                .map(|i| {
-                    let psi = std::f64::consts::PI * i as f64 / SIDES as f64;
-                    (r * psi.cos(), if i == SIDES { 0.0 } else { r * psi.sin() })
-                })
-                .collect();
+            // Vertices of the circumscribed half 32-gon (computed once).
+            static HALF_GON: std::sync::OnceLock<Vec<(f64, f64)>> = std::sync::OnceLock::new();
+            let pts = HALF_GON.get_or_init(|| {
+                (0..=SIDES)
+                    .map(|i| {
+                        let psi = std::f64::consts::PI * i as f64 / SIDES as f64;
+                        (r * psi.cos(), if i == SIDES { 0.0 } else { r * psi.sin() })
+                    })
+                    .collect()
+            });
             vertices.clear();
             for w in pts.windows(2) {
                 let ((x0, y0), (x1, yy1)) = (w[0], w[1]);
