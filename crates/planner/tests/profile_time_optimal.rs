@@ -473,13 +473,14 @@ fn curved_path_meets_the_full_acceleration_norm_and_implied_limits_change_nothin
     assert!(e < 1e-6, "implied tilt limit changed T by {e:e}");
 }
 
-/// Tilt cones left out per point (`ImpliedLimits::at_point`) are only those the tilt
-/// limit cannot bind at: a brute-force scan of the allowed `(a, b)` set of every point
-/// finds where the tilt can be exceeded, and at least that many tilt cones must remain.
-/// The epigraph objective equals the profile's time (c_k fixed where b_k is).
+/// Tilt cones left out per point (`ImpliedLimits::at_point` with the phase-plane bound
+/// on b) change nothing: the same SOCP with a tilt cone added back at every grid point
+/// (written out here from the thrust vector) has the same optimal time, and the
+/// profile meets the tilt everywhere. The epigraph objective equals the profile's
+/// time (c_k fixed where b_k is).
 #[test]
-fn per_point_drops_keep_every_bindable_tilt_cone_and_objective_is_the_time() {
-    use sortie_planner::profile::time_optimal_with;
+fn per_point_drops_change_nothing_and_objective_is_the_time() {
+    use sortie_planner::profile::{time_optimal_with, RowTag};
     use sortie_planner::trajectory::{allocate_times, min_snap};
     let wps = [
         [0.0, 0.0, 5.0],
@@ -501,52 +502,36 @@ fn per_point_drops_keep_every_bindable_tilt_cone_and_objective_is_the_time() {
     };
     let n = grid.s_m.len();
     let mg = m * GRAVITY_M_S2;
-    // Brute force: (a, b) on a 200 × 200 grid of [−a_max − 20, a_max + 20] × [0, v_max²].
-    let mut bindable = 0;
-    for k in 0..n {
-        let (rp, rpp) = (grid.tangent[k], grid.curvature_per_m[k]);
-        let mut can_bind = false;
-        'scan: for ia in 0..=200 {
-            let a = -(a_max + 20.0) + 2.0 * (a_max + 20.0) * ia as f64 / 200.0;
-            for ib in 0..=200 {
-                let b = v_max * v_max * ib as f64 / 200.0;
-                let acc: f64 = (0..3)
-                    .map(|i| (rp[i] * a + rpp[i] * b).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
-                if acc > a_max {
-                    continue;
-                }
-                let t: Vec<f64> = (0..3)
-                    .map(|i| {
-                        let g = if i == 2 { mg } else { 0.0 };
-                        m * (rp[i] * a + rpp[i] * b) + dd * b * rp[i] + g
-                    })
-                    .collect();
-                if t[0].hypot(t[1]) > th.tan() * t[2] {
-                    can_bind = true;
-                    break 'scan;
-                }
-            }
-        }
-        bindable += can_bind as usize;
-    }
-    let ks = KinematicSocp::new(&grid, &params).unwrap();
-    // Second-order cones: N + 1 − 2 epigraph cones c² ≤ b (b fixed at both ends), N
-    // interval cones, N + 1 acceleration cones, the rest tilt.
-    let tilt_cones = ks.problem.n_soc() - (n - 2) - (n - 1) - n;
-    assert!(
-        tilt_cones >= bindable,
-        "{tilt_cones} tilt cones kept, tilt can bind at {bindable} points"
-    );
-    assert!(
-        tilt_cones < n,
-        "some tilt cones are implied on this path ({tilt_cones} of {n} kept)"
-    );
-    assert!(bindable > n / 2, "the scan finds bindable points ({bindable})");
     let (prof, sol) = time_optimal_with(&grid, &params).unwrap();
     let e = rel_err(sol.objective, prof.total_time_s);
     assert!(e < 1e-7, "epigraph objective vs time: {e:e}");
+
+    let mut full = KinematicSocp::new(&grid, &params).unwrap();
+    // Second-order cones: N + 1 − 2 epigraph cones c² ≤ b (b fixed at both ends), N
+    // interval cones, N + 1 acceleration cones, the rest tilt.
+    let kept = full.problem.n_soc() - (n - 2) - (n - 1) - n;
+    assert!(kept < n * 9 / 10, "tilt cones are left out ({kept} of {n} kept)");
+    let tt = th.tan();
+    for k in 0..n {
+        let j = k.min(n - 2);
+        let (rp, rpp) = (grid.tangent[k], grid.curvature_per_m[k]);
+        let two_ds = 2.0 * (grid.s_m[j + 1] - grid.s_m[j]);
+        // t_i = m r′_i (b_{j+1} − b_j)/(2Δs) + (m r″_i + D r′_i) b_k + m g δ_i3.
+        let row = |i: usize, scale: f64| -> Vec<(usize, f64)> {
+            let w = m * rp[i] / two_ds * scale;
+            let cb = (m * rpp[i] + dd * rp[i]) * scale;
+            vec![(full.b(j), -w), (full.b(j + 1), w), (full.b(k), cb)]
+        };
+        let (tx, ty, tz) = (row(0, 1.0), row(1, 1.0), row(2, tt));
+        full.problem.add_soc(
+            &[(&tz, tt * mg), (&tx, 0.0), (&ty, 0.0)],
+            RowTag::at(ConstraintKind::Tilt, k),
+        );
+    }
+    full.add_time_objective(1.0);
+    let (pf, _) = full.solve(&params.solver).unwrap();
+    let e = rel_err(pf.total_time_s, prof.total_time_s);
+    assert!(e < 1e-7, "all tilt cones: T = {} vs {}", pf.total_time_s, prof.total_time_s);
     // The tilt holds at every evaluation point of the solution.
     for k in 0..n {
         let j = k.min(n - 2);

@@ -49,9 +49,10 @@
 //!   - a thrust or tilt limit that the speed and acceleration limits imply is left
 //!     out: on every path (`ImpliedLimits::of`), or at one grid point, when it holds
 //!     for every `(a, b)` the acceleration cone and the speed limit allow there
-//!     (`ImpliedLimits::at_point`, a polygon around that set). The feasible set is the
-//!     same; on the 500-point benchmark 104 of 501 tilt cones and 116 of 501 speed
-//!     rows go.
+//!     (`ImpliedLimits::at_point`, a polygon around that set, with b bounded by the
+//!     phase-plane maximum-velocity curve `implied_b_bound` of the kept constraints).
+//!     The feasible set is the same; on the 500-point benchmark 159 of 501 tilt cones
+//!     and 116 of 501 speed rows go.
 //!
 //! Objective of [`time_optimal`]: `min Σ_k 2Δs·d_k`. The matrix is assembled once from
 //! triplets (at most ≈ 28 nonzeros and 13 rows per grid point with acceleration and
@@ -190,10 +191,11 @@ impl KinematicSocp {
         // Point-wise limits (see `EvaluationPoints`). A limit implied by the others on
         // every point is left out (exact: the feasible set does not change).
         let global = ImpliedLimits::of(params);
+        let b_bound = implied_b_bound(path, params, &dsv);
         for k in 0..np {
             let rp = path.tangent[k];
             let rpp = path.curvature_per_m[k];
-            let implied = global.or_at_point(params, rp, rpp);
+            let implied = global.or_at_point(params, rp, rpp, b_bound[k]);
             let tan_tilt = params.tilt_max_rad.map(f64::tan).filter(|_| !implied.tilt);
             let thrust_max = params.thrust_max_n.filter(|_| !implied.thrust);
             let intervals = match params.evaluation {
@@ -351,13 +353,19 @@ struct ImpliedLimits {
 
 impl ImpliedLimits {
     /// `self` (the path-independent check) or the per-point check [`Self::at_point`].
-    fn or_at_point(self, params: &ProfileParams, rp: [f64; 3], rpp: [f64; 3]) -> Self {
+    fn or_at_point(
+        self,
+        params: &ProfileParams,
+        rp: [f64; 3],
+        rpp: [f64; 3],
+        b_max: f64,
+    ) -> Self {
         let needs_tilt = params.tilt_max_rad.is_some() && !self.tilt;
         let needs_thrust = params.thrust_max_n.is_some() && !self.thrust;
         if !(needs_tilt || needs_thrust) {
             return self;
         }
-        let at = Self::at_point(params, rp, rpp);
+        let at = Self::at_point(params, rp, rpp, b_max);
         Self {
             tilt: self.tilt || at.tilt,
             thrust: self.thrust || at.thrust,
@@ -366,23 +374,23 @@ impl ImpliedLimits {
 
     /// Per-point check: the tilt / thrust limit at a grid point with tangent `r′` and
     /// `r″` holds for every `(a, b)` that the acceleration cone
-    /// `‖r′a + r″b‖ ≤ a_max` and `0 ≤ b ≤ v_max²` allow there (the same `(a_j, b_k)`
+    /// `‖r′a + r″b‖ ≤ a_max` and `0 ≤ b ≤ b_max` allow there (the same `(a_j, b_k)`
     /// pair enters all three cones), so leaving it out does not change the feasible set.
     ///
     /// With `u = r′/ρ`, `α = u·r″`, `κ = ‖r″ − αu‖` and `x = (ρa + αb)/a_max`, the
     /// thrust is affine in `(x, b)`: `t = m g e_z + U x + V b`, `U = m a_max u`,
     /// `V = m(r″ − αu) + D r′`, and the allowed set is `x² + (κb/a_max)² ≤ 1`,
-    /// `0 ≤ b ≤ v_max²`. Both limits are convex in `t` (`cos θ‖t_xy‖ − sin θ t_z ≤ 0`,
+    /// `0 ≤ b ≤ b_max` (`b_max` from [`implied_b_bound`]). Both limits are convex in `t` (`cos θ‖t_xy‖ − sin θ t_z ≤ 0`,
     /// `‖t‖ ≤ T_max`), so their maximum over any polygon containing the allowed set is
-    /// at a vertex. Two polygons are tried: the box `|x| ≤ 1`, `0 ≤ b ≤ v_max²`, and
+    /// at a vertex. Two polygons are tried: the box `|x| ≤ 1`, `0 ≤ b ≤ b_max`, and
     /// (κ > 0) the half-disk in `(x, y = κb/a_max)` circumscribed by a 32-gon and cut at
-    /// `y = κv_max²/a_max`. A limit counts as implied when it holds at every vertex with
+    /// `y = κ b_max/a_max`. A limit counts as implied when it holds at every vertex with
     /// a margin of 1e-9·m g.
-    fn at_point(params: &ProfileParams, rp: [f64; 3], rpp: [f64; 3]) -> Self {
+    fn at_point(params: &ProfileParams, rp: [f64; 3], rpp: [f64; 3], b_max: f64) -> Self {
         let Some(amax) = params.a_max_mps2 else {
             return Self::default();
         };
-        let bv = params.v_max_mps.map_or(f64::INFINITY, |v| v * v);
+        let bv = b_max;
         let m = params.mass_kg;
         let mg = m * GRAVITY_M_S2;
         let rho = norm3(rp);
@@ -472,6 +480,66 @@ impl ImpliedLimits {
             tilt: params.tilt_max_rad.is_some_and(|th| r <= mg * th.sin()),
         }
     }
+}
+
+/// An upper bound `B_k ≥ b_k` at every grid point implied by the kept constraints:
+/// the speed limit, the curvature cap `κ_k b_k ≤ a_max` of the acceleration cone, the
+/// fixed speeds (ends, rest points), propagated along the path with the tangential
+/// part of the acceleration cone at point k on interval k, `|ρ_k a_k + α_k b_k| ≤
+/// a_max` (both evaluation modes have it): forward `b_{k+1} ≤ b_k + 2Δs_k(a_max +
+/// |α_k| b_k)/ρ_k`, backward `b_k (1 − 2Δs_k|α_k|/ρ_k) ≤ b_{k+1} + 2Δs_k a_max/ρ_k`
+/// (the phase-plane maximum-velocity curve). Used only to leave out tilt and thrust
+/// cones (`ImpliedLimits::at_point`); `∞` where nothing bounds b. A relative margin of
+/// 1e-9 is added.
+fn implied_b_bound(path: &PathGrid, params: &ProfileParams, dsv: &[f64]) -> Vec<f64> {
+    let np = path.s_m.len();
+    let vcap = params.v_max_mps.map_or(f64::INFINITY, |v| v * v);
+    let Some(amax) = params.a_max_mps2 else {
+        return vec![vcap; np];
+    };
+    let tn: Vec<(f64, f64, f64)> = (0..np)
+        .map(|k| tangential_normal(path.tangent[k], path.curvature_per_m[k]))
+        .collect();
+    let mut cap: Vec<f64> = tn
+        .iter()
+        .map(|&(_, _, kappa)| {
+            if kappa > 0.0 {
+                vcap.min(amax / kappa)
+            } else {
+                vcap
+            }
+        })
+        .collect();
+    cap[0] = cap[0].min(params.v_start_mps * params.v_start_mps);
+    cap[np - 1] = cap[np - 1].min(params.v_end_mps * params.v_end_mps);
+    for &k in &path.rest_points {
+        cap[k] = 0.0;
+    }
+    let mut fwd = cap.clone();
+    for k in 0..np - 1 {
+        let (rho, alpha, _) = tn[k];
+        if !(rho > 0.0) {
+            continue;
+        }
+        let h = 2.0 * dsv[k] / rho;
+        let next = fwd[k] * (1.0 + h * alpha.abs()) + h * amax;
+        fwd[k + 1] = fwd[k + 1].min(next);
+    }
+    let mut out = fwd;
+    let mut bwd = out[np - 1];
+    for k in (0..np - 1).rev() {
+        let (rho, alpha, _) = tn[k];
+        let h = if rho > 0.0 { 2.0 * dsv[k] / rho } else { f64::INFINITY };
+        let den = 1.0 - h * alpha.abs();
+        bwd = if den > 0.0 {
+            cap[k].min((bwd + h * amax) / den)
+        } else {
+            cap[k]
+        };
+        out[k] = out[k].min(bwd);
+        bwd = bwd.min(out[k]);
+    }
+    out.iter().map(|b| b * (1.0 + 1e-9)).collect()
 }
 
 /// Euclidean norm of a 3-vector.
