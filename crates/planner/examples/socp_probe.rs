@@ -148,13 +148,21 @@ fn analyse(grid: &PathGrid, params: &ProfileParams) -> Result<(), Box<dyn std::e
         let kap = {
             let rho = rp.iter().map(|x| x * x).sum::<f64>().sqrt();
             let al = (0..3).map(|i| rp[i] * rpp[i]).sum::<f64>() / rho;
-            (0..3).map(|i| (rpp[i] - al * rp[i] / rho).powi(2)).sum::<f64>().sqrt()
+            (0..3)
+                .map(|i| (rpp[i] - al * rp[i] / rho).powi(2))
+                .sum::<f64>()
+                .sqrt()
         };
         let bmax = (vmax * vmax).min(amax / kap);
-        if amax / kap <= vmax * vmax { vimp += 1; }
-        let ok = |p: [f64; 3]| p[2] * th.sin() - p[0].hypot(p[1]) * th.cos() >= m * amax * (1.0 + 1e-6);
+        if amax / kap <= vmax * vmax {
+            vimp += 1;
+        }
+        let ok =
+            |p: [f64; 3]| p[2] * th.sin() - p[0].hypot(p[1]) * th.cos() >= m * amax * (1.0 + 1e-6);
         let p2 = [dd * bmax * rp[0], dd * bmax * rp[1], mg + dd * bmax * rp[2]];
-        if ok([0.0, 0.0, mg]) && ok(p2) { implied += 1; }
+        if ok([0.0, 0.0, mg]) && ok(p2) {
+            implied += 1;
+        }
         act_v += (b >= vmax * vmax * (1.0 - 1e-4)) as usize;
         act_a += (an >= amax * (1.0 - 1e-4)) as usize;
         act_t += (tilt >= th.tan() * (1.0 - 1e-4)) as usize;

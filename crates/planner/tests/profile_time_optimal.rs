@@ -510,7 +510,10 @@ fn per_point_drops_change_nothing_and_objective_is_the_time() {
     // Second-order cones: N + 1 − 2 epigraph cones c² ≤ b (b fixed at both ends), N
     // interval cones, N + 1 acceleration cones, the rest tilt.
     let kept = full.problem.n_soc() - (n - 2) - (n - 1) - n;
-    assert!(kept < n * 9 / 10, "tilt cones are left out ({kept} of {n} kept)");
+    assert!(
+        kept < n * 9 / 10,
+        "tilt cones are left out ({kept} of {n} kept)"
+    );
     let tt = th.tan();
     for k in 0..n {
         let j = k.min(n - 2);
@@ -531,7 +534,12 @@ fn per_point_drops_change_nothing_and_objective_is_the_time() {
     full.add_time_objective(1.0);
     let (pf, _) = full.solve(&params.solver).unwrap();
     let e = rel_err(pf.total_time_s, prof.total_time_s);
-    assert!(e < 1e-7, "all tilt cones: T = {} vs {}", pf.total_time_s, prof.total_time_s);
+    assert!(
+        e < 1e-7,
+        "all tilt cones: T = {} vs {}",
+        pf.total_time_s,
+        prof.total_time_s
+    );
     // The tilt holds at every evaluation point of the solution.
     for k in 0..n {
         let j = k.min(n - 2);

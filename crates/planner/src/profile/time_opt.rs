@@ -192,10 +192,10 @@ impl KinematicSocp {
         // every point is left out (exact: the feasible set does not change).
         let global = ImpliedLimits::of(params);
         let b_bound = implied_b_bound(path, params, &dsv);
-        for k in 0..np {
+        for (k, &b_max) in b_bound.iter().enumerate() {
             let rp = path.tangent[k];
             let rpp = path.curvature_per_m[k];
-            let implied = global.or_at_point(params, rp, rpp, b_bound[k]);
+            let implied = global.or_at_point(params, rp, rpp, b_max);
             let tan_tilt = params.tilt_max_rad.map(f64::tan).filter(|_| !implied.tilt);
             let thrust_max = params.thrust_max_n.filter(|_| !implied.thrust);
             let intervals = match params.evaluation {
@@ -353,13 +353,7 @@ struct ImpliedLimits {
 
 impl ImpliedLimits {
     /// `self` (the path-independent check) or the per-point check [`Self::at_point`].
-    fn or_at_point(
-        self,
-        params: &ProfileParams,
-        rp: [f64; 3],
-        rpp: [f64; 3],
-        b_max: f64,
-    ) -> Self {
+    fn or_at_point(self, params: &ProfileParams, rp: [f64; 3], rpp: [f64; 3], b_max: f64) -> Self {
         let needs_tilt = params.tilt_max_rad.is_some() && !self.tilt;
         let needs_thrust = params.thrust_max_n.is_some() && !self.thrust;
         if !(needs_tilt || needs_thrust) {
@@ -394,7 +388,7 @@ impl ImpliedLimits {
         let m = params.mass_kg;
         let mg = m * GRAVITY_M_S2;
         let rho = norm3(rp);
-        if !(rho > 0.0) {
+        if rho.is_nan() || rho <= 0.0 {
             return Self::default();
         }
         let u = rp.map(|x| x / rho);
@@ -409,15 +403,14 @@ impl ImpliedLimits {
             let (sn, cs) = th.sin_cos();
             move |t: [f64; 3]| cs * (t[0] * t[0] + t[1] * t[1]).sqrt() - sn * (t[2] + mg) <= -margin
         });
-        let thrust = params.thrust_max_n.map(|tmax| {
-            move |t: [f64; 3]| norm3([t[0], t[1], t[2] + mg]) <= tmax - margin
-        });
+        let thrust = params
+            .thrust_max_n
+            .map(|tmax| move |t: [f64; 3]| norm3([t[0], t[1], t[2] + mg]) <= tmax - margin);
         // Vertices of the box, then of the clipped 32-gon around the half-disk.
         let mut vertices: Vec<(f64, f64)> = Vec::with_capacity(40);
         let all_hold = |vertices: &[(f64, f64)]| {
-            let ok = |f: &dyn Fn([f64; 3]) -> bool| {
-                vertices.iter().all(|&(x, b)| f(thrust_at(x, b)))
-            };
+            let ok =
+                |f: &dyn Fn([f64; 3]) -> bool| vertices.iter().all(|&(x, b)| f(thrust_at(x, b)));
             Self {
                 tilt: tilt.as_ref().is_some_and(|f| ok(f)),
                 thrust: thrust.as_ref().is_some_and(|f| ok(f)),
@@ -518,7 +511,7 @@ fn implied_b_bound(path: &PathGrid, params: &ProfileParams, dsv: &[f64]) -> Vec<
     let mut fwd = cap.clone();
     for k in 0..np - 1 {
         let (rho, alpha, _) = tn[k];
-        if !(rho > 0.0) {
+        if rho.is_nan() || rho <= 0.0 {
             continue;
         }
         let h = 2.0 * dsv[k] / rho;
@@ -529,7 +522,11 @@ fn implied_b_bound(path: &PathGrid, params: &ProfileParams, dsv: &[f64]) -> Vec<
     let mut bwd = out[np - 1];
     for k in (0..np - 1).rev() {
         let (rho, alpha, _) = tn[k];
-        let h = if rho > 0.0 { 2.0 * dsv[k] / rho } else { f64::INFINITY };
+        let h = if rho > 0.0 {
+            2.0 * dsv[k] / rho
+        } else {
+            f64::INFINITY
+        };
         let den = 1.0 - h * alpha.abs();
         bwd = if den > 0.0 {
             cap[k].min((bwd + h * amax) / den)
