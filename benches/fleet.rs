@@ -63,6 +63,12 @@ fn vehicle_steps_per_second(c: &mut Criterion) {
     g.finish();
 }
 
+/// Start-up: glibc keeps freed memory for reuse, as in the `sortie` binary
+/// (`sortie_planner::memory`); runs before the other targets.
+fn start_up(_: &mut Criterion) {
+    sortie_planner::memory::retain_freed_memory();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default()
@@ -70,6 +76,6 @@ criterion_group! {
         .sample_size(10)
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(8));
-    targets = samples_per_second, vehicle_steps_per_second
+    targets = start_up, samples_per_second, vehicle_steps_per_second
 }
 criterion_main!(benches);

@@ -57,9 +57,15 @@ fn check_10_minutes(c: &mut Criterion) {
     });
 }
 
+/// Start-up: glibc keeps freed memory for reuse, as in the `sortie` binary
+/// (`sortie_planner::memory`); runs before the other targets.
+fn start_up(_: &mut Criterion) {
+    sortie_planner::memory::retain_freed_memory();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().without_plots().sample_size(10);
-    targets = trajectory, check_10_minutes
+    targets = start_up, trajectory, check_10_minutes
 }
 criterion_main!(benches);

@@ -199,6 +199,8 @@ enum ObjectiveArg {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Fleet studies and repeated evaluations reuse freed columns (no result changes).
+    sortie_planner::memory::retain_freed_memory();
     let result = match cli.command {
         Command::Simulate {
             vehicle,

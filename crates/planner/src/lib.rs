@@ -14,6 +14,7 @@ pub mod fleet;
 mod lanes;
 mod linalg;
 pub mod m100;
+pub mod memory;
 pub mod mission;
 pub mod mixer;
 pub mod profile;
