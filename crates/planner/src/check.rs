@@ -5,7 +5,7 @@
 //! Per sample k (Δt = the mission's `dt_s`):
 //! 1. p, v, a, j, snap from the piecewise minimum-snap plan (Mellinger & Kumar 2011,
 //!    Richter–Bry–Roy closed form; segment times from [`allocate_times_per_segment`]
-//!    refined by [`fit_to_limits`]); rest at the start, at every stop and at the end;
+//!    refined by [`fit_to_limits`](crate::trajectory::fit_to_limits)); rest at the start, at every stop and at the end;
 //! 2. yaw ψ, ψ̇, ψ̈ (constant, or along the horizontal velocity);
 //! 3. [`flat_to_state`]: thrust T, attitude R, body rates ω and torques τ, with the
 //!    mission's wind and density (mass = vehicle + payload);
@@ -49,7 +49,8 @@ use crate::mission::{Mission, YawMode, DEFAULT_SOC_RESERVE, DEFAULT_V_CUTOFF_CEL
 use crate::mixer::Mixer;
 use crate::rotor::{RotorKernel, RotorModel};
 use crate::trajectory::{
-    allocate_times_along_move, fit_to_limits, FitOptions, State, Trajectory, TrajectoryError,
+    allocate_times_along_move, fit_to_limits_trajectory, FitOptions, State, Trajectory,
+    TrajectoryError,
 };
 use crate::vehicle::{FlightVehicle, LoadError, RotorCalibration};
 
@@ -229,8 +230,10 @@ impl Plan {
                 }
                 let (w, v) = subdivide(&wp[start..=idx], &mission.leg_speeds_mps[start..idx]);
                 let t0 = allocate_times_along_move(&w, &v, accel_mps2)?;
-                let fit = fit_to_limits(&w, &t0, &v, accel_mps2, &FitOptions::default())?;
-                Ok(Some(fit.trajectory))
+                // The trajectory alone: its limit ratio is not used here.
+                let (traj, _) =
+                    fit_to_limits_trajectory(&w, &t0, &v, accel_mps2, &FitOptions::default())?;
+                Ok(Some(traj))
             })
             .collect::<Result<_, TrajectoryError>>()?;
         let mut pieces = Vec::new();

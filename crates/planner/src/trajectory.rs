@@ -1291,6 +1291,32 @@ pub fn fit_to_limits(
     a_max_mps2: f64,
     options: &FitOptions,
 ) -> Result<FittedTrajectory, TrajectoryError> {
+    let (trajectory, segment_times_s) =
+        fit_to_limits_trajectory(waypoints, initial_times_s, v_max_mps, a_max_mps2, options)?;
+    let r = limit_ratios(
+        &trajectory,
+        v_max_mps,
+        a_max_mps2,
+        options.samples_per_segment,
+    );
+    let max_ratio = r.into_iter().fold(0.0, f64::max);
+    Ok(FittedTrajectory {
+        trajectory,
+        segment_times_s,
+        max_ratio,
+    })
+}
+
+/// [`fit_to_limits`] without the final sampling of the fitted trajectory's limit ratio
+/// (its `max_ratio`): the same trajectory and segment times, with the same refusals, for
+/// callers that use only those (the planner's `Plan::build`, on `check`'s critical path).
+pub fn fit_to_limits_trajectory(
+    waypoints: &[[f64; 3]],
+    initial_times_s: &[f64],
+    v_max_mps: &[f64],
+    a_max_mps2: f64,
+    options: &FitOptions,
+) -> Result<(Trajectory, Vec<f64>), TrajectoryError> {
     check_waypoints(waypoints)?;
     let n = waypoints.len() - 1;
     check_times(n, initial_times_s)?;
@@ -1326,16 +1352,5 @@ pub fn fit_to_limits(
     }
     let times = best.map(|(_, t)| t).unwrap_or(times);
     let trajectory = min_snap(waypoints, &times)?;
-    let r = limit_ratios(
-        &trajectory,
-        v_max_mps,
-        a_max_mps2,
-        options.samples_per_segment,
-    );
-    let max_ratio = r.into_iter().fold(0.0, f64::max);
-    Ok(FittedTrajectory {
-        trajectory,
-        segment_times_s: times,
-        max_ratio,
-    })
+    Ok((trajectory, times))
 }
