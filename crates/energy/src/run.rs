@@ -124,6 +124,39 @@ impl RotorInputs {
         Self::new(dt_s, rotors, omega_rad_s, torque_nm, None)
     }
 
+    /// [`Self::from_rows`] with the value test already made by the caller while it wrote
+    /// the rows (e.g. in parallel, while they were in cache): `check` must have seen every
+    /// value of `omega_rad_s` and `torque_nm`. When it did and all passed, the rows are
+    /// taken without a second pass; otherwise (a refused value, or a count that does not
+    /// match) [`Self::new`] finds and names the offending step and rotor, exactly as
+    /// `from_rows` would. The same inputs, refusals and errors as `from_rows`.
+    pub fn from_rows_checked(
+        dt_s: f64,
+        rotors: usize,
+        omega_rad_s: Vec<f64>,
+        torque_nm: Vec<f64>,
+        check: RowCheck,
+    ) -> Result<Self, InputError> {
+        let lengths_ok = rotors > 0
+            && !omega_rad_s.is_empty()
+            && omega_rad_s.len() % rotors == 0
+            && torque_nm.len() == omega_rad_s.len();
+        if dt_s.is_finite()
+            && dt_s > 0.0
+            && lengths_ok
+            && check.passed(omega_rad_s.len() + torque_nm.len())
+        {
+            return Ok(Self {
+                dt_s,
+                rotors,
+                omega_rad_s,
+                torque_nm,
+                i_aux_a: None,
+            });
+        }
+        Self::new(dt_s, rotors, omega_rad_s, torque_nm, None)
+    }
+
     /// Δt [s].
     pub fn dt_s(&self) -> f64 {
         self.dt_s
@@ -159,6 +192,44 @@ impl RotorInputs {
 
 /// Whether every value is finite and ≥ 0 (0 ≤ x ≤ f64::MAX; NaN fails both), without an
 /// early exit so that the loop vectorises.
+/// The value test of [`RotorInputs::from_rows`] (finite and ≥ 0: Ω and Q of eq. 9–11),
+/// made value by value by whoever writes the rows, and the count of values it saw; see
+/// [`RotorInputs::from_rows_checked`]. Checks of disjoint parts combine with
+/// [`Self::and`] (order free).
+#[derive(Debug, Clone, Copy)]
+pub struct RowCheck {
+    good: u64,
+    seen: usize,
+}
+
+impl Default for RowCheck {
+    fn default() -> Self {
+        Self { good: 1, seen: 0 }
+    }
+}
+
+impl RowCheck {
+    /// Tests one value (branch-free).
+    #[inline(always)]
+    pub fn see(&mut self, x: f64) {
+        self.good &= u64::from(x >= 0.0) & u64::from(x <= f64::MAX);
+        self.seen += 1;
+    }
+
+    /// Both checks (of disjoint sets of values).
+    pub fn and(self, other: Self) -> Self {
+        Self {
+            good: self.good & other.good,
+            seen: self.seen + other.seen,
+        }
+    }
+
+    /// Whether exactly `count` values were seen and all passed.
+    pub fn passed(&self, count: usize) -> bool {
+        self.good == 1 && self.seen == count
+    }
+}
+
 fn all_finite_non_negative(v: &[f64]) -> bool {
     v.chunks(256).all(|c| {
         let mut good = 1u64;
@@ -526,6 +597,48 @@ impl Trace {
                     );
                     duty.push(b.duty);
                     i_eps.push(b.i_eps_a);
+                }
+                (duty, i_eps)
+            })
+            .collect();
+        cols.into_iter().unzip()
+    }
+
+    /// The columns of [`Self::branch_columns`], the same values bit for bit (the same
+    /// [`crate::esc::Esc::branch`] arithmetic, eq. 10–13, on the same operands), with
+    /// 1/V_B computed once per step for all rotors (in parallel) and each rotor's Ω and Q
+    /// read by index from the rows: fewer operations on the serial tail of a long run
+    /// (the planner's `check`).
+    pub fn branch_columns_dense(
+        &self,
+        pt: &Powertrain,
+        inputs: &RotorInputs,
+    ) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+        let r = inputs.rotors();
+        let (v_b, rows) = (&self.v_b, &self.input_row);
+        let n = v_b.len().min(rows.len());
+        let inv: Vec<f64> = v_b[..n]
+            .par_iter()
+            .with_min_len(4096)
+            .map(|&v| 1.0 / v)
+            .collect();
+        let (om, tq) = (&inputs.omega_rad_s[..], &inputs.torque_nm[..]);
+        let cols: Vec<(Vec<f64>, Vec<f64>)> = (0..r)
+            .into_par_iter()
+            .map(|i| {
+                let mut duty = vec![0.0; n];
+                let mut i_eps = vec![0.0; n];
+                for ((((d, e), &v), &iv), &row) in duty
+                    .iter_mut()
+                    .zip(i_eps.iter_mut())
+                    .zip(&v_b[..n])
+                    .zip(&inv)
+                    .zip(&rows[..n])
+                {
+                    let j = row * r + i;
+                    let b = pt.esc.branch(&pt.motor, om[j], tq[j], v, iv);
+                    *d = b.duty;
+                    *e = b.i_eps_a;
                 }
                 (duty, i_eps)
             })

@@ -34,8 +34,8 @@ use std::mem::MaybeUninit;
 use rayon::prelude::*;
 use serde::Serialize;
 use sortie_energy::{
-    run, EndReason, InputError, ParamError, Powertrain, RotorInputs, RunOptions, RunSummary,
-    ScalarTrace, Trace,
+    run, EndReason, InputError, ParamError, Powertrain, RotorInputs, RowCheck, RunOptions,
+    RunSummary, ScalarTrace, Trace,
 };
 use thiserror::Error;
 
@@ -882,6 +882,10 @@ struct ChainCols<'a> {
     /// Ω and Q again, row-major (the energy model's inputs).
     omega_rows: &'a mut [MaybeUninit<f64>],
     torque_rows: &'a mut [MaybeUninit<f64>],
+    /// The energy model's value test of the rows written so far
+    /// ([`RotorInputs::from_rows_checked`]), made here in parallel instead of in a
+    /// serial pass before the run.
+    rows_check: RowCheck,
 }
 
 impl ChainCols<'_> {
@@ -896,6 +900,12 @@ impl ChainCols<'_> {
         for r in 0..4 {
             self.omega_rows[4 * i + r].write(o.omega[r]);
             self.torque_rows[4 * i + r].write(o.torque[r]);
+        }
+        for r in 0..4 {
+            self.rows_check.see(o.omega[r]);
+        }
+        for r in 0..4 {
+            self.rows_check.see(o.torque[r]);
         }
     }
 }
@@ -971,7 +981,7 @@ impl Chain {
         k0: usize,
         dt: f64,
         cols: ChainCols<'_>,
-    ) -> Result<(), CheckError> {
+    ) -> Result<RowCheck, CheckError> {
         #[cfg(target_arch = "x86_64")]
         {
             if std::is_x86_feature_detected!("avx") {
@@ -993,7 +1003,7 @@ impl Chain {
         k0: usize,
         dt: f64,
         cols: ChainCols<'_>,
-    ) -> Result<(), CheckError> {
+    ) -> Result<RowCheck, CheckError> {
         self.chunk_lanes(states, yaw0, k0, dt, cols)
     }
 
@@ -1005,7 +1015,7 @@ impl Chain {
         k0: usize,
         dt: f64,
         mut cols: ChainCols<'_>,
-    ) -> Result<(), CheckError> {
+    ) -> Result<RowCheck, CheckError> {
         let len = cols.tilt.len();
         /// Samples per block: the flatness of a block's new samples is evaluated
         /// first (four at a time), then the block's outputs in order.
@@ -1076,7 +1086,7 @@ impl Chain {
             }
             k = stop;
         }
-        Ok(())
+        Ok(cols.rows_check)
     }
 }
 
@@ -1180,7 +1190,7 @@ pub fn evaluate_states(
     let mut attitude_ok: Vec<bool> = Vec::with_capacity(n);
     let mut omega: Vec<f64> = Vec::with_capacity(4 * n);
     let mut torque: Vec<f64> = Vec::with_capacity(4 * n);
-    let done: Vec<Result<(), CheckError>> = (
+    let done: Vec<Result<RowCheck, CheckError>> = (
         tilt_deg.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
         thrust_n.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
         rotor_thrust_n.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
@@ -1202,13 +1212,16 @@ pub fn evaluate_states(
                 attitude_ok: ok,
                 omega_rows: omr,
                 torque_rows: tqr,
+                rows_check: RowCheck::default(),
             };
             let yaw0 = YawGen::starting_at(mission, states, c * CHUNK);
             chain.chunk(states, yaw0, c * CHUNK, dt, cols)
         })
         .collect();
     // The first failing sample's error, whatever the scheduling.
-    done.into_iter().collect::<Result<(), CheckError>>()?;
+    let rows_check = done
+        .into_iter()
+        .try_fold(RowCheck::default(), |acc, r| r.map(|c| acc.and(c)))?;
     // SAFETY: every task returned Ok, so every element 0..n (0..4n for the rows) of
     // each column was written (`Chain::chunk_lanes` puts each sample of its share).
     unsafe {
@@ -1238,7 +1251,7 @@ pub fn evaluate_states(
                 let loads = &vehicle.vehicle.file.loads;
                 pt.i_aux_a = mission.file.i_payload_a.unwrap_or(loads.i_payload_a)
                     + mission.file.i_fcs_a.unwrap_or(loads.i_fcs_a);
-                let inputs = RotorInputs::from_rows(dt, 4, omega, torque)?;
+                let inputs = RotorInputs::from_rows_checked(dt, 4, omega, torque, rows_check)?;
                 if opts.endurance && limits.soc_reserve >= soc0 {
                     return Err(field_err(
                         "constraints.soc_reserve",
@@ -1276,7 +1289,7 @@ pub fn evaluate_states(
                             .map(|&v| tl.at(limits.duty_max * v, &mut hint))
                             .collect())
                     },
-                    || trace.branch_columns(&pt, &inputs),
+                    || trace.branch_columns_dense(&pt, &inputs),
                 );
                 let thrust_max_n = thrust_max_n?;
                 trace.duty = duty;
