@@ -51,8 +51,8 @@ fn from_rows_checked_accepts_and_refuses_like_new() {
                 }
                 let c = check_of(&w, &q);
                 assert!(!c.passed(8000), "value {bad} passed");
-                let e1 = RotorInputs::from_rows_checked(0.01, 4, w.clone(), q.clone(), c)
-                    .unwrap_err();
+                let e1 =
+                    RotorInputs::from_rows_checked(0.01, 4, w.clone(), q.clone(), c).unwrap_err();
                 // A check that did not see the values (here: none) does not vouch for
                 // them either.
                 let e0 = RotorInputs::from_rows_checked(

@@ -5,7 +5,8 @@
 //! Per sample k (Δt = the mission's `dt_s`):
 //! 1. p, v, a, j, snap from the piecewise minimum-snap plan (Mellinger & Kumar 2011,
 //!    Richter–Bry–Roy closed form; segment times from [`allocate_times_per_segment`]
-//!    refined by [`fit_to_limits`](crate::trajectory::fit_to_limits)); rest at the start, at every stop and at the end;
+//!    refined by [`fit_to_limits`](crate::trajectory::fit_to_limits)); rest at the start,
+//!    at every stop and at the end;
 //! 2. yaw ψ, ψ̇, ψ̈ (constant, or along the horizontal velocity);
 //! 3. [`flat_to_state`]: thrust T, attitude R, body rates ω and torques τ, with the
 //!    mission's wind and density (mass = vehicle + payload);
