@@ -5,7 +5,8 @@
 //! Per sample k (Δt = the mission's `dt_s`):
 //! 1. p, v, a, j, snap from the piecewise minimum-snap plan (Mellinger & Kumar 2011,
 //!    Richter–Bry–Roy closed form; segment times from [`allocate_times_per_segment`]
-//!    refined by [`fit_to_limits`]); rest at the start, at every stop and at the end;
+//!    refined by [`fit_to_limits`](crate::trajectory::fit_to_limits)); rest at the start,
+//!    at every stop and at the end;
 //! 2. yaw ψ, ψ̇, ψ̈ (constant, or along the horizontal velocity);
 //! 3. [`flat_to_state`]: thrust T, attitude R, body rates ω and torques τ, with the
 //!    mission's wind and density (mass = vehicle + payload);
@@ -34,8 +35,8 @@ use std::mem::MaybeUninit;
 use rayon::prelude::*;
 use serde::Serialize;
 use sortie_energy::{
-    run, EndReason, InputError, ParamError, Powertrain, RotorInputs, RunOptions, RunSummary,
-    ScalarTrace, Trace,
+    run, EndReason, InputError, ParamError, Powertrain, RotorInputs, RowCheck, RunOptions,
+    RunSummary, ScalarTrace, Trace,
 };
 use thiserror::Error;
 
@@ -49,7 +50,8 @@ use crate::mission::{Mission, YawMode, DEFAULT_SOC_RESERVE, DEFAULT_V_CUTOFF_CEL
 use crate::mixer::Mixer;
 use crate::rotor::{RotorKernel, RotorModel};
 use crate::trajectory::{
-    allocate_times_along_move, fit_to_limits, FitOptions, State, Trajectory, TrajectoryError,
+    allocate_times_along_move, fit_to_limits_trajectory, FitOptions, State, Trajectory,
+    TrajectoryError,
 };
 use crate::vehicle::{FlightVehicle, LoadError, RotorCalibration};
 
@@ -229,8 +231,10 @@ impl Plan {
                 }
                 let (w, v) = subdivide(&wp[start..=idx], &mission.leg_speeds_mps[start..idx]);
                 let t0 = allocate_times_along_move(&w, &v, accel_mps2)?;
-                let fit = fit_to_limits(&w, &t0, &v, accel_mps2, &FitOptions::default())?;
-                Ok(Some(fit.trajectory))
+                // The trajectory alone: its limit ratio is not used here.
+                let (traj, _) =
+                    fit_to_limits_trajectory(&w, &t0, &v, accel_mps2, &FitOptions::default())?;
+                Ok(Some(traj))
             })
             .collect::<Result<_, TrajectoryError>>()?;
         let mut pieces = Vec::new();
@@ -879,6 +883,10 @@ struct ChainCols<'a> {
     /// Ω and Q again, row-major (the energy model's inputs).
     omega_rows: &'a mut [MaybeUninit<f64>],
     torque_rows: &'a mut [MaybeUninit<f64>],
+    /// The energy model's value test of the rows written so far
+    /// ([`RotorInputs::from_rows_checked`]), made here in parallel instead of in a
+    /// serial pass before the run.
+    rows_check: RowCheck,
 }
 
 impl ChainCols<'_> {
@@ -893,6 +901,12 @@ impl ChainCols<'_> {
         for r in 0..4 {
             self.omega_rows[4 * i + r].write(o.omega[r]);
             self.torque_rows[4 * i + r].write(o.torque[r]);
+        }
+        for r in 0..4 {
+            self.rows_check.see(o.omega[r]);
+        }
+        for r in 0..4 {
+            self.rows_check.see(o.torque[r]);
         }
     }
 }
@@ -968,7 +982,7 @@ impl Chain {
         k0: usize,
         dt: f64,
         cols: ChainCols<'_>,
-    ) -> Result<(), CheckError> {
+    ) -> Result<RowCheck, CheckError> {
         #[cfg(target_arch = "x86_64")]
         {
             if std::is_x86_feature_detected!("avx") {
@@ -990,7 +1004,7 @@ impl Chain {
         k0: usize,
         dt: f64,
         cols: ChainCols<'_>,
-    ) -> Result<(), CheckError> {
+    ) -> Result<RowCheck, CheckError> {
         self.chunk_lanes(states, yaw0, k0, dt, cols)
     }
 
@@ -1002,7 +1016,7 @@ impl Chain {
         k0: usize,
         dt: f64,
         mut cols: ChainCols<'_>,
-    ) -> Result<(), CheckError> {
+    ) -> Result<RowCheck, CheckError> {
         let len = cols.tilt.len();
         /// Samples per block: the flatness of a block's new samples is evaluated
         /// first (four at a time), then the block's outputs in order.
@@ -1073,7 +1087,7 @@ impl Chain {
             }
             k = stop;
         }
-        Ok(())
+        Ok(cols.rows_check)
     }
 }
 
@@ -1177,7 +1191,7 @@ pub fn evaluate_states(
     let mut attitude_ok: Vec<bool> = Vec::with_capacity(n);
     let mut omega: Vec<f64> = Vec::with_capacity(4 * n);
     let mut torque: Vec<f64> = Vec::with_capacity(4 * n);
-    let done: Vec<Result<(), CheckError>> = (
+    let done: Vec<Result<RowCheck, CheckError>> = (
         tilt_deg.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
         thrust_n.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
         rotor_thrust_n.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
@@ -1199,13 +1213,16 @@ pub fn evaluate_states(
                 attitude_ok: ok,
                 omega_rows: omr,
                 torque_rows: tqr,
+                rows_check: RowCheck::default(),
             };
             let yaw0 = YawGen::starting_at(mission, states, c * CHUNK);
             chain.chunk(states, yaw0, c * CHUNK, dt, cols)
         })
         .collect();
     // The first failing sample's error, whatever the scheduling.
-    done.into_iter().collect::<Result<(), CheckError>>()?;
+    let rows_check = done
+        .into_iter()
+        .try_fold(RowCheck::default(), |acc, r| r.map(|c| acc.and(c)))?;
     // SAFETY: every task returned Ok, so every element 0..n (0..4n for the rows) of
     // each column was written (`Chain::chunk_lanes` puts each sample of its share).
     unsafe {
@@ -1235,7 +1252,7 @@ pub fn evaluate_states(
                 let loads = &vehicle.vehicle.file.loads;
                 pt.i_aux_a = mission.file.i_payload_a.unwrap_or(loads.i_payload_a)
                     + mission.file.i_fcs_a.unwrap_or(loads.i_fcs_a);
-                let inputs = RotorInputs::from_rows(dt, 4, omega, torque)?;
+                let inputs = RotorInputs::from_rows_checked(dt, 4, omega, torque, rows_check)?;
                 if opts.endurance && limits.soc_reserve >= soc0 {
                     return Err(field_err(
                         "constraints.soc_reserve",
@@ -1273,7 +1290,7 @@ pub fn evaluate_states(
                             .map(|&v| tl.at(limits.duty_max * v, &mut hint))
                             .collect())
                     },
-                    || trace.branch_columns(&pt, &inputs),
+                    || trace.branch_columns_dense(&pt, &inputs),
                 );
                 let thrust_max_n = thrust_max_n?;
                 trace.duty = duty;
