@@ -12,6 +12,11 @@ use sortie_planner::mission::Mission;
 use sortie_planner::vehicle::FlightVehicle;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // Start-up as in the `sortie` binary and the benches; `SORTIE_FRESH_MEMORY=1` leaves
+    // glibc's defaults (every evaluation faults in fresh pages).
+    if std::env::var_os("SORTIE_FRESH_MEMORY").is_none() {
+        sortie_planner::memory::retain_freed_memory();
+    }
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let path = root.join("missions/delivery.toml");
     let mut m = Mission::load(&path)?;
