@@ -102,26 +102,9 @@ impl RotorInputs {
         omega_rad_s: Vec<f64>,
         torque_nm: Vec<f64>,
     ) -> Result<Self, InputError> {
-        let lengths_ok = rotors > 0
-            && !omega_rad_s.is_empty()
-            && omega_rad_s.len() % rotors == 0
-            && torque_nm.len() == omega_rad_s.len();
-        if dt_s.is_finite()
-            && dt_s > 0.0
-            && lengths_ok
-            && all_finite_non_negative(&omega_rad_s)
-            && all_finite_non_negative(&torque_nm)
-        {
-            return Ok(Self {
-                dt_s,
-                rotors,
-                omega_rad_s,
-                torque_nm,
-                i_aux_a: None,
-            });
-        }
-        // Something is refused: `new` finds and names it.
-        Self::new(dt_s, rotors, omega_rad_s, torque_nm, None)
+        Self::take_rows_if(dt_s, rotors, omega_rad_s, torque_nm, |omega, torque| {
+            all_finite_non_negative(omega) && all_finite_non_negative(torque)
+        })
     }
 
     /// [`Self::from_rows`] with the value test already made by the caller while it wrote
@@ -137,15 +120,25 @@ impl RotorInputs {
         torque_nm: Vec<f64>,
         check: RowCheck,
     ) -> Result<Self, InputError> {
+        Self::take_rows_if(dt_s, rotors, omega_rad_s, torque_nm, |omega, torque| {
+            check.passed(omega.len() + torque.len())
+        })
+    }
+
+    /// The rows as they are when Δt, the lengths and `values_ok` pass; otherwise
+    /// [`Self::new`] finds and names what is refused.
+    fn take_rows_if(
+        dt_s: f64,
+        rotors: usize,
+        omega_rad_s: Vec<f64>,
+        torque_nm: Vec<f64>,
+        values_ok: impl FnOnce(&[f64], &[f64]) -> bool,
+    ) -> Result<Self, InputError> {
         let lengths_ok = rotors > 0
             && !omega_rad_s.is_empty()
             && omega_rad_s.len() % rotors == 0
             && torque_nm.len() == omega_rad_s.len();
-        if dt_s.is_finite()
-            && dt_s > 0.0
-            && lengths_ok
-            && check.passed(omega_rad_s.len() + torque_nm.len())
-        {
+        if dt_s.is_finite() && dt_s > 0.0 && lengths_ok && values_ok(&omega_rad_s, &torque_nm) {
             return Ok(Self {
                 dt_s,
                 rotors,
@@ -154,6 +147,7 @@ impl RotorInputs {
                 i_aux_a: None,
             });
         }
+        // Something is refused: `new` finds and names it.
         Self::new(dt_s, rotors, omega_rad_s, torque_nm, None)
     }
 
