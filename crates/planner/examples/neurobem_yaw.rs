@@ -69,42 +69,9 @@ enum Yaw {
 }
 
 fn lsq(x: &[Vec<f64>], y: &[f64]) -> Option<Vec<f64>> {
-    let p = x.first()?.len();
-    let mut sc = vec![0.0_f64; p];
-    for r in x {
-        for j in 0..p {
-            sc[j] = sc[j].max(r[j].abs());
-        }
-    }
-    if sc.iter().any(|s| *s <= 0.0) {
-        return None;
-    }
-    let mut a = vec![vec![0.0; p + 1]; p];
-    for (r, yy) in x.iter().zip(y) {
-        for i in 0..p {
-            let xi = r[i] / sc[i];
-            for j in 0..p {
-                a[i][j] += xi * r[j] / sc[j];
-            }
-            a[i][p] += xi * yy;
-        }
-    }
-    for c in 0..p {
-        let piv = (c..p).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
-        a.swap(c, piv);
-        if a[c][c].abs() < 1e-12 {
-            return None;
-        }
-        for r in 0..p {
-            if r != c {
-                let f = a[r][c] / a[c][c];
-                for k in c..=p {
-                    a[r][k] -= f * a[c][k];
-                }
-            }
-        }
-    }
-    Some((0..p).map(|i| a[i][p] / a[i][i] / sc[i]).collect())
+    // The library's column-pivoted QR (faer), which refuses an ill-conditioned design.
+    let rows: Vec<(Vec<f64>, f64)> = x.iter().cloned().zip(y.iter().copied()).collect();
+    sortie_planner::linalg::lstsq(&rows).map(|(b, _)| b)
 }
 
 fn regressors(r: &Row) -> Vec<f64> {

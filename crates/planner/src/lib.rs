@@ -12,7 +12,7 @@ pub mod data;
 pub mod flatness;
 pub mod fleet;
 mod lanes;
-mod linalg;
+pub mod linalg;
 pub mod m100;
 pub mod memory;
 pub mod mission;

@@ -1,5 +1,6 @@
 //! Small dense linear algebra on faer, shared by the mixer (its 4×4 allocation inverse)
-//! and the least-squares fits of `validate::neurobem`.
+//! and the least-squares fits of `validate::neurobem` and of the NeuroBEM study examples
+//! ([`lstsq`] is public for them).
 //!
 //! Every entry refuses an ill-conditioned problem (`None`) rather than return a
 //! solution dominated by round-off: the ratio of the smallest to the largest singular
@@ -67,7 +68,7 @@ pub(crate) fn solve_normal<const N: usize>(a: [[f64; N]; N], b: [f64; N]) -> Opt
 /// number). Returns β and the coefficient of determination R² about the mean of y;
 /// `None` with no more rows than columns, a zero or non-finite column, or a design
 /// matrix whose scaled σ_min/σ_max ≤ 1e-8.
-pub(crate) fn lstsq(rows: &[(Vec<f64>, f64)]) -> Option<(Vec<f64>, f64)> {
+pub fn lstsq(rows: &[(Vec<f64>, f64)]) -> Option<(Vec<f64>, f64)> {
     let p = rows.first()?.0.len();
     let n = rows.len();
     if n <= p || rows.iter().any(|(x, y)| x.len() != p || !y.is_finite()) {
