@@ -1,6 +1,9 @@
-//! The planner's fast entry points give what the general ones give: `RotorInputs::from_rows`
-//! accepts and refuses exactly what `RotorInputs::new` does, and a run recorded with
-//! `ScalarTrace` plus `Trace::fill_branches` is bit for bit the `Trace` of the same run.
+//! The planner's fast entry points give what the general ones give:
+//! `RotorInputs::from_rows` and `RotorInputs::from_rows_checked` (rows tested by the
+//! caller with `RowCheck` while it wrote them) accept and refuse exactly what
+//! `RotorInputs::new` does, and a run recorded with `ScalarTrace` plus
+//! `Trace::fill_branches` or `Trace::branch_columns_dense` is bit for bit the `Trace` of
+//! the same run.
 
 mod common;
 
@@ -21,11 +24,26 @@ fn varying(steps: usize) -> (Vec<f64>, Vec<f64>) {
     (omega, torque)
 }
 
+/// The check of `w` and `q` made in two disjoint halves, combined (as the planner's
+/// tasks do).
+fn check_of(w: &[f64], q: &[f64]) -> RowCheck {
+    let mut a = RowCheck::default();
+    let mut b = RowCheck::default();
+    let h = w.len() / 2;
+    w[..h].iter().chain(&q[..h]).for_each(|&x| a.see(x));
+    w[h..].iter().chain(&q[h..]).for_each(|&x| b.see(x));
+    b.and(a)
+}
+
 #[test]
-fn from_rows_accepts_and_refuses_like_new() {
+fn from_rows_and_from_rows_checked_accept_and_refuse_like_new() {
     let (omega, torque) = varying(1000);
-    let a = RotorInputs::from_rows(0.01, 4, omega.clone(), torque.clone()).unwrap();
     let b = RotorInputs::new(0.01, 4, omega.clone(), torque.clone(), None).unwrap();
+    let a = RotorInputs::from_rows(0.01, 4, omega.clone(), torque.clone()).unwrap();
+    assert_eq!(a, b);
+    let c = check_of(&omega, &torque);
+    assert!(c.passed(8000) && !c.passed(7999));
+    let a = RotorInputs::from_rows_checked(0.01, 4, omega.clone(), torque.clone(), c).unwrap();
     assert_eq!(a, b);
     // −0.0 is ≥ 0: accepted by both.
     let mut z = omega.clone();
@@ -42,10 +60,29 @@ fn from_rows_accepts_and_refuses_like_new() {
                 } else {
                     q[j] = bad;
                 }
-                let e1 = RotorInputs::from_rows(0.01, 4, w.clone(), q.clone()).unwrap_err();
-                let e2 = RotorInputs::new(0.01, 4, w, q, None).unwrap_err();
-                assert_eq!(e1.to_string(), e2.to_string(), "value {bad} at {j}");
-                assert!(e1.to_string().contains(&format!("step {}", j / 4)), "{e1}");
+                let c = check_of(&w, &q);
+                assert!(!c.passed(8000), "value {bad} passed");
+                let e_rows = RotorInputs::from_rows(0.01, 4, w.clone(), q.clone()).unwrap_err();
+                let e_checked =
+                    RotorInputs::from_rows_checked(0.01, 4, w.clone(), q.clone(), c).unwrap_err();
+                // A check that did not see the values (here: none) does not vouch for
+                // them either.
+                let e_unseen = RotorInputs::from_rows_checked(
+                    0.01,
+                    4,
+                    w.clone(),
+                    q.clone(),
+                    RowCheck::default(),
+                )
+                .unwrap_err();
+                let e_new = RotorInputs::new(0.01, 4, w, q, None).unwrap_err();
+                for e in [&e_rows, &e_checked, &e_unseen] {
+                    assert_eq!(e.to_string(), e_new.to_string(), "value {bad} at {j}");
+                }
+                assert!(
+                    e_rows.to_string().contains(&format!("step {}", j / 4)),
+                    "{e_rows}"
+                );
             }
         }
     }
@@ -57,9 +94,12 @@ fn from_rows_accepts_and_refuses_like_new() {
         (0.01, vec![1.0; 6], vec![0.0; 6]),
         (0.01, vec![1.0; 8], vec![0.0; 4]),
     ] {
-        let e1 = RotorInputs::from_rows(dt, 4, w.clone(), q.clone()).unwrap_err();
-        let e2 = RotorInputs::new(dt, 4, w, q, None).unwrap_err();
-        assert_eq!(e1.to_string(), e2.to_string());
+        let c = check_of(&w, &q);
+        let e_rows = RotorInputs::from_rows(dt, 4, w.clone(), q.clone()).unwrap_err();
+        let e_checked = RotorInputs::from_rows_checked(dt, 4, w.clone(), q.clone(), c).unwrap_err();
+        let e_new = RotorInputs::new(dt, 4, w, q, None).unwrap_err();
+        assert_eq!(e_rows.to_string(), e_new.to_string());
+        assert_eq!(e_checked.to_string(), e_new.to_string());
     }
 }
 
@@ -79,6 +119,10 @@ fn scalar_trace_with_filled_branches_is_the_full_trace() {
         let mut scalar = Trace::with_capacity(0, 16);
         let s_scalar = run(&pt, &inputs, &opts, &mut ScalarTrace(&mut scalar)).unwrap();
         assert!(scalar.duty.is_empty() && scalar.i_eps.is_empty());
+        // Rows wrap around when repeating (12 000 steps over 5000 rows).
+        let (duty, i_eps) = scalar.branch_columns_dense(&pt, &inputs);
+        assert_eq!((&duty, &i_eps), (&full.duty, &full.i_eps));
+        assert_eq!((duty, i_eps), scalar.branch_columns(&pt, &inputs));
         scalar.fill_branches(&pt, &inputs);
         assert_eq!(s_full, s_scalar);
         assert_eq!(full.len(), if repeat { 12_000 } else { 5000 });

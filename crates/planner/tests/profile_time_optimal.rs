@@ -380,8 +380,9 @@ fn straight_line_matches_the_phase_plane_profile_on_the_same_grid() {
     }
 }
 
-#[test]
-fn curved_path_meets_the_full_acceleration_norm_and_implied_limits_change_nothing() {
+/// The benchmark's five-waypoint path with turns and climbs (`benches/optimize.rs`),
+/// minimum snap at 10 m/s and 3 m/s², on `n` grid points.
+fn turning_climbing_path(n: usize) -> PathGrid {
     use sortie_planner::trajectory::{allocate_times, min_snap};
     let wps = [
         [0.0, 0.0, 5.0],
@@ -392,7 +393,12 @@ fn curved_path_meets_the_full_acceleration_norm_and_implied_limits_change_nothin
     ];
     let times = allocate_times(&wps, 10.0, 3.0).unwrap();
     let traj = min_snap(&wps, &times).unwrap();
-    let grid = PathGrid::new(&traj, 400);
+    PathGrid::new(&traj, n)
+}
+
+#[test]
+fn curved_path_meets_the_full_acceleration_norm_and_implied_limits_change_nothing() {
+    let grid = turning_climbing_path(400);
     let (m, dd, a_max, v_max) = (0.752, 0.5 * 1.225 * 0.02, 5.0, 15.0);
     let params = ProfileParams {
         v_max_mps: Some(v_max),
@@ -481,17 +487,7 @@ fn curved_path_meets_the_full_acceleration_norm_and_implied_limits_change_nothin
 #[test]
 fn per_point_drops_change_nothing_and_objective_is_the_time() {
     use sortie_planner::profile::{time_optimal_with, RowTag};
-    use sortie_planner::trajectory::{allocate_times, min_snap};
-    let wps = [
-        [0.0, 0.0, 5.0],
-        [60.0, 0.0, 5.0],
-        [60.0, 40.0, 12.0],
-        [0.0, 40.0, 8.0],
-        [-20.0, 10.0, 5.0],
-    ];
-    let times = allocate_times(&wps, 10.0, 3.0).unwrap();
-    let traj = min_snap(&wps, &times).unwrap();
-    let grid = PathGrid::new(&traj, 300);
+    let grid = turning_climbing_path(300);
     let (m, dd, a_max, v_max, th) = (0.752, 0.5 * 1.225 * 0.02, 5.0, 15.0, 35f64.to_radians());
     let params = ProfileParams {
         v_max_mps: Some(v_max),
