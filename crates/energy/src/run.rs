@@ -567,43 +567,11 @@ impl Trace {
     }
 
     /// The columns [`Self::fill_branches`] stores, `(duty, i_eps)`, without touching
-    /// the trace (so that a caller can compute them while it reads other columns).
+    /// the trace (so that a caller can compute them while it reads other columns): the
+    /// [`crate::esc::Esc::branch`] arithmetic of the step loop (eq. 10–13) on the same
+    /// operands, with 1/V_B computed once per step for all rotors (in parallel) and each
+    /// rotor's Ω and Q read by index from the rows, one rotor per rayon task.
     pub fn branch_columns(
-        &self,
-        pt: &Powertrain,
-        inputs: &RotorInputs,
-    ) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
-        let r = inputs.rotors();
-        let (v_b, rows) = (&self.v_b, &self.input_row);
-        let cols: Vec<(Vec<f64>, Vec<f64>)> = (0..r)
-            .into_par_iter()
-            .map(|i| {
-                let mut duty = Vec::with_capacity(v_b.len());
-                let mut i_eps = Vec::with_capacity(v_b.len());
-                for (&v, &row) in v_b.iter().zip(rows) {
-                    let inv = 1.0 / v;
-                    let b = pt.esc.branch(
-                        &pt.motor,
-                        inputs.omega(row)[i],
-                        inputs.torque(row)[i],
-                        v,
-                        inv,
-                    );
-                    duty.push(b.duty);
-                    i_eps.push(b.i_eps_a);
-                }
-                (duty, i_eps)
-            })
-            .collect();
-        cols.into_iter().unzip()
-    }
-
-    /// The columns of [`Self::branch_columns`], the same values bit for bit (the same
-    /// [`crate::esc::Esc::branch`] arithmetic, eq. 10–13, on the same operands), with
-    /// 1/V_B computed once per step for all rotors (in parallel) and each rotor's Ω and Q
-    /// read by index from the rows: fewer operations on the serial tail of a long run
-    /// (the planner's `check`).
-    pub fn branch_columns_dense(
         &self,
         pt: &Powertrain,
         inputs: &RotorInputs,

@@ -2,8 +2,8 @@
 //! `RotorInputs::from_rows` and `RotorInputs::from_rows_checked` (rows tested by the
 //! caller with `RowCheck` while it wrote them) accept and refuse exactly what
 //! `RotorInputs::new` does, and a run recorded with `ScalarTrace` plus
-//! `Trace::fill_branches` or `Trace::branch_columns_dense` is bit for bit the `Trace` of
-//! the same run.
+//! `Trace::fill_branches` (its `Trace::branch_columns`) is bit for bit the `Trace` of the
+//! same run, also when the rows wrap around in a repeated run.
 
 mod common;
 
@@ -119,12 +119,9 @@ fn scalar_trace_with_filled_branches_is_the_full_trace() {
         let mut scalar = Trace::with_capacity(0, 16);
         let s_scalar = run(&pt, &inputs, &opts, &mut ScalarTrace(&mut scalar)).unwrap();
         assert!(scalar.duty.is_empty() && scalar.i_eps.is_empty());
-        // Rows wrap around when repeating (12 000 steps over 5000 rows).
-        let (duty, i_eps) = scalar.branch_columns_dense(&pt, &inputs);
-        assert_eq!((&duty, &i_eps), (&full.duty, &full.i_eps));
-        assert_eq!((duty, i_eps), scalar.branch_columns(&pt, &inputs));
         scalar.fill_branches(&pt, &inputs);
         assert_eq!(s_full, s_scalar);
+        // Rows wrap around when repeating (12 000 steps over 5000 rows).
         assert_eq!(full.len(), if repeat { 12_000 } else { 5000 });
         // PartialEq on f64 columns: bit-identical values (none is NaN).
         assert_eq!(full, scalar);

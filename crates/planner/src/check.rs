@@ -1290,7 +1290,7 @@ pub fn evaluate_states(
                             .map(|&v| tl.at(limits.duty_max * v, &mut hint))
                             .collect())
                     },
-                    || trace.branch_columns_dense(&pt, &inputs),
+                    || trace.branch_columns(&pt, &inputs),
                 );
                 let thrust_max_n = thrust_max_n?;
                 trace.duty = duty;
