@@ -189,6 +189,11 @@ fn features(r: &Row, a: usize, set: &str) -> Vec<f64> {
                     m[3] * m[3],
                 ]);
             }
+            "tw" => {
+                // Thrust modes × body rates: the yaw mode of T_i·V_⊥i (V_⊥ through ω × r).
+                let (t, w) = (r.tau, r.w);
+                f.extend([t[0] * w[1], t[1] * w[0], t[0] * w[0], t[1] * w[1], t[2] * w[2]]);
+            }
             "rates2" => {
                 let w = r.w;
                 f.extend([w[0] * w[1], w[0] * w[0], w[1] * w[1], w[2] * w[2], w[2]]);
@@ -541,7 +546,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("{line}");
     }
     let is_train = |r: &Row| r.train;
-    let sets: [(&str, f64); 29] = [
+    let sets: [(&str, f64); 31] = [
         ("ctl", 0.0),
         ("xy", 0.0),
         ("xyT", 0.0),
@@ -571,6 +576,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("ctl quad quadT pm rates2", 0.0),
         ("ctl quad quadT harm pm rates2", 0.0),
         ("ctl quad quadT hist", 1e-3),
+        ("tw", 0.0),
+        ("tw quad quadT", 0.0),
     ];
     for (set, lambda) in sets {
         let Some((coefs, corr)) = fit_eval(&rows, set, &axes, lambda, &is_train, false) else {
