@@ -28,7 +28,8 @@
 //!   ridge (`hist`; `histTz` T and τ_z only, `histV` the velocity filters only);
 //! - other: `pm` products of the vehicle file's predicted speed modes (roll × pitch,
 //!   collective × yaw, squares: the exponent of the thrust law), `rates2` ω_xω_y, ω_x², ω_y²,
-//!   ω_z², ω_z (the yaw mode of V_⊥² through ω × r).
+//!   ω_z², ω_z (the yaw mode of V_⊥² through ω × r), `tw` torques × rates (τ_xω_y, τ_yω_x,
+//!   τ_xω_x, τ_yω_y, τ_zω_z: the yaw mode of T_i·V_⊥i).
 //!
 //! Then: the same sets by leave-one-segment-out (`LOSO`: fit on every row of the other
 //! five segments, report the left-out segment's second half); per-segment fits (each
@@ -192,7 +193,13 @@ fn features(r: &Row, a: usize, set: &str) -> Vec<f64> {
             "tw" => {
                 // Thrust modes × body rates: the yaw mode of T_i·V_⊥i (V_⊥ through ω × r).
                 let (t, w) = (r.tau, r.w);
-                f.extend([t[0] * w[1], t[1] * w[0], t[0] * w[0], t[1] * w[1], t[2] * w[2]]);
+                f.extend([
+                    t[0] * w[1],
+                    t[1] * w[0],
+                    t[0] * w[0],
+                    t[1] * w[1],
+                    t[2] * w[2],
+                ]);
             }
             "rates2" => {
                 let w = r.w;
