@@ -26,6 +26,8 @@
 //! - history (hypothesis 2): exponential filters (τ = 0.2, 0.5, 1, 2, 3 s, causal, from the
 //!   segment's first row) of T, the yaw torque demand τ_z, |v|, v_x, v_y, v_x·v_y, fitted by
 //!   ridge (`hist`; `histTz` T and τ_z only, `histV` the velocity filters only);
+//!   `heat` filters (1, 3, 10, 30 s) of the yaw modes of the predicted Ω and Ω³ (∝ rotor
+//!   power: motors of one spin direction heating more than the other's);
 //! - other: `pm` products of the vehicle file's predicted speed modes (roll × pitch,
 //!   collective × yaw, squares: the exponent of the thrust law), `rates2` ω_xω_y, ω_x², ω_y²,
 //!   ω_z², ω_z (the yaw mode of V_⊥² through ω × r), `tw` torques × rates (τ_xω_y, τ_yω_x,
@@ -86,6 +88,9 @@ struct Row {
     e: [f64; 4],
     /// Exponential filters: [signal][tau].
     hist: [[f64; 5]; N_HIST_SIGNALS],
+    /// Long exponential filters (1, 3, 10, 30 s) of the yaw modes of the predicted Ω and
+    /// Ω³ (∝ rotor power: heating of one spin direction's motors).
+    hist2: [[f64; 4]; 2],
     /// Body-frame components of the world x and y axes (heading).
     world_xy_body: [[f64; 3]; 2],
     /// NeuroBEM's own residual yaw torque and z force (`resid torque z`, `resid force z`).
@@ -178,6 +183,10 @@ fn features(r: &Row, a: usize, set: &str) -> Vec<f64> {
                 }
             }
             "c" => f.push(1.0),
+            "heat" => {
+                f.extend(r.hist2[0]);
+                f.extend(r.hist2[1]);
+            }
             "pm" => {
                 // Products of the vehicle file's predicted speed modes (rad/s → 1e-3).
                 let pred: [f64; 4] = std::array::from_fn(|k| r.meas[k] - r.e[k]);
@@ -392,6 +401,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let (tr, _) = split.ranges(si, log.len())?;
         let val = validate_log(&log, &model)?;
         let mut filt = [[0.0_f64; 5]; N_HIST_SIGNALS];
+        let mut filt2 = [[0.0_f64; 4]; 2];
         let rtz = log.extra_column("resid torque z");
         let rfz = log.extra_column("resid force z");
         let ptz = log.extra_column("pred torque z");
@@ -419,6 +429,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             let meas = log.mot_rad_s[i];
             let pred = val.predicted_rad_s[i];
+            let sig2 = [
+                mode_of(3, &pred),
+                1e-6 * mode_of(3, &pred.map(|w| w * w * w)),
+            ];
+            for (j, &x) in sig2.iter().enumerate() {
+                for (q, &tau) in [1.0, 3.0, 10.0, 30.0].iter().enumerate() {
+                    if i == 0 {
+                        filt2[j][q] = x;
+                    } else {
+                        let a = (log.t[i] - log.t[i - 1]) / tau;
+                        filt2[j][q] += a.min(1.0) * (x - filt2[j][q]);
+                    }
+                }
+            }
             let rot = rotation_from_quaternion(log.quat_wxyz(i));
             // Rᵀ e_x, Rᵀ e_y: rows 0 and 1 of R.
             let world_xy_body = [rot[0], rot[1]];
@@ -435,6 +459,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 meas,
                 e: std::array::from_fn(|k| meas[k] - pred[k]),
                 hist: filt,
+                hist2: filt2,
                 world_xy_body,
                 nb_resid,
                 tau_raw_z: raw.torque_nm[2],
@@ -553,7 +578,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("{line}");
     }
     let is_train = |r: &Row| r.train;
-    let sets: [(&str, f64); 31] = [
+    let sets: [(&str, f64); 33] = [
         ("ctl", 0.0),
         ("xy", 0.0),
         ("xyT", 0.0),
@@ -585,6 +610,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("ctl quad quadT hist", 1e-3),
         ("tw", 0.0),
         ("tw quad quadT", 0.0),
+        ("heat", 1e-4),
+        ("heat quad quadT", 1e-4),
     ];
     for (set, lambda) in sets {
         let Some((coefs, corr)) = fit_eval(&rows, set, &axes, lambda, &is_train, false) else {
@@ -786,6 +813,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("dn2", 0.0),
         ("hist", 1e-3),
         ("ctl quad quadT pm rates2", 0.0),
+        ("heat", 1e-4),
     ] {
         let mut per = [0.0; 6];
         for g in 0..6 {
