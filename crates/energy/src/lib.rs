@@ -37,6 +37,6 @@ pub use ocv::{Level, Ocv, OcvConfig};
 pub use params::{BatteryConfig, EscConfig, LoadsConfig, MotorConfig};
 pub use powertrain::{Powertrain, StepLoads, MAX_ROTORS};
 pub use run::{
-    run, run_batch, EndReason, EnergyBreakdown, Job, Observer, RotorInputs, RowCheck, RunOptions,
-    RunSummary, ScalarTrace, StepRecord, Trace,
+    run, run_batch, BlockRecord, EndReason, EnergyBreakdown, Job, Observer, RotorInputs, RowCheck,
+    RunOptions, RunSummary, ScalarTrace, StepRecord, Trace,
 };

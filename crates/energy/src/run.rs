@@ -442,8 +442,57 @@ pub struct StepRecord<'a> {
 pub trait Observer {
     /// Whether [`StepRecord::branches`] should be filled.
     const WANTS_BRANCHES: bool;
+    /// Whether the run also hands the steps over in blocks ([`Observer::block`]).
+    const BLOCKS: bool = false;
     /// Called once per step, before the battery advances.
     fn step(&mut self, rec: &StepRecord<'_>);
+    /// Called with consecutive blocks of steps (at most 32 each, in order, together
+    /// covering every step of the run exactly once) when [`Observer::BLOCKS`] is set:
+    /// the scalar values [`Observer::step`] sees, in columns. The run buffers them for
+    /// its sums anyway, so a recorder that copies blocks keeps its stores out of the
+    /// step loop's dependency chain.
+    #[inline(always)]
+    fn block(&mut self, _rec: &BlockRecord<'_>) {}
+}
+
+/// Steps `k0..k0 + len` of a run in columns, as [`Observer::block`] sees them: the same
+/// values as the [`StepRecord`]s of these steps (state at step k before the battery
+/// advances, loads drawn in step k).
+#[derive(Debug, Clone, Copy)]
+pub struct BlockRecord<'a> {
+    /// Index of the block's first step.
+    pub k0: u64,
+    /// Δt [s]: t_k = k·Δt.
+    pub dt_s: f64,
+    /// Input row of each step.
+    pub input_row: &'a [usize],
+    /// SoC_k.
+    pub soc: &'a [f64],
+    /// V_B,k [V].
+    pub v_b: &'a [f64],
+    /// I_B,k [A], eq. (15).
+    pub i_b: &'a [f64],
+    /// V_OC(SoC_k) [V].
+    pub v_oc: &'a [f64],
+    /// V_S,k [V].
+    pub v_s: &'a [f64],
+    /// V_L,k [V].
+    pub v_l: &'a [f64],
+    /// Σ I_EPS,k [A].
+    pub i_eps_total: &'a [f64],
+    /// Whether step k saturated.
+    pub saturated: &'a [bool],
+}
+
+impl BlockRecord<'_> {
+    /// Steps in the block.
+    pub fn len(&self) -> usize {
+        self.v_b.len()
+    }
+    /// Whether the block has no step (never the case for a block a run hands over).
+    pub fn is_empty(&self) -> bool {
+        self.v_b.is_empty()
+    }
 }
 
 impl Observer for () {
@@ -545,15 +594,38 @@ impl Observer for Trace {
 /// Records a [`Trace`] without its per-branch columns (`duty`, `i_eps`), which
 /// [`Trace::fill_branches`] computes afterwards from the recorded V_B,k and the inputs,
 /// in parallel and with the same values: the step loop then neither evaluates the
-/// branches (eq. 5–14 per rotor) nor writes them.
+/// branches (eq. 5–14 per rotor) nor writes them. The scalar columns are copied from
+/// the run's 32-step blocks ([`Observer::block`]), not pushed step by step: the same
+/// values, t_k = k·Δt computed as the step loop computes it.
 #[derive(Debug)]
 pub struct ScalarTrace<'a>(pub &'a mut Trace);
 
 impl Observer for ScalarTrace<'_> {
     const WANTS_BRANCHES: bool = false;
+    const BLOCKS: bool = true;
     #[inline(always)]
-    fn step(&mut self, r: &StepRecord<'_>) {
-        self.0.push_scalars(r);
+    fn step(&mut self, _: &StepRecord<'_>) {}
+    #[inline(always)]
+    fn block(&mut self, b: &BlockRecord<'_>) {
+        self.0.push_block(b);
+    }
+}
+
+impl Trace {
+    /// Appends a block's scalar columns (everything but `duty`, `i_eps`).
+    fn push_block(&mut self, b: &BlockRecord<'_>) {
+        let dt = b.dt_s;
+        self.t_s
+            .extend((b.k0..b.k0 + b.len() as u64).map(|k| k as f64 * dt));
+        self.input_row.extend_from_slice(b.input_row);
+        self.soc.extend_from_slice(b.soc);
+        self.v_b.extend_from_slice(b.v_b);
+        self.i_b.extend_from_slice(b.i_b);
+        self.v_oc.extend_from_slice(b.v_oc);
+        self.v_s.extend_from_slice(b.v_s);
+        self.v_l.extend_from_slice(b.v_l);
+        self.i_eps_total.extend_from_slice(b.i_eps_total);
+        self.saturated.extend_from_slice(b.saturated);
     }
 }
 
@@ -719,7 +791,7 @@ fn run_n<O: Observer, const N: usize>(
                 }
             };
             lane.cur = cur;
-            lane.finish::<N>(end)
+            lane.finish::<N, O>(end, self.obs)
         }
     }
     with_pack(
@@ -826,7 +898,8 @@ impl<'a, P: Pack> Lane<'a, P> {
                 &[]
             },
         });
-        self.acc.add::<P, N>(st, &loads, i_aux, row, inputs);
+        self.acc
+            .add::<P, N, O>(st, &loads, i_aux, row, inputs, obs, cur.k);
         self.pack.advance(st, &self.disc, loads.i_b);
         cur.k += 1;
         if st.soc <= self.opts.soc_min {
@@ -855,7 +928,11 @@ impl<'a, P: Pack> Lane<'a, P> {
         None
     }
 
-    fn finish<const N: usize>(&mut self, end: EndReason) -> RunSummary {
+    fn finish<const N: usize, O: Observer>(&mut self, end: EndReason, obs: &mut O) -> RunSummary {
+        if O::BLOCKS && self.acc.n > 0 {
+            let k0 = self.cur.k - self.acc.n as u64;
+            self.acc.emit(obs, k0, self.inputs.dt_s());
+        }
         self.acc.flush::<P, N>(self.inputs);
         let rows = RowSums::new(self.pt, &self.acc, self.cur.k);
         self.acc.finish(
@@ -937,6 +1014,10 @@ struct Acc {
     p_cond: [f64; BLOCK],
     /// Input row of each buffered step.
     row: [usize; BLOCK],
+    /// SoC and saturation of each buffered step, kept only for an observer that takes
+    /// blocks ([`Observer::BLOCKS`]).
+    soc: [f64; BLOCK],
+    sat: [bool; BLOCK],
     saturated: u64,
     /// Sums, two lanes each: Σ I_B, Σ V_B·I_B, Σ V_OC·I_B, Σ I_B,k−1·I_B, Σ V_S·I_B,
     /// Σ V_L·I_B, Σ V_B·I_aux, Σ P_C, Σ I_aux.
@@ -963,6 +1044,8 @@ impl Acc {
             i_aux: [0.0; BLOCK],
             p_cond: [0.0; BLOCK],
             row: [0; BLOCK],
+            soc: [0.0; BLOCK],
+            sat: [false; BLOCK],
             saturated: 0,
             sums: [[0.0; 2]; 9],
             moments: [[0.0; 2]; 4],
@@ -972,18 +1055,26 @@ impl Acc {
         }
     }
 
-    /// Records step k (its state and loads); sums the block when it is full.
+    /// Records step k (its state and loads); sums the block when it is full, after
+    /// handing it to `obs` if it takes blocks.
     #[inline(always)]
-    fn add<P: Pack, const N: usize>(
+    #[allow(clippy::too_many_arguments)]
+    fn add<P: Pack, const N: usize, O: Observer>(
         &mut self,
         st: &BatteryState,
         l: &StepLoads,
         i_aux: f64,
         row: usize,
         inputs: &RotorInputs,
+        obs: &mut O,
+        k: u64,
     ) {
         let j = self.n;
         if j < BLOCK {
+            if O::BLOCKS {
+                self.soc[j] = st.soc;
+                self.sat[j] = l.saturated;
+            }
             self.row[j] = row;
             self.i_b[j] = l.i_b;
             self.i_eps[j] = l.i_eps;
@@ -998,8 +1089,30 @@ impl Acc {
         self.saturated += u64::from(l.saturated);
         self.n = j + 1;
         if self.n >= BLOCK {
+            if O::BLOCKS {
+                self.emit(obs, k + 1 - BLOCK as u64, inputs.dt_s());
+            }
             self.flush::<P, N>(inputs);
         }
+    }
+
+    /// Hands the buffered steps, the first of which is step `k0`, to `obs`.
+    #[inline(never)]
+    fn emit<O: Observer>(&self, obs: &mut O, k0: u64, dt_s: f64) {
+        let n = self.n.min(BLOCK);
+        obs.block(&BlockRecord {
+            k0,
+            dt_s,
+            input_row: &self.row[..n],
+            soc: &self.soc[..n],
+            v_b: &self.v_b[..n],
+            i_b: &self.i_b[..n],
+            v_oc: &self.v_oc[..n],
+            v_s: &self.v_s[..n],
+            v_l: &self.v_l[..n],
+            i_eps_total: &self.i_eps[..n],
+            saturated: &self.sat[..n],
+        });
     }
 
     /// Sums the buffered steps into the lanes and empties the block; `N` as in

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use sortie_planner::check::{evaluate, evaluate_states, CheckOptions, EffectiveLimits, Plan};
+use sortie_energy::{run, RotorInputs, RunOptions, ScalarTrace, Trace};
 use sortie_planner::mission::Mission;
 use sortie_planner::vehicle::FlightVehicle;
 
@@ -22,6 +23,7 @@ fn min_ms(runs: usize, mut f: impl FnMut()) -> f64 {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    sortie_planner::memory::retain_freed_memory();
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let path = root.join("missions/delivery.toml");
     let mut m = Mission::load(&path)?;
@@ -52,6 +54,40 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t_total = min_ms(runs, || {
         std::hint::black_box(evaluate(&m, &v).expect("evaluates"));
     });
+    // The electrical run alone on the check's inputs: summary only, and with the
+    // `ScalarTrace` that `check` records.
+    let r = evaluate_states(&m, &v, &opts, &states, plan.duration_s()).expect("evaluates");
+    let rows = |c: &[[f64; 4]]| c.iter().flatten().copied().collect::<Vec<f64>>();
+    let inputs = RotorInputs::new(
+        m.dt_s,
+        4,
+        rows(&r.samples.omega_rad_s),
+        rows(&r.samples.torque_nm),
+        None,
+    )?;
+    let mut pt = v.vehicle.powertrain.clone();
+    let loads = &v.vehicle.file.loads;
+    pt.i_aux_a = m.file.i_payload_a.unwrap_or(loads.i_payload_a)
+        + m.file.i_fcs_a.unwrap_or(loads.i_fcs_a);
+    // As `check` runs it: no repeat, floor 0, no cut-off stop.
+    let run_opts = RunOptions {
+        soc_min: 0.0,
+        v_cutoff_v: None,
+        ..RunOptions::for_vehicle(&pt, m.file.battery_model.into())
+    };
+    let t_run = min_ms(runs, || {
+        std::hint::black_box(run(&pt, &inputs, &run_opts, &mut ()).expect("runs"));
+    });
+    let t_run_trace = min_ms(runs, || {
+        let mut trace = Trace::with_capacity(0, n);
+        std::hint::black_box(
+            run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace)).expect("runs"),
+        );
+        std::hint::black_box(trace);
+    });
+    println!(
+        "energy run alone: {t_run:.2} ms summary only, {t_run_trace:.2} ms with ScalarTrace"
+    );
     println!(
         "{n} samples, {} threads: Plan::build {t_build:.2} ms, states (1 thread) {t_states:.2} ms, \
          evaluate_states {t_eval_states:.2} ms, evaluate {t_total:.2} ms (minimum of {runs})",
