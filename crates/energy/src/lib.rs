@@ -38,5 +38,5 @@ pub use params::{BatteryConfig, EscConfig, LoadsConfig, MotorConfig};
 pub use powertrain::{Powertrain, StepLoads, MAX_ROTORS};
 pub use run::{
     run, run_batch, BlockRecord, EndReason, EnergyBreakdown, Job, Observer, RotorInputs, RowCheck,
-    RunOptions, RunSummary, ScalarTrace, StepRecord, Trace,
+    RunOptions, RunSummary, Runner, ScalarTrace, StepRecord, Trace,
 };

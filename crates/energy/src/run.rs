@@ -710,7 +710,7 @@ pub fn run<O: Observer>(
 /// How the pack advances in a run loop: the battery model, and for the Thévenin model
 /// the OCV curve already matched to its kind, so that the loop is compiled once per
 /// kind with no per-step dispatch.
-trait Pack: Copy {
+trait Pack: Copy + Send {
     /// Thévenin (chemical energy Σ V_OC·I_B and the RC terms) or constant voltage.
     const THEVENIN: bool;
     /// Advances the state by one step under `i_b` (eq. 1–4, or eq. 1 alone).
@@ -733,7 +733,7 @@ impl Pack for ConstantPack {
 #[derive(Clone, Copy)]
 struct TheveninPack<F>(F);
 
-impl<F: Fn(f64) -> f64 + Copy> Pack for TheveninPack<F> {
+impl<F: Fn(f64) -> f64 + Copy + Send> Pack for TheveninPack<F> {
     const THEVENIN: bool = true;
     #[inline(always)]
     fn advance(&self, st: &mut BatteryState, d: &Discrete, i_b: f64) {
@@ -742,15 +742,15 @@ impl<F: Fn(f64) -> f64 + Copy> Pack for TheveninPack<F> {
 }
 
 /// Something to do with a [`Pack`] of whatever type the vehicle and model call for.
-trait WithPack {
+trait WithPack<'p> {
     type Out;
-    fn call<P: Pack>(self, pack: P) -> Self::Out;
+    fn call<P: Pack + 'p>(self, pack: P) -> Self::Out;
 }
 
 /// Calls `f` with the pack of `pt` under `model`. The OCV closures give the same values
 /// as [`crate::Ocv::eval`].
 #[inline(always)]
-fn with_pack<W: WithPack>(pt: &Powertrain, model: BatteryModel, f: W) -> W::Out {
+fn with_pack<'p, W: WithPack<'p>>(pt: &'p Powertrain, model: BatteryModel, f: W) -> W::Out {
     match model {
         BatteryModel::Constant => f.call(ConstantPack),
         BatteryModel::Thevenin => match pt.battery.ocv.kernel() {
@@ -778,20 +778,22 @@ fn run_n<O: Observer, const N: usize>(
         opts: &'a RunOptions,
         obs: &'o mut O,
     }
-    impl<O: Observer, const N: usize> WithPack for Single<'_, '_, O, N> {
+    impl<'p, O: Observer, const N: usize> WithPack<'p> for Single<'_, '_, O, N> {
         type Out = RunSummary;
         #[inline(always)]
-        fn call<P: Pack>(self, pack: P) -> RunSummary {
-            let mut lane = Lane::new(self.pt, self.inputs, self.opts, pack);
+        fn call<P: Pack + 'p>(self, pack: P) -> RunSummary {
+            let inputs = self.inputs;
+            let mut lane = Lane::new(self.pt, inputs.dt_s(), inputs.len(), self.opts, pack);
+            let rows = Rows::of(inputs);
             let mut branches = [Branch::default(); MAX_ROTORS];
             let mut cur = lane.cur;
             let end = loop {
-                if let Some(end) = lane.step::<O, N>(&mut cur, self.obs, &mut branches) {
+                if let Some(end) = lane.step::<O, N>(&mut cur, &rows, self.obs, &mut branches) {
                     break end;
                 }
             };
             lane.cur = cur;
-            lane.finish::<N, O>(end, self.obs)
+            lane.finish::<N, O>(end, &rows, self.obs)
         }
     }
     with_pack(
@@ -806,6 +808,292 @@ fn run_n<O: Observer, const N: usize>(
     )
 }
 
+/// A run whose input rows arrive in pieces, in order ([`Runner::feed`]), e.g. while
+/// they are still being computed: the same steps, stop conditions, observer calls and
+/// summary as one [`run`] over all the rows (bit for bit, however they are split), and
+/// the same refusals. The run may end before the last row (cut-off, collapse, floor):
+/// later rows are then checked and ignored. A fed run cannot repeat its inputs, and
+/// takes no per-step auxiliary currents (the vehicle's constant I_P + I_FCS).
+pub struct Runner<'a, O: Observer> {
+    feed: Box<dyn Feed<O> + Send + 'a>,
+    obs: O,
+    rotors: usize,
+    rows: usize,
+    fed: usize,
+}
+
+impl<O: Observer> std::fmt::Debug for Runner<'_, O> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Runner")
+            .field("rotors", &self.rotors)
+            .field("rows", &self.rows)
+            .field("fed", &self.fed)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<'a, O: Observer> Runner<'a, O> {
+    /// A run of `pt` over `rows` input rows of `rotors` rotors with step `dt_s`, under
+    /// `opts`, seen by `obs`. Refuses what [`RotorInputs::new`] and [`run`] refuse of
+    /// these (Δt, no rows, rotor count, options), and `opts.repeat`.
+    pub fn new(
+        pt: &'a Powertrain,
+        dt_s: f64,
+        rotors: usize,
+        rows: usize,
+        opts: &'a RunOptions,
+        obs: O,
+    ) -> Result<Self, InputError> {
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return Err(InputError::BadTimeStep(dt_s));
+        }
+        if rotors == 0 || rows == 0 {
+            return Err(InputError::Empty);
+        }
+        if rotors != pt.rotors {
+            return Err(InputError::RotorCount {
+                expected: pt.rotors,
+                found: rotors,
+            });
+        }
+        opts.check()?;
+        if opts.repeat {
+            return Err(InputError::Option {
+                field: "repeat",
+                reason: "a run fed in pieces cannot repeat its inputs".to_owned(),
+            });
+        }
+        struct Make<'a, O, const N: usize> {
+            pt: &'a Powertrain,
+            dt: f64,
+            rows: usize,
+            opts: &'a RunOptions,
+            obs: std::marker::PhantomData<fn(&mut O)>,
+        }
+        impl<'a, O: Observer, const N: usize> WithPack<'a> for Make<'a, O, N> {
+            type Out = Box<dyn Feed<O> + Send + 'a>;
+            fn call<P: Pack + 'a>(self, pack: P) -> Self::Out {
+                Box::new(Stream::<P, N> {
+                    lane: Lane::new(self.pt, self.dt, self.rows, self.opts, pack),
+                    carry_om: Vec::with_capacity(BLOCK * self.pt.rotors),
+                    carry_tq: Vec::with_capacity(BLOCK * self.pt.rotors),
+                    summary: None,
+                })
+            }
+        }
+        fn make<'a, O: Observer, const N: usize>(
+            pt: &'a Powertrain,
+            dt: f64,
+            rows: usize,
+            opts: &'a RunOptions,
+        ) -> Box<dyn Feed<O> + Send + 'a> {
+            with_pack(
+                pt,
+                opts.model,
+                Make::<O, N> {
+                    pt,
+                    dt,
+                    rows,
+                    opts,
+                    obs: std::marker::PhantomData,
+                },
+            )
+        }
+        let feed = match rotors {
+            4 => make::<O, 4>(pt, dt_s, rows, opts),
+            6 => make::<O, 6>(pt, dt_s, rows, opts),
+            8 => make::<O, 8>(pt, dt_s, rows, opts),
+            _ => make::<O, 0>(pt, dt_s, rows, opts),
+        };
+        Ok(Self {
+            feed,
+            obs,
+            rotors,
+            rows,
+            fed: 0,
+        })
+    }
+
+    /// The next rows (row-major speeds [rad/s] and torques [N·m], the same number of
+    /// rows in each), stepped at once. Refuses, as [`RotorInputs::new`] would name them,
+    /// values that are not finite and ≥ 0 (the step counted from the run's first row),
+    /// lengths that do not make whole rows, and rows beyond the announced number; a
+    /// refused piece is not stepped.
+    pub fn feed(&mut self, omega_rad_s: &[f64], torque_nm: &[f64]) -> Result<(), InputError> {
+        let r = self.rotors;
+        if omega_rad_s.len() % r != 0 {
+            return Err(InputError::Length {
+                what: "rotor speeds",
+                expected: omega_rad_s.len() / r * r,
+                found: omega_rad_s.len(),
+            });
+        }
+        if torque_nm.len() != omega_rad_s.len() {
+            return Err(InputError::Length {
+                what: "rotor torques",
+                expected: omega_rad_s.len(),
+                found: torque_nm.len(),
+            });
+        }
+        let m = omega_rad_s.len() / r;
+        if self.fed + m > self.rows {
+            return Err(InputError::Length {
+                what: "rotor speeds",
+                expected: self.rows * r,
+                found: (self.fed + m) * r,
+            });
+        }
+        if !(all_finite_non_negative(omega_rad_s) && all_finite_non_negative(torque_nm)) {
+            let bad = |v: &[f64], what: &str| {
+                v.iter()
+                    .position(|x| !(x.is_finite() && *x >= 0.0))
+                    .map(|j| InputError::BadValue {
+                        step: self.fed + j / r,
+                        what: format!("rotor {} {what}", j % r + 1),
+                        value: v[j],
+                        expected: "a finite number ≥ 0",
+                    })
+            };
+            if let Some(e) = bad(omega_rad_s, "speed").or_else(|| bad(torque_nm, "torque")) {
+                return Err(e);
+            }
+        }
+        let rows = Rows {
+            base: self.fed,
+            rotors: r,
+            om: omega_rad_s,
+            tq: torque_nm,
+            aux: None,
+        };
+        self.fed += m;
+        if m > 0 {
+            self.feed.feed(rows, &mut self.obs);
+        }
+        Ok(())
+    }
+
+    /// Rows fed so far.
+    pub fn fed(&self) -> usize {
+        self.fed
+    }
+
+    /// Whether the run has ended (its summary is known).
+    pub fn ended(&self) -> bool {
+        self.feed.summary().is_some()
+    }
+
+    /// The summary and the observer, once every announced row has been fed (what
+    /// [`run`] returns for these rows); before that, the rows missing as a
+    /// [`InputError::Length`].
+    pub fn finish(self) -> Result<(RunSummary, O), InputError> {
+        match self.feed.summary() {
+            Some(s) if self.fed == self.rows => Ok((s, self.obs)),
+            _ => Err(InputError::Length {
+                what: "rotor speeds",
+                expected: self.rows * self.rotors,
+                found: self.fed * self.rotors,
+            }),
+        }
+    }
+}
+
+/// A [`Runner`]'s run loop for one pack type and rotor count.
+trait Feed<O> {
+    /// Steps the rows `rows` (checked, the next ones in order).
+    fn feed(&mut self, rows: Rows<'_>, obs: &mut O);
+    /// The summary once the run has ended.
+    fn summary(&self) -> Option<RunSummary>;
+}
+
+/// The state of a [`Runner`]: the lane, and a copy of the rows of the 32-step block in
+/// progress when a piece ends inside it (its flush sums the block's rows in one flat
+/// pass, as [`run`] does, so they must be contiguous).
+struct Stream<'a, P, const N: usize> {
+    lane: Lane<'a, P>,
+    carry_om: Vec<f64>,
+    carry_tq: Vec<f64>,
+    summary: Option<RunSummary>,
+}
+
+impl<P: Pack, const N: usize> Stream<'_, P, N> {
+    /// Steps rows `inputs.base + from..inputs.base + to` with `inputs`; `true` when the
+    /// run ended (its summary is then stored).
+    #[inline(always)]
+    fn steps<O: Observer>(&mut self, inputs: &Rows<'_>, to: usize, obs: &mut O) -> bool {
+        let mut branches = [Branch::default(); MAX_ROTORS];
+        let mut cur = self.lane.cur;
+        let end_row = inputs.base + to;
+        let mut end = None;
+        while cur.row < end_row {
+            if let Some(e) = self.lane.step::<O, N>(&mut cur, inputs, obs, &mut branches) {
+                end = Some(e);
+                break;
+            }
+        }
+        self.lane.cur = cur;
+        match end {
+            Some(e) => {
+                self.summary = Some(self.lane.finish::<N, O>(e, inputs, obs));
+                true
+            }
+            None => false,
+        }
+    }
+}
+
+impl<P: Pack, const N: usize, O: Observer> Feed<O> for Stream<'_, P, N> {
+    fn feed(&mut self, rows: Rows<'_>, obs: &mut O) {
+        if self.summary.is_some() {
+            return;
+        }
+        let r = rows.rotors;
+        let m = rows.om.len() / r;
+        let mut carry_om = std::mem::take(&mut self.carry_om);
+        let mut carry_tq = std::mem::take(&mut self.carry_tq);
+        let mut from = 0;
+        if !carry_om.is_empty() {
+            // The block in progress began in an earlier piece: complete it from one
+            // contiguous copy of its rows.
+            let held = carry_om.len() / r;
+            let take = (BLOCK - held).min(m);
+            carry_om.extend_from_slice(&rows.om[..take * r]);
+            carry_tq.extend_from_slice(&rows.tq[..take * r]);
+            let joined = Rows {
+                base: rows.base - held,
+                rotors: r,
+                om: &carry_om,
+                tq: &carry_tq,
+                aux: None,
+            };
+            let ended = self.steps(&joined, held + take, obs);
+            if ended || held + take < BLOCK {
+                self.carry_om = carry_om;
+                self.carry_tq = carry_tq;
+                return;
+            }
+            carry_om.clear();
+            carry_tq.clear();
+            from = take;
+        }
+        debug_assert!(self.lane.cur.row == rows.base + from);
+        if self.steps(&rows, m, obs) {
+            self.carry_om = carry_om;
+            self.carry_tq = carry_tq;
+            return;
+        }
+        // Keep the rows of the block in progress for the next piece.
+        let n = self.lane.acc.n;
+        carry_om.extend_from_slice(&rows.om[(m - n) * r..]);
+        carry_tq.extend_from_slice(&rows.tq[(m - n) * r..]);
+        self.carry_om = carry_om;
+        self.carry_tq = carry_tq;
+    }
+
+    fn summary(&self) -> Option<RunSummary> {
+        self.summary
+    }
+}
+
 /// Steps after which a run with `opts` and step `dt` [s] stops for its time limit
 /// (`u64::MAX`: none).
 fn step_limit(opts: &RunOptions, dt: f64) -> u64 {
@@ -818,10 +1106,49 @@ fn step_limit(opts: &RunOptions, dt: f64) -> u64 {
     }
 }
 
-/// One run in progress: its inputs, options, battery state and running sums.
+/// Input rows `base..base + om.len() / rotors` of a run (row-major, as in
+/// [`RotorInputs`]): all of them for [`run`], one piece for [`Runner::feed`].
+#[derive(Clone, Copy)]
+struct Rows<'r> {
+    base: usize,
+    rotors: usize,
+    om: &'r [f64],
+    tq: &'r [f64],
+    aux: Option<&'r [f64]>,
+}
+
+impl<'r> Rows<'r> {
+    fn of(inputs: &'r RotorInputs) -> Self {
+        Self {
+            base: 0,
+            rotors: inputs.rotors,
+            om: &inputs.omega_rad_s,
+            tq: &inputs.torque_nm,
+            aux: inputs.i_aux_a.as_deref(),
+        }
+    }
+    #[inline(always)]
+    fn omega(&self, row: usize) -> &'r [f64] {
+        let j = (row - self.base) * self.rotors;
+        &self.om[j..j + self.rotors]
+    }
+    #[inline(always)]
+    fn torque(&self, row: usize) -> &'r [f64] {
+        let j = (row - self.base) * self.rotors;
+        &self.tq[j..j + self.rotors]
+    }
+    #[inline(always)]
+    fn i_aux(&self, row: usize) -> Option<f64> {
+        self.aux.map(|a| a[row - self.base])
+    }
+}
+
+/// One run in progress: its options, battery state and running sums (the input rows
+/// are handed to each call).
 struct Lane<'a, P> {
     pt: &'a Powertrain,
-    inputs: &'a RotorInputs,
+    dt: f64,
+    n_in: usize,
     opts: &'a RunOptions,
     pack: P,
     disc: Discrete,
@@ -843,13 +1170,14 @@ struct Cursor {
 }
 
 impl<'a, P: Pack> Lane<'a, P> {
-    fn new(pt: &'a Powertrain, inputs: &'a RotorInputs, opts: &'a RunOptions, pack: P) -> Self {
-        let dt = inputs.dt_s();
+    /// A run of `n_in` input rows with step `dt` [s].
+    fn new(pt: &'a Powertrain, dt: f64, n_in: usize, opts: &'a RunOptions, pack: P) -> Self {
         let st = pt.battery.initial_state(opts.model, opts.soc_initial);
         let max_steps = step_limit(opts, dt);
         Self {
             pt,
-            inputs,
+            dt,
+            n_in,
             opts,
             pack,
             disc: pt.battery.discretize(dt),
@@ -871,10 +1199,11 @@ impl<'a, P: Pack> Lane<'a, P> {
     fn step<O: Observer, const N: usize>(
         &mut self,
         cur: &mut Cursor,
+        inputs: &Rows<'_>,
         obs: &mut O,
         branches: &mut [Branch; MAX_ROTORS],
     ) -> Option<EndReason> {
-        let (pt, inputs, st) = (self.pt, self.inputs, &mut cur.st);
+        let (pt, st) = (self.pt, &mut cur.st);
         let row = cur.row;
         let (mut omega, mut torque) = (inputs.omega(row), inputs.torque(row));
         if N > 0 {
@@ -888,7 +1217,7 @@ impl<'a, P: Pack> Lane<'a, P> {
         }
         obs.step(&StepRecord {
             k: cur.k,
-            t_s: cur.k as f64 * inputs.dt_s(),
+            t_s: cur.k as f64 * self.dt,
             input_row: row,
             state: st,
             loads: &loads,
@@ -899,7 +1228,7 @@ impl<'a, P: Pack> Lane<'a, P> {
             },
         });
         self.acc
-            .add::<P, N, O>(st, &loads, i_aux, row, inputs, obs, cur.k);
+            .add::<P, N, O>(st, &loads, i_aux, row, inputs, obs, cur.k, self.dt);
         self.pack.advance(st, &self.disc, loads.i_b);
         cur.k += 1;
         if st.soc <= self.opts.soc_min {
@@ -915,7 +1244,7 @@ impl<'a, P: Pack> Lane<'a, P> {
             return Some(EndReason::TimeLimit);
         }
         cur.row += 1;
-        if cur.row == inputs.len() {
+        if cur.row == self.n_in {
             if !self.opts.repeat {
                 return Some(EndReason::InputsExhausted);
             }
@@ -928,20 +1257,27 @@ impl<'a, P: Pack> Lane<'a, P> {
         None
     }
 
-    fn finish<const N: usize, O: Observer>(&mut self, end: EndReason, obs: &mut O) -> RunSummary {
+    /// The summary of the run ended by `end`; `inputs` holds the rows of its last
+    /// (partial) block.
+    fn finish<const N: usize, O: Observer>(
+        &mut self,
+        end: EndReason,
+        inputs: &Rows<'_>,
+        obs: &mut O,
+    ) -> RunSummary {
         if O::BLOCKS && self.acc.n > 0 {
             let k0 = self.cur.k - self.acc.n as u64;
-            self.acc.emit(obs, k0, self.inputs.dt_s());
+            self.acc.emit(obs, k0, self.dt);
         }
-        self.acc.flush::<P, N>(self.inputs);
+        self.acc.flush::<P, N>(inputs);
         let rows = RowSums::new(self.pt, &self.acc, self.cur.k);
         self.acc.finish(
             self.disc.r0,
             self.opts.model,
             end,
             self.cur.k,
-            self.inputs.dt_s(),
-            self.inputs.len(),
+            self.dt,
+            self.n_in,
             &self.cur.st,
             &rows,
         )
@@ -1065,9 +1401,10 @@ impl Acc {
         l: &StepLoads,
         i_aux: f64,
         row: usize,
-        inputs: &RotorInputs,
+        inputs: &Rows<'_>,
         obs: &mut O,
         k: u64,
+        dt: f64,
     ) {
         let j = self.n;
         if j < BLOCK {
@@ -1090,7 +1427,7 @@ impl Acc {
         self.n = j + 1;
         if self.n >= BLOCK {
             if O::BLOCKS {
-                self.emit(obs, k + 1 - BLOCK as u64, inputs.dt_s());
+                self.emit(obs, k + 1 - BLOCK as u64, dt);
             }
             self.flush::<P, N>(inputs);
         }
@@ -1120,13 +1457,20 @@ impl Acc {
     /// compiler vectorises). The rows the block used are still in cache, so the input
     /// moments of [`RowSums`] are taken here too.
     #[inline(never)]
-    fn flush<P: Pack, const N: usize>(&mut self, inputs: &RotorInputs) {
-        self.flush_rows::<P, N>(&inputs.omega_rad_s, &inputs.torque_nm, inputs.rotors());
+    fn flush<P: Pack, const N: usize>(&mut self, inputs: &Rows<'_>) {
+        self.flush_rows::<P, N>(inputs.om, inputs.tq, inputs.rotors, inputs.base);
     }
 
-    /// [`Acc::flush`] with the inputs' speeds, torques and rotor count given directly.
+    /// [`Acc::flush`] with the inputs' speeds, torques and rotor count given directly:
+    /// `om` and `tq` start at input row `base`.
     #[inline(always)]
-    fn flush_rows<P: Pack, const N: usize>(&mut self, om: &[f64], tq: &[f64], rotors: usize) {
+    fn flush_rows<P: Pack, const N: usize>(
+        &mut self,
+        om: &[f64],
+        tq: &[f64],
+        rotors: usize,
+        base: usize,
+    ) {
         let n = self.n.min(BLOCK);
         let add = |acc: &mut [f64; 2], x: [f64; 2]| {
             acc[0] += x[0];
@@ -1165,10 +1509,10 @@ impl Acc {
         if n > 0 {
             let (first, last) = (self.row[0], self.row[n - 1]);
             if last >= first && last - first == n - 1 {
-                moments(first * r..(last + 1) * r);
+                moments((first - base) * r..(last + 1 - base) * r);
             } else {
                 for &row in &self.row[..n] {
-                    moments(row * r..(row + 1) * r);
+                    moments((row - base) * r..(row + 1 - base) * r);
                 }
             }
         }

@@ -847,7 +847,7 @@ fn row4(v: &[f64], r: usize) -> [f64; R] {
 
 /// `Acc::flush` of a 4-rotor run whose inputs are `om`, `tq`.
 fn flush_scalar<P: Pack>(acc: &mut Acc, om: &[f64], tq: &[f64]) {
-    acc.flush_rows::<P, R>(om, tq, R);
+    acc.flush_rows::<P, R>(om, tq, R, 0);
 }
 
 /// Runs `idx` of `jobs` on [`L`] lanes, refilling each lane as its run ends.
