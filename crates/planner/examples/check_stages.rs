@@ -7,8 +7,8 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use sortie_planner::check::{evaluate, evaluate_states, CheckOptions, EffectiveLimits, Plan};
 use sortie_energy::{run, RotorInputs, RunOptions, ScalarTrace, Trace};
+use sortie_planner::check::{evaluate, evaluate_states, CheckOptions, EffectiveLimits, Plan};
 use sortie_planner::mission::Mission;
 use sortie_planner::vehicle::FlightVehicle;
 
@@ -67,8 +67,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     )?;
     let mut pt = v.vehicle.powertrain.clone();
     let loads = &v.vehicle.file.loads;
-    pt.i_aux_a = m.file.i_payload_a.unwrap_or(loads.i_payload_a)
-        + m.file.i_fcs_a.unwrap_or(loads.i_fcs_a);
+    pt.i_aux_a =
+        m.file.i_payload_a.unwrap_or(loads.i_payload_a) + m.file.i_fcs_a.unwrap_or(loads.i_fcs_a);
     // As `check` runs it: no repeat, floor 0, no cut-off stop.
     let run_opts = RunOptions {
         soc_min: 0.0,
@@ -85,9 +85,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
         std::hint::black_box(trace);
     });
-    println!(
-        "energy run alone: {t_run:.2} ms summary only, {t_run_trace:.2} ms with ScalarTrace"
-    );
+    println!("energy run alone: {t_run:.2} ms summary only, {t_run_trace:.2} ms with ScalarTrace");
     println!(
         "{n} samples, {} threads: Plan::build {t_build:.2} ms, states (1 thread) {t_states:.2} ms, \
          evaluate_states {t_eval_states:.2} ms, evaluate {t_total:.2} ms (minimum of {runs})",

@@ -36,7 +36,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use sortie_energy::{
     run, EndReason, InputError, ParamError, Powertrain, RotorInputs, RowCheck, RunOptions,
-    RunSummary, ScalarTrace, Trace,
+    RunSummary, Runner, ScalarTrace, Trace,
 };
 use thiserror::Error;
 
@@ -1091,6 +1091,15 @@ impl Chain {
     }
 }
 
+/// The electrical run of [`evaluate_states`] while it is fed chunk by chunk: the next
+/// chunk to feed, and whether a chunk was refused (the run is then done again by
+/// [`run`], which names the error).
+struct Fed<'a, 't> {
+    runner: Runner<'a, ScalarTrace<'t>>,
+    next: usize,
+    failed: bool,
+}
+
 /// Checks `mission` on `vehicle` with `opts` (no I/O).
 pub fn evaluate_with(
     mission: &Mission,
@@ -1191,38 +1200,152 @@ pub fn evaluate_states(
     let mut attitude_ok: Vec<bool> = Vec::with_capacity(n);
     let mut omega: Vec<f64> = Vec::with_capacity(4 * n);
     let mut torque: Vec<f64> = Vec::with_capacity(4 * n);
-    let done: Vec<Result<RowCheck, CheckError>> = (
-        tilt_deg.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
-        thrust_n.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
-        rotor_thrust_n.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
-        omega_rad_s.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
-        torque_nm.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
-        attitude_ok.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
-        omega.spare_capacity_mut()[..4 * n].par_chunks_mut(4 * CHUNK),
-        torque.spare_capacity_mut()[..4 * n].par_chunks_mut(4 * CHUNK),
-    )
-        .into_par_iter()
-        .enumerate()
-        .map(|(c, (tilt, thrust, rotor_thrust, om, tq, ok, omr, tqr))| {
-            let cols = ChainCols {
-                tilt,
-                thrust,
-                rotor_thrust,
-                omega: om,
-                torque: tq,
-                attitude_ok: ok,
-                omega_rows: omr,
-                torque_rows: tqr,
-                rows_check: RowCheck::default(),
-            };
-            let yaw0 = YawGen::starting_at(mission, states, c * CHUNK);
-            chain.chunk(states, yaw0, c * CHUNK, dt, cols)
+    // The electrical model's vehicle and options, needed before the chain: the run is
+    // fed chunk by chunk while the chain goes on (below).
+    let mut pt = vehicle.vehicle.powertrain.clone();
+    let loads = &vehicle.vehicle.file.loads;
+    pt.i_aux_a = mission.file.i_payload_a.unwrap_or(loads.i_payload_a)
+        + mission.file.i_fcs_a.unwrap_or(loads.i_fcs_a);
+    let soc0 = vehicle.vehicle.powertrain.battery.params.soc_initial;
+    let run_opts = RunOptions {
+        model: mission.file.battery_model.into(),
+        repeat: opts.endurance,
+        max_time_s: None,
+        soc_initial: soc0,
+        soc_min: if opts.endurance {
+            limits.soc_reserve
+        } else {
+            0.0
+        },
+        v_cutoff_v: opts.endurance.then_some(limits.v_cutoff_v),
+    };
+    let mut trace = Trace::with_capacity(0, n);
+    let chunks = n.div_ceil(CHUNK);
+    // Chunks are claimed in order by the workers; a worker that finishes one and finds
+    // the run free (`try_lock`) feeds it every finished chunk in order, so the serial
+    // run follows the chain instead of starting after it. The run is the same bits as
+    // one `run` over all rows however it is fed (`Runner`), and the first failing
+    // sample's error is still returned (results are combined in chunk order). A run
+    // that cannot be fed (an endurance run repeats its lap; options it refuses) is left
+    // to `run` after the chain, which gives its errors in their usual order.
+    let stream = Runner::new(&pt, dt, 4, n, &run_opts, ScalarTrace(&mut trace))
+        .ok()
+        .map(|r| {
+            std::sync::Mutex::new(Fed {
+                runner: r,
+                next: 0,
+                failed: false,
+            })
+        });
+    let finished: Vec<std::sync::OnceLock<(&[f64], &[f64])>> =
+        (0..chunks).map(|_| std::sync::OnceLock::new()).collect();
+    let feed = |f: &mut Fed<'_, '_>| {
+        while let Some(&(om, tq)) = finished.get(f.next).and_then(|c| c.get()) {
+            if !f.failed && f.runner.feed(om, tq).is_err() {
+                f.failed = true;
+            }
+            f.next += 1;
+        }
+    };
+    type Cols<'c> = (
+        &'c mut [MaybeUninit<f64>],
+        &'c mut [MaybeUninit<f64>],
+        &'c mut [MaybeUninit<[f64; 4]>],
+        &'c mut [MaybeUninit<[f64; 4]>],
+        &'c mut [MaybeUninit<[f64; 4]>],
+        &'c mut [MaybeUninit<bool>],
+        &'c mut [MaybeUninit<f64>],
+        &'c mut [MaybeUninit<f64>],
+    );
+    let work: Vec<std::sync::Mutex<Option<Cols<'_>>>> = tilt_deg.spare_capacity_mut()[..n]
+        .chunks_mut(CHUNK)
+        .zip(thrust_n.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .zip(rotor_thrust_n.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .zip(omega_rad_s.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .zip(torque_nm.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .zip(attitude_ok.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .zip(omega.spare_capacity_mut()[..4 * n].chunks_mut(4 * CHUNK))
+        .zip(torque.spare_capacity_mut()[..4 * n].chunks_mut(4 * CHUNK))
+        .map(|(((((((a, b), c), d), e), f), g), h)| {
+            std::sync::Mutex::new(Some((a, b, c, d, e, f, g, h)))
+        })
+        .collect();
+    let results: Vec<std::sync::OnceLock<Result<RowCheck, CheckError>>> =
+        (0..chunks).map(|_| std::sync::OnceLock::new()).collect();
+    let claim = std::sync::atomic::AtomicUsize::new(0);
+    let workers = rayon::current_num_threads().min(chunks).max(1);
+    (0..workers).into_par_iter().for_each(|_| loop {
+        let c = claim.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        if c >= chunks {
+            break;
+        }
+        let taken = work[c].lock().map(|mut w| w.take()).ok().flatten();
+        let Some((tilt, thrust, rotor_thrust, om, tq, ok, omr, tqr)) = taken else {
+            continue;
+        };
+        let cols = ChainCols {
+            tilt,
+            thrust,
+            rotor_thrust,
+            omega: om,
+            torque: tq,
+            attitude_ok: ok,
+            omega_rows: &mut *omr,
+            torque_rows: &mut *tqr,
+            rows_check: RowCheck::default(),
+        };
+        let yaw0 = YawGen::starting_at(mission, states, c * CHUNK);
+        let r = chain.chunk(states, yaw0, c * CHUNK, dt, cols);
+        if r.is_ok() {
+            if let Some(st) = &stream {
+                // SAFETY: the chunk returned Ok, so it wrote every element of its rows
+                // (`Chain::chunk_lanes` puts each sample of its share); the mutable
+                // borrow given to it has ended, and these shared views are the only
+                // ones left of this chunk until the vectors take their length.
+                let rows = unsafe {
+                    (
+                        &*(omr as *const [MaybeUninit<f64>] as *const [f64]),
+                        &*(tqr as *const [MaybeUninit<f64>] as *const [f64]),
+                    )
+                };
+                let _ = finished[c].set(rows);
+                if let Ok(mut f) = st.try_lock() {
+                    feed(&mut f);
+                }
+            }
+        }
+        let _ = results[c].set(r);
+    });
+    drop(work);
+    let done: Vec<Result<RowCheck, CheckError>> = results
+        .into_iter()
+        .map(|r| {
+            r.into_inner().unwrap_or_else(|| {
+                Err(CheckError::Model {
+                    t_s: 0.0,
+                    reason: "a chunk of the chain was not evaluated".to_owned(),
+                })
+            })
         })
         .collect();
     // The first failing sample's error, whatever the scheduling.
     let rows_check = done
         .into_iter()
         .try_fold(RowCheck::default(), |acc, r| r.map(|c| acc.and(c)))?;
+    // The chunks no worker fed (it found the run busy), in order; the summary unless
+    // the rows were refused (then `run` below gives the error).
+    let streamed: Option<RunSummary> = stream.and_then(|m| {
+        let mut f = m.into_inner().ok()?;
+        feed(&mut f);
+        if f.failed {
+            return None;
+        }
+        f.runner.finish().ok().map(|(s, _)| s)
+    });
+    drop(finished);
+    if streamed.is_none() {
+        trace = Trace::with_capacity(0, n);
+    }
     // SAFETY: every task returned Ok, so every element 0..n (0..4n for the rows) of
     // each column was written (`Chain::chunk_lanes` puts each sample of its share).
     unsafe {
@@ -1239,7 +1362,6 @@ pub fn evaluate_states(
         rotor_thrust_n: &rotor_thrust_n,
         attitude_ok: &attitude_ok,
     };
-    let soc0 = vehicle.vehicle.powertrain.battery.params.soc_initial;
     let ctx_samples = SampleView { states, outs, dt };
     // The electrical model and the constraints on its trace (one thread), while the
     // other builds the per-sample series and checks the kinematic constraints: neither
@@ -1248,10 +1370,6 @@ pub fn evaluate_states(
     let (energy_side, ((t_s, position_m, speed_mps, accel_mps2), path_length_m, kinematic)) =
         rayon::join(
             || -> Result<_, CheckError> {
-                let mut pt = vehicle.vehicle.powertrain.clone();
-                let loads = &vehicle.vehicle.file.loads;
-                pt.i_aux_a = mission.file.i_payload_a.unwrap_or(loads.i_payload_a)
-                    + mission.file.i_fcs_a.unwrap_or(loads.i_fcs_a);
                 let inputs = RotorInputs::from_rows_checked(dt, 4, omega, torque, rows_check)?;
                 if opts.endurance && limits.soc_reserve >= soc0 {
                     return Err(field_err(
@@ -1263,23 +1381,14 @@ pub fn evaluate_states(
                     )
                     .into());
                 }
-                let run_opts = RunOptions {
-                    model: mission.file.battery_model.into(),
-                    repeat: opts.endurance,
-                    max_time_s: None,
-                    soc_initial: soc0,
-                    soc_min: if opts.endurance {
-                        limits.soc_reserve
-                    } else {
-                        0.0
-                    },
-                    v_cutoff_v: opts.endurance.then_some(limits.v_cutoff_v),
-                };
                 // The per-rotor duty and branch current are computed after the run, one
                 // rotor per task (the same values the step loop would have recorded), while
                 // the rotor thrust limit at each step's V_B is looked up.
-                let mut trace = Trace::with_capacity(0, n);
-                let summary = run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace))?;
+                let mut trace = trace;
+                let summary = match streamed {
+                    Some(s) => s,
+                    None => run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace))?,
+                };
                 let (thrust_max_n, (duty, i_eps)) = rayon::join(
                     || -> Result<Vec<f64>, CheckError> {
                         let tl = ThrustLimit::new(rotor, &pt, rho)?;
