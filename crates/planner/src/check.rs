@@ -35,8 +35,8 @@ use std::mem::MaybeUninit;
 use rayon::prelude::*;
 use serde::Serialize;
 use sortie_energy::{
-    run, EndReason, InputError, ParamError, Powertrain, RotorInputs, RowCheck, RunOptions,
-    RunSummary, Runner, ScalarTrace, Trace,
+    run, BlockRecord, EndReason, InputError, Observer, ParamError, Powertrain, RotorInputs,
+    RowCheck, RunOptions, RunSummary, Runner, ScalarTrace, StepRecord, Trace,
 };
 use thiserror::Error;
 
@@ -1094,10 +1094,74 @@ impl Chain {
 /// The electrical run of [`evaluate_states`] while it is fed chunk by chunk: the next
 /// chunk to feed, and whether a chunk was refused (the run is then done again by
 /// [`run`], which names the error).
-struct Fed<'a, 't> {
-    runner: Runner<'a, ScalarTrace<'t>>,
+struct Fed<'a, 't, 'c> {
+    runner: Runner<'a, FedTrace<'a, 't, 'c>>,
     next: usize,
     failed: bool,
+}
+
+/// The rows of each finished chunk of the chain (row-major Ω and Q), once it is done.
+type ChunkRows<'c> = [std::sync::OnceLock<(&'c [f64], &'c [f64])>];
+
+/// The observer of the fed run of [`evaluate_states`]: the [`ScalarTrace`] columns, and
+/// block by block what the plain path computes after the run, so that it too is done
+/// while the chain goes on: each rotor's duty and branch current (the arithmetic of
+/// [`Trace::branch_columns`] on the same operands: eq. 10–13 at V_B,k with 1/V_B,k) and
+/// the rotor thrust limit at d_max·V_B,k ([`ThrustLimit::at`], built at the first block).
+struct FedTrace<'a, 't, 'c> {
+    trace: &'t mut Trace,
+    rows: &'a ChunkRows<'c>,
+    pt: &'a Powertrain,
+    rotor: &'a RotorModel,
+    rho: f64,
+    duty_max: f64,
+    limit: Option<Result<ThrustLimit, CheckError>>,
+    hint: usize,
+    /// A step whose rows were not there (never expected: the run is fed finished
+    /// chunks only); the plain path is taken then.
+    missing: bool,
+    cols: FedColumns,
+}
+
+/// What [`FedTrace`] computes besides the trace.
+struct FedColumns {
+    duty: Vec<Vec<f64>>,
+    i_eps: Vec<Vec<f64>>,
+    thrust_max_n: Result<Vec<f64>, CheckError>,
+}
+
+impl Observer for FedTrace<'_, '_, '_> {
+    const WANTS_BRANCHES: bool = false;
+    const BLOCKS: bool = true;
+    #[inline(always)]
+    fn step(&mut self, _: &StepRecord<'_>) {}
+    fn block(&mut self, b: &BlockRecord<'_>) {
+        ScalarTrace(&mut *self.trace).block(b);
+        let (pt, rotor, rho) = (self.pt, self.rotor, self.rho);
+        let limit = self
+            .limit
+            .get_or_insert_with(|| ThrustLimit::new(rotor, pt, rho));
+        for (&row, &v) in b.input_row.iter().zip(b.v_b) {
+            let Some(&(om, tq)) = self.rows.get(row / CHUNK).and_then(|c| c.get()) else {
+                self.missing = true;
+                return;
+            };
+            let o = 4 * (row % CHUNK);
+            let (Some(om), Some(tq)) = (om.get(o..o + 4), tq.get(o..o + 4)) else {
+                self.missing = true;
+                return;
+            };
+            let iv = 1.0 / v;
+            for i in 0..4 {
+                let br = pt.esc.branch(&pt.motor, om[i], tq[i], v, iv);
+                self.cols.duty[i].push(br.duty);
+                self.cols.i_eps[i].push(br.i_eps_a);
+            }
+            if let (Ok(tl), Ok(t)) = (&*limit, &mut self.cols.thrust_max_n) {
+                t.push(tl.at(self.duty_max * v, &mut self.hint));
+            }
+        }
+    }
 }
 
 /// Checks `mission` on `vehicle` with `opts` (no I/O).
@@ -1228,7 +1292,25 @@ pub fn evaluate_states(
     // sample's error is still returned (results are combined in chunk order). A run
     // that cannot be fed (an endurance run repeats its lap; options it refuses) is left
     // to `run` after the chain, which gives its errors in their usual order.
-    let stream = Runner::new(&pt, dt, 4, n, &run_opts, ScalarTrace(&mut trace))
+    let finished: Vec<std::sync::OnceLock<(&[f64], &[f64])>> =
+        (0..chunks).map(|_| std::sync::OnceLock::new()).collect();
+    let fed_trace = FedTrace {
+        trace: &mut trace,
+        rows: &finished,
+        pt: &pt,
+        rotor,
+        rho,
+        duty_max: limits.duty_max,
+        limit: None,
+        hint: 0,
+        missing: false,
+        cols: FedColumns {
+            duty: (0..4).map(|_| Vec::with_capacity(n)).collect(),
+            i_eps: (0..4).map(|_| Vec::with_capacity(n)).collect(),
+            thrust_max_n: Ok(Vec::with_capacity(n)),
+        },
+    };
+    let stream = Runner::new(&pt, dt, 4, n, &run_opts, fed_trace)
         .ok()
         .map(|r| {
             std::sync::Mutex::new(Fed {
@@ -1237,9 +1319,7 @@ pub fn evaluate_states(
                 failed: false,
             })
         });
-    let finished: Vec<std::sync::OnceLock<(&[f64], &[f64])>> =
-        (0..chunks).map(|_| std::sync::OnceLock::new()).collect();
-    let feed = |f: &mut Fed<'_, '_>| {
+    let feed = |f: &mut Fed<'_, '_, '_>| {
         while let Some(&(om, tq)) = finished.get(f.next).and_then(|c| c.get()) {
             if !f.failed && f.runner.feed(om, tq).is_err() {
                 f.failed = true;
@@ -1334,13 +1414,21 @@ pub fn evaluate_states(
         .try_fold(RowCheck::default(), |acc, r| r.map(|c| acc.and(c)))?;
     // The chunks no worker fed (it found the run busy), in order; the summary unless
     // the rows were refused (then `run` below gives the error).
-    let streamed: Option<RunSummary> = stream.and_then(|m| {
+    let streamed: Option<(RunSummary, FedColumns)> = stream.and_then(|m| {
         let mut f = m.into_inner().ok()?;
         feed(&mut f);
         if f.failed {
             return None;
         }
-        f.runner.finish().ok().map(|(s, _)| s)
+        let (s, obs) = f.runner.finish().ok()?;
+        if obs.missing {
+            return None;
+        }
+        let mut cols = obs.cols;
+        if let Some(Err(e)) = obs.limit {
+            cols.thrust_max_n = Err(e);
+        }
+        Some((s, cols))
     });
     drop(finished);
     if streamed.is_none() {
@@ -1384,26 +1472,33 @@ pub fn evaluate_states(
                 // The per-rotor duty and branch current are computed after the run, one
                 // rotor per task (the same values the step loop would have recorded), while
                 // the rotor thrust limit at each step's V_B is looked up.
+                // A fed run has them already (`FedTrace`).
                 let mut trace = trace;
-                let summary = match streamed {
-                    Some(s) => s,
-                    None => run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace))?,
+                let (summary, thrust_max_n) = match streamed {
+                    Some((s, cols)) => {
+                        trace.duty = cols.duty;
+                        trace.i_eps = cols.i_eps;
+                        (s, cols.thrust_max_n?)
+                    }
+                    None => {
+                        let summary = run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace))?;
+                        let (thrust_max_n, (duty, i_eps)) = rayon::join(
+                            || -> Result<Vec<f64>, CheckError> {
+                                let tl = ThrustLimit::new(rotor, &pt, rho)?;
+                                let mut hint = 0;
+                                Ok(trace
+                                    .v_b
+                                    .iter()
+                                    .map(|&v| tl.at(limits.duty_max * v, &mut hint))
+                                    .collect())
+                            },
+                            || trace.branch_columns(&pt, &inputs),
+                        );
+                        trace.duty = duty;
+                        trace.i_eps = i_eps;
+                        (summary, thrust_max_n?)
+                    }
                 };
-                let (thrust_max_n, (duty, i_eps)) = rayon::join(
-                    || -> Result<Vec<f64>, CheckError> {
-                        let tl = ThrustLimit::new(rotor, &pt, rho)?;
-                        let mut hint = 0;
-                        Ok(trace
-                            .v_b
-                            .iter()
-                            .map(|&v| tl.at(limits.duty_max * v, &mut hint))
-                            .collect())
-                    },
-                    || trace.branch_columns(&pt, &inputs),
-                );
-                let thrust_max_n = thrust_max_n?;
-                trace.duty = duty;
-                trace.i_eps = i_eps;
                 let ctx = Ctx {
                     samples: ctx_samples,
                     trace: &trace,
