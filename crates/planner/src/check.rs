@@ -1350,6 +1350,26 @@ pub fn evaluate_states(
             std::sync::Mutex::new(Some((a, b, c, d, e, f, g, h)))
         })
         .collect();
+    // The per-sample series of the states (t_k, position, speed, acceleration), written
+    // by the worker of each chunk right after its chain, while the chunk's states are
+    // still in cache (one pass over the large states instead of four after the chain).
+    let mut t_s: Vec<f64> = Vec::with_capacity(n);
+    let mut position_m: Vec<Vec3> = Vec::with_capacity(n);
+    let mut speed_mps: Vec<f64> = Vec::with_capacity(n);
+    let mut accel_mps2: Vec<f64> = Vec::with_capacity(n);
+    type KinCols<'c> = (
+        &'c mut [MaybeUninit<f64>],
+        &'c mut [MaybeUninit<Vec3>],
+        &'c mut [MaybeUninit<f64>],
+        &'c mut [MaybeUninit<f64>],
+    );
+    let kin_work: Vec<std::sync::Mutex<Option<KinCols<'_>>>> = t_s.spare_capacity_mut()[..n]
+        .chunks_mut(CHUNK)
+        .zip(position_m.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .zip(speed_mps.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .zip(accel_mps2.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .map(|(((a, b), c), d)| std::sync::Mutex::new(Some((a, b, c, d))))
+        .collect();
     let results: Vec<std::sync::OnceLock<Result<RowCheck, CheckError>>> =
         (0..chunks).map(|_| std::sync::OnceLock::new()).collect();
     let claim = std::sync::atomic::AtomicUsize::new(0);
@@ -1376,6 +1396,17 @@ pub fn evaluate_states(
         };
         let yaw0 = YawGen::starting_at(mission, states, c * CHUNK);
         let r = chain.chunk(states, yaw0, c * CHUNK, dt, cols);
+        if let Some((ts, pos, speed, accel)) =
+            kin_work[c].lock().map(|mut w| w.take()).ok().flatten()
+        {
+            let k0 = c * CHUNK;
+            for (j, st) in states[k0..k0 + ts.len()].iter().enumerate() {
+                ts[j].write((k0 + j) as f64 * dt);
+                pos[j].write(st.p);
+                speed[j].write(v3::norm(st.v));
+                accel[j].write(v3::norm(st.a));
+            }
+        }
         if r.is_ok() {
             if let Some(st) = &stream {
                 // SAFETY: the chunk returned Ok, so it wrote every element of its rows
@@ -1397,6 +1428,11 @@ pub fn evaluate_states(
         let _ = results[c].set(r);
     });
     drop(work);
+    // Every chunk was claimed once and each claim took its kinematic columns (a lock
+    // poisoned by a panic re-raises it from the join above).
+    let kin_done = kin_work
+        .into_iter()
+        .all(|w| w.into_inner().map_or(false, |w| w.is_none()));
     let done: Vec<Result<RowCheck, CheckError>> = results
         .into_iter()
         .map(|r| {
@@ -1436,7 +1472,19 @@ pub fn evaluate_states(
     }
     // SAFETY: every task returned Ok, so every element 0..n (0..4n for the rows) of
     // each column was written (`Chain::chunk_lanes` puts each sample of its share).
+    if !kin_done {
+        return Err(CheckError::Model {
+            t_s: 0.0,
+            reason: "a chunk of the chain was not evaluated".to_owned(),
+        });
+    }
+    // SAFETY (the four series of the states): every chunk's were written by its worker
+    // (`kin_done`), each element of its share.
     unsafe {
+        t_s.set_len(n);
+        position_m.set_len(n);
+        speed_mps.set_len(n);
+        accel_mps2.set_len(n);
         tilt_deg.set_len(n);
         thrust_n.set_len(n);
         rotor_thrust_n.set_len(n);
@@ -1455,150 +1503,135 @@ pub fn evaluate_states(
     // other builds the per-sample series and checks the kinematic constraints: neither
     // needs the other's results, and each side computes exactly what the sequential
     // version did, so the bytes out do not change.
-    let (energy_side, ((t_s, position_m, speed_mps, accel_mps2), path_length_m, kinematic)) =
-        rayon::join(
-            || -> Result<_, CheckError> {
-                let inputs = RotorInputs::from_rows_checked(dt, 4, omega, torque, rows_check)?;
-                if opts.endurance && limits.soc_reserve >= soc0 {
-                    return Err(field_err(
-                        "constraints.soc_reserve",
-                        format!(
-                            "{} is not below the vehicle's initial SoC {soc0}",
-                            limits.soc_reserve
-                        ),
-                    )
-                    .into());
-                }
-                // The per-rotor duty and branch current are computed after the run, one
-                // rotor per task (the same values the step loop would have recorded), while
-                // the rotor thrust limit at each step's V_B is looked up.
-                // A fed run has them already (`FedTrace`).
-                let mut trace = trace;
-                let (summary, thrust_max_n) = match streamed {
-                    Some((s, cols)) => {
-                        trace.duty = cols.duty;
-                        trace.i_eps = cols.i_eps;
-                        (s, cols.thrust_max_n?)
-                    }
-                    None => {
-                        let summary = run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace))?;
-                        let (thrust_max_n, (duty, i_eps)) = rayon::join(
-                            || -> Result<Vec<f64>, CheckError> {
-                                let tl = ThrustLimit::new(rotor, &pt, rho)?;
-                                let mut hint = 0;
-                                Ok(trace
-                                    .v_b
-                                    .iter()
-                                    .map(|&v| tl.at(limits.duty_max * v, &mut hint))
-                                    .collect())
-                            },
-                            || trace.branch_columns(&pt, &inputs),
-                        );
-                        trace.duty = duty;
-                        trace.i_eps = i_eps;
-                        (summary, thrust_max_n?)
-                    }
-                };
-                let ctx = Ctx {
-                    samples: ctx_samples,
-                    trace: &trace,
-                    thrust_max_n: &thrust_max_n,
-                    limits: &limits,
-                };
-                let mut constraints = Vec::new();
-                let mut endurance = None;
-                if opts.endurance {
-                    let hard = ctx.first_saturation();
-                    let end_k = hard.map_or(trace.len(), |(k, _)| k);
-                    let laps = end_k as f64 / n as f64;
-                    let laps_completed = (end_k / n) as u64;
-                    let end_reason = match hard {
-                        Some((_, why)) => why,
-                        None => summary.end_reason.name(),
-                    };
-                    endurance = Some(Endurance {
-                        laps_completed,
-                        laps,
-                        flight_time_s: end_k as f64 * dt,
-                        end_reason,
-                        lap_time_s: n as f64 * dt,
-                    });
-                    let pos = |k: usize| states[trace.input_row.get(k).copied().unwrap_or(0)].p;
-                    let ok = laps_completed >= 1;
-                    constraints.push(ConstraintResult {
-                        constraint: "endurance_laps",
-                        unit: "laps",
-                        sense: "min",
-                        value: laps,
-                        limit: 1.0,
-                        margin: laps - 1.0,
-                        t_s: end_k as f64 * dt,
-                        position_m: pos(end_k.saturating_sub(1)),
-                        satisfied: ok,
-                        first_violation_t_s: (!ok).then_some(end_k as f64 * dt),
-                        violating_steps: u64::from(!ok),
-                    });
-                } else {
-                    let (first, thrust) = rayon::join(
-                        || {
-                            [
-                                ctx.battery_voltage(&summary),
-                                ctx.soc_reserve(&summary),
-                                ctx.mission_complete(&summary, n),
-                                ctx.esc_duty(),
-                            ]
-                        },
-                        || ctx.rotor_thrust_max(),
-                    );
-                    constraints.extend(first);
-                    constraints.push(thrust);
-                }
-                Ok((summary, trace, thrust_max_n, constraints, endurance))
-            },
-            || {
-                // One pass per series; `col` sizes each column once (a flattened iterator
-                // does not know its length).
-                fn col<T>(n: usize, it: impl Iterator<Item = T>) -> Vec<T> {
-                    let mut v = Vec::with_capacity(n);
-                    v.extend(it);
-                    v
-                }
-                let t_s: Vec<f64> = col(n, (0..n).map(|k| k as f64 * dt));
-                let position_m: Vec<Vec3> = col(n, states.iter().map(|st| st.p));
-                let speed_mps: Vec<f64> = col(n, states.iter().map(|st| v3::norm(st.v)));
-                let accel_mps2: Vec<f64> = col(n, states.iter().map(|st| v3::norm(st.a)));
-                let path_length_m: f64 = states
-                    .windows(2)
-                    .map(|w| v3::norm(v3::sub(w[1].p, w[0].p)))
-                    .sum();
-                let ks = KinematicScan {
-                    samples: ctx_samples,
-                };
-                let kinematic = [
-                    ks.rotor_thrust_min(),
-                    ks.kinematic("tilt", "deg", &tilt_deg, limits.max_tilt_deg, 0.0),
-                    ks.kinematic(
-                        "speed",
-                        "m/s",
-                        &speed_mps,
-                        limits.max_speed_mps,
-                        KINEMATIC_TOLERANCE,
+    let (energy_side, (path_length_m, kinematic)) = rayon::join(
+        || -> Result<_, CheckError> {
+            let inputs = RotorInputs::from_rows_checked(dt, 4, omega, torque, rows_check)?;
+            if opts.endurance && limits.soc_reserve >= soc0 {
+                return Err(field_err(
+                    "constraints.soc_reserve",
+                    format!(
+                        "{} is not below the vehicle's initial SoC {soc0}",
+                        limits.soc_reserve
                     ),
-                    ks.kinematic(
-                        "acceleration",
-                        "m/s²",
-                        &accel_mps2,
-                        limits.max_accel_mps2,
-                        KINEMATIC_TOLERANCE,
-                    ),
-                ];
-                (
-                    (t_s, position_m, speed_mps, accel_mps2),
-                    path_length_m,
-                    kinematic,
                 )
-            },
-        );
+                .into());
+            }
+            // The per-rotor duty and branch current are computed after the run, one
+            // rotor per task (the same values the step loop would have recorded), while
+            // the rotor thrust limit at each step's V_B is looked up.
+            // A fed run has them already (`FedTrace`).
+            let mut trace = trace;
+            let (summary, thrust_max_n) = match streamed {
+                Some((s, cols)) => {
+                    trace.duty = cols.duty;
+                    trace.i_eps = cols.i_eps;
+                    (s, cols.thrust_max_n?)
+                }
+                None => {
+                    let summary = run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace))?;
+                    let (thrust_max_n, (duty, i_eps)) = rayon::join(
+                        || -> Result<Vec<f64>, CheckError> {
+                            let tl = ThrustLimit::new(rotor, &pt, rho)?;
+                            let mut hint = 0;
+                            Ok(trace
+                                .v_b
+                                .iter()
+                                .map(|&v| tl.at(limits.duty_max * v, &mut hint))
+                                .collect())
+                        },
+                        || trace.branch_columns(&pt, &inputs),
+                    );
+                    trace.duty = duty;
+                    trace.i_eps = i_eps;
+                    (summary, thrust_max_n?)
+                }
+            };
+            let ctx = Ctx {
+                samples: ctx_samples,
+                trace: &trace,
+                thrust_max_n: &thrust_max_n,
+                limits: &limits,
+            };
+            let mut constraints = Vec::new();
+            let mut endurance = None;
+            if opts.endurance {
+                let hard = ctx.first_saturation();
+                let end_k = hard.map_or(trace.len(), |(k, _)| k);
+                let laps = end_k as f64 / n as f64;
+                let laps_completed = (end_k / n) as u64;
+                let end_reason = match hard {
+                    Some((_, why)) => why,
+                    None => summary.end_reason.name(),
+                };
+                endurance = Some(Endurance {
+                    laps_completed,
+                    laps,
+                    flight_time_s: end_k as f64 * dt,
+                    end_reason,
+                    lap_time_s: n as f64 * dt,
+                });
+                let pos = |k: usize| states[trace.input_row.get(k).copied().unwrap_or(0)].p;
+                let ok = laps_completed >= 1;
+                constraints.push(ConstraintResult {
+                    constraint: "endurance_laps",
+                    unit: "laps",
+                    sense: "min",
+                    value: laps,
+                    limit: 1.0,
+                    margin: laps - 1.0,
+                    t_s: end_k as f64 * dt,
+                    position_m: pos(end_k.saturating_sub(1)),
+                    satisfied: ok,
+                    first_violation_t_s: (!ok).then_some(end_k as f64 * dt),
+                    violating_steps: u64::from(!ok),
+                });
+            } else {
+                let (first, thrust) = rayon::join(
+                    || {
+                        [
+                            ctx.battery_voltage(&summary),
+                            ctx.soc_reserve(&summary),
+                            ctx.mission_complete(&summary, n),
+                            ctx.esc_duty(),
+                        ]
+                    },
+                    || ctx.rotor_thrust_max(),
+                );
+                constraints.extend(first);
+                constraints.push(thrust);
+            }
+            Ok((summary, trace, thrust_max_n, constraints, endurance))
+        },
+        || {
+            // From the compact position column (the same values as the states').
+            let path_length_m: f64 = position_m
+                .windows(2)
+                .map(|w| v3::norm(v3::sub(w[1], w[0])))
+                .sum();
+            let ks = KinematicScan {
+                samples: ctx_samples,
+            };
+            let kinematic = [
+                ks.rotor_thrust_min(),
+                ks.kinematic("tilt", "deg", &tilt_deg, limits.max_tilt_deg, 0.0),
+                ks.kinematic(
+                    "speed",
+                    "m/s",
+                    &speed_mps,
+                    limits.max_speed_mps,
+                    KINEMATIC_TOLERANCE,
+                ),
+                ks.kinematic(
+                    "acceleration",
+                    "m/s²",
+                    &accel_mps2,
+                    limits.max_accel_mps2,
+                    KINEMATIC_TOLERANCE,
+                ),
+            ];
+            (path_length_m, kinematic)
+        },
+    );
     let (summary, trace, thrust_max_n, mut constraints, endurance) = energy_side?;
     let samples = Samples {
         t_s,
