@@ -1141,25 +1141,43 @@ impl Observer for FedTrace<'_, '_, '_> {
         let limit = self
             .limit
             .get_or_insert_with(|| ThrustLimit::new(rotor, pt, rho));
-        for (&row, &v) in b.input_row.iter().zip(b.v_b) {
-            let Some(&(om, tq)) = self.rows.get(row / CHUNK).and_then(|c| c.get()) else {
-                self.missing = true;
-                return;
-            };
-            let o = 4 * (row % CHUNK);
-            let (Some(om), Some(tq)) = (om.get(o..o + 4), tq.get(o..o + 4)) else {
-                self.missing = true;
-                return;
-            };
-            let iv = 1.0 / v;
-            for i in 0..4 {
-                let br = pt.esc.branch(&pt.motor, om[i], tq[i], v, iv);
-                self.cols.duty[i].push(br.duty);
-                self.cols.i_eps[i].push(br.i_eps_a);
+        // A block's rows are consecutive and lie in one chunk (a run that does not
+        // repeat has row k at step k, and chunks are whole 32-step blocks).
+        let m = b.len();
+        let row0 = b.input_row.first().copied().unwrap_or(0);
+        let o = 4 * (row0 % CHUNK);
+        let rows = self
+            .rows
+            .get(row0 / CHUNK)
+            .and_then(|c| c.get())
+            .and_then(|&(om, tq)| Some((om.get(o..o + 4 * m)?, tq.get(o..o + 4 * m)?)));
+        let consecutive = b.input_row.iter().enumerate().all(|(j, &r)| r == row0 + j);
+        let (Some((om, tq)), true, true) = (rows, consecutive, m <= 32) else {
+            self.missing = true;
+            return;
+        };
+        let v_b = b.v_b;
+        let mut inv = [0.0; 32];
+        for (x, &v) in inv.iter_mut().zip(v_b) {
+            *x = 1.0 / v;
+        }
+        for i in 0..4 {
+            let (mut d, mut e) = ([0.0; 32], [0.0; 32]);
+            for j in 0..m {
+                let br = pt
+                    .esc
+                    .branch(&pt.motor, om[4 * j + i], tq[4 * j + i], v_b[j], inv[j]);
+                d[j] = br.duty;
+                e[j] = br.i_eps_a;
             }
-            if let (Ok(tl), Ok(t)) = (&*limit, &mut self.cols.thrust_max_n) {
-                t.push(tl.at(self.duty_max * v, &mut self.hint));
-            }
+            self.cols.duty[i].extend_from_slice(&d[..m]);
+            self.cols.i_eps[i].extend_from_slice(&e[..m]);
+        }
+        if let (Ok(tl), Ok(t)) = (&*limit, &mut self.cols.thrust_max_n) {
+            t.extend(
+                v_b.iter()
+                    .map(|&v| tl.at(self.duty_max * v, &mut self.hint)),
+            );
         }
     }
 }
