@@ -1450,7 +1450,7 @@ pub fn evaluate_states(
     // poisoned by a panic re-raises it from the join above).
     let kin_done = kin_work
         .into_iter()
-        .all(|w| w.into_inner().map_or(false, |w| w.is_none()));
+        .all(|w| w.into_inner().is_ok_and(|w| w.is_none()));
     let done: Vec<Result<RowCheck, CheckError>> = results
         .into_iter()
         .map(|r| {
