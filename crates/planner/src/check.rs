@@ -20,14 +20,18 @@
 //!    V_∥ = ‖(u_i,x, u_i,y)‖;
 //! 6. [`RotorModel::evaluate`] → rotor speed Ω_i and shaft torque Q_i = P_i/Ω_i.
 //!
-//! Steps 1–6 run in parallel (rayon, fixed chunks and order of results: deterministic);
-//! the same tasks write the energy model's row-major inputs. Then the electrical model
-//! ([`sortie_energy::run`], paper eq. 1–15, recorded by [`ScalarTrace`], the per-rotor
-//! duty and branch current filled afterwards per rotor in parallel by
-//! [`Trace::fill_branches`]) runs sequentially over the samples and its constraints are
-//! evaluated on the trace, while a second task builds the per-sample series and
-//! evaluates the kinematic constraints (`rayon::join`; neither side reads the other's
-//! results, so the outputs are those of a sequential evaluation, bit for bit). Neglected: rotor inertia
+//! Steps 1–6 run in parallel (rayon workers claim fixed chunks in order; results are
+//! combined in chunk order: deterministic); the same tasks write the energy model's
+//! row-major inputs and the per-sample series of the states. The electrical model
+//! (paper eq. 1–15) is fed those rows chunk by chunk while the chain goes on
+//! ([`Runner`], bit-identical to one [`sortie_energy::run`]): whichever worker finishes a
+//! chunk and finds the run free advances it over every finished chunk in order, and its
+//! observer records the [`ScalarTrace`] columns, each rotor's duty and branch current
+//! and the rotor thrust limit block by block. Endurance runs (a repeated lap) take the
+//! plain path: [`sortie_energy::run`] after the chain, then [`Trace::branch_columns`].
+//! The constraints on the trace are then evaluated while a second task evaluates the
+//! kinematic constraints (`rayon::join`; neither side reads the other's results, so the
+//! outputs are those of a sequential evaluation, bit for bit). Neglected: rotor inertia
 //! (motor acceleration torque), rotor–rotor and ground interference, payload inertia.
 
 use std::mem::MaybeUninit;
@@ -1517,8 +1521,9 @@ pub fn evaluate_states(
         attitude_ok: &attitude_ok,
     };
     let ctx_samples = SampleView { states, outs, dt };
-    // The electrical model and the constraints on its trace (one thread), while the
-    // other builds the per-sample series and checks the kinematic constraints: neither
+    // The electrical model's results (already there when it was fed; else `run` now) and
+    // the constraints on its trace, while the other task checks the kinematic
+    // constraints on the per-sample series: neither
     // needs the other's results, and each side computes exactly what the sequential
     // version did, so the bytes out do not change.
     let (energy_side, (path_length_m, kinematic)) = rayon::join(
