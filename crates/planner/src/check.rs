@@ -24,11 +24,11 @@
 //! combined in chunk order: deterministic); the same tasks write the energy model's
 //! row-major inputs and the per-sample series of the states. The electrical model
 //! (paper eq. 1–15) is fed those rows chunk by chunk while the chain goes on
-//! ([`Runner`], bit-identical to one [`sortie_energy::run`]): whichever worker finishes a
+//! ([`Runner`], bit-identical to one [`sortie_energy::run()`]): whichever worker finishes a
 //! chunk and finds the run free advances it over every finished chunk in order, and its
 //! observer records the [`ScalarTrace`] columns, each rotor's duty and branch current
 //! and the rotor thrust limit block by block. Endurance runs (a repeated lap) take the
-//! plain path: [`sortie_energy::run`] after the chain, then [`Trace::branch_columns`].
+//! plain path: [`sortie_energy::run()`] after the chain, then [`Trace::branch_columns`].
 //! The constraints on the trace are then evaluated while a second task evaluates the
 //! kinematic constraints (`rayon::join`; neither side reads the other's results, so the
 //! outputs are those of a sequential evaluation, bit for bit). Neglected: rotor inertia
