@@ -20,14 +20,18 @@
 //!    V_∥ = ‖(u_i,x, u_i,y)‖;
 //! 6. [`RotorModel::evaluate`] → rotor speed Ω_i and shaft torque Q_i = P_i/Ω_i.
 //!
-//! Steps 1–6 run in parallel (rayon, fixed chunks and order of results: deterministic);
-//! the same tasks write the energy model's row-major inputs. Then the electrical model
-//! ([`sortie_energy::run`], paper eq. 1–15, recorded by [`ScalarTrace`], the per-rotor
-//! duty and branch current filled afterwards per rotor in parallel by
-//! [`Trace::fill_branches`]) runs sequentially over the samples and its constraints are
-//! evaluated on the trace, while a second task builds the per-sample series and
-//! evaluates the kinematic constraints (`rayon::join`; neither side reads the other's
-//! results, so the outputs are those of a sequential evaluation, bit for bit). Neglected: rotor inertia
+//! Steps 1–6 run in parallel (rayon workers claim fixed chunks in order; results are
+//! combined in chunk order: deterministic); the same tasks write the energy model's
+//! row-major inputs and the per-sample series of the states. The electrical model
+//! (paper eq. 1–15) is fed those rows chunk by chunk while the chain goes on
+//! ([`Runner`], bit-identical to one [`sortie_energy::run()`]): whichever worker finishes a
+//! chunk and finds the run free advances it over every finished chunk in order, and its
+//! observer records the [`ScalarTrace`] columns, each rotor's duty and branch current
+//! and the rotor thrust limit block by block. Endurance runs (a repeated lap) take the
+//! plain path: [`sortie_energy::run()`] after the chain, then [`Trace::branch_columns`].
+//! The constraints on the trace are then evaluated while a second task evaluates the
+//! kinematic constraints (`rayon::join`; neither side reads the other's results, so the
+//! outputs are those of a sequential evaluation, bit for bit). Neglected: rotor inertia
 //! (motor acceleration torque), rotor–rotor and ground interference, payload inertia.
 
 use std::mem::MaybeUninit;
@@ -35,8 +39,8 @@ use std::mem::MaybeUninit;
 use rayon::prelude::*;
 use serde::Serialize;
 use sortie_energy::{
-    run, EndReason, InputError, ParamError, Powertrain, RotorInputs, RowCheck, RunOptions,
-    RunSummary, ScalarTrace, Trace,
+    run, BlockRecord, EndReason, InputError, Observer, ParamError, Powertrain, RotorInputs,
+    RowCheck, RunOptions, RunSummary, Runner, ScalarTrace, StepRecord, Trace,
 };
 use thiserror::Error;
 
@@ -1091,6 +1095,97 @@ impl Chain {
     }
 }
 
+/// The electrical run of [`evaluate_states`] while it is fed chunk by chunk: the next
+/// chunk to feed, and whether a chunk was refused (the run is then done again by
+/// [`run`], which names the error).
+struct Fed<'a, 't, 'c> {
+    runner: Runner<'a, FedTrace<'a, 't, 'c>>,
+    next: usize,
+    failed: bool,
+}
+
+/// The rows of each finished chunk of the chain (row-major Ω and Q), once it is done.
+type ChunkRows<'c> = [std::sync::OnceLock<(&'c [f64], &'c [f64])>];
+
+/// The observer of the fed run of [`evaluate_states`]: the [`ScalarTrace`] columns, and
+/// block by block what the plain path computes after the run, so that it too is done
+/// while the chain goes on: each rotor's duty and branch current (the arithmetic of
+/// [`Trace::branch_columns`] on the same operands: eq. 10–13 at V_B,k with 1/V_B,k) and
+/// the rotor thrust limit at d_max·V_B,k ([`ThrustLimit::at`], built at the first block).
+struct FedTrace<'a, 't, 'c> {
+    trace: &'t mut Trace,
+    rows: &'a ChunkRows<'c>,
+    pt: &'a Powertrain,
+    rotor: &'a RotorModel,
+    rho: f64,
+    duty_max: f64,
+    limit: Option<Result<ThrustLimit, CheckError>>,
+    hint: usize,
+    /// A step whose rows were not there (never expected: the run is fed finished
+    /// chunks only); the plain path is taken then.
+    missing: bool,
+    cols: FedColumns,
+}
+
+/// What [`FedTrace`] computes besides the trace.
+struct FedColumns {
+    duty: Vec<Vec<f64>>,
+    i_eps: Vec<Vec<f64>>,
+    thrust_max_n: Result<Vec<f64>, CheckError>,
+}
+
+impl Observer for FedTrace<'_, '_, '_> {
+    const WANTS_BRANCHES: bool = false;
+    const BLOCKS: bool = true;
+    #[inline(always)]
+    fn step(&mut self, _: &StepRecord<'_>) {}
+    fn block(&mut self, b: &BlockRecord<'_>) {
+        ScalarTrace(&mut *self.trace).block(b);
+        let (pt, rotor, rho) = (self.pt, self.rotor, self.rho);
+        let limit = self
+            .limit
+            .get_or_insert_with(|| ThrustLimit::new(rotor, pt, rho));
+        // A block's rows are consecutive and lie in one chunk (a run that does not
+        // repeat has row k at step k, and chunks are whole 32-step blocks).
+        let m = b.len();
+        let row0 = b.input_row.first().copied().unwrap_or(0);
+        let o = 4 * (row0 % CHUNK);
+        let rows = self
+            .rows
+            .get(row0 / CHUNK)
+            .and_then(|c| c.get())
+            .and_then(|&(om, tq)| Some((om.get(o..o + 4 * m)?, tq.get(o..o + 4 * m)?)));
+        let consecutive = b.input_row.iter().enumerate().all(|(j, &r)| r == row0 + j);
+        let (Some((om, tq)), true, true) = (rows, consecutive, m <= 32) else {
+            self.missing = true;
+            return;
+        };
+        let v_b = b.v_b;
+        let mut inv = [0.0; 32];
+        for (x, &v) in inv.iter_mut().zip(v_b) {
+            *x = 1.0 / v;
+        }
+        for i in 0..4 {
+            let (mut d, mut e) = ([0.0; 32], [0.0; 32]);
+            for j in 0..m {
+                let br = pt
+                    .esc
+                    .branch(&pt.motor, om[4 * j + i], tq[4 * j + i], v_b[j], inv[j]);
+                d[j] = br.duty;
+                e[j] = br.i_eps_a;
+            }
+            self.cols.duty[i].extend_from_slice(&d[..m]);
+            self.cols.i_eps[i].extend_from_slice(&e[..m]);
+        }
+        if let (Ok(tl), Ok(t)) = (&*limit, &mut self.cols.thrust_max_n) {
+            t.extend(
+                v_b.iter()
+                    .map(|&v| tl.at(self.duty_max * v, &mut self.hint)),
+            );
+        }
+    }
+}
+
 /// Checks `mission` on `vehicle` with `opts` (no I/O).
 pub fn evaluate_with(
     mission: &Mission,
@@ -1191,41 +1286,227 @@ pub fn evaluate_states(
     let mut attitude_ok: Vec<bool> = Vec::with_capacity(n);
     let mut omega: Vec<f64> = Vec::with_capacity(4 * n);
     let mut torque: Vec<f64> = Vec::with_capacity(4 * n);
-    let done: Vec<Result<RowCheck, CheckError>> = (
-        tilt_deg.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
-        thrust_n.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
-        rotor_thrust_n.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
-        omega_rad_s.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
-        torque_nm.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
-        attitude_ok.spare_capacity_mut()[..n].par_chunks_mut(CHUNK),
-        omega.spare_capacity_mut()[..4 * n].par_chunks_mut(4 * CHUNK),
-        torque.spare_capacity_mut()[..4 * n].par_chunks_mut(4 * CHUNK),
-    )
-        .into_par_iter()
-        .enumerate()
-        .map(|(c, (tilt, thrust, rotor_thrust, om, tq, ok, omr, tqr))| {
-            let cols = ChainCols {
-                tilt,
-                thrust,
-                rotor_thrust,
-                omega: om,
-                torque: tq,
-                attitude_ok: ok,
-                omega_rows: omr,
-                torque_rows: tqr,
-                rows_check: RowCheck::default(),
-            };
-            let yaw0 = YawGen::starting_at(mission, states, c * CHUNK);
-            chain.chunk(states, yaw0, c * CHUNK, dt, cols)
+    // The electrical model's vehicle and options, needed before the chain: the run is
+    // fed chunk by chunk while the chain goes on (below).
+    let mut pt = vehicle.vehicle.powertrain.clone();
+    let loads = &vehicle.vehicle.file.loads;
+    pt.i_aux_a = mission.file.i_payload_a.unwrap_or(loads.i_payload_a)
+        + mission.file.i_fcs_a.unwrap_or(loads.i_fcs_a);
+    let soc0 = vehicle.vehicle.powertrain.battery.params.soc_initial;
+    let run_opts = RunOptions {
+        model: mission.file.battery_model.into(),
+        repeat: opts.endurance,
+        max_time_s: None,
+        soc_initial: soc0,
+        soc_min: if opts.endurance {
+            limits.soc_reserve
+        } else {
+            0.0
+        },
+        v_cutoff_v: opts.endurance.then_some(limits.v_cutoff_v),
+    };
+    let mut trace = Trace::with_capacity(0, n);
+    let chunks = n.div_ceil(CHUNK);
+    // Chunks are claimed in order by the workers; a worker that finishes one and finds
+    // the run free (`try_lock`) feeds it every finished chunk in order, so the serial
+    // run follows the chain instead of starting after it. The run is the same bits as
+    // one `run` over all rows however it is fed (`Runner`), and the first failing
+    // sample's error is still returned (results are combined in chunk order). A run
+    // that cannot be fed (an endurance run repeats its lap; options it refuses) is left
+    // to `run` after the chain, which gives its errors in their usual order.
+    let finished: Vec<std::sync::OnceLock<(&[f64], &[f64])>> =
+        (0..chunks).map(|_| std::sync::OnceLock::new()).collect();
+    let fed_trace = FedTrace {
+        trace: &mut trace,
+        rows: &finished,
+        pt: &pt,
+        rotor,
+        rho,
+        duty_max: limits.duty_max,
+        limit: None,
+        hint: 0,
+        missing: false,
+        cols: FedColumns {
+            duty: (0..4).map(|_| Vec::with_capacity(n)).collect(),
+            i_eps: (0..4).map(|_| Vec::with_capacity(n)).collect(),
+            thrust_max_n: Ok(Vec::with_capacity(n)),
+        },
+    };
+    let stream = Runner::new(&pt, dt, 4, n, &run_opts, fed_trace)
+        .ok()
+        .map(|r| {
+            std::sync::Mutex::new(Fed {
+                runner: r,
+                next: 0,
+                failed: false,
+            })
+        });
+    let feed = |f: &mut Fed<'_, '_, '_>| {
+        while let Some(&(om, tq)) = finished.get(f.next).and_then(|c| c.get()) {
+            if !f.failed && f.runner.feed(om, tq).is_err() {
+                f.failed = true;
+            }
+            f.next += 1;
+        }
+    };
+    type Cols<'c> = (
+        &'c mut [MaybeUninit<f64>],
+        &'c mut [MaybeUninit<f64>],
+        &'c mut [MaybeUninit<[f64; 4]>],
+        &'c mut [MaybeUninit<[f64; 4]>],
+        &'c mut [MaybeUninit<[f64; 4]>],
+        &'c mut [MaybeUninit<bool>],
+        &'c mut [MaybeUninit<f64>],
+        &'c mut [MaybeUninit<f64>],
+    );
+    let work: Vec<std::sync::Mutex<Option<Cols<'_>>>> = tilt_deg.spare_capacity_mut()[..n]
+        .chunks_mut(CHUNK)
+        .zip(thrust_n.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .zip(rotor_thrust_n.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .zip(omega_rad_s.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .zip(torque_nm.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .zip(attitude_ok.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .zip(omega.spare_capacity_mut()[..4 * n].chunks_mut(4 * CHUNK))
+        .zip(torque.spare_capacity_mut()[..4 * n].chunks_mut(4 * CHUNK))
+        .map(|(((((((a, b), c), d), e), f), g), h)| {
+            std::sync::Mutex::new(Some((a, b, c, d, e, f, g, h)))
+        })
+        .collect();
+    // The per-sample series of the states (t_k, position, speed, acceleration), written
+    // by the worker of each chunk right after its chain, while the chunk's states are
+    // still in cache (one pass over the large states instead of four after the chain).
+    let mut t_s: Vec<f64> = Vec::with_capacity(n);
+    let mut position_m: Vec<Vec3> = Vec::with_capacity(n);
+    let mut speed_mps: Vec<f64> = Vec::with_capacity(n);
+    let mut accel_mps2: Vec<f64> = Vec::with_capacity(n);
+    type KinCols<'c> = (
+        &'c mut [MaybeUninit<f64>],
+        &'c mut [MaybeUninit<Vec3>],
+        &'c mut [MaybeUninit<f64>],
+        &'c mut [MaybeUninit<f64>],
+    );
+    let kin_work: Vec<std::sync::Mutex<Option<KinCols<'_>>>> = t_s.spare_capacity_mut()[..n]
+        .chunks_mut(CHUNK)
+        .zip(position_m.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .zip(speed_mps.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .zip(accel_mps2.spare_capacity_mut()[..n].chunks_mut(CHUNK))
+        .map(|(((a, b), c), d)| std::sync::Mutex::new(Some((a, b, c, d))))
+        .collect();
+    let results: Vec<std::sync::OnceLock<Result<RowCheck, CheckError>>> =
+        (0..chunks).map(|_| std::sync::OnceLock::new()).collect();
+    let claim = std::sync::atomic::AtomicUsize::new(0);
+    let workers = rayon::current_num_threads().min(chunks).max(1);
+    (0..workers).into_par_iter().for_each(|_| loop {
+        let c = claim.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        if c >= chunks {
+            break;
+        }
+        let taken = work[c].lock().map(|mut w| w.take()).ok().flatten();
+        let Some((tilt, thrust, rotor_thrust, om, tq, ok, omr, tqr)) = taken else {
+            continue;
+        };
+        let cols = ChainCols {
+            tilt,
+            thrust,
+            rotor_thrust,
+            omega: om,
+            torque: tq,
+            attitude_ok: ok,
+            omega_rows: &mut *omr,
+            torque_rows: &mut *tqr,
+            rows_check: RowCheck::default(),
+        };
+        let yaw0 = YawGen::starting_at(mission, states, c * CHUNK);
+        let r = chain.chunk(states, yaw0, c * CHUNK, dt, cols);
+        if let Some((ts, pos, speed, accel)) =
+            kin_work[c].lock().map(|mut w| w.take()).ok().flatten()
+        {
+            let k0 = c * CHUNK;
+            for (j, st) in states[k0..k0 + ts.len()].iter().enumerate() {
+                ts[j].write((k0 + j) as f64 * dt);
+                pos[j].write(st.p);
+                speed[j].write(v3::norm(st.v));
+                accel[j].write(v3::norm(st.a));
+            }
+        }
+        if r.is_ok() {
+            if let Some(st) = &stream {
+                // SAFETY: the chunk returned Ok, so it wrote every element of its rows
+                // (`Chain::chunk_lanes` puts each sample of its share); the mutable
+                // borrow given to it has ended, and these shared views are the only
+                // ones left of this chunk until the vectors take their length.
+                let rows = unsafe {
+                    (
+                        &*(omr as *const [MaybeUninit<f64>] as *const [f64]),
+                        &*(tqr as *const [MaybeUninit<f64>] as *const [f64]),
+                    )
+                };
+                let _ = finished[c].set(rows);
+                if let Ok(mut f) = st.try_lock() {
+                    feed(&mut f);
+                }
+            }
+        }
+        let _ = results[c].set(r);
+    });
+    drop(work);
+    // Every chunk was claimed once and each claim took its kinematic columns (a lock
+    // poisoned by a panic re-raises it from the join above).
+    let kin_done = kin_work
+        .into_iter()
+        .all(|w| w.into_inner().is_ok_and(|w| w.is_none()));
+    let done: Vec<Result<RowCheck, CheckError>> = results
+        .into_iter()
+        .map(|r| {
+            r.into_inner().unwrap_or_else(|| {
+                Err(CheckError::Model {
+                    t_s: 0.0,
+                    reason: "a chunk of the chain was not evaluated".to_owned(),
+                })
+            })
         })
         .collect();
     // The first failing sample's error, whatever the scheduling.
     let rows_check = done
         .into_iter()
         .try_fold(RowCheck::default(), |acc, r| r.map(|c| acc.and(c)))?;
+    // The chunks no worker fed (it found the run busy), in order; the summary unless
+    // the rows were refused (then `run` below gives the error).
+    let streamed: Option<(RunSummary, FedColumns)> = stream.and_then(|m| {
+        let mut f = m.into_inner().ok()?;
+        feed(&mut f);
+        if f.failed {
+            return None;
+        }
+        let (s, obs) = f.runner.finish().ok()?;
+        if obs.missing {
+            return None;
+        }
+        let mut cols = obs.cols;
+        if let Some(Err(e)) = obs.limit {
+            cols.thrust_max_n = Err(e);
+        }
+        Some((s, cols))
+    });
+    drop(finished);
+    if streamed.is_none() {
+        trace = Trace::with_capacity(0, n);
+    }
     // SAFETY: every task returned Ok, so every element 0..n (0..4n for the rows) of
     // each column was written (`Chain::chunk_lanes` puts each sample of its share).
+    if !kin_done {
+        return Err(CheckError::Model {
+            t_s: 0.0,
+            reason: "a chunk of the chain was not evaluated".to_owned(),
+        });
+    }
+    // SAFETY (the four series of the states): every chunk's were written by its worker
+    // (`kin_done`), each element of its share.
     unsafe {
+        t_s.set_len(n);
+        position_m.set_len(n);
+        speed_mps.set_len(n);
+        accel_mps2.set_len(n);
         tilt_deg.set_len(n);
         thrust_n.set_len(n);
         rotor_thrust_n.set_len(n);
@@ -1239,162 +1520,141 @@ pub fn evaluate_states(
         rotor_thrust_n: &rotor_thrust_n,
         attitude_ok: &attitude_ok,
     };
-    let soc0 = vehicle.vehicle.powertrain.battery.params.soc_initial;
     let ctx_samples = SampleView { states, outs, dt };
-    // The electrical model and the constraints on its trace (one thread), while the
-    // other builds the per-sample series and checks the kinematic constraints: neither
+    // The electrical model's results (already there when it was fed; else `run` now) and
+    // the constraints on its trace, while the other task checks the kinematic
+    // constraints on the per-sample series: neither
     // needs the other's results, and each side computes exactly what the sequential
     // version did, so the bytes out do not change.
-    let (energy_side, ((t_s, position_m, speed_mps, accel_mps2), path_length_m, kinematic)) =
-        rayon::join(
-            || -> Result<_, CheckError> {
-                let mut pt = vehicle.vehicle.powertrain.clone();
-                let loads = &vehicle.vehicle.file.loads;
-                pt.i_aux_a = mission.file.i_payload_a.unwrap_or(loads.i_payload_a)
-                    + mission.file.i_fcs_a.unwrap_or(loads.i_fcs_a);
-                let inputs = RotorInputs::from_rows_checked(dt, 4, omega, torque, rows_check)?;
-                if opts.endurance && limits.soc_reserve >= soc0 {
-                    return Err(field_err(
-                        "constraints.soc_reserve",
-                        format!(
-                            "{} is not below the vehicle's initial SoC {soc0}",
-                            limits.soc_reserve
-                        ),
-                    )
-                    .into());
-                }
-                let run_opts = RunOptions {
-                    model: mission.file.battery_model.into(),
-                    repeat: opts.endurance,
-                    max_time_s: None,
-                    soc_initial: soc0,
-                    soc_min: if opts.endurance {
+    let (energy_side, (path_length_m, kinematic)) = rayon::join(
+        || -> Result<_, CheckError> {
+            let inputs = RotorInputs::from_rows_checked(dt, 4, omega, torque, rows_check)?;
+            if opts.endurance && limits.soc_reserve >= soc0 {
+                return Err(field_err(
+                    "constraints.soc_reserve",
+                    format!(
+                        "{} is not below the vehicle's initial SoC {soc0}",
                         limits.soc_reserve
-                    } else {
-                        0.0
-                    },
-                    v_cutoff_v: opts.endurance.then_some(limits.v_cutoff_v),
-                };
-                // The per-rotor duty and branch current are computed after the run, one
-                // rotor per task (the same values the step loop would have recorded), while
-                // the rotor thrust limit at each step's V_B is looked up.
-                let mut trace = Trace::with_capacity(0, n);
-                let summary = run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace))?;
-                let (thrust_max_n, (duty, i_eps)) = rayon::join(
-                    || -> Result<Vec<f64>, CheckError> {
-                        let tl = ThrustLimit::new(rotor, &pt, rho)?;
-                        let mut hint = 0;
-                        Ok(trace
-                            .v_b
-                            .iter()
-                            .map(|&v| tl.at(limits.duty_max * v, &mut hint))
-                            .collect())
-                    },
-                    || trace.branch_columns(&pt, &inputs),
-                );
-                let thrust_max_n = thrust_max_n?;
-                trace.duty = duty;
-                trace.i_eps = i_eps;
-                let ctx = Ctx {
-                    samples: ctx_samples,
-                    trace: &trace,
-                    thrust_max_n: &thrust_max_n,
-                    limits: &limits,
-                };
-                let mut constraints = Vec::new();
-                let mut endurance = None;
-                if opts.endurance {
-                    let hard = ctx.first_saturation();
-                    let end_k = hard.map_or(trace.len(), |(k, _)| k);
-                    let laps = end_k as f64 / n as f64;
-                    let laps_completed = (end_k / n) as u64;
-                    let end_reason = match hard {
-                        Some((_, why)) => why,
-                        None => summary.end_reason.name(),
-                    };
-                    endurance = Some(Endurance {
-                        laps_completed,
-                        laps,
-                        flight_time_s: end_k as f64 * dt,
-                        end_reason,
-                        lap_time_s: n as f64 * dt,
-                    });
-                    let pos = |k: usize| states[trace.input_row.get(k).copied().unwrap_or(0)].p;
-                    let ok = laps_completed >= 1;
-                    constraints.push(ConstraintResult {
-                        constraint: "endurance_laps",
-                        unit: "laps",
-                        sense: "min",
-                        value: laps,
-                        limit: 1.0,
-                        margin: laps - 1.0,
-                        t_s: end_k as f64 * dt,
-                        position_m: pos(end_k.saturating_sub(1)),
-                        satisfied: ok,
-                        first_violation_t_s: (!ok).then_some(end_k as f64 * dt),
-                        violating_steps: u64::from(!ok),
-                    });
-                } else {
-                    let (first, thrust) = rayon::join(
-                        || {
-                            [
-                                ctx.battery_voltage(&summary),
-                                ctx.soc_reserve(&summary),
-                                ctx.mission_complete(&summary, n),
-                                ctx.esc_duty(),
-                            ]
-                        },
-                        || ctx.rotor_thrust_max(),
-                    );
-                    constraints.extend(first);
-                    constraints.push(thrust);
-                }
-                Ok((summary, trace, thrust_max_n, constraints, endurance))
-            },
-            || {
-                // One pass per series; `col` sizes each column once (a flattened iterator
-                // does not know its length).
-                fn col<T>(n: usize, it: impl Iterator<Item = T>) -> Vec<T> {
-                    let mut v = Vec::with_capacity(n);
-                    v.extend(it);
-                    v
-                }
-                let t_s: Vec<f64> = col(n, (0..n).map(|k| k as f64 * dt));
-                let position_m: Vec<Vec3> = col(n, states.iter().map(|st| st.p));
-                let speed_mps: Vec<f64> = col(n, states.iter().map(|st| v3::norm(st.v)));
-                let accel_mps2: Vec<f64> = col(n, states.iter().map(|st| v3::norm(st.a)));
-                let path_length_m: f64 = states
-                    .windows(2)
-                    .map(|w| v3::norm(v3::sub(w[1].p, w[0].p)))
-                    .sum();
-                let ks = KinematicScan {
-                    samples: ctx_samples,
-                };
-                let kinematic = [
-                    ks.rotor_thrust_min(),
-                    ks.kinematic("tilt", "deg", &tilt_deg, limits.max_tilt_deg, 0.0),
-                    ks.kinematic(
-                        "speed",
-                        "m/s",
-                        &speed_mps,
-                        limits.max_speed_mps,
-                        KINEMATIC_TOLERANCE,
                     ),
-                    ks.kinematic(
-                        "acceleration",
-                        "m/s²",
-                        &accel_mps2,
-                        limits.max_accel_mps2,
-                        KINEMATIC_TOLERANCE,
-                    ),
-                ];
-                (
-                    (t_s, position_m, speed_mps, accel_mps2),
-                    path_length_m,
-                    kinematic,
                 )
-            },
-        );
+                .into());
+            }
+            // The per-rotor duty and branch current are computed after the run, one
+            // rotor per task (the same values the step loop would have recorded), while
+            // the rotor thrust limit at each step's V_B is looked up.
+            // A fed run has them already (`FedTrace`).
+            let mut trace = trace;
+            let (summary, thrust_max_n) = match streamed {
+                Some((s, cols)) => {
+                    trace.duty = cols.duty;
+                    trace.i_eps = cols.i_eps;
+                    (s, cols.thrust_max_n?)
+                }
+                None => {
+                    let summary = run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace))?;
+                    let (thrust_max_n, (duty, i_eps)) = rayon::join(
+                        || -> Result<Vec<f64>, CheckError> {
+                            let tl = ThrustLimit::new(rotor, &pt, rho)?;
+                            let mut hint = 0;
+                            Ok(trace
+                                .v_b
+                                .iter()
+                                .map(|&v| tl.at(limits.duty_max * v, &mut hint))
+                                .collect())
+                        },
+                        || trace.branch_columns(&pt, &inputs),
+                    );
+                    trace.duty = duty;
+                    trace.i_eps = i_eps;
+                    (summary, thrust_max_n?)
+                }
+            };
+            let ctx = Ctx {
+                samples: ctx_samples,
+                trace: &trace,
+                thrust_max_n: &thrust_max_n,
+                limits: &limits,
+            };
+            let mut constraints = Vec::new();
+            let mut endurance = None;
+            if opts.endurance {
+                let hard = ctx.first_saturation();
+                let end_k = hard.map_or(trace.len(), |(k, _)| k);
+                let laps = end_k as f64 / n as f64;
+                let laps_completed = (end_k / n) as u64;
+                let end_reason = match hard {
+                    Some((_, why)) => why,
+                    None => summary.end_reason.name(),
+                };
+                endurance = Some(Endurance {
+                    laps_completed,
+                    laps,
+                    flight_time_s: end_k as f64 * dt,
+                    end_reason,
+                    lap_time_s: n as f64 * dt,
+                });
+                let pos = |k: usize| states[trace.input_row.get(k).copied().unwrap_or(0)].p;
+                let ok = laps_completed >= 1;
+                constraints.push(ConstraintResult {
+                    constraint: "endurance_laps",
+                    unit: "laps",
+                    sense: "min",
+                    value: laps,
+                    limit: 1.0,
+                    margin: laps - 1.0,
+                    t_s: end_k as f64 * dt,
+                    position_m: pos(end_k.saturating_sub(1)),
+                    satisfied: ok,
+                    first_violation_t_s: (!ok).then_some(end_k as f64 * dt),
+                    violating_steps: u64::from(!ok),
+                });
+            } else {
+                let (first, thrust) = rayon::join(
+                    || {
+                        [
+                            ctx.battery_voltage(&summary),
+                            ctx.soc_reserve(&summary),
+                            ctx.mission_complete(&summary, n),
+                            ctx.esc_duty(),
+                        ]
+                    },
+                    || ctx.rotor_thrust_max(),
+                );
+                constraints.extend(first);
+                constraints.push(thrust);
+            }
+            Ok((summary, trace, thrust_max_n, constraints, endurance))
+        },
+        || {
+            // From the compact position column (the same values as the states').
+            let path_length_m: f64 = position_m
+                .windows(2)
+                .map(|w| v3::norm(v3::sub(w[1], w[0])))
+                .sum();
+            let ks = KinematicScan {
+                samples: ctx_samples,
+            };
+            let kinematic = [
+                ks.rotor_thrust_min(),
+                ks.kinematic("tilt", "deg", &tilt_deg, limits.max_tilt_deg, 0.0),
+                ks.kinematic(
+                    "speed",
+                    "m/s",
+                    &speed_mps,
+                    limits.max_speed_mps,
+                    KINEMATIC_TOLERANCE,
+                ),
+                ks.kinematic(
+                    "acceleration",
+                    "m/s²",
+                    &accel_mps2,
+                    limits.max_accel_mps2,
+                    KINEMATIC_TOLERANCE,
+                ),
+            ];
+            (path_length_m, kinematic)
+        },
+    );
     let (summary, trace, thrust_max_n, mut constraints, endurance) = energy_side?;
     let samples = Samples {
         t_s,
