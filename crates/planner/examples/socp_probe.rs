@@ -2,6 +2,8 @@
 //! (`valgrind --tool=callgrind`): prints the problem size, IPM iterations and time.
 //!
 //! `cargo run -p sortie-planner --release --example socp_probe [N] [REPS]`
+//! (`SOCP_TOL`, `SOCP_EQUILIBRATE`: solver tolerance and equilibration passes;
+//! `PROFILE_VERBOSE`: Clarabel's log and timers)
 
 use sortie_planner::flatness::GRAVITY_M_S2;
 use sortie_planner::profile::{time_optimal_with, KinematicSocp, ProfileParams};
@@ -32,6 +34,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     params.solver.verbose = std::env::var_os("PROFILE_VERBOSE").is_some();
     if let Some(t) = std::env::var_os("SOCP_TOL") {
         params.solver.tol = t.to_string_lossy().parse()?;
+    }
+    // SOCP_EQUILIBRATE=K: K passes of Clarabel's equilibration (default 2).
+    if let Some(t) = std::env::var_os("SOCP_EQUILIBRATE") {
+        params.solver.equilibrate_max_iter = t.to_string_lossy().parse()?;
     }
     let grid = PathGrid::new(&traj, n);
     let k = KinematicSocp::new(&grid, &params)?;

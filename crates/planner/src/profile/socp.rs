@@ -83,6 +83,12 @@ pub struct SolveOptions {
     /// Clarabel's iterative refinement of each KKT solve (default off: ≈ 40 % of the
     /// solve time on a 500-point profile, no measurable accuracy gain here).
     pub iterative_refinement: bool,
+    /// Passes of Clarabel's Ruiz equilibration of the problem data (Clarabel's
+    /// default: 10). Default 2: over time-optimal problems of 100–2000 grid points
+    /// (`socp_probe`) two passes take as many or fewer interior-point iterations than
+    /// ten at every size (500 points: 14 instead of 15; 300: 14 instead of 17), and
+    /// the passes themselves cost less.
+    pub equilibrate_max_iter: u32,
 }
 
 impl Default for SolveOptions {
@@ -92,6 +98,7 @@ impl Default for SolveOptions {
             tol: 1e-8,
             verbose: false,
             iterative_refinement: false,
+            equilibrate_max_iter: 2,
         }
     }
 }
@@ -293,6 +300,7 @@ pub fn solve_socp(problem: &SocpProblem, options: &SolveOptions) -> Result<Solut
         tol_feas: options.tol,
         verbose: options.verbose,
         presolve_enable: false,
+        equilibrate_max_iter: options.equilibrate_max_iter,
         ..DefaultSettings::default()
     };
     // Iterative refinement of every KKT solve roughly doubles the cost of an
