@@ -44,7 +44,7 @@ use crate::flatness::{
     check_airframe_env, flat_core, v3, Airframe, Environment, FlatCore, FlatState, FlatnessError,
     Vec3, GRAVITY_M_S2,
 };
-use crate::lanes::{flat_core_x4, L};
+use crate::lanes::{flat_core_x4, YawTrig, L};
 use crate::mission::PLANNING_ACCEL_FRACTION;
 use crate::mission::{Mission, YawMode, DEFAULT_SOC_RESERVE, DEFAULT_V_CUTOFF_CELL_V};
 use crate::mixer::Mixer;
@@ -338,7 +338,7 @@ impl Plan {
     /// State at t_k = k·`dt_s` (the value of [`Self::states`] for that k), with the
     /// piece and segment searches started from `hint`, the position of the previous
     /// call (for increasing k a forward walk), which it updates.
-    #[inline]
+    #[inline(always)]
     pub fn state_at_step(&self, dt_s: f64, k: usize, hint: &mut StepHint) -> State {
         if self.pieces.is_empty() {
             return State::default();
@@ -372,6 +372,36 @@ impl Plan {
                 ..State::default()
             },
             None => State::default(),
+        }
+    }
+
+    /// Writes the states at t_k = k·`dt_s`, k = `k0`..`k0 + out.len()`, into `out` (the
+    /// values of [`Self::state_at_step`]; every element is written), walking the pieces
+    /// forward. Compiled for AVX when the CPU has it (the three axes' polynomials on
+    /// packed lanes; no FMA, so the same bits).
+    pub fn states_into(&self, dt_s: f64, k0: usize, out: &mut [MaybeUninit<State>]) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx") {
+                // SAFETY: the CPU has AVX, checked just above.
+                return unsafe { self.states_into_avx(dt_s, k0, out) };
+            }
+        }
+        self.states_into_lanes(dt_s, k0, out);
+    }
+
+    /// [`Self::states_into_lanes`] compiled with AVX enabled.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn states_into_avx(&self, dt_s: f64, k0: usize, out: &mut [MaybeUninit<State>]) {
+        self.states_into_lanes(dt_s, k0, out);
+    }
+
+    #[inline(always)]
+    fn states_into_lanes(&self, dt_s: f64, k0: usize, out: &mut [MaybeUninit<State>]) {
+        let mut hint = StepHint::default();
+        for (i, o) in out.iter_mut().enumerate() {
+            o.write(self.state_at_step(dt_s, k0 + i, &mut hint));
         }
     }
 
@@ -730,12 +760,28 @@ impl YawGen {
             return [self.hold, 0.0, 0.0];
         }
         let (vx, vy, ax, ay, jx, jy) = (s.v[0], s.v[1], s.a[0], s.a[1], s.j[0], s.j[1]);
-        let psi = vy.atan2(vx);
+        let psi = heading(vy, vx);
         let num = vx * ay - vy * ax;
         let dnum = vx * jy - vy * jx;
         let dq = 2.0 * (vx * ax + vy * ay);
         self.hold = psi;
         [psi, num / q, (dnum * q - num * dq) / (q * q)]
+    }
+}
+
+/// `vy.atan2(vx)` without the library call on the axes, where IEEE 754 (and libm)
+/// fix the value: atan2(±0, x > 0) = ±0 and atan2(±0, x < 0) = ±π (legs along the
+/// x axis, as most shipped missions fly).
+#[inline(always)]
+fn heading(vy: f64, vx: f64) -> f64 {
+    if vy == 0.0 && vx != 0.0 && vx.is_finite() {
+        if vx > 0.0 {
+            vy
+        } else {
+            std::f64::consts::PI.copysign(vy)
+        }
+    } else {
+        vy.atan2(vx)
     }
 }
 
@@ -1038,6 +1084,8 @@ impl Chain {
         // solve (same root to 1e-13; chunks are fixed, so results do not depend on
         // the number of threads).
         let mut warm = [Warm::default(); 4];
+        // sin/cos of the last yaw (most samples repeat it).
+        let mut trig = YawTrig::default();
         let end = k0 + len;
         let mut k = k0;
         while k < end {
@@ -1061,7 +1109,7 @@ impl Chain {
                     flat(idx[i], yaws[i])
                 };
                 let fs: [FlatState; L] = [at(0), at(1), at(2), at(3)];
-                let r = flat_core_x4(&fs, &self.airframe, &self.env);
+                let r = flat_core_x4(&fs, &self.airframe, &self.env, &mut trig);
                 for (l, c) in r.into_iter().enumerate() {
                     if g + l < nn {
                         cores[g + l] = c;
@@ -1109,11 +1157,12 @@ pub fn evaluate_with(
     // 1: states at t_k = k·Δt, written in place (tasks of at least CHUNK samples, each
     // walking the pieces forward from its first sample's).
     let mut states: Vec<State> = Vec::with_capacity(n);
-    (0..n)
-        .into_par_iter()
-        .with_min_len(CHUNK)
-        .map_init(StepHint::default, |h, k| plan.state_at_step(dt, k, h))
-        .collect_into_vec(&mut states);
+    states.spare_capacity_mut()[..n]
+        .par_chunks_mut(CHUNK)
+        .enumerate()
+        .for_each(|(c, out)| plan.states_into(dt, c * CHUNK, out));
+    // SAFETY: `states_into` wrote every element of every chunk, 0..n.
+    unsafe { states.set_len(n) };
     evaluate_states(mission, vehicle, opts, &states, plan.duration_s())
 }
 
@@ -1723,5 +1772,36 @@ impl Ctx<'_> {
                 .fold(f64::NEG_INFINITY, f64::max);
             (t > self.thrust_max_n[k]).then_some((k, "rotor_thrust_max"))
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::heading;
+
+    #[test]
+    fn heading_equals_atan2_bit_for_bit() {
+        let xs = [
+            0.0,
+            -0.0,
+            1e-300,
+            -1e-300,
+            0.3,
+            -0.3,
+            12.0,
+            -12.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        for &vy in &xs {
+            for &vx in &xs {
+                let (a, b) = (heading(vy, vx), vy.atan2(vx));
+                assert!(
+                    a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                    "atan2({vy}, {vx}): {a} vs {b}"
+                );
+            }
+        }
     }
 }

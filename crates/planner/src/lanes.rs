@@ -189,6 +189,40 @@ fn vj_normalize(u: &VJet) -> VJet {
     }
 }
 
+/// sin ψ and cos ψ of the last yaw seen: consecutive samples mostly share their yaw
+/// (a constant heading, or along a straight leg), and `sin_cos` is a library call. A
+/// yaw with the same bits as the previous one gets the same values back, so the result
+/// is that of `sin_cos` whatever the sequence.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct YawTrig {
+    yaw_bits: u64,
+    sin: f64,
+    cos: f64,
+}
+
+impl Default for YawTrig {
+    fn default() -> Self {
+        // sin 0 = 0, cos 0 = 1 exactly.
+        YawTrig {
+            yaw_bits: 0.0_f64.to_bits(),
+            sin: 0.0,
+            cos: 1.0,
+        }
+    }
+}
+
+impl YawTrig {
+    /// `yaw_rad.sin_cos()`, from the cache when `yaw_rad` is the previous yaw.
+    #[inline(always)]
+    pub(crate) fn sin_cos(&mut self, yaw_rad: f64) -> (f64, f64) {
+        if yaw_rad.to_bits() != self.yaw_bits {
+            (self.sin, self.cos) = yaw_rad.sin_cos();
+            self.yaw_bits = yaw_rad.to_bits();
+        }
+        (self.sin, self.cos)
+    }
+}
+
 /// The scalar `flat_core` on four flat states at once (airframe and density validated
 /// by the caller): lane `l` is bit-for-bit `flat_core(&states[l], ..)` when that
 /// returns `Ok`; `None` where a lane's inputs are not finite or the scalar map would
@@ -198,6 +232,7 @@ pub(crate) fn flat_core_x4(
     states: &[FlatState; L],
     airframe: &Airframe,
     env: &Environment,
+    trig: &mut YawTrig,
 ) -> [Option<FlatCore>; L] {
     let mut bad = [false; L];
     for (b, s) in bad.iter_mut().zip(states) {
@@ -274,7 +309,7 @@ pub(crate) fn flat_core_x4(
     let mut sn = F4::splat(0.0);
     let mut cs = F4::splat(0.0);
     for (l, s) in states.iter().enumerate() {
-        (sn.0[l], cs.0[l]) = s.yaw_rad.sin_cos();
+        (sn.0[l], cs.0[l]) = trig.sin_cos(s.yaw_rad);
     }
     let mut w = F4::splat(0.0);
     let mut wd = F4::splat(0.0);
@@ -444,7 +479,7 @@ mod tests {
                         ..FlatState::default()
                     };
                 }
-                let lanes = flat_core_x4(&st, &airframe, &env);
+                let lanes = flat_core_x4(&st, &airframe, &env, &mut YawTrig::default());
                 for l in 0..L {
                     match (lanes[l], flat_core(&st[l], &airframe, &env)) {
                         (Some(a), Ok(b)) => {
@@ -472,7 +507,12 @@ mod tests {
         nan.jerk_m_s3[1] = f64::NAN;
         let mut sideways = hover;
         sideways.acc_m_s2 = [GRAVITY_M_S2 * 1e3, 0.0, -GRAVITY_M_S2];
-        let out = flat_core_x4(&[hover, fall, nan, sideways], &airframe, &env);
+        let out = flat_core_x4(
+            &[hover, fall, nan, sideways],
+            &airframe,
+            &env,
+            &mut YawTrig::default(),
+        );
         assert!(out[0].is_some());
         assert!(out[1].is_none() && out[2].is_none() && out[3].is_none());
         assert!(flat_core(&fall, &airframe, &env).is_err());

@@ -1012,8 +1012,33 @@ pub fn glauert_induced_velocity_x4(
             };
         tol[l] = 1e-13 * vh[l];
     }
-    // Branch-free per lane (selects, so that the loop compiles to packed arithmetic):
-    // a lane that has stopped keeps `out` and stays stopped; the others take the
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX, checked just above.
+            return unsafe { newton_x4_avx(v, v_perp_mps, vpar2, vh2, v_lo, cap, from_below, tol) };
+        }
+    }
+    newton_x4(v, v_perp_mps, vpar2, vh2, v_lo, cap, from_below, tol)
+}
+
+/// The normal-working-state Newton iteration of [`glauert_induced_velocity_x4`] on four
+/// lanes, from the starts `v`: per lane the scalar loop of
+/// [`glauert_induced_velocity_warm_mps`] (the same operations and exits), a lane that
+/// has stopped keeping its value while the others go on.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn newton_x4(
+    mut v: [f64; 4],
+    v_perp_mps: [f64; 4],
+    vpar2: [f64; 4],
+    vh2: [f64; 4],
+    v_lo: [f64; 4],
+    cap: [f64; 4],
+    mut from_below: [bool; 4],
+    tol: [f64; 4],
+) -> [f64; 4] {
+    // A lane that has stopped keeps `out` and stays stopped; the others take the
     // scalar loop's step.
     let mut done = [false; 4];
     let mut out = [0.0; 4];
@@ -1051,6 +1076,115 @@ pub fn glauert_induced_velocity_x4(
         out[l] = if done[l] { out[l] } else { v[l] };
     }
     out
+}
+
+/// [`newton_x4`] written with AVX intrinsics: the compiler keeps the generic loop's
+/// per-lane exits as scalar code, this one runs the four lanes in packed registers.
+/// The same IEEE operations in the same order (no FMA), and `f64::max`/`f64::min`
+/// reproduced exactly (`maxpd(lo, x)`, which returns x on ties, then lo where x is
+/// NaN), so every lane is bit-for-bit [`newton_x4`]'s.
+///
+/// # Safety
+/// The CPU must support AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn newton_x4_avx(
+    v: [f64; 4],
+    v_perp_mps: [f64; 4],
+    vpar2: [f64; 4],
+    vh2: [f64; 4],
+    v_lo: [f64; 4],
+    cap: [f64; 4],
+    from_below: [bool; 4],
+    tol: [f64; 4],
+) -> [f64; 4] {
+    use std::arch::x86_64::*;
+    let ld = |a: &[f64; 4]| _mm256_loadu_pd(a.as_ptr());
+    let mut v = ld(&v);
+    let vp = ld(&v_perp_mps);
+    let vpar2 = ld(&vpar2);
+    let vh2 = ld(&vh2);
+    let v_lo = ld(&v_lo);
+    let cap = ld(&cap);
+    let tol = ld(&tol);
+    let bits = |b: bool| if b { -1i64 } else { 0 };
+    let mut from_below = _mm256_castsi256_pd(_mm256_set_epi64x(
+        bits(from_below[3]),
+        bits(from_below[2]),
+        bits(from_below[1]),
+        bits(from_below[0]),
+    ));
+    let zero = _mm256_setzero_pd();
+    let one = _mm256_set1_pd(1.0);
+    let two = _mm256_set1_pd(2.0);
+    let abs_mask = _mm256_castsi256_pd(_mm256_set1_epi64x(i64::MAX));
+    let mut done = zero;
+    let mut out = zero;
+    for _ in 0..60 {
+        let w = _mm256_add_pd(vp, v);
+        let s2 = _mm256_add_pd(vpar2, _mm256_mul_pd(w, w));
+        let s = _mm256_sqrt_pd(s2);
+        let f = _mm256_sub_pd(_mm256_mul_pd(v, s), vh2);
+        let den = _mm256_add_pd(s2, _mm256_mul_pd(v, w));
+        let q = _mm256_div_pd(one, den);
+        let step = _mm256_mul_pd(_mm256_mul_pd(f, s), q);
+        // (v − step).max(v_lo).min(cap), as `f64::max` / `f64::min`.
+        let x = _mm256_sub_pd(v, step);
+        let x = _mm256_blendv_pd(
+            _mm256_max_pd(v_lo, x),
+            v_lo,
+            _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x),
+        );
+        let next = _mm256_blendv_pd(
+            _mm256_min_pd(cap, x),
+            cap,
+            _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x),
+        );
+        // 2(2s + v)·step·step·q, grouped as the scalar expression.
+        let bound = _mm256_mul_pd(
+            _mm256_mul_pd(
+                _mm256_mul_pd(
+                    _mm256_mul_pd(two, _mm256_add_pd(_mm256_mul_pd(two, s), v)),
+                    step,
+                ),
+                step,
+            ),
+            q,
+        );
+        let at_root = _mm256_or_pd(
+            _mm256_cmp_pd::<_CMP_EQ_OQ>(f, zero),
+            _mm256_andnot_pd(from_below, _mm256_cmp_pd::<_CMP_LT_OQ>(f, zero)),
+        );
+        // den is NaN or ≤ 0.
+        let flat = _mm256_cmp_pd::<_CMP_NGT_UQ>(den, zero);
+        let certified = _mm256_or_pd(
+            _mm256_or_pd(
+                _mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_and_pd(step, abs_mask), tol),
+                _mm256_cmp_pd::<_CMP_LE_OQ>(bound, tol),
+            ),
+            _mm256_cmp_pd::<_CMP_EQ_OQ>(next, v),
+        );
+        let keep = _mm256_or_pd(at_root, flat);
+        let stop = _mm256_or_pd(keep, certified);
+        let value = _mm256_blendv_pd(next, v, keep);
+        // Active lanes that stop take `value`; active lanes that go on take `next`.
+        let stop_now = _mm256_andnot_pd(done, stop);
+        out = _mm256_blendv_pd(out, value, stop_now);
+        let go_on = _mm256_andnot_pd(_mm256_or_pd(done, stop), _mm256_castsi256_pd(_mm256_set1_epi64x(-1)));
+        v = _mm256_blendv_pd(v, next, go_on);
+        done = _mm256_or_pd(done, stop);
+        from_below = zero;
+        if _mm256_movemask_pd(done) == 0xf {
+            let mut o = [0.0; 4];
+            _mm256_storeu_pd(o.as_mut_ptr(), out);
+            return o;
+        }
+    }
+    let mut o = [0.0; 4];
+    _mm256_storeu_pd(o.as_mut_ptr(), _mm256_blendv_pd(v, out, done));
+    o
 }
 
 /// Natural logarithm to within a few ulp without a library call: x = 2^e·m with

@@ -456,13 +456,38 @@ const FALLING: [[f64; N_COEFFS]; 5] = {
 
 /// Taylor coefficients of order 0..=4 of `Σ c_n xⁿ` about `x`: the value and
 /// the first four derivatives divided by m! (repeated synthetic division, Horner).
-#[inline(always)]
+/// The reference of [`taylor5_x3`], which the evaluation uses.
+#[cfg(test)]
 fn taylor5(c: &[f64; N_COEFFS], x: f64) -> [f64; 5] {
     let mut b = *c;
     let mut d = [0.0; 5];
     for (m, dm) in d.iter_mut().enumerate() {
         for n in (m + 1..N_COEFFS).rev() {
             b[n - 1] += x * b[n];
+        }
+        *dm = b[m];
+    }
+    d
+}
+
+/// [`taylor5`] of the three axes at once, on four lanes (x, y, z and an idle one) that
+/// compile to packed arithmetic: per lane the same operations in the same order, so
+/// `taylor5_x3(c, x)[m][k]` is bit-for-bit `taylor5(&c[k], x)[m]`.
+#[inline(always)]
+fn taylor5_x3(c: &[[f64; N_COEFFS]; 3], x: f64) -> [[f64; 4]; 5] {
+    let mut b = [[0.0; 4]; N_COEFFS];
+    for (n, bn) in b.iter_mut().enumerate() {
+        *bn = [c[0][n], c[1][n], c[2][n], 0.0];
+    }
+    let mut d = [[0.0; 4]; 5];
+    for (m, dm) in d.iter_mut().enumerate() {
+        for n in (m + 1..N_COEFFS).rev() {
+            let hi = b[n];
+            let lo = &mut b[n - 1];
+            lo[0] += x * hi[0];
+            lo[1] += x * hi[1];
+            lo[2] += x * hi[2];
+            lo[3] += x * hi[3];
         }
         *dm = b[m];
     }
@@ -567,7 +592,7 @@ impl Trajectory {
         k.min(n - 1)
     }
 
-    #[inline]
+    #[inline(always)]
     fn eval_in_segment(&self, i: usize, t_s: f64) -> State {
         let seg = &self.segments[i];
         let t = seg.duration_s;
@@ -582,13 +607,13 @@ impl Trajectory {
         } else {
             (&seg.coeffs_end, tau - 1.0)
         };
-        for (k, ck) in cs.iter().enumerate() {
-            let d = taylor5(ck, x);
-            st.p[k] = d[0];
-            st.v[k] = d[1] * scale[0];
-            st.a[k] = d[2] * scale[1];
-            st.j[k] = d[3] * scale[2];
-            st.s[k] = d[4] * scale[3];
+        let d = taylor5_x3(cs, x);
+        for k in 0..3 {
+            st.p[k] = d[0][k];
+            st.v[k] = d[1][k] * scale[0];
+            st.a[k] = d[2][k] * scale[1];
+            st.j[k] = d[3][k] * scale[2];
+            st.s[k] = d[4][k] * scale[3];
         }
         st
     }
@@ -615,7 +640,7 @@ impl Trajectory {
     /// [`Self::eval`], with the segment search started from `seg`, the segment of the
     /// previous call (a forward walk when the time has not gone back; `None`: a
     /// search), which it updates.
-    #[inline]
+    #[inline(always)]
     pub fn eval_hinted(&self, t_s: f64, seg: &mut Option<usize>) -> State {
         let t = if t_s.is_nan() {
             0.0
@@ -1353,4 +1378,31 @@ pub fn fit_to_limits_trajectory(
     let times = best.map(|(_, t)| t).unwrap_or(times);
     let trajectory = min_snap(waypoints, &times)?;
     Ok((trajectory, times))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axis_lanes_equal_the_scalar_taylor_expansion_bit_for_bit() {
+        // Coefficients of mixed signs and magnitudes, at points across [−1, 1].
+        let mut c = [[0.0; N_COEFFS]; 3];
+        for (k, ck) in c.iter_mut().enumerate() {
+            for (n, cn) in ck.iter_mut().enumerate() {
+                let i = (k * N_COEFFS + n) as f64;
+                *cn = (i * 0.7310585786).sin() * 10f64.powi((n as i32 % 5) - 2);
+            }
+        }
+        for i in 0..=200 {
+            let x = -1.0 + i as f64 / 100.0 + 1e-7 * (i as f64).cos();
+            let lanes = taylor5_x3(&c, x);
+            for (k, ck) in c.iter().enumerate() {
+                let d = taylor5(ck, x);
+                for m in 0..5 {
+                    assert_eq!(lanes[m][k].to_bits(), d[m].to_bits(), "x {x}, axis {k}, m {m}");
+                }
+            }
+        }
+    }
 }
