@@ -805,22 +805,26 @@ struct Chain {
 /// v_i, extrapolated linearly (the solve converges to the same root from any start).
 #[derive(Debug, Clone, Copy, Default)]
 struct Warm {
-    last: Option<f64>,
-    before: Option<f64>,
+    last: f64,
+    before: f64,
+    /// How many of `last`, `before` are set (0, 1 or 2).
+    seen: u8,
 }
 
 impl Warm {
     #[inline]
     fn guess(&self) -> Option<f64> {
-        match (self.last, self.before) {
-            (Some(a), Some(b)) => Some(2.0 * a - b),
-            (a, _) => a,
+        match self.seen {
+            0 => None,
+            1 => Some(self.last),
+            _ => Some(2.0 * self.last - self.before),
         }
     }
     #[inline]
     fn push(&mut self, v: f64) {
         self.before = self.last;
-        self.last = Some(v);
+        self.last = v;
+        self.seen = (self.seen + 1).min(2);
     }
 }
 

@@ -973,6 +973,22 @@ pub fn glauert_induced_velocity_x4(
             )
         })
     };
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX, checked just above.
+            let lanes = unsafe {
+                glauert_x4_avx(
+                    thrust_n,
+                    2.0 * rho_kg_m3 * disk_area_m2,
+                    v_perp_mps,
+                    v_par_mps,
+                    guess_mps,
+                )
+            };
+            return lanes.unwrap_or_else(scalar);
+        }
+    }
     let mut vh2 = [0.0; 4];
     let mut vpar2 = [0.0; 4];
     let mut v_lo = [0.0; 4];
@@ -1011,13 +1027,6 @@ pub fn glauert_induced_velocity_x4(
                 None => (cap[l], false),
             };
         tol[l] = 1e-13 * vh[l];
-    }
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx") {
-            // SAFETY: the CPU has AVX, checked just above.
-            return unsafe { newton_x4_avx(v, v_perp_mps, vpar2, vh2, v_lo, cap, from_below, tol) };
-        }
     }
     newton_x4(v, v_perp_mps, vpar2, vh2, v_lo, cap, from_below, tol)
 }
@@ -1078,48 +1087,94 @@ fn newton_x4(
     out
 }
 
-/// [`newton_x4`] written with AVX intrinsics: the compiler keeps the generic loop's
-/// per-lane exits as scalar code, this one runs the four lanes in packed registers.
-/// The same IEEE operations in the same order (no FMA), and `f64::max`/`f64::min`
-/// reproduced exactly (`maxpd(lo, x)`, which returns x on ties, then lo where x is
-/// NaN), so every lane is bit-for-bit [`newton_x4`]'s.
+/// [`glauert_induced_velocity_x4`] written with AVX intrinsics (the compiler keeps the
+/// generic version's per-lane tests and exits as scalar code; this runs the four lanes
+/// in packed registers): `None` when a lane is not in the normal working state at
+/// positive thrust (the caller then takes the scalar function per lane), else the four
+/// roots of [`newton_x4`]'s iteration from the same starts. The same IEEE operations in
+/// the same order (no FMA); `f64::max`/`f64::min` written as `maxpd(lo, x)` (x on ties)
+/// with lo where x is NaN, so each lane is bit-for-bit the scalar result
+/// (`tests/rotor_lanes.rs` compares the bits). `two_rho_area` is 2ρA.
 ///
 /// # Safety
 /// The CPU must support AVX.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
 #[inline]
-#[allow(clippy::too_many_arguments)]
-unsafe fn newton_x4_avx(
-    v: [f64; 4],
+unsafe fn glauert_x4_avx(
+    thrust_n: [f64; 4],
+    two_rho_area: f64,
     v_perp_mps: [f64; 4],
-    vpar2: [f64; 4],
-    vh2: [f64; 4],
-    v_lo: [f64; 4],
-    cap: [f64; 4],
-    from_below: [bool; 4],
-    tol: [f64; 4],
-) -> [f64; 4] {
+    v_par_mps: [f64; 4],
+    guess_mps: [Option<f64>; 4],
+) -> Option<[f64; 4]> {
     use std::arch::x86_64::*;
     let ld = |a: &[f64; 4]| _mm256_loadu_pd(a.as_ptr());
-    let mut v = ld(&v);
-    let vp = ld(&v_perp_mps);
-    let vpar2 = ld(&vpar2);
-    let vh2 = ld(&vh2);
-    let v_lo = ld(&v_lo);
-    let cap = ld(&cap);
-    let tol = ld(&tol);
-    let bits = |b: bool| if b { -1i64 } else { 0 };
-    let mut from_below = _mm256_castsi256_pd(_mm256_set_epi64x(
-        bits(from_below[3]),
-        bits(from_below[2]),
-        bits(from_below[1]),
-        bits(from_below[0]),
-    ));
     let zero = _mm256_setzero_pd();
     let one = _mm256_set1_pd(1.0);
     let two = _mm256_set1_pd(2.0);
+    let all = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
     let abs_mask = _mm256_castsi256_pd(_mm256_set1_epi64x(i64::MAX));
+    // x.max(lo) and x.min(hi) as `f64::max`/`f64::min` compile them.
+    let max = |x: __m256d, lo: __m256d| {
+        _mm256_blendv_pd(_mm256_max_pd(lo, x), lo, _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x))
+    };
+    let min = |x: __m256d, hi: __m256d| {
+        _mm256_blendv_pd(_mm256_min_pd(hi, x), hi, _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x))
+    };
+    let vp = ld(&v_perp_mps);
+    let vpar = ld(&v_par_mps);
+    let vh2 = _mm256_div_pd(ld(&thrust_n), _mm256_set1_pd(two_rho_area));
+    let vpar2 = _mm256_mul_pd(vpar, vpar);
+    let v_lo = max(_mm256_xor_pd(vp, _mm256_set1_pd(-0.0)), zero);
+    let vh = _mm256_sqrt_pd(vh2);
+    let w = _mm256_add_pd(vp, v_lo);
+    let s = _mm256_sqrt_pd(_mm256_add_pd(vpar2, _mm256_mul_pd(w, w)));
+    // Normal working state at positive thrust: 0 < v_h² < ∞ and (V_⊥ ≥ 0 or
+    // v_lo·s − v_h² ≤ 0).
+    let climb = _mm256_cmp_pd::<_CMP_GE_OQ>(vp, zero);
+    let normal = _mm256_and_pd(
+        _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_GT_OQ>(vh2, zero),
+            _mm256_cmp_pd::<_CMP_LT_OQ>(vh2, _mm256_set1_pd(f64::INFINITY)),
+        ),
+        _mm256_or_pd(
+            climb,
+            _mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_sub_pd(_mm256_mul_pd(v_lo, s), vh2), zero),
+        ),
+    );
+    if _mm256_movemask_pd(normal) != 0xf {
+        return None;
+    }
+    let cap = _mm256_blendv_pd(_mm256_add_pd(v_lo, vh), vh, climb);
+    // The start: the guess where it lies in (v_lo, cap) (finite then), else
+    // cap.min((v_h²/|V_∥|).max(v_lo)) where V_∥ ≠ 0, else cap.
+    let bits = |b: bool| if b { -1i64 } else { 0 };
+    let has = _mm256_castsi256_pd(_mm256_set_epi64x(
+        bits(guess_mps[3].is_some()),
+        bits(guess_mps[2].is_some()),
+        bits(guess_mps[1].is_some()),
+        bits(guess_mps[0].is_some()),
+    ));
+    let g = _mm256_set_pd(
+        guess_mps[3].unwrap_or(0.0),
+        guess_mps[2].unwrap_or(0.0),
+        guess_mps[1].unwrap_or(0.0),
+        guess_mps[0].unwrap_or(0.0),
+    );
+    let take = _mm256_and_pd(
+        has,
+        _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_GT_OQ>(g, v_lo),
+            _mm256_cmp_pd::<_CMP_LT_OQ>(g, cap),
+        ),
+    );
+    let vpar_abs = _mm256_and_pd(vpar, abs_mask);
+    let edge = min(max(_mm256_div_pd(vh2, vpar_abs), v_lo), cap);
+    let cold = _mm256_blendv_pd(cap, edge, _mm256_cmp_pd::<_CMP_GT_OQ>(vpar_abs, zero));
+    let mut v = _mm256_blendv_pd(cold, g, take);
+    let mut from_below = take;
+    let tol = _mm256_mul_pd(_mm256_set1_pd(1e-13), vh);
     let mut done = zero;
     let mut out = zero;
     for _ in 0..60 {
@@ -1130,18 +1185,7 @@ unsafe fn newton_x4_avx(
         let den = _mm256_add_pd(s2, _mm256_mul_pd(v, w));
         let q = _mm256_div_pd(one, den);
         let step = _mm256_mul_pd(_mm256_mul_pd(f, s), q);
-        // (v − step).max(v_lo).min(cap), as `f64::max` / `f64::min`.
-        let x = _mm256_sub_pd(v, step);
-        let x = _mm256_blendv_pd(
-            _mm256_max_pd(v_lo, x),
-            v_lo,
-            _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x),
-        );
-        let next = _mm256_blendv_pd(
-            _mm256_min_pd(cap, x),
-            cap,
-            _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x),
-        );
+        let next = min(max(_mm256_sub_pd(v, step), v_lo), cap);
         // 2(2s + v)·step·step·q, grouped as the scalar expression.
         let bound = _mm256_mul_pd(
             _mm256_mul_pd(
@@ -1153,11 +1197,12 @@ unsafe fn newton_x4_avx(
             ),
             q,
         );
+        // The scalar loop's exits: at the root (or above it after a step from below),
+        // g' not positive (or NaN), the step certified.
         let at_root = _mm256_or_pd(
             _mm256_cmp_pd::<_CMP_EQ_OQ>(f, zero),
             _mm256_andnot_pd(from_below, _mm256_cmp_pd::<_CMP_LT_OQ>(f, zero)),
         );
-        // den is NaN or ≤ 0.
         let flat = _mm256_cmp_pd::<_CMP_NGT_UQ>(den, zero);
         let certified = _mm256_or_pd(
             _mm256_or_pd(
@@ -1170,21 +1215,17 @@ unsafe fn newton_x4_avx(
         let stop = _mm256_or_pd(keep, certified);
         let value = _mm256_blendv_pd(next, v, keep);
         // Active lanes that stop take `value`; active lanes that go on take `next`.
-        let stop_now = _mm256_andnot_pd(done, stop);
-        out = _mm256_blendv_pd(out, value, stop_now);
-        let go_on = _mm256_andnot_pd(_mm256_or_pd(done, stop), _mm256_castsi256_pd(_mm256_set1_epi64x(-1)));
-        v = _mm256_blendv_pd(v, next, go_on);
+        out = _mm256_blendv_pd(out, value, _mm256_andnot_pd(done, stop));
+        v = _mm256_blendv_pd(v, next, _mm256_andnot_pd(_mm256_or_pd(done, stop), all));
         done = _mm256_or_pd(done, stop);
         from_below = zero;
         if _mm256_movemask_pd(done) == 0xf {
-            let mut o = [0.0; 4];
-            _mm256_storeu_pd(o.as_mut_ptr(), out);
-            return o;
+            break;
         }
     }
     let mut o = [0.0; 4];
     _mm256_storeu_pd(o.as_mut_ptr(), _mm256_blendv_pd(v, out, done));
-    o
+    Some(o)
 }
 
 /// Natural logarithm to within a few ulp without a library call: x = 2^e·m with

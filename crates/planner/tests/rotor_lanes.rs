@@ -140,3 +140,53 @@ fn lane_ln_equals_scalar_ln() {
     assert_eq!(y[2].to_bits(), fast_ln(2.0).to_bits());
     assert_eq!(y[3], f64::INFINITY);
 }
+
+/// The lanes are not just close to the scalar kernel but equal to it, bit for bit (on
+/// an AVX machine this is the intrinsics path of `glauert_induced_velocity_x4`), over
+/// the random points above and over a smooth sweep with warm starts extrapolated from
+/// the two previous samples, as `check` drives it.
+#[test]
+fn lane_kernel_is_bit_identical_to_the_scalar_kernel() {
+    let bits = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+    let mut r = Rng(0x2545_f491_4f6c_dd1d);
+    for m in models() {
+        let k = RotorKernel::new(&m, RHO).expect("valid");
+        let area = m.disk_area_m2();
+        for _ in 0..5000 {
+            let pts: [(f64, f64, f64, Option<f64>); 4] = std::array::from_fn(|_| inputs(&mut r));
+            let (t, vp, vq, g) = (
+                pts.map(|p| p.0),
+                pts.map(|p| p.1),
+                pts.map(|p| p.2),
+                pts.map(|p| p.3),
+            );
+            let (w4, q4, v4) = k.omega_torque_induced_x4(t, vp, vq, g);
+            let vi4 = glauert_induced_velocity_x4(t, area, RHO, vp, vq, g);
+            for l in 0..4 {
+                let (w, q, vi) = k.omega_torque_induced(t[l], vp[l], vq[l], g[l]);
+                let vi_s = glauert_induced_velocity_warm_mps(t[l], area, RHO, vp[l], vq[l], g[l]);
+                assert!(bits(w4[l], w) && bits(q4[l], q), "{:?}", pts[l]);
+                assert!(bits(v4[l], vi) && bits(vi4[l], vi_s), "{:?}", pts[l]);
+            }
+        }
+        // A cruise-like sweep: thrust and airspeeds varying smoothly, warm starts
+        // 2·v_{k−1} − v_{k−2} per rotor.
+        let mut hist: [[Option<f64>; 2]; 4] = [[None; 2]; 4];
+        for i in 0..4000 {
+            let x = i as f64 * 0.01;
+            let t: [f64; 4] = std::array::from_fn(|l| 3.0 + (x + l as f64).sin());
+            let vp: [f64; 4] = std::array::from_fn(|l| 0.8 * (0.7 * x + l as f64).cos());
+            let vq: [f64; 4] = std::array::from_fn(|l| 6.0 + 5.0 * (0.3 * x + l as f64).sin());
+            let g: [Option<f64>; 4] = std::array::from_fn(|l| match hist[l] {
+                [Some(a), Some(b)] => Some(2.0 * a - b),
+                [a, _] => a,
+            });
+            let (_, _, v4) = k.omega_torque_induced_x4(t, vp, vq, g);
+            for l in 0..4 {
+                let (_, _, vi) = k.omega_torque_induced(t[l], vp[l], vq[l], g[l]);
+                assert!(bits(v4[l], vi), "sample {i} rotor {l}");
+                hist[l] = [Some(v4[l]), hist[l][0]];
+            }
+        }
+    }
+}
