@@ -475,6 +475,13 @@ fn taylor5(c: &[f64; N_COEFFS], x: f64) -> [f64; 5] {
 /// `taylor5_x3(c, x)[m][k]` is bit-for-bit `taylor5(&c[k], x)[m]`.
 #[inline(always)]
 fn taylor5_x3(c: &[[f64; N_COEFFS]; 3], x: f64) -> [[f64; 4]; 5] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX, checked just above.
+            return unsafe { taylor5_x3_avx(c, x) };
+        }
+    }
     let mut b = [[0.0; 4]; N_COEFFS];
     for (n, bn) in b.iter_mut().enumerate() {
         *bn = [c[0][n], c[1][n], c[2][n], 0.0];
@@ -490,6 +497,30 @@ fn taylor5_x3(c: &[[f64; N_COEFFS]; 3], x: f64) -> [[f64; 4]; 5] {
             lo[3] += x * hi[3];
         }
         *dm = b[m];
+    }
+    d
+}
+
+/// [`taylor5_x3`] in AVX registers (the compiler splits the generic version's three
+/// live lanes into a pair and a single): the same multiplications and additions in the
+/// same order, no FMA, so the same bits.
+///
+/// # Safety
+/// The CPU must support AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+unsafe fn taylor5_x3_avx(c: &[[f64; N_COEFFS]; 3], x: f64) -> [[f64; 4]; 5] {
+    use std::arch::x86_64::*;
+    let xv = _mm256_set1_pd(x);
+    let mut b: [__m256d; N_COEFFS] =
+        std::array::from_fn(|n| _mm256_set_pd(0.0, c[2][n], c[1][n], c[0][n]));
+    let mut d = [[0.0; 4]; 5];
+    for (m, dm) in d.iter_mut().enumerate() {
+        for n in (m + 1..N_COEFFS).rev() {
+            b[n - 1] = _mm256_add_pd(b[n - 1], _mm256_mul_pd(xv, b[n]));
+        }
+        _mm256_storeu_pd(dm.as_mut_ptr(), b[m]);
     }
     d
 }
