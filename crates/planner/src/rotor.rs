@@ -1117,10 +1117,18 @@ unsafe fn glauert_x4_avx(
     let abs_mask = _mm256_castsi256_pd(_mm256_set1_epi64x(i64::MAX));
     // x.max(lo) and x.min(hi) as `f64::max`/`f64::min` compile them.
     let max = |x: __m256d, lo: __m256d| {
-        _mm256_blendv_pd(_mm256_max_pd(lo, x), lo, _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x))
+        _mm256_blendv_pd(
+            _mm256_max_pd(lo, x),
+            lo,
+            _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x),
+        )
     };
     let min = |x: __m256d, hi: __m256d| {
-        _mm256_blendv_pd(_mm256_min_pd(hi, x), hi, _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x))
+        _mm256_blendv_pd(
+            _mm256_min_pd(hi, x),
+            hi,
+            _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x),
+        )
     };
     let vp = ld(&v_perp_mps);
     let vpar = ld(&v_par_mps);
