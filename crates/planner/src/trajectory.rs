@@ -639,12 +639,14 @@ impl Trajectory {
             (&seg.coeffs_end, tau - 1.0)
         };
         let d = taylor5_x3(cs, x);
-        let scaled = |m: usize, f: f64| [d[m][0] * f, d[m][1] * f, d[m][2] * f];
-        st.p = [d[0][0], d[0][1], d[0][2]];
-        st.v = scaled(1, scale[0]);
-        st.a = scaled(2, scale[1]);
-        st.j = scaled(3, scale[2]);
-        st.s = scaled(4, scale[3]);
+        #[allow(clippy::needless_range_loop)]
+        for k in 0..3 {
+            st.p[k] = d[0][k];
+            st.v[k] = d[1][k] * scale[0];
+            st.a[k] = d[2][k] * scale[1];
+            st.j[k] = d[3][k] * scale[2];
+            st.s[k] = d[4][k] * scale[3];
+        }
         st
     }
 
