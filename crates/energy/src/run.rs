@@ -21,6 +21,47 @@ pub struct RotorInputs {
     i_aux_a: Option<Vec<f64>>,
 }
 
+/// The number of whole rows of `rotors` values in row-major speeds and torques, or the
+/// [`InputError::Length`] that [`RotorInputs::new`] and [`Runner::feed`] give.
+fn whole_rows(omega_rad_s: &[f64], torque_nm: &[f64], rotors: usize) -> Result<usize, InputError> {
+    if omega_rad_s.len() % rotors != 0 {
+        return Err(InputError::Length {
+            what: "rotor speeds",
+            expected: omega_rad_s.len() / rotors * rotors,
+            found: omega_rad_s.len(),
+        });
+    }
+    if torque_nm.len() != omega_rad_s.len() {
+        return Err(InputError::Length {
+            what: "rotor torques",
+            expected: omega_rad_s.len(),
+            found: torque_nm.len(),
+        });
+    }
+    Ok(omega_rad_s.len() / rotors)
+}
+
+/// The first speed, else torque, that is not finite and ≥ 0, as an
+/// [`InputError::BadValue`] naming its step (counted from `step0`) and rotor.
+fn first_bad_value(
+    omega_rad_s: &[f64],
+    torque_nm: &[f64],
+    rotors: usize,
+    step0: usize,
+) -> Option<InputError> {
+    let bad = |v: &[f64], what: &str| {
+        v.iter()
+            .position(|x| !(x.is_finite() && *x >= 0.0))
+            .map(|j| InputError::BadValue {
+                step: step0 + j / rotors,
+                what: format!("rotor {} {what}", j % rotors + 1),
+                value: v[j],
+                expected: "a finite number ≥ 0",
+            })
+    };
+    bad(omega_rad_s, "speed").or_else(|| bad(torque_nm, "torque"))
+}
+
 impl RotorInputs {
     /// Checks and wraps the inputs: Δt > 0, equal lengths, finite non-negative speeds
     /// [rad/s] and torques [N·m], finite non-negative auxiliary currents [A] if given
@@ -38,32 +79,8 @@ impl RotorInputs {
         if rotors == 0 || omega_rad_s.is_empty() {
             return Err(InputError::Empty);
         }
-        if omega_rad_s.len() % rotors != 0 {
-            return Err(InputError::Length {
-                what: "rotor speeds",
-                expected: omega_rad_s.len() / rotors * rotors,
-                found: omega_rad_s.len(),
-            });
-        }
-        if torque_nm.len() != omega_rad_s.len() {
-            return Err(InputError::Length {
-                what: "rotor torques",
-                expected: omega_rad_s.len(),
-                found: torque_nm.len(),
-            });
-        }
-        let steps = omega_rad_s.len() / rotors;
-        let check = |v: &[f64], what: &str| {
-            v.iter()
-                .position(|x| !(x.is_finite() && *x >= 0.0))
-                .map(|j| InputError::BadValue {
-                    step: j / rotors,
-                    what: format!("rotor {} {what}", j % rotors + 1),
-                    value: v[j],
-                    expected: "a finite number ≥ 0",
-                })
-        };
-        if let Some(e) = check(&omega_rad_s, "speed").or_else(|| check(&torque_nm, "torque")) {
+        let steps = whole_rows(&omega_rad_s, &torque_nm, rotors)?;
+        if let Some(e) = first_bad_value(&omega_rad_s, &torque_nm, rotors, 0) {
             return Err(e);
         }
         if let Some(aux) = &i_aux_a {
@@ -921,21 +938,7 @@ impl<'a, O: Observer> Runner<'a, O> {
     /// refused piece is not stepped.
     pub fn feed(&mut self, omega_rad_s: &[f64], torque_nm: &[f64]) -> Result<(), InputError> {
         let r = self.rotors;
-        if omega_rad_s.len() % r != 0 {
-            return Err(InputError::Length {
-                what: "rotor speeds",
-                expected: omega_rad_s.len() / r * r,
-                found: omega_rad_s.len(),
-            });
-        }
-        if torque_nm.len() != omega_rad_s.len() {
-            return Err(InputError::Length {
-                what: "rotor torques",
-                expected: omega_rad_s.len(),
-                found: torque_nm.len(),
-            });
-        }
-        let m = omega_rad_s.len() / r;
+        let m = whole_rows(omega_rad_s, torque_nm, r)?;
         if self.fed + m > self.rows {
             return Err(InputError::Length {
                 what: "rotor speeds",
@@ -944,17 +947,7 @@ impl<'a, O: Observer> Runner<'a, O> {
             });
         }
         if !(all_finite_non_negative(omega_rad_s) && all_finite_non_negative(torque_nm)) {
-            let bad = |v: &[f64], what: &str| {
-                v.iter()
-                    .position(|x| !(x.is_finite() && *x >= 0.0))
-                    .map(|j| InputError::BadValue {
-                        step: self.fed + j / r,
-                        what: format!("rotor {} {what}", j % r + 1),
-                        value: v[j],
-                        expected: "a finite number ≥ 0",
-                    })
-            };
-            if let Some(e) = bad(omega_rad_s, "speed").or_else(|| bad(torque_nm, "torque")) {
+            if let Some(e) = first_bad_value(omega_rad_s, torque_nm, r, self.fed) {
                 return Err(e);
             }
         }
