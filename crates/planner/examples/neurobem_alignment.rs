@@ -9,18 +9,10 @@
 
 use std::path::{Path, PathBuf};
 
-use sortie_planner::data::{data_dir, neurobem::NeuroBemLog};
+use sortie_planner::data::data_dir;
+use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
 use sortie_planner::validate::neurobem::{metrics_rows, validate_log_rows, ValidationModel};
 use sortie_planner::vehicle::FlightVehicle;
-
-const SEGMENTS: [&str; 6] = [
-    "2021-02-18-17-03-20_seg_2",
-    "2021-02-18-17-19-08_seg_2",
-    "2021-02-18-17-26-00_seg_1",
-    "2021-02-23-10-48-03_seg_2",
-    "2021-02-23-11-41-38_seg_3",
-    "2021-02-23-17-27-24_seg_2",
-];
 
 /// Centred moving average of width 2h+1 (shrinking at the ends).
 fn smooth(x: &[[f64; 3]], h: usize) -> Vec<[f64; 3]> {
@@ -62,8 +54,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let fv = FlightVehicle::load(&root.join("missions/vehicles/neurobem-quad.toml"))?;
     let model = ValidationModel::from_vehicle(&fv, 1.225)?;
-    for seg in SEGMENTS {
-        let log = NeuroBemLog::read(dir.join(format!("merged_{seg}_bemnn.csv")))?;
+    for (seg, _) in SEGMENTS {
+        let log = NeuroBemLog::read(segment_file(&dir, seg))?;
         let n = log.len();
         let held = n / 2 + 50..n - 50;
         let e = |l: &NeuroBemLog| -> Result<f64, Box<dyn std::error::Error>> {

@@ -4,20 +4,12 @@
 
 use std::path::{Path, PathBuf};
 
-use sortie_planner::data::{apc::PropTable, data_dir, neurobem::NeuroBemLog};
+use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
+use sortie_planner::data::{apc::PropTable, data_dir};
 use sortie_planner::mixer::NEUROBEM_SPIN;
 use sortie_planner::rotor::RotorModel;
 use sortie_planner::validate::neurobem::{fit, FitOptions, MomentTerms, Split, ValidationModel};
 use sortie_planner::vehicle::FlightVehicle;
-
-const SEGMENTS: [&str; 6] = [
-    "2021-02-18-17-03-20_seg_2",
-    "2021-02-18-17-19-08_seg_2",
-    "2021-02-18-17-26-00_seg_1",
-    "2021-02-23-10-48-03_seg_2",
-    "2021-02-23-11-41-38_seg_3",
-    "2021-02-23-17-27-24_seg_2",
-];
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
@@ -34,7 +26,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .unwrap_or(8);
     let logs: Vec<NeuroBemLog> = SEGMENTS
         .iter()
-        .map(|s| NeuroBemLog::read(seg_dir.join(format!("merged_{s}_bemnn.csv"))))
+        .map(|(s, _)| NeuroBemLog::read(segment_file(&seg_dir, s)))
         .collect::<Result<_, _>>()?;
     let refs: Vec<&NeuroBemLog> = logs.iter().collect();
     let table = PropTable::read(dir.join("apc_propellers/PER3_5x37E-3.dat"))?;

@@ -30,18 +30,10 @@
 
 use std::path::{Path, PathBuf};
 
-use sortie_planner::data::{data_dir, neurobem::NeuroBemLog};
+use sortie_planner::data::data_dir;
+use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
 use sortie_planner::validate::neurobem::{row_state, AeroMoment, Split, ValidationModel};
 use sortie_planner::vehicle::FlightVehicle;
-
-const SEGMENTS: [&str; 6] = [
-    "2021-02-18-17-03-20_seg_2",
-    "2021-02-18-17-19-08_seg_2",
-    "2021-02-18-17-26-00_seg_1",
-    "2021-02-23-10-48-03_seg_2",
-    "2021-02-23-11-41-38_seg_3",
-    "2021-02-23-17-27-24_seg_2",
-];
 
 const MODES: [[f64; 4]; 3] = [
     [-1.0, -1.0, 1.0, 1.0],
@@ -178,8 +170,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let mut rows = Vec::new();
     let mut logs = Vec::new();
-    for (si, seg) in SEGMENTS.iter().enumerate() {
-        let log = NeuroBemLog::read(dir.join(format!("merged_{seg}_bemnn.csv")))?;
+    for (si, (seg, _)) in SEGMENTS.iter().enumerate() {
+        let log = NeuroBemLog::read(segment_file(&dir, seg))?;
         let (tr, _) = split.ranges(si, log.len())?;
         let states: Vec<_> = (0..log.len())
             .map(|i| row_state(&log, &model, i))

@@ -48,19 +48,11 @@
 
 use std::path::{Path, PathBuf};
 
-use sortie_planner::data::{data_dir, neurobem::NeuroBemLog};
+use sortie_planner::data::data_dir;
+use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
 use sortie_planner::flatness::rotation_from_quaternion;
 use sortie_planner::validate::neurobem::{row_state, validate_log, Split, ValidationModel};
 use sortie_planner::vehicle::FlightVehicle;
-
-const SEGMENTS: [(&str, &str); 6] = [
-    ("2021-02-18-17-03-20_seg_2", "Figure-8_1"),
-    ("2021-02-18-17-19-08_seg_2", "Race track_1"),
-    ("2021-02-18-17-26-00_seg_1", "Race track_2"),
-    ("2021-02-23-10-48-03_seg_2", "Figure-8_2"),
-    ("2021-02-23-11-41-38_seg_3", "Melon_1"),
-    ("2021-02-23-17-27-24_seg_2", "Figure-8_4"),
-];
 
 /// Collective, roll, pitch, yaw patterns over rotors 1..4 (1 BR, 2 FR, 3 BL, 4 FL).
 const MODES: [[f64; 4]; 4] = [
@@ -397,7 +389,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let mut rows = Vec::new();
     for (si, (seg, _)) in SEGMENTS.iter().enumerate() {
-        let log = NeuroBemLog::read(dir.join(format!("merged_{seg}_bemnn.csv")))?;
+        let log = NeuroBemLog::read(segment_file(&dir, seg))?;
         let (tr, _) = split.ranges(si, log.len())?;
         let val = validate_log(&log, &model)?;
         let mut filt = [[0.0_f64; 5]; N_HIST_SIGNALS];

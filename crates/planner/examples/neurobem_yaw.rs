@@ -23,19 +23,11 @@
 
 use std::path::{Path, PathBuf};
 
-use sortie_planner::data::{data_dir, neurobem::NeuroBemLog};
+use sortie_planner::data::data_dir;
+use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
 use sortie_planner::rotor::RotorModel;
 use sortie_planner::validate::neurobem::{row_state, Split, ValidationModel};
 use sortie_planner::vehicle::FlightVehicle;
-
-const SEGMENTS: [(&str, &str); 6] = [
-    ("2021-02-18-17-03-20_seg_2", "Figure-8_1"),
-    ("2021-02-18-17-19-08_seg_2", "Race track_1"),
-    ("2021-02-18-17-26-00_seg_1", "Race track_2"),
-    ("2021-02-23-10-48-03_seg_2", "Figure-8_2"),
-    ("2021-02-23-11-41-38_seg_3", "Melon_1"),
-    ("2021-02-23-17-27-24_seg_2", "Figure-8_4"),
-];
 
 /// Roll, pitch, yaw thrust modes over rotors 1..4 (1 BR, 2 FR, 3 BL, 4 FL); the yaw row is
 /// also the spin sign s_i (rotors 1, 4 clockwise).
@@ -285,7 +277,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let mut rows = Vec::new();
     for (si, (seg, _)) in SEGMENTS.iter().enumerate() {
-        let log = NeuroBemLog::read(dir.join(format!("merged_{seg}_bemnn.csv")))?;
+        let log = NeuroBemLog::read(segment_file(&dir, seg))?;
         let (tr, _) = split.ranges(si, log.len())?;
         for i in 0..log.len() {
             let st = row_state(&log, &model, i)?;

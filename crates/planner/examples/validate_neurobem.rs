@@ -9,7 +9,8 @@
 
 use std::path::{Path, PathBuf};
 
-use sortie_planner::data::{apc::PropTable, data_dir, neurobem::NeuroBemLog};
+use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
+use sortie_planner::data::{apc::PropTable, data_dir};
 use sortie_planner::flatness::DragModel;
 use sortie_planner::mixer::NEUROBEM_SPIN;
 use sortie_planner::rotor::{RotorModel, StaticPoint};
@@ -18,16 +19,6 @@ use sortie_planner::validate::neurobem::{
     MomentTerms, Split, ValidationModel,
 };
 use sortie_planner::vehicle::FlightVehicle;
-
-/// Segment files and their names (SOURCE.md).
-const SEGMENTS: [(&str, &str); 6] = [
-    ("2021-02-18-17-03-20_seg_2", "Figure-8_1"),
-    ("2021-02-18-17-19-08_seg_2", "Race track_1"),
-    ("2021-02-18-17-26-00_seg_1", "Race track_2"),
-    ("2021-02-23-10-48-03_seg_2", "Figure-8_2"),
-    ("2021-02-23-11-41-38_seg_3", "Melon_1"),
-    ("2021-02-23-17-27-24_seg_2", "Figure-8_4"),
-];
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
@@ -42,7 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let logs: Vec<NeuroBemLog> = SEGMENTS
         .iter()
-        .map(|(s, _)| NeuroBemLog::read(seg_dir.join(format!("merged_{s}_bemnn.csv"))))
+        .map(|(s, _)| NeuroBemLog::read(segment_file(&seg_dir, s)))
         .collect::<Result<_, _>>()?;
     let refs: Vec<&NeuroBemLog> = logs.iter().collect();
 

@@ -21,6 +21,23 @@ use std::path::{Path, PathBuf};
 
 use super::error::{read_text, DataError};
 
+/// The six NeuroBEM segments stored in `$SORTIE_DATA_DIR/neurobem_segments/`: the log id
+/// and the flight's name in the data set's SOURCE.md.
+pub const STORED_SEGMENTS: [(&str, &str); 6] = [
+    ("2021-02-18-17-03-20_seg_2", "Figure-8_1"),
+    ("2021-02-18-17-19-08_seg_2", "Race track_1"),
+    ("2021-02-18-17-26-00_seg_1", "Race track_2"),
+    ("2021-02-23-10-48-03_seg_2", "Figure-8_2"),
+    ("2021-02-23-11-41-38_seg_3", "Melon_1"),
+    ("2021-02-23-17-27-24_seg_2", "Figure-8_4"),
+];
+
+/// The file of stored segment `id` in the segments folder `dir`:
+/// `dir/merged_<id>_bemnn.csv`.
+pub fn segment_file(dir: &Path, id: &str) -> PathBuf {
+    dir.join(format!("merged_{id}_bemnn.csv"))
+}
+
 /// Allowed relative deviation of each time step from the median step.
 pub const DT_TOLERANCE: f64 = 0.01;
 
