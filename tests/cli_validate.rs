@@ -67,6 +67,19 @@ fn neurobem_segment_writes_metrics_and_plots() {
         w <= h1.max(h2) + 1e-12 && w >= h1.min(h2) - 1e-12,
         "{h1} {w} {h2}"
     );
+    // The vehicle file names its learned speed residual; the physical chain alone is
+    // reported beside it, and on this segment it is as good (README table: 1.5 %).
+    assert!(s["speed_residual"]
+        .as_str()
+        .unwrap()
+        .ends_with("neurobem-quad.speed-residual.json"));
+    let p = s["physical_chain"]["metrics"]["rotor_speed_rmse_rel"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        p > 0.0 && p < 0.02 && (p - w).abs() > 1e-6,
+        "physical {p}, with residual {w}"
+    );
     for f in [
         "rotor_speed_scatter.png",
         "rotor_speed_scatter.svg",
@@ -83,7 +96,9 @@ fn neurobem_segment_writes_metrics_and_plots() {
     let out2 = tmp.path().join("val_static");
     let o = validate(&log, "missions/vehicles/quad-4s2p.toml", &out2);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let w2 = summary(&out2)["rotor_speed_rmse_rel"].as_f64().unwrap();
+    let s2 = summary(&out2);
+    let w2 = s2["rotor_speed_rmse_rel"].as_f64().unwrap();
+    assert!(s2["speed_residual"].is_null() && s2["physical_chain"].is_null());
     assert!(w2 > 4.0 * w && w2 > 0.06, "static {w2} against fitted {w}");
 }
 
@@ -110,4 +125,22 @@ fn bad_inputs_exit_2_naming_the_file() {
         &out,
     );
     assert_input_error(&o, "no_such_vehicle.toml", &out);
+    // A vehicle whose learned residual file is missing: refused at load, naming the
+    // vehicle file and the field.
+    let vehicle = std::fs::read_to_string("missions/vehicles/neurobem-quad.toml")
+        .unwrap()
+        .replace(
+            "apc_table = \"PER3_5x37E-3.dat\"",
+            &format!(
+                "apc_table = {:?}",
+                data.join("apc_propellers/PER3_5x37E-3.dat")
+                    .display()
+                    .to_string()
+            ),
+        )
+        .replace("neurobem-quad.speed-residual.json", "missing-residual.json");
+    let v = tmp.path().join("residual_gone.toml");
+    std::fs::write(&v, vehicle).unwrap();
+    let o = validate(&data.join(SEGMENT), v.to_str().unwrap(), &out);
+    assert_input_error(&o, "validation.speed_residual", &out);
 }

@@ -14,11 +14,12 @@ use sortie_planner::data::neurobem::NeuroBemLog;
 use sortie_planner::m100::{replay as m100_replay, M100Model, ReplayMetrics};
 use sortie_planner::mixer::QuadXCorner;
 use sortie_planner::validate::neurobem::{
-    fit, metrics_rows, validate_log, FitOptions, FitReport, Split, ValidationMetrics,
-    ValidationModel,
+    fit, metrics_rows_with, validate_log, validate_log_rows_with, FitOptions, FitReport, Split,
+    ValidationError, ValidationMetrics, ValidationModel,
 };
+use sortie_planner::validate::residual::SpeedResidual;
 use sortie_planner::vehicle::FlightVehicle;
-use sortie_report::{write_json, OutputDir, Series, TimeSeriesFigure, XyFigure, PALETTE};
+use sortie_report::{write_json, OutputDir, RefLine, Series, TimeSeriesFigure, XyFigure, PALETTE};
 
 use crate::simulate::file_name;
 
@@ -71,17 +72,28 @@ struct NeuroBemSummary {
     /// RMSE of the collective thrust at the measured speeds against m·acc z (plus drag),
     /// divided by its mean.
     thrust_rmse_rel: f64,
-    /// The vehicle file's model, as is.
+    /// The vehicle file's model, as is (with its learned speed residual, if it has one).
     metrics: ValidationMetrics,
     /// The same on the first half of the rows (the shipped NeuroBEM coefficients were
     /// fitted on the first halves of the stored segments) …
     vehicle_first_half: ValidationMetrics,
     /// … and on the second half (held out from that fit).
     vehicle_second_half: ValidationMetrics,
+    /// The learned rotor-speed residual file (`[validation] speed_residual`), if any.
+    speed_residual: Option<String>,
+    /// With a residual: the physical chain alone (without it), whole log and halves.
+    physical_chain: Option<Halves>,
     /// The same chain with C_T, its airspeed terms, the lever arms, spins, the yaw
     /// torque ratio and a linear aerodynamic moment fitted on the first half of the log,
     /// and evaluated on the held-out second half.
     fitted_on_first_half: FitReport,
+}
+
+#[derive(Serialize)]
+struct Halves {
+    metrics: ValidationMetrics,
+    first_half: ValidationMetrics,
+    second_half: ValidationMetrics,
 }
 
 fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode> {
@@ -112,11 +124,25 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
     // spins, yaw ratio) and aerodynamic moment.
     let model = ValidationModel::from_vehicle(&fv, rho)
         .map_err(|e| anyhow!("{}: {e}", vehicle_path.display()))?;
-    let v = validate_log(&log, &model).map_err(|e| anyhow!("{}: {e}", log_path.display()))?;
+    let residual = fv.speed_residual.as_deref();
+    let at_log = |e: ValidationError| anyhow!("{}: {e}", log_path.display());
+    let v = validate_log_rows_with(&log, &model, residual, 0..log.len()).map_err(at_log)?;
     let cut = log.len() / 2;
     let half_metrics =
-        |rows| metrics_rows(&log, &model, rows).map_err(|e| anyhow!("{}: {e}", log_path.display()));
-    let halves = (half_metrics(0..cut)?, half_metrics(cut..log.len())?);
+        |r: Option<&SpeedResidual>, rows| metrics_rows_with(&log, &model, r, rows).map_err(at_log);
+    let halves = (
+        half_metrics(residual, 0..cut)?,
+        half_metrics(residual, cut..log.len())?,
+    );
+    // Without the residual: the physical chain alone, for comparison.
+    let physical = match residual {
+        None => None,
+        Some(_) => Some((
+            validate_log(&log, &model).map_err(at_log)?,
+            half_metrics(None, 0..cut)?,
+            half_metrics(None, cut..log.len())?,
+        )),
+    };
     let report = fit(
         &[&log],
         &model,
@@ -148,21 +174,35 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
     }
     fig.write(dir.path(), "rotor_speed_scatter")?;
     let col = |x: &[[f64; 4]], i: usize| x.iter().map(|r| r[i]).collect::<Vec<f64>>();
-    TimeSeriesFigure::new(
+    let mut time_fig = TimeSeriesFigure::new(
         format!("Rotor 1 speed, measured and predicted: {title}"),
         "time [s]",
         "rotor speed [rad/s]",
     )
-    .series(Series::line("measured", v.t_s.clone(), col(&v.measured_rad_s, 0)).color(PALETTE[0]))
-    .series(
-        Series::line(
-            "predicted (vehicle file)",
-            v.t_s.clone(),
-            col(&v.predicted_rad_s, 0),
-        )
-        .color(PALETTE[3]),
-    )
-    .write(dir.path(), "rotor_speed_time")?;
+    .series(Series::line("measured", v.t_s.clone(), col(&v.measured_rad_s, 0)).color(PALETTE[0]));
+    if let Some((p, _, _)) = &physical {
+        time_fig = time_fig.series(
+            Series::line(
+                "predicted (physical chain alone)",
+                p.t_s.clone(),
+                col(&p.predicted_rad_s, 0),
+            )
+            .color(PALETTE[2]),
+        );
+    }
+    let label = if residual.is_some() {
+        "predicted (vehicle file, with its learned residual)"
+    } else {
+        "predicted (vehicle file)"
+    };
+    time_fig
+        .series(Series::line(label, v.t_s.clone(), col(&v.predicted_rad_s, 0)).color(PALETTE[3]))
+        // Where the shipped NeuroBEM fits' training half ends (`vehicle_first_half`).
+        .reference_line(RefLine::vertical(
+            v.t_s[cut],
+            "second half (held out of the fits)",
+        ))
+        .write(dir.path(), "rotor_speed_time")?;
     let s = NeuroBemSummary {
         command: "validate",
         format: "neurobem",
@@ -174,6 +214,12 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
         metrics: v.metrics,
         vehicle_first_half: halves.0,
         vehicle_second_half: halves.1,
+        speed_residual: residual.map(|r| r.source.display().to_string()),
+        physical_chain: physical.map(|(p, first_half, second_half)| Halves {
+            metrics: p.metrics,
+            first_half,
+            second_half,
+        }),
         fitted_on_first_half: report,
     };
     write_json(dir.join("summary.json"), &s)?;
@@ -189,6 +235,14 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
         100.0 * s.vehicle_first_half.rotor_speed_rmse_rel,
         100.0 * s.vehicle_second_half.rotor_speed_rmse_rel
     );
+    if let Some(p) = &s.physical_chain {
+        outln!(
+            "  without its residual:    rotor_speed_rmse_rel {:.2} % (first half {:.2} %, second {:.2} %)",
+            100.0 * p.metrics.rotor_speed_rmse_rel,
+            100.0 * p.first_half.rotor_speed_rmse_rel,
+            100.0 * p.second_half.rotor_speed_rmse_rel
+        );
+    }
     outln!(
         "  fitted on first half:    held-out rotor_speed_rmse_rel {:.2} %, thrust_rmse_rel {:.2} %",
         100.0 * s.fitted_on_first_half.heldout.rotor_speed_rmse_rel,

@@ -2,6 +2,7 @@
 //! airframe and propeller, loaded and validated in one place.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 use sortie_energy::{BatteryConfig, EscConfig, LoadsConfig, MotorConfig, ParamError, Powertrain};
@@ -15,6 +16,7 @@ use crate::mixer::{
     AeroMoment, Mixer, MixerError, QuadXCorner, SpinDirection, NEUROBEM_ORDER, NEUROBEM_SPIN,
 };
 use crate::rotor::{CalibrationReport, InflowThrust, RotorModel, StaticPoint, PROFILE_POWER_K};
+use crate::validate::residual::{ResidualError, SpeedResidual};
 
 /// A file that could not be loaded: names the file and the line or field.
 #[derive(Debug, Error)]
@@ -50,6 +52,10 @@ pub enum LoadError {
     /// A data file the vehicle refers to (the APC table) could not be read.
     #[error("{0}")]
     Data(#[from] DataError),
+    /// The learned rotor-speed residual the vehicle names (`[validation]
+    /// speed_residual`) could not be loaded.
+    #[error("{0}")]
+    Residual(#[from] ResidualError),
 }
 
 impl LoadError {
@@ -312,6 +318,18 @@ pub struct VehicleFile {
     /// Kinematic limits (a mission's `[constraints]` override them).
     #[serde(default)]
     pub limits: LimitsConfig,
+    /// What `sortie validate` adds to the physical chain (`[validation]`).
+    #[serde(default)]
+    pub validation: ValidationConfig,
+}
+
+/// `[validation]`: used by `sortie validate` only.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ValidationConfig {
+    /// A learned rotor-speed residual ([`SpeedResidual`], JSON), relative to the vehicle
+    /// file or absolute; its predicted correction is added to the chain's rotor speeds.
+    pub speed_residual: Option<String>,
 }
 
 /// A loaded, validated vehicle.
@@ -626,6 +644,9 @@ pub struct FlightVehicle {
     pub calibration_report: Option<CalibrationReport>,
     /// Kinematic limits of the vehicle.
     pub limits: LimitsConfig,
+    /// The learned rotor-speed residual of `[validation] speed_residual` (applied by
+    /// `sortie validate` only; `check` and `optimize` fly the physical chain).
+    pub speed_residual: Option<Arc<SpeedResidual>>,
 }
 
 impl FlightVehicle {
@@ -722,7 +743,26 @@ impl FlightVehicle {
                 (m, cal, Some(rep))
             }
         };
+        let speed_residual = match &file.validation.speed_residual {
+            None => None,
+            Some(name) => {
+                let p = Path::new(name);
+                let full = if p.is_absolute() {
+                    p.to_path_buf()
+                } else {
+                    path.parent().unwrap_or(Path::new(".")).join(p)
+                };
+                if !full.is_file() {
+                    return Err(err(
+                        "validation.speed_residual",
+                        format!("{} is not a file", full.display()),
+                    ));
+                }
+                Some(Arc::new(SpeedResidual::load(&full)?))
+            }
+        };
         Ok(Self {
+            speed_residual,
             airframe: Airframe {
                 mass_kg: file.mass_kg,
                 inertia_kg_m2: a.inertia_kg_m2,

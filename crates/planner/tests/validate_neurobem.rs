@@ -38,8 +38,9 @@ const AERO_TAU0_NM: [f64; 3] = [0.00479, -0.00423, 0.00415];
 
 /// Held-out (second half) rotor_speed_rmse_rel reached per segment by the vehicle file,
 /// fitted on the first halves (release run of `examples/validate_neurobem.rs`), rounded
-/// up: a regression bound. The issue's 5 % is met on three of six (README, "Validation
-/// against real flights").
+/// up: a regression bound for the physical chain alone. It meets the issue's 5 % on three
+/// of six; with the vehicle file's learned speed residual all six meet it
+/// (`tests/speed_residual.rs`; README, "Validation against real flights").
 const SEGMENTS: [(&str, f64); 6] = [
     ("2021-02-18-17-03-20_seg_2", 0.045), // Figure-8_1: 4.0 %
     ("2021-02-18-17-19-08_seg_2", 0.057), // Race track_1: 5.35 %

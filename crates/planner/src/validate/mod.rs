@@ -4,5 +4,8 @@
 //!   NeuroBEM flights (Bauersfeld et al., RSS 2021) and compared with the measured rotor
 //!   speeds; fitting of the rotor/airframe coefficients on a training split with
 //!   held-out errors.
+//! - [`residual`]: a learned rotor-speed residual (an MLP ensemble fitted outside the
+//!   project) added to that chain's predicted speeds by `sortie validate`.
 
 pub mod neurobem;
+pub mod residual;

@@ -53,6 +53,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use super::residual::{self, SpeedResidual};
 use crate::data::neurobem::NeuroBemLog;
 use crate::flatness::{
     rotation_from_quaternion, v3, wrench_from_measured, Airframe, DragModel, Environment,
@@ -571,9 +572,50 @@ fn predict_row(
     Ok((omega, clamped))
 }
 
+/// The features of row `i` for a [`SpeedResidual`] ([`residual::INPUTS`]), from the row's
+/// chain input, hub air velocities and the physical chain's predicted speeds.
+fn residual_features(
+    log: &NeuroBemLog,
+    i: usize,
+    input: &RowInput,
+    air: &[[f64; 2]; 4],
+    pred: &[f64; 4],
+) -> [f64; residual::N_INPUTS] {
+    let v = input.vel_body_m_s;
+    let up = row_rotation(log, i)[2];
+    let pm = residual::modes_of(pred);
+    let mut x = [0.0; residual::N_INPUTS];
+    let parts: [&[f64]; 13] = [
+        &v,
+        &[input.thrust_n],
+        &input.torque_nm,
+        &input.rates_rad_s,
+        &log.ang_acc[i],
+        &log.acc_body[i],
+        &up,
+        &[log.pos[i][2]],
+        &air.map(|a| a[0]),
+        &air.map(|a| a[1]),
+        pred,
+        &[
+            (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt(),
+            v[0] * v[1],
+        ],
+        &pm,
+    ];
+    let mut k = 0;
+    for p in parts {
+        x[k..k + p.len()].copy_from_slice(p);
+        k += p.len();
+    }
+    debug_assert_eq!(k, residual::N_INPUTS);
+    x
+}
+
 fn run(
     log: &NeuroBemLog,
     model: &ValidationModel,
+    residual: Option<&SpeedResidual>,
     rows: Range<usize>,
     mut series: Option<&mut RotorValidation>,
 ) -> Result<Sums, ValidationError> {
@@ -581,8 +623,14 @@ fn run(
     let mut s = Sums::default();
     for i in rows {
         let input = row_input(log, model, i)?;
-        let (pred, clamped) = predict_row(model, &input, i)?;
+        let (mut pred, clamped) = predict_row(model, &input, i)?;
         let air = rotor_airspeeds(model, &input);
+        if let Some(r) = residual {
+            let c = r.correction_rad_s(&residual_features(log, i, &input, &air, &pred));
+            for k in 0..4 {
+                pred[k] += c[k];
+            }
+        }
         let meas = log.mot_rad_s[i];
         let mut thrust_meas = 0.0;
         for k in 0..4 {
@@ -615,6 +663,17 @@ pub fn validate_log_rows(
     model: &ValidationModel,
     rows: Range<usize>,
 ) -> Result<RotorValidation, ValidationError> {
+    validate_log_rows_with(log, model, None, rows)
+}
+
+/// [`validate_log_rows`] with a learned rotor-speed residual added to the chain's
+/// predicted speeds ([`SpeedResidual`]; `None`: the physical chain alone).
+pub fn validate_log_rows_with(
+    log: &NeuroBemLog,
+    model: &ValidationModel,
+    residual: Option<&SpeedResidual>,
+    rows: Range<usize>,
+) -> Result<RotorValidation, ValidationError> {
     let n = rows.len();
     let mut out = RotorValidation {
         source: log.source.clone(),
@@ -625,7 +684,7 @@ pub fn validate_log_rows(
         thrust_required_n: Vec::with_capacity(n),
         thrust_at_measured_n: Vec::with_capacity(n),
     };
-    let sums = run(log, model, rows, Some(&mut out))?;
+    let sums = run(log, model, residual, rows, Some(&mut out))?;
     out.metrics = sums.metrics()?;
     Ok(out)
 }
@@ -644,7 +703,17 @@ pub fn metrics_rows(
     model: &ValidationModel,
     rows: Range<usize>,
 ) -> Result<ValidationMetrics, ValidationError> {
-    run(log, model, rows, None)?.metrics()
+    metrics_rows_with(log, model, None, rows)
+}
+
+/// [`metrics_rows`] with a learned rotor-speed residual ([`validate_log_rows_with`]).
+pub fn metrics_rows_with(
+    log: &NeuroBemLog,
+    model: &ValidationModel,
+    residual: Option<&SpeedResidual>,
+    rows: Range<usize>,
+) -> Result<ValidationMetrics, ValidationError> {
+    run(log, model, residual, rows, None)?.metrics()
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1408,14 +1477,14 @@ pub fn fit(
         let train = if tr.is_empty() {
             None
         } else {
-            let s = run(log, &model, tr.clone(), None)?;
+            let s = run(log, &model, None, tr.clone(), None)?;
             train_sums.add(&s);
             Some(s.metrics()?)
         };
         let heldout = if ho.is_empty() {
             None
         } else {
-            let s = run(log, &model, ho.clone(), None)?;
+            let s = run(log, &model, None, ho.clone(), None)?;
             held_sums.add(&s);
             Some(s.metrics()?)
         };
