@@ -361,13 +361,12 @@ impl SpeedResidual {
             }
             let last = layers.len() - 1;
             for (l, d) in layers.iter().enumerate() {
-                for j in 0..d.n_out {
-                    let row = &d.w[j * d.n_in..(j + 1) * d.n_in];
-                    let mut s = d.b[j];
+                for ((out, row), bias) in b.iter_mut().zip(d.w.chunks_exact(d.n_in)).zip(&d.b) {
+                    let mut s = *bias;
                     for (w, v) in row.iter().zip(&a[..d.n_in]) {
                         s += w * v;
                     }
-                    b[j] = if l < last { s.max(0.0) } else { s };
+                    *out = if l < last { s.max(0.0) } else { s };
                 }
                 std::mem::swap(&mut a, &mut b);
             }
