@@ -140,6 +140,11 @@ def build(d):
                 f"f{FILTER_TAUS[k]}" if k < len(FILTER_TAUS) else f"lag{LAGS_S[k - len(FILTER_TAUS)]}"
             )
             hist_names.append(f"{name}_{label}")
+    # DROP=a,b: leave these instantaneous features out (ablation).
+    drop = [c for c in os.environ.get("DROP", "").split(",") if c]
+    keep = [j for j, c in enumerate(inst_names) if c not in drop]
+    inst_cols = [inst_cols[j] for j in keep]
+    inst_names = [inst_names[j] for j in keep]
     x_inst = np.stack(inst_cols, 1)
     x_hist = np.concatenate([x_inst, np.stack(hist_cols, 1)], 1)
     # Validation block: the last VAL_FRACTION of each segment's training half.
@@ -296,7 +301,9 @@ def fmt(xs):
 def main():
     path = sys.argv[1] if len(sys.argv) > 1 else "/tmp/nb/rows.csv"
     stages = sys.argv[2:] or ["heldout", "loso", "insample", "seeds", "importance"]
-    tuned_path = os.path.join(os.path.dirname(os.path.abspath(path)), "tuned.json")
+    tuned_path = os.path.join(
+        os.path.dirname(os.path.abspath(path)), f"tuned{os.environ.get('DROP', '')}.json"
+    )
     t0 = time.time()
     D = build(load(path))
     held = ~D["train"]
@@ -314,9 +321,10 @@ def main():
     tuned = {}
     results = []
     if "heldout" in stages or "loso" in stages:
-        for feats in ["inst", "hist"]:
+        # FEATS=inst and MODELS=mlp restrict the runs (defaults: both).
+        for feats in os.environ.get("FEATS", "inst,hist").split(","):
             X = D["X"][feats]
-            for kind in ["hgb", "mlp"]:
+            for kind in os.environ.get("MODELS", "hgb,mlp").split(","):
                 print(f"tuning {kind} on {feats} ({X.shape[1]} features) ...", flush=True)
                 score, params, n = (hgb_tune if kind == "hgb" else mlp_tune)(D, X)
                 tuned[(kind, feats)] = (params, n)
@@ -406,7 +414,7 @@ def main():
                 Xp = X.copy()
                 idx = np.flatnonzero(held)
                 perm = rng.permutation(idx)
-                for c in cols:
+                for c in (c for c in cols if c in names):
                     Xp[idx, names.index(c)] = X[perm, names.index(c)]
                 print(f"  {group:22} permuted: {fmt(per_segment(D, f(Xp), held))}", flush=True)
     if "insample" in stages:
@@ -416,18 +424,19 @@ def main():
         print("| segment | vehicle file | HGB in-sample inst | HGB in-sample hist | MLP in-sample hist | HGB block-CV hist |")
         print("|---|---|---|---|---|---|")
         big = dict(max_leaf_nodes=63, min_samples_leaf=20, l2_regularization=0.0)
-        for g in range(6):
+        # SEGS=2,5 restricts the bound to Race track_2 and Figure-8_4.
+        for g in [int(x) for x in os.environ.get("SEGS", "0,1,2,3,4,5").split(",")]:
             rows = held & (D["seg"] == g)
             out = [base[g]]
             for feats in ["inst", "hist"]:
                 X = D["X"][feats][rows]
-                f = hgb_fit(X, D["target"][rows], big, 800)
+                f = hgb_fit(X, D["target"][rows], big, 400)
                 c = np.zeros_like(D["target"])
                 c[rows] = f(X)
                 out.append(per_segment(D, c, held)[g])
             X = D["X"]["hist"][rows]
             f, _ = mlp_train(X, D["target"][rows], dict(hidden_layer_sizes=(256, 128), alpha=1e-5),
-                             epochs=150)
+                             epochs=60)
             c = np.zeros_like(D["target"])
             c[rows] = f(X)
             out.append(per_segment(D, c, held)[g])
