@@ -14,9 +14,14 @@ How to run (nothing here touches the repository or the data folder):
     cargo run --release -p sortie-planner --example neurobem_export -- /tmp/nb/rows.csv
     nice /tmp/nbvenv/bin/python studies/neurobem_nonlinear.py /tmp/nb/rows.csv [STAGE...]
 
-STAGE is any of `heldout`, `loso`, `insample` (default: all three, ~30 min on two loaded
-cores). The export prints the vehicle file's held-out figures, and this script recomputes
-them from the CSV first (4.03 5.35 6.13 1.47 3.35 6.60 %).
+STAGE is any of `heldout`, `loso` (both: tune, fit, score; ~15 min on two loaded cores),
+`seeds` (MLP refits with seeds 1-4), `importance` (permutation of feature groups),
+`insample`, `bound2` (the upper bounds; ~7 min for two segments); default: all. Stages
+after `heldout` read the tuned hyperparameters from `tuned.json` next to the CSV (written
+by `heldout`). Switches (environment): `FEATS=inst|hist`, `MODELS=hgb|mlp`, `DROP=z_m,...`
+(leave instantaneous features out), `SEGS=2,5` (bounds of these segments only), `SEED`.
+The export prints the vehicle file's held-out figures, and this script recomputes them
+from the CSV first (4.03 5.35 6.13 1.47 3.35 6.60 %).
 
 Protocol (issue 4's metric, `rotor_speed_rmse_rel` = RMSE over the four rotors / mean
 measured speed, per segment):
@@ -300,7 +305,7 @@ def fmt(xs):
 
 def main():
     path = sys.argv[1] if len(sys.argv) > 1 else "/tmp/nb/rows.csv"
-    stages = sys.argv[2:] or ["heldout", "loso", "insample", "seeds", "importance"]
+    stages = sys.argv[2:] or ["heldout", "loso", "seeds", "importance", "insample", "bound2"]
     tuned_path = os.path.join(
         os.path.dirname(os.path.abspath(path)), f"tuned{os.environ.get('DROP', '')}.json"
     )
@@ -451,7 +456,41 @@ def main():
                 c[chunk] = f(D["X"]["hist"][chunk])
             out.append(per_segment(D, c, held)[g])
             print(f"| {SEGMENTS[g]} | " + " | ".join(f"{x:.2f} %" for x in out) + " |", flush=True)
+    if "bound2" in stages:
+        # The same bound at the capacity tuned for the held-out split (HGB inst, and the
+        # MLP inst at 30 epochs), and 5-fold CV with 1 s blocks dealt round-robin to the
+        # folds (interpolation between neighbouring seconds of the same half).
+        print("\nbound at the tuned capacity, instantaneous features (held-out halves)")
+        print("| segment | vehicle file | HGB in-sample | MLP in-sample | HGB 1 s-block CV |")
+        print("|---|---|---|---|---|")
+        hp, hn = tuned.get(("hgb", "inst"), (HGB_GRID[0], 800))
+        mp, _ = tuned.get(("mlp", "inst"), (MLP_GRID[2], 7))
+        X = D["X"]["inst"]
+        t = load_time(path)
+        for g in [int(x) for x in os.environ.get("SEGS", "0,1,2,3,4,5").split(",")]:
+            rows = held & (D["seg"] == g)
+            idx = np.flatnonzero(rows)
+            out = [base[g]]
+            c = np.zeros_like(D["target"])
+            c[idx] = hgb_fit(X[idx], D["target"][idx], hp, hn)(X[idx])
+            out.append(per_segment(D, c, held)[g])
+            c = np.zeros_like(D["target"])
+            c[idx] = fit_model("mlp", X[idx], D["target"][idx], mp, 30)(X[idx])
+            out.append(per_segment(D, c, held)[g])
+            block = np.floor(t[idx] - t[idx][0]).astype(int) % 5
+            c = np.zeros_like(D["target"])
+            for k in range(5):
+                fi, pi = idx[block != k], idx[block == k]
+                c[pi] = hgb_fit(X[fi], D["target"][fi], hp, hn)(X[pi])
+            out.append(per_segment(D, c, held)[g])
+            print(f"| {SEGMENTS[g]} | " + " | ".join(f"{x:.2f} %" for x in out) + " |", flush=True)
     print(f"done in {time.time() - t0:.0f} s")
+
+
+def load_time(path):
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+    return np.loadtxt(path, delimiter=",", skiprows=1, usecols=[header.index("t_s")])
 
 
 if __name__ == "__main__":
