@@ -29,7 +29,8 @@ inside the training halves (the last 20 % of each first half; the network fitted
 first 80 %; best epoch, patience 10), then it is refitted from scratch on the whole first
 halves for exactly that many epochs. The ensemble's correction is the mean of the members'.
 
-The file also carries `check`: eight feature rows (from the held-out halves) with the
+The file also carries the training rows' range of every input (`input_min`, `input_max`:
+`sortie validate` counts the rows outside it, where the networks extrapolate) and `check`: eight feature rows (from the held-out halves) with the
 ensemble output scikit-learn computes for them, so the Rust evaluation is tested against
 an independent implementation.
 """
@@ -208,6 +209,8 @@ def main():
         ),
         "fitted_with": f"scikit-learn {sklearn.__version__}, numpy {np.__version__}",
         "inputs": INPUTS,
+        "input_min": x[is_train].min(0).tolist(),
+        "input_max": x[is_train].max(0).tolist(),
         "input_mean": mean.tolist(),
         "input_scale": scale.tolist(),
         "output_scale": y_scale.tolist(),

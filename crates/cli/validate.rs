@@ -235,6 +235,16 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
         100.0 * s.vehicle_first_half.rotor_speed_rmse_rel,
         100.0 * s.vehicle_second_half.rotor_speed_rmse_rel
     );
+    if let Some(r) = residual {
+        let out_rows = s.metrics.residual_rows_outside_training_range;
+        outln!(
+            "  learned residual:        {} ({} networks); {out_rows} of {} rows ({:.1} %) outside its training range",
+            file_name(&r.source),
+            r.members(),
+            s.rows,
+            100.0 * out_rows as f64 / s.rows as f64
+        );
+    }
     if let Some(p) = &s.physical_chain {
         outln!(
             "  without its residual:    rotor_speed_rmse_rel {:.2} % (first half {:.2} %, second {:.2} %)",

@@ -31,8 +31,7 @@ use std::path::{Path, PathBuf};
 
 use sortie_planner::data::data_dir;
 use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
-use sortie_planner::flatness::rotation_from_quaternion;
-use sortie_planner::validate::neurobem::{row_state, validate_log, Split, ValidationModel};
+use sortie_planner::validate::neurobem::{residual_inputs, validate_log, Split, ValidationModel};
 use sortie_planner::vehicle::FlightVehicle;
 
 const HEADER: &str = "seg,train,t_s,vx,vy,vz,thrust_n,tau_x,tau_y,tau_z,wx,wy,wz,dwx,dwy,dwz,\
@@ -71,23 +70,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let (tr, _) = split.ranges(si, log.len())?;
         let val = validate_log(&log, &model)?;
         for i in 0..log.len() {
-            let st = row_state(&log, &model, i)?;
-            let rot = rotation_from_quaternion(log.quat_wxyz(i));
-            // Rᵀ e_z: row 2 of R (body → world).
-            let up = rot[2];
-            let mut vals: Vec<f64> = vec![log.t[i]];
-            vals.extend(st.vel_body_m_s);
-            vals.push(st.thrust_n);
-            vals.extend(st.torque_nm);
-            vals.extend(st.rates_rad_s);
-            vals.extend(log.ang_acc[i]);
-            vals.extend(log.acc_body[i]);
-            vals.extend(up);
-            vals.push(log.pos[i][2]);
-            vals.extend(st.rotor_air_m_s.map(|a| a[0]));
-            vals.extend(st.rotor_air_m_s.map(|a| a[1]));
-            vals.push(log.vbat_v[i]);
             let pred = val.predicted_rad_s[i];
+            // The residual's first 28 inputs (vx … vpar_4), as `sortie validate` computes
+            // them; `pred_1..4` follow `vbat_v`, and the fitting script derives |v|,
+            // v_x·v_y and the predicted modes itself.
+            let x = residual_inputs(&log, &model, i, &pred)?;
+            let mut vals: Vec<f64> = vec![log.t[i]];
+            vals.extend_from_slice(&x[..28]);
+            vals.push(log.vbat_v[i]);
             let meas = log.mot_rad_s[i];
             vals.extend(pred);
             vals.extend(meas);

@@ -79,6 +79,16 @@ fn held_out_halves_meet_five_percent_on_every_segment() {
             NeuroBemLog::read(segment_file(&dir.join("neurobem_segments"), seg)).expect("log");
         let held = log.len() / 2..log.len();
         let with = metrics_rows_with(&log, &model, Some(r), held.clone()).expect("validate");
+        // The file's input range is that of the training rows, computed by the fitting
+        // script from the exported features: every training row lies inside it here.
+        let train = metrics_rows_with(&log, &model, Some(r), 0..log.len() / 2).expect("train");
+        assert_eq!(train.residual_rows_outside_training_range, 0, "{name}");
+        assert!(
+            with.residual_rows_outside_training_range * 10 < with.rows,
+            "{name}: {} of {} held-out rows outside the training range",
+            with.residual_rows_outside_training_range,
+            with.rows
+        );
         let without = metrics_rows(&log, &model, held).expect("validate");
         println!(
             "{name}: held-out rotor_speed_rmse_rel {:.4} with the residual, {:.4} without",

@@ -355,6 +355,11 @@ pub struct ValidationMetrics {
     pub thrust_rmse_rel: f64,
     /// Rotor samples whose allocated thrust was negative and clamped to 0.
     pub clamped_samples: usize,
+    /// With a learned speed residual: rows with an input outside its training rows'
+    /// range ([`SpeedResidual::outside_training_range`]), where it extrapolates (0
+    /// without one).
+    #[serde(default)]
+    pub residual_rows_outside_training_range: usize,
 }
 
 /// Result of [`validate_log`]: the metrics and the time series behind them.
@@ -484,6 +489,7 @@ struct Sums {
     thrust_sq: f64,
     thrust_req: f64,
     clamped: usize,
+    outside: usize,
 }
 
 impl Sums {
@@ -497,6 +503,7 @@ impl Sums {
         self.thrust_sq += o.thrust_sq;
         self.thrust_req += o.thrust_req;
         self.clamped += o.clamped;
+        self.outside += o.outside;
     }
 
     fn metrics(&self) -> Result<ValidationMetrics, ValidationError> {
@@ -518,6 +525,7 @@ impl Sums {
             mean_thrust_required_n: mean_thrust,
             thrust_rmse_rel: thrust_rmse / mean_thrust,
             clamped_samples: self.clamped,
+            residual_rows_outside_training_range: self.outside,
         };
         for (name, v) in [
             ("rotor_speed_rmse_rel", m.rotor_speed_rmse_rel),
@@ -612,6 +620,28 @@ fn residual_features(
     x
 }
 
+/// The [`SpeedResidual`] features of row `i` of `log` under `model`, with `pred` the
+/// physical chain's predicted speeds of that row ([`validate_log`]): what `sortie
+/// validate` feeds the residual, and what `examples/neurobem_export.rs` writes for
+/// fitting it.
+pub fn residual_inputs(
+    log: &NeuroBemLog,
+    model: &ValidationModel,
+    i: usize,
+    pred: &[f64; 4],
+) -> Result<[f64; residual::N_INPUTS], ValidationError> {
+    if i >= log.len() {
+        return Err(ValidationError::EmptyRange {
+            start: i,
+            end: i + 1,
+            len: log.len(),
+        });
+    }
+    let input = row_input(log, model, i)?;
+    let air = rotor_airspeeds(model, &input);
+    Ok(residual_features(log, i, &input, &air, pred))
+}
+
 fn run(
     log: &NeuroBemLog,
     model: &ValidationModel,
@@ -626,7 +656,9 @@ fn run(
         let (mut pred, clamped) = predict_row(model, &input, i)?;
         let air = rotor_airspeeds(model, &input);
         if let Some(r) = residual {
-            let c = r.correction_rad_s(&residual_features(log, i, &input, &air, &pred));
+            let x = residual_features(log, i, &input, &air, &pred);
+            s.outside += usize::from(r.outside_training_range(&x).is_some());
+            let c = r.correction_rad_s(&x);
             for k in 0..4 {
                 pred[k] += c[k];
             }

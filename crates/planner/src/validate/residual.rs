@@ -143,6 +143,8 @@ struct RawCheck {
 #[derive(Deserialize)]
 struct RawFile {
     inputs: Vec<String>,
+    input_min: Vec<f64>,
+    input_max: Vec<f64>,
     input_mean: Vec<f64>,
     input_scale: Vec<f64>,
     output_scale: Vec<f64>,
@@ -166,6 +168,8 @@ struct Dense {
 pub struct SpeedResidual {
     /// Where it was loaded from.
     pub source: PathBuf,
+    min: [f64; N_INPUTS],
+    max: [f64; N_INPUTS],
     mean: [f64; N_INPUTS],
     scale: [f64; N_INPUTS],
     output_scale: [f64; 4],
@@ -223,6 +227,14 @@ impl SpeedResidual {
             return Err(bad(
                 "inputs".into(),
                 format!("expected exactly the features {INPUTS:?}, in this order"),
+            ));
+        }
+        let min = fixed::<N_INPUTS>(&raw.input_min, file, "input_min")?;
+        let max = fixed::<N_INPUTS>(&raw.input_max, file, "input_max")?;
+        if let Some(i) = (0..N_INPUTS).find(|&i| min[i] > max[i]) {
+            return Err(bad(
+                "input_max".into(),
+                format!("value {i} ({}) is below input_min's ({})", max[i], min[i]),
             ));
         }
         let mean = fixed::<N_INPUTS>(&raw.input_mean, file, "input_mean")?;
@@ -320,6 +332,8 @@ impl SpeedResidual {
         }
         Ok(Self {
             source: source.to_path_buf(),
+            min,
+            max,
             mean,
             scale,
             output_scale,
@@ -346,6 +360,12 @@ impl SpeedResidual {
     /// The file's check rows: inputs and the mode correction the fitting code computed.
     pub fn check_rows(&self) -> &[([f64; N_INPUTS], [f64; 4])] {
         &self.check
+    }
+
+    /// The first input of `x` outside the training rows' range (`input_min`, `input_max`),
+    /// where the networks extrapolate; None inside.
+    pub fn outside_training_range(&self, x: &[f64; N_INPUTS]) -> Option<usize> {
+        (0..N_INPUTS).find(|&i| !(x[i] >= self.min[i] && x[i] <= self.max[i]))
     }
 
     /// The correction of the four modes (rad/s, [`MODES`] order) for features `x`: the
@@ -399,8 +419,9 @@ mod tests {
         let names: Vec<String> = INPUTS.iter().map(|s| format!("\"{s}\"")).collect();
         let ones = vec!["1.0"; N_INPUTS].join(",");
         let zeros = vec!["0.0"; N_INPUTS].join(",");
+        let minus = vec!["-1.0"; N_INPUTS].join(",");
         format!(
-            "{{\"inputs\":[{}],\"input_mean\":[{zeros}],\"input_scale\":[{ones}],\
+            "{{\"inputs\":[{}],\"input_min\":[{minus}],\"input_max\":[{ones}],\"input_mean\":[{zeros}],\"input_scale\":[{ones}],\
              \"output_scale\":[1,2,3,4],\"modes\":[[1,1,1,1],[-1,-1,1,1],[1,-1,1,-1],[1,-1,-1,1]],\
              \"members\":{members}}}",
             names.join(",")
@@ -429,8 +450,11 @@ mod tests {
         x[1] = 1.0;
         // h = 2; outputs (2, −2, 4, 0.5) × output_scale (1, 2, 3, 4).
         assert_eq!(r.modes_rad_s(&x), [2.0, -4.0, 12.0, 2.0]);
+        // Inside the range [−1, 1] of every input but x0 = 3.
+        assert_eq!(r.outside_training_range(&x), Some(0));
         // ReLU: x0 < x1 gives h = 0, only the bias remains.
         x[0] = -1.0;
+        assert_eq!(r.outside_training_range(&x), None);
         assert_eq!(r.modes_rad_s(&x), [0.0, 0.0, 0.0, 2.0]);
         // Rotor correction of a pure yaw mode of 2: (+2, −2, −2, +2); modes_of inverts it.
         let c = r.correction_rad_s(&x);
@@ -464,6 +488,11 @@ mod tests {
         assert!(e.contains("field `inputs`"), "{e}");
         let e = err(&hand_net().replace("[-1,-1,1,1]", "[-1,1,-1,1]"));
         assert!(e.contains("field `modes`"), "{e}");
+        let e = err(&hand_net().replace("\"input_max\":[1.0", "\"input_max\":[-2.0"));
+        assert!(
+            e.contains("field `input_max`") && e.contains("below input_min"),
+            "{e}"
+        );
         let e = err(&tiny("[]"));
         assert!(e.contains("field `members`"), "{e}");
     }
