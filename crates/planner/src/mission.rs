@@ -371,14 +371,7 @@ fn validate(f: &MissionFile, path: &Path) -> Result<Mission, ParamError> {
         c.max_accel_mps2,
     )?;
     let environment = environment(&f.environment)?;
-    let vehicle_path = {
-        let v = Path::new(&f.vehicle);
-        if v.is_absolute() {
-            v.to_path_buf()
-        } else {
-            path.parent().unwrap_or(Path::new(".")).join(v)
-        }
-    };
+    let vehicle_path = crate::vehicle::relative_to(path, &f.vehicle);
     if !vehicle_path.is_file() {
         return Err(bad(
             "vehicle",

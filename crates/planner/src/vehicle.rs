@@ -16,7 +16,7 @@ use crate::mixer::{
     AeroMoment, Mixer, MixerError, QuadXCorner, SpinDirection, NEUROBEM_ORDER, NEUROBEM_SPIN,
 };
 use crate::rotor::{CalibrationReport, InflowThrust, RotorModel, StaticPoint, PROFILE_POWER_K};
-use crate::validate::residual::{ResidualError, SpeedResidual};
+use crate::validate::residual::SpeedResidual;
 
 /// A file that could not be loaded: names the file and the line or field.
 #[derive(Debug, Error)]
@@ -52,10 +52,6 @@ pub enum LoadError {
     /// A data file the vehicle refers to (the APC table) could not be read.
     #[error("{0}")]
     Data(#[from] DataError),
-    /// The learned rotor-speed residual the vehicle names (`[validation]
-    /// speed_residual`) could not be loaded.
-    #[error("{0}")]
-    Residual(#[from] ResidualError),
 }
 
 impl LoadError {
@@ -746,12 +742,7 @@ impl FlightVehicle {
         let speed_residual = match &file.validation.speed_residual {
             None => None,
             Some(name) => {
-                let p = Path::new(name);
-                let full = if p.is_absolute() {
-                    p.to_path_buf()
-                } else {
-                    path.parent().unwrap_or(Path::new(".")).join(p)
-                };
+                let full = relative_to(&path, name);
                 if !full.is_file() {
                     return Err(err(
                         "validation.speed_residual",
@@ -799,6 +790,17 @@ impl FlightVehicle {
         Mixer::rectangular(self.rotor_xy_m, self.rotor_order, self.spin, c)
             .map(|m| m.with_aero_moment(self.aero_moment))
             .map_err(|e: MixerError| e.to_string())
+    }
+}
+
+/// `name` as written in the file `file`: itself if absolute, else relative to the file's
+/// folder.
+pub(crate) fn relative_to(file: &Path, name: &str) -> PathBuf {
+    let p = Path::new(name);
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        file.parent().unwrap_or(Path::new(".")).join(p)
     }
 }
 

@@ -24,7 +24,9 @@
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
-use thiserror::Error;
+use sortie_energy::ParamError;
+
+use crate::vehicle::LoadError;
 
 /// Number of input features.
 pub const N_INPUTS: usize = 38;
@@ -88,41 +90,6 @@ pub const MODES: [[f64; 4]; 4] = [
     [1.0, -1.0, -1.0, 1.0],
 ];
 
-/// Errors loading a residual file. Each names the file and the line or the field.
-#[derive(Debug, Error)]
-pub enum ResidualError {
-    /// The file could not be read.
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        /// The file.
-        file: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
-    },
-    /// Not JSON of the expected shape.
-    #[error("{file}:{line}:{column}: {message}")]
-    Syntax {
-        /// The file.
-        file: PathBuf,
-        /// 1-based line.
-        line: usize,
-        /// 1-based column.
-        column: usize,
-        /// What the parser expected.
-        message: String,
-    },
-    /// A field of the wrong size or value.
-    #[error("{file}: field `{field}`: {reason}")]
-    Field {
-        /// The file.
-        file: PathBuf,
-        /// The field, e.g. `members[2].layers[1].weights`.
-        field: String,
-        /// What was expected.
-        reason: String,
-    },
-}
-
 #[derive(Deserialize)]
 struct RawLayer {
     weights: Vec<Vec<f64>>,
@@ -178,12 +145,13 @@ pub struct SpeedResidual {
     check: Vec<([f64; N_INPUTS], [f64; 4])>,
 }
 
-fn fixed<const N: usize>(v: &[f64], file: &Path, field: &str) -> Result<[f64; N], ResidualError> {
-    let bad = |reason: String| ResidualError::Field {
-        file: file.to_path_buf(),
-        field: field.to_string(),
-        reason,
-    };
+/// A field error of `file` (the vehicle files' [`LoadError::Param`]).
+fn field_error(file: &Path, field: &str, reason: String) -> LoadError {
+    LoadError::param(file, ParamError::new(field, reason))
+}
+
+fn fixed<const N: usize>(v: &[f64], file: &Path, field: &str) -> Result<[f64; N], LoadError> {
+    let bad = |reason: String| field_error(file, field, reason);
     if v.len() != N {
         return Err(bad(format!("{} values, expected {N}", v.len())));
     }
@@ -199,8 +167,8 @@ impl SpeedResidual {
     /// Loads and validates a residual file (module docs). Errors name the file and the
     /// line (syntax) or the field (inputs not [`INPUTS`], wrong layer sizes, a scale
     /// ≤ 0, a value not finite, modes not [`MODES`]).
-    pub fn load(path: &Path) -> Result<Self, ResidualError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ResidualError::Io {
+    pub fn load(path: &Path) -> Result<Self, LoadError> {
+        let text = std::fs::read_to_string(path).map_err(|source| LoadError::Io {
             file: path.to_path_buf(),
             source,
         })?;
@@ -208,19 +176,15 @@ impl SpeedResidual {
     }
 
     /// [`Self::load`] from the text of a file named `source`.
-    pub fn from_json(text: &str, source: &Path) -> Result<Self, ResidualError> {
-        let raw: RawFile = serde_json::from_str(text).map_err(|e| ResidualError::Syntax {
+    pub fn from_json(text: &str, source: &Path) -> Result<Self, LoadError> {
+        let raw: RawFile = serde_json::from_str(text).map_err(|e| LoadError::Syntax {
             file: source.to_path_buf(),
             line: e.line(),
             column: e.column(),
             message: e.to_string(),
         })?;
         let file = source;
-        let bad = |field: String, reason: String| ResidualError::Field {
-            file: file.to_path_buf(),
-            field,
-            reason,
-        };
+        let bad = |field: String, reason: String| field_error(file, &field, reason);
         if raw.inputs.len() != N_INPUTS
             || raw.inputs.iter().zip(INPUTS).any(|(a, b)| a.as_str() != b)
         {
