@@ -14,10 +14,9 @@ use sortie_planner::data::neurobem::NeuroBemLog;
 use sortie_planner::m100::{replay as m100_replay, M100Model, ReplayMetrics};
 use sortie_planner::mixer::QuadXCorner;
 use sortie_planner::validate::neurobem::{
-    fit, metrics_rows_with, validate_log, validate_log_rows_with, FitOptions, FitReport, Split,
-    ValidationError, ValidationMetrics, ValidationModel,
+    fit, validate_log_split_with, FitOptions, FitReport, Split, ValidationError, ValidationMetrics,
+    ValidationModel,
 };
-use sortie_planner::validate::residual::SpeedResidual;
 use sortie_planner::vehicle::FlightVehicle;
 use sortie_report::{write_json, OutputDir, RefLine, Series, TimeSeriesFigure, XyFigure, PALETTE};
 
@@ -126,22 +125,15 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
         .map_err(|e| anyhow!("{}: {e}", vehicle_path.display()))?;
     let residual = fv.speed_residual.as_deref();
     let at_log = |e: ValidationError| anyhow!("{}: {e}", log_path.display());
-    let v = validate_log_rows_with(&log, &model, residual, 0..log.len()).map_err(at_log)?;
+    // The halves: the shipped NeuroBEM fits trained on the first, held out the second.
     let cut = log.len() / 2;
-    let half_metrics =
-        |r: Option<&SpeedResidual>, rows| metrics_rows_with(&log, &model, r, rows).map_err(at_log);
-    let halves = (
-        half_metrics(residual, 0..cut)?,
-        half_metrics(residual, cut..log.len())?,
-    );
+    let (v, first, second) =
+        validate_log_split_with(&log, &model, residual, cut).map_err(at_log)?;
+    let halves = (first, second);
     // Without the residual: the physical chain alone, for comparison.
     let physical = match residual {
         None => None,
-        Some(_) => Some((
-            validate_log(&log, &model).map_err(at_log)?,
-            half_metrics(None, 0..cut)?,
-            half_metrics(None, cut..log.len())?,
-        )),
+        Some(_) => Some(validate_log_split_with(&log, &model, None, cut).map_err(at_log)?),
     };
     let report = fit(
         &[&log],

@@ -7,12 +7,10 @@
 //! segment, the held-out-half `rotor_speed_rmse_rel` for lags of the measured speeds and
 //! for centred moving averages of the logged accelerations (linear and angular).
 
-use std::path::{Path, PathBuf};
+mod common;
 
-use sortie_planner::data::data_dir;
 use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
-use sortie_planner::validate::neurobem::{metrics_rows, validate_log_rows, ValidationModel};
-use sortie_planner::vehicle::FlightVehicle;
+use sortie_planner::validate::neurobem::{metrics_rows, validate_log_rows};
 
 /// Centred moving average of width 2h+1 (shrinking at the ends).
 fn smooth(x: &[[f64; 3]], h: usize) -> Vec<[f64; 3]> {
@@ -46,14 +44,9 @@ fn shifted(log: &NeuroBemLog, lag: isize) -> NeuroBemLog {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let dir: PathBuf = data_dir(&root).join("neurobem_segments");
-    if !dir.is_dir() {
-        println!("SKIP: {} not found (set SORTIE_DATA_DIR)", dir.display());
+    let Some((dir, model)) = common::neurobem_study()? else {
         return Ok(());
-    }
-    let fv = FlightVehicle::load(&root.join("missions/vehicles/neurobem-quad.toml"))?;
-    let model = ValidationModel::from_vehicle(&fv, 1.225)?;
+    };
     for (seg, _) in SEGMENTS {
         let log = NeuroBemLog::read(segment_file(&dir, seg))?;
         let n = log.len();

@@ -26,13 +26,13 @@
 //! Prints the vehicle file's `rotor_speed_rmse_rel` of each segment's held-out half
 //! recomputed from the exported columns (the README table: 4.03 5.35 6.13 1.47 3.35 6.60).
 
-use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+mod common;
 
-use sortie_planner::data::data_dir;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
 use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
-use sortie_planner::validate::neurobem::{residual_inputs, validate_log, Split, ValidationModel};
-use sortie_planner::vehicle::FlightVehicle;
+use sortie_planner::validate::neurobem::{residual_inputs, validate_log, Split};
 
 const HEADER: &str = "seg,train,t_s,vx,vy,vz,thrust_n,tau_x,tau_y,tau_z,wx,wy,wz,dwx,dwy,dwz,\
 ax,ay,az,upx,upy,upz,z_m,vperp_1,vperp_2,vperp_3,vperp_4,vpar_1,vpar_2,vpar_3,vpar_4,\
@@ -49,14 +49,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             std::process::exit(2);
         }
     };
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let dir: PathBuf = data_dir(&root).join("neurobem_segments");
-    if !dir.is_dir() {
-        println!("SKIP: {} not found (set SORTIE_DATA_DIR)", dir.display());
+    let Some((dir, model)) = common::neurobem_study()? else {
         return Ok(());
-    }
-    let fv = FlightVehicle::load(&root.join("missions/vehicles/neurobem-quad.toml"))?;
-    let model = ValidationModel::from_vehicle(&fv, 1.225)?;
+    };
     let split = Split::FirstFraction {
         train_fraction: 0.5,
     };

@@ -28,12 +28,10 @@
 
 #![allow(clippy::needless_range_loop)]
 
-use std::path::{Path, PathBuf};
+mod common;
 
-use sortie_planner::data::data_dir;
 use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
-use sortie_planner::validate::neurobem::{row_state, AeroMoment, Split, ValidationModel};
-use sortie_planner::vehicle::FlightVehicle;
+use sortie_planner::validate::neurobem::{row_state, AeroMoment, Split};
 
 const MODES: [[f64; 4]; 3] = [
     [-1.0, -1.0, 1.0, 1.0],
@@ -156,14 +154,9 @@ fn coll_features(r: &Row, set: &str) -> Vec<f64> {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let dir: PathBuf = data_dir(&root).join("neurobem_segments");
-    if !dir.is_dir() {
-        println!("SKIP: {} not found (set SORTIE_DATA_DIR)", dir.display());
+    let Some((dir, mut model)) = common::neurobem_study()? else {
         return Ok(());
-    }
-    let fv = FlightVehicle::load(&root.join("missions/vehicles/neurobem-quad.toml"))?;
-    let mut model = ValidationModel::from_vehicle(&fv, 1.225)?;
+    };
     model.aero_moment = AeroMoment::NONE;
     let split = Split::FirstFraction {
         train_fraction: 0.5,

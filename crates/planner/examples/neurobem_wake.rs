@@ -46,13 +46,11 @@
 
 #![allow(clippy::needless_range_loop)]
 
-use std::path::{Path, PathBuf};
+mod common;
 
-use sortie_planner::data::data_dir;
 use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
 use sortie_planner::flatness::rotation_from_quaternion;
-use sortie_planner::validate::neurobem::{row_state, validate_log, Split, ValidationModel};
-use sortie_planner::vehicle::FlightVehicle;
+use sortie_planner::validate::neurobem::{row_state, validate_log, Split};
 
 /// Collective, roll, pitch, yaw patterns over rotors 1..4 (1 BR, 2 FR, 3 BL, 4 FL).
 const MODES: [[f64; 4]; 4] = [
@@ -374,14 +372,9 @@ fn print(label: &str, e: &Eval) {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let dir: PathBuf = data_dir(&root).join("neurobem_segments");
-    if !dir.is_dir() {
-        println!("SKIP: {} not found (set SORTIE_DATA_DIR)", dir.display());
+    let Some((dir, model)) = common::neurobem_study()? else {
         return Ok(());
-    }
-    let fv = FlightVehicle::load(&root.join("missions/vehicles/neurobem-quad.toml"))?;
-    let model = ValidationModel::from_vehicle(&fv, 1.225)?;
+    };
     let mut raw_model = model;
     raw_model.aero_moment = sortie_planner::validate::neurobem::AeroMoment::NONE;
     let split = Split::FirstFraction {

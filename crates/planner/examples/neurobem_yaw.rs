@@ -21,13 +21,11 @@
 
 #![allow(clippy::needless_range_loop)]
 
-use std::path::{Path, PathBuf};
+mod common;
 
-use sortie_planner::data::data_dir;
 use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
 use sortie_planner::rotor::RotorModel;
 use sortie_planner::validate::neurobem::{row_state, Split, ValidationModel};
-use sortie_planner::vehicle::FlightVehicle;
 
 /// Roll, pitch, yaw thrust modes over rotors 1..4 (1 BR, 2 FR, 3 BL, 4 FL); the yaw row is
 /// also the spin sign s_i (rotors 1, 4 clockwise).
@@ -255,14 +253,9 @@ fn corr(x: &[f64], y: &[f64]) -> f64 {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let dir: PathBuf = data_dir(&root).join("neurobem_segments");
-    if !dir.is_dir() {
-        println!("SKIP: {} not found (set SORTIE_DATA_DIR)", dir.display());
+    let Some((dir, shipped)) = common::neurobem_study()? else {
         return Ok(());
-    }
-    let fv = FlightVehicle::load(&root.join("missions/vehicles/neurobem-quad.toml"))?;
-    let shipped = ValidationModel::from_vehicle(&fv, 1.225)?;
+    };
     let mut model = shipped;
     // Yaw row of the moment refitted below; roll and pitch kept.
     model.aero_moment.nm_per_m_s[2] = [0.0; 3];

@@ -12,7 +12,9 @@
 use std::path::{Path, PathBuf};
 
 use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS};
-use sortie_planner::validate::neurobem::{metrics_rows, metrics_rows_with, ValidationModel};
+use sortie_planner::validate::neurobem::{
+    metrics_rows, metrics_rows_with, validate_log_split_with, ValidationModel,
+};
 use sortie_planner::validate::residual::{SpeedResidual, N_INPUTS};
 use sortie_planner::vehicle::FlightVehicle;
 
@@ -83,6 +85,18 @@ fn held_out_halves_meet_five_percent_on_every_segment() {
         // script from the exported features: every training row lies inside it here.
         let train = metrics_rows_with(&log, &model, Some(r), 0..log.len() / 2).expect("train");
         assert_eq!(train.residual_rows_outside_training_range, 0, "{name}");
+        // `sortie validate`'s single pass gives the same halves as two separate runs.
+        let (whole, first, second) =
+            validate_log_split_with(&log, &model, Some(r), log.len() / 2).expect("split");
+        assert_eq!((first.rows, second.rows), (train.rows, with.rows));
+        for (a, b) in [(first, train), (second, with)] {
+            assert!((a.rotor_speed_rmse_rel - b.rotor_speed_rmse_rel).abs() < 1e-12);
+            assert_eq!(
+                a.residual_rows_outside_training_range,
+                b.residual_rows_outside_training_range
+            );
+        }
+        assert_eq!(whole.predicted_rad_s.len(), log.len());
         assert!(
             with.residual_rows_outside_training_range * 10 < with.rows,
             "{name}: {} of {} held-out rows outside the training range",

@@ -388,6 +388,8 @@ struct RowInput {
     torque_nm: Vec3,
     vel_body_m_s: Vec3,
     rates_rad_s: Vec3,
+    /// The world up axis in the body frame (row 2 of R).
+    up_body: Vec3,
 }
 
 fn row_rotation(log: &NeuroBemLog, i: usize) -> Mat3 {
@@ -424,6 +426,7 @@ fn row_input(
         ),
         vel_body_m_s: air_body,
         rates_rad_s: log.ang_vel[i],
+        up_body: r[2],
     })
 }
 
@@ -560,10 +563,10 @@ fn rotor_airspeeds(model: &ValidationModel, input: &RowInput) -> [[f64; 2]; 4] {
 fn predict_row(
     model: &ValidationModel,
     input: &RowInput,
+    air: &[[f64; 2]; 4],
     row: usize,
 ) -> Result<([f64; 4], usize), ValidationError> {
     let thrusts = model.mixer.allocate(input.thrust_n, input.torque_nm);
-    let air = rotor_airspeeds(model, input);
     let mut omega = [0.0; 4];
     let mut clamped = 0;
     for k in 0..4 {
@@ -590,7 +593,6 @@ fn residual_features(
     pred: &[f64; 4],
 ) -> [f64; residual::N_INPUTS] {
     let v = input.vel_body_m_s;
-    let up = row_rotation(log, i)[2];
     let pm = residual::modes_of(pred);
     let mut x = [0.0; residual::N_INPUTS];
     let parts: [&[f64]; 13] = [
@@ -600,7 +602,7 @@ fn residual_features(
         &input.rates_rad_s,
         &log.ang_acc[i],
         &log.acc_body[i],
-        &up,
+        &input.up_body,
         &[log.pos[i][2]],
         &air.map(|a| a[0]),
         &air.map(|a| a[1]),
@@ -653,8 +655,8 @@ fn run(
     let mut s = Sums::default();
     for i in rows {
         let input = row_input(log, model, i)?;
-        let (mut pred, clamped) = predict_row(model, &input, i)?;
         let air = rotor_airspeeds(model, &input);
+        let (mut pred, clamped) = predict_row(model, &input, &air, i)?;
         if let Some(r) = residual {
             let x = residual_features(log, i, &input, &air, &pred);
             s.outside += usize::from(r.outside_training_range(&x).is_some());
@@ -706,19 +708,43 @@ pub fn validate_log_rows_with(
     residual: Option<&SpeedResidual>,
     rows: Range<usize>,
 ) -> Result<RotorValidation, ValidationError> {
-    let n = rows.len();
-    let mut out = RotorValidation {
-        source: log.source.clone(),
-        metrics: ValidationMetrics::default(),
-        t_s: Vec::with_capacity(n),
-        measured_rad_s: Vec::with_capacity(n),
-        predicted_rad_s: Vec::with_capacity(n),
-        thrust_required_n: Vec::with_capacity(n),
-        thrust_at_measured_n: Vec::with_capacity(n),
-    };
+    let mut out = RotorValidation::empty(log, rows.len());
     let sums = run(log, model, residual, rows, Some(&mut out))?;
     out.metrics = sums.metrics()?;
     Ok(out)
+}
+
+/// [`validate_log_rows_with`] over the whole log, with the metrics of its rows `0..cut`
+/// and `cut..len` from the same pass (0 < `cut` < len; `sortie validate` reports the
+/// halves the shipped NeuroBEM fits were trained and held out on).
+pub fn validate_log_split_with(
+    log: &NeuroBemLog,
+    model: &ValidationModel,
+    residual: Option<&SpeedResidual>,
+    cut: usize,
+) -> Result<(RotorValidation, ValidationMetrics, ValidationMetrics), ValidationError> {
+    let mut out = RotorValidation::empty(log, log.len());
+    let first = run(log, model, residual, 0..cut, Some(&mut out))?;
+    let second = run(log, model, residual, cut..log.len(), Some(&mut out))?;
+    let mut all = first;
+    all.add(&second);
+    out.metrics = all.metrics()?;
+    Ok((out, first.metrics()?, second.metrics()?))
+}
+
+impl RotorValidation {
+    /// No rows yet, room for `n`.
+    fn empty(log: &NeuroBemLog, n: usize) -> Self {
+        Self {
+            source: log.source.clone(),
+            metrics: ValidationMetrics::default(),
+            t_s: Vec::with_capacity(n),
+            measured_rad_s: Vec::with_capacity(n),
+            predicted_rad_s: Vec::with_capacity(n),
+            thrust_required_n: Vec::with_capacity(n),
+            thrust_at_measured_n: Vec::with_capacity(n),
+        }
+    }
 }
 
 /// [`validate_log_rows`] over the whole log.

@@ -31,6 +31,9 @@ use crate::vehicle::LoadError;
 /// Number of input features.
 pub const N_INPUTS: usize = 38;
 
+/// The widest layer a file may have (the evaluation's scratch lives on the stack).
+pub const MAX_WIDTH: usize = 256;
+
 /// The input features, in order (all body frame, SI units): body air velocity `vx vy vz`
 /// (m/s); required collective thrust `thrust_n` (N); the torque the rotors must give
 /// `tau_x tau_y tau_z` (N·m, after the aerodynamic moment); body rates `wx wy wz` (rad/s);
@@ -141,7 +144,6 @@ pub struct SpeedResidual {
     scale: [f64; N_INPUTS],
     output_scale: [f64; 4],
     members: Vec<Vec<Dense>>,
-    widest: usize,
     check: Vec<([f64; N_INPUTS], [f64; 4])>,
 }
 
@@ -228,7 +230,6 @@ impl SpeedResidual {
             return Err(bad("members".into(), "empty, expected ≥ 1 network".into()));
         }
         let mut members = Vec::with_capacity(raw.members.len());
-        let mut widest = 4;
         for (m, member) in raw.members.iter().enumerate() {
             if member.layers.is_empty() {
                 return Err(bad(format!("members[{m}].layers"), "empty".into()));
@@ -238,8 +239,11 @@ impl SpeedResidual {
             for (l, layer) in member.layers.iter().enumerate() {
                 let field = format!("members[{m}].layers[{l}]");
                 let n_out = layer.weights.len();
-                if n_out == 0 {
-                    return Err(bad(format!("{field}.weights"), "no rows".into()));
+                if n_out == 0 || n_out > MAX_WIDTH {
+                    return Err(bad(
+                        format!("{field}.weights"),
+                        format!("{n_out} rows, expected 1 to {MAX_WIDTH} (the layer's outputs)"),
+                    ));
                 }
                 if layer.bias.len() != n_out {
                     return Err(bad(
@@ -266,7 +270,6 @@ impl SpeedResidual {
                 if let Some(i) = w.iter().chain(&layer.bias).position(|x| !x.is_finite()) {
                     return Err(bad(field, format!("value {i} is not finite")));
                 }
-                widest = widest.max(n_out);
                 layers.push(Dense {
                     n_in,
                     n_out,
@@ -302,7 +305,6 @@ impl SpeedResidual {
             scale,
             output_scale,
             members,
-            widest,
             check,
         })
     }
@@ -335,9 +337,8 @@ impl SpeedResidual {
     /// The correction of the four modes (rad/s, [`MODES`] order) for features `x`: the
     /// mean over the networks of `output_scale ⊙ net((x − mean) / scale)`.
     pub fn modes_rad_s(&self, x: &[f64; N_INPUTS]) -> [f64; 4] {
-        let width = self.widest.max(N_INPUTS);
-        let mut a = vec![0.0; width];
-        let mut b = vec![0.0; width];
+        let mut a = [0.0; MAX_WIDTH];
+        let mut b = [0.0; MAX_WIDTH];
         let mut sum = [0.0; 4];
         for layers in &self.members {
             for i in 0..N_INPUTS {
@@ -457,6 +458,13 @@ mod tests {
             e.contains("field `input_max`") && e.contains("below input_min"),
             "{e}"
         );
+        let wide = format!(
+            "[{{\"layers\":[{{\"weights\":[{}],\"bias\":[{}]}}]}}]",
+            vec![format!("[{}]", vec!["0"; N_INPUTS].join(",")); MAX_WIDTH + 1].join(","),
+            vec!["0"; MAX_WIDTH + 1].join(",")
+        );
+        let e = err(&tiny(&wide));
+        assert!(e.contains("257 rows, expected 1 to 256"), "{e}");
         let e = err(&tiny("[]"));
         assert!(e.contains("field `members`"), "{e}");
     }
