@@ -73,6 +73,15 @@ pub enum ReportError {
         /// What went wrong.
         message: String,
     },
+    /// The output path holds something sortie did not write (or cannot replace): nothing
+    /// was written or removed.
+    #[error("refusing to write results into `{path}`: {reason}; choose another --out folder, or empty or remove this one yourself")]
+    OutputRefused {
+        /// The output folder given.
+        path: PathBuf,
+        /// Why it is refused (naming the first foreign entry, if any).
+        reason: String,
+    },
     /// The embedded font could not be registered.
     #[error("embedded font could not be loaded: {0}")]
     Font(String),

@@ -1,6 +1,7 @@
 //! `sortie-report`: figures (PNG + SVG) and result files (CSV, JSON) for sortie.
 //!
-//! * [`OutputDir`] — a results folder that appears atomically: complete or absent.
+//! * [`OutputDir`] — a results folder that appears atomically: complete or absent, with
+//!   a manifest of what sortie wrote; it never replaces a folder sortie did not write.
 //! * [`Table`] / [`write_json`] — deterministic CSV and JSON writers that refuse
 //!   NaN and infinities instead of writing them silently.
 //! * [`TimeSeriesFigure`], [`XyFigure`], [`PathFigure`], [`HistogramFigure`],
@@ -20,7 +21,10 @@ mod write;
 
 pub use crate::parquet::{ParquetColumn, ParquetType, ParquetWriter, DEFAULT_ROW_GROUP_ROWS};
 pub use error::{ReportError, Result};
-pub use out::OutputDir;
+pub use out::{
+    check_output_target, remove_temporaries_for_exit, set_manifest_command, OutputDir,
+    TemporariesRemoved, MANIFEST, MARKER,
+};
 pub use plot::{
     decimate_min_max, empirical_cdf, histogram_bins, Bin, CdfFigure, HistogramFigure, Legend,
     PathFigure, PlotFiles, RefLine, Rgb, Series, TimeSeriesFigure, XyFigure, PALETTE,
