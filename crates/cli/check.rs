@@ -51,6 +51,8 @@ pub fn run_cmd(
     out: &Path,
     profile: Option<&Path>,
 ) -> Result<ExitCode> {
+    // First: refuse an --out sortie did not write before any work.
+    let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mission = Mission::load(mission_path)?;
     let vehicle = FlightVehicle::load(&mission.vehicle_path)?;
     let r = match profile {
@@ -58,7 +60,6 @@ pub fn run_cmd(
         Some(p) => fly_profile(&mission, &vehicle, endurance, p)?,
     };
 
-    let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     timeseries(&r)?.write_csv(dir.join("timeseries.csv"))?;
     let s = &r.summary;
     let (flight_time_s, soc_end) = match &r.endurance {

@@ -26,6 +26,8 @@ pub fn run_cmd(
     shard: Option<&str>,
     threads: Option<usize>,
 ) -> Result<ExitCode> {
+    // First: refuse an --out sortie did not write before any work.
+    sortie_report::check_output_target(out)?;
     let study = Study::load(study_path)?;
     let shard: Shard = match shard {
         Some(s) => s.parse().map_err(|e| anyhow!("--shard: {e}"))?,
@@ -81,6 +83,7 @@ pub fn run_cmd(
 
 /// `sortie fleet-merge DIR... --out DIR`.
 pub fn merge_cmd(dirs: &[PathBuf], out: &Path) -> Result<ExitCode> {
+    sortie_report::check_output_target(out)?;
     let (path, summary) = merge(dirs, out)?;
     print_summary(&summary);
     println!("results in {}", path.display());

@@ -1,7 +1,13 @@
 //! `sortie`: can this quadrotor fly this mission on this battery, with what margin?
 //!
-//! Exit codes: 0 success (or feasible), 1 infeasible (`check`), 2 any input error
-//! (message on stderr naming the file and the line or field).
+//! Exit codes (also in `sortie --help`, [`EXIT_CODES`]):
+//!
+//! | code | meaning |
+//! |---|---|
+//! | 0 | done, and the result is usable: feasible (`check`, `optimize`), the inputs flown to their end or to the empty battery asked for (`simulate`), the log matches the vehicle (`validate`), at least one log evaluated (`validate-set`) |
+//! | 1 | ran and wrote its results, but the answer is no: infeasible (`check`, `optimize`); `simulate` with saturated steps, a collapsed voltage, or (without `--repeat-until-empty`) stopped at the cut-off or SoC floor before the inputs ended; `validate` whose log does not match the vehicle (`mismatch` in summary.json); `validate-set` that evaluated none of the logs |
+//! | 2 | input error: a bad file, field or option, or an `--out` sortie refuses to replace; the message names the file, line or field; nothing is written |
+//! | 130, 143 | interrupted by SIGINT or SIGTERM: the temporary results folder is removed, `--out` is untouched |
 
 /// `println!` that never panics: a closed stdout (e.g. `sortie … | head`) is not an error
 /// worth a panic, so write errors are ignored.
@@ -28,11 +34,26 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 use sortie_energy::BatteryModel;
 
+/// The exit codes, for `--help` (the table in the crate docs says the same).
+const EXIT_CODES: &str = "\
+Exit codes:
+  0    done, the result is usable (feasible; inputs flown; log matches the vehicle)
+  1    ran and wrote results, but the answer is no: infeasible (check, optimize);
+       simulate saturated, collapsed, or stopped at the cut-off before its inputs ended
+       (without --repeat-until-empty); validate log does not match the vehicle;
+       validate-set evaluated none of the logs
+  2    input error (bad file, field or option; an --out sortie did not write); nothing written
+  130  interrupted by SIGINT, 143 by SIGTERM (temporary folder removed, --out untouched)
+
+--out never replaces what sortie did not write: an existing folder is replaced only if it
+is empty or holds sortie's own results (listed in its .sortie-manifest.json).";
+
 #[derive(Parser)]
 #[command(
     name = "sortie",
     version,
-    about = "Quadrotor energy: pre-flight feasibility and least-charge speed profiles"
+    about = "Quadrotor energy: pre-flight feasibility and least-charge speed profiles",
+    after_help = EXIT_CODES
 )]
 struct Cli {
     #[command(subcommand)]
@@ -197,8 +218,46 @@ enum ObjectiveArg {
     Time,
 }
 
+/// On SIGINT or SIGTERM (on a thread of its own, not in signal context): remove the
+/// temporary results folders and exit with 128 + the signal number.
+fn exit_cleanly_on_signals() {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let mut signals = match signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("warning: cannot handle SIGINT/SIGTERM ({e}); an interrupted run may leave a temporary folder");
+            return;
+        }
+    };
+    std::thread::spawn(move || {
+        if let Some(signal) = signals.forever().next() {
+            let _held = sortie_report::remove_temporaries_for_exit();
+            eprintln!("interrupted: temporary results removed, nothing written");
+            std::process::exit(128 + signal);
+        }
+    });
+}
+
+impl Command {
+    /// The subcommand's name, as typed.
+    fn name(&self) -> &'static str {
+        match self {
+            Command::Simulate { .. } => "simulate",
+            Command::Replay { .. } => "replay",
+            Command::Fleet { .. } => "fleet",
+            Command::FleetMerge { .. } => "fleet-merge",
+            Command::Validate { .. } => "validate",
+            Command::ValidateSet { .. } => "validate-set",
+            Command::Check { .. } => "check",
+            Command::Optimize { .. } => "optimize",
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    exit_cleanly_on_signals();
+    sortie_report::set_manifest_command(cli.command.name());
     // Fleet studies and repeated evaluations reuse freed columns (no result changes).
     sortie_planner::memory::retain_freed_memory();
     let result = match cli.command {

@@ -109,6 +109,9 @@ struct Summary {
 }
 
 pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
+    // First: refuse an --out sortie did not write before any work.
+    let dir =
+        OutputDir::create(a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let mission = Mission::load(a.mission)?;
     let vehicle = FlightVehicle::load(&mission.vehicle_path)?;
     if a.grid < 2 {
@@ -133,8 +136,6 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
     let Some(opt) = &r.optimized else {
         bail!("no profile was produced");
     };
-    let dir =
-        OutputDir::create(a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let res = &opt.result;
     let s = &res.summary;
     let infeasibility = match &r.status {

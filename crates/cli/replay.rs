@@ -143,6 +143,9 @@ pub struct Args<'a> {
 }
 
 pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
+    // First: refuse an --out sortie did not write before reading the (large) inputs.
+    let dir =
+        OutputDir::create(a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let vehicle = match a.vehicle {
         Some(p) => Vehicle::load(p)?,
         None => {
@@ -187,8 +190,6 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
     let (c, t) = rayon::join(|| go(BatteryModel::Constant), || go(BatteryModel::Thevenin));
     let ((sc, rc), (st, rt)) = (c?, t?);
 
-    let dir =
-        OutputDir::create(a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let title = file_name(a.log);
     figures(dir.path(), &title, (&rc, &rt), pt, &curve, li.rpm_range)?;
     let summary = Summary {

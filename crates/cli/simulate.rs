@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{anyhow, Context, Result};
 use serde::Serialize;
-use sortie_energy::{run, BatteryModel, RunOptions, RunSummary, Trace};
+use sortie_energy::{run, BatteryModel, EndReason, RunOptions, RunSummary, Trace};
 use sortie_planner::vehicle::Vehicle;
 use sortie_report::{write_json, OutputDir, Table};
 
@@ -19,8 +19,40 @@ struct Summary<'a> {
     inputs_file: String,
     repeat_until_empty: bool,
     v_cutoff_v: Option<f64>,
+    /// Why the inputs were not flown as given (see [`problems`]); empty when they were.
+    /// Non-empty: exit code 1.
+    problems: Vec<String>,
     #[serde(flatten)]
     run: RunSummary,
+}
+
+/// What makes a simulation's answer "no": steps in which an ESC could not deliver the
+/// commanded speed, a collapsed voltage, or (unless the run was asked to repeat until the
+/// battery is empty) a stop at the voltage cut-off or SoC floor before the inputs ended.
+fn problems(s: &RunSummary, repeat: bool, v_cutoff_v: Option<f64>) -> Vec<String> {
+    let mut p = Vec::new();
+    if s.saturated_steps > 0 {
+        p.push(format!(
+            "{} of {} steps saturated: an ESC needed a duty above its maximum, so the rotors \
+             could not turn at the commanded speeds",
+            s.saturated_steps, s.steps
+        ));
+    }
+    let at = format!("{:.1} s ({:.2} laps)", s.flight_time_s, s.laps);
+    match s.end_reason {
+        EndReason::VoltageCollapse => p.push(format!(
+            "the terminal voltage collapsed at {at}: the pack cannot deliver the demanded power"
+        )),
+        EndReason::VoltageCutoff if !repeat => p.push(format!(
+            "the terminal voltage fell below the cut-off{} at {at}, before the inputs ended",
+            v_cutoff_v.map_or(String::new(), |v| format!(" {v:.2} V"))
+        )),
+        EndReason::SocFloor if !repeat => p.push(format!(
+            "the battery reached its SoC floor at {at}, before the inputs ended"
+        )),
+        _ => {}
+    }
+    p
 }
 
 pub fn run_cmd(
@@ -30,6 +62,8 @@ pub fn run_cmd(
     repeat: bool,
     out: &Path,
 ) -> Result<ExitCode> {
+    // First: refuse an --out sortie did not write before any work.
+    let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     let vehicle = Vehicle::load(vehicle_path)?;
     let pt = &vehicle.powertrain;
     let inputs = inputs::read(inputs_path, pt.rotors, &vehicle.file.loads)?;
@@ -41,8 +75,8 @@ pub fn run_cmd(
     let summary = run(pt, &inputs, &opts, &mut trace)
         .map_err(|e| anyhow!("{}: {e}", inputs_path.display()))?;
 
-    let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     timeseries_table(&trace)?.write_csv(dir.join("timeseries.csv"))?;
+    let problems = problems(&summary, repeat, opts.v_cutoff_v);
     write_json(
         dir.join("summary.json"),
         &Summary {
@@ -52,6 +86,7 @@ pub fn run_cmd(
             inputs_file: inputs_path.display().to_string(),
             repeat_until_empty: repeat,
             v_cutoff_v: opts.v_cutoff_v,
+            problems: problems.clone(),
             run: summary,
         },
     )?;
@@ -68,7 +103,15 @@ pub fn run_cmd(
     let path = dir.commit()?;
     print_summary(&summary);
     outln!("results in {}", path.display());
-    Ok(ExitCode::SUCCESS)
+    for p in &problems {
+        eprintln!("WARNING: {p}");
+    }
+    if problems.is_empty() {
+        Ok(ExitCode::SUCCESS)
+    } else {
+        eprintln!("exit 1: the inputs were not flown as given (`problems` in summary.json)");
+        Ok(ExitCode::from(1))
+    }
 }
 
 pub fn file_name(p: &Path) -> String {

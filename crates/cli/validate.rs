@@ -53,10 +53,40 @@ fn sniff(path: &Path) -> Result<Format> {
 }
 
 pub fn run_cmd(log: &Path, vehicle: &Path, out: &Path) -> Result<ExitCode> {
+    // First: refuse an --out sortie did not write before reading the log.
+    let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     match sniff(log)? {
-        Format::NeuroBem => neurobem(log, vehicle, out),
-        Format::M100 => m100(log, vehicle, out),
+        Format::NeuroBem => neurobem(log, vehicle, dir),
+        Format::M100 => m100(log, vehicle, dir),
     }
+}
+
+/// NeuroBEM: a rotor-speed RMSE above this fraction of the mean measured speed means the
+/// log is not of this vehicle (the shipped vehicle file: ≈ 1.5 %; a doubled mass: ≈ 40 %).
+const ROTOR_SPEED_MISMATCH_REL: f64 = 0.25;
+
+/// Matrice 100: a mean measured current outside [1/F, F] × the model's mean current means
+/// the log is not of this vehicle (the datasheet `m100.toml` under-predicts by ≈ 1.7×).
+const CURRENT_MISMATCH_FACTOR: f64 = 2.0;
+
+/// Matrice 100: more saturated steps than this fraction of the compared ones means the
+/// vehicle cannot fly what was logged.
+const SATURATED_MISMATCH_FRACTION: f64 = 0.1;
+
+/// Prints the reasons the log does not match the vehicle loudly on stderr and returns
+/// the exit code: 0 when there are none, 1 otherwise.
+fn verdict(mismatch: &[String]) -> ExitCode {
+    if mismatch.is_empty() {
+        return ExitCode::SUCCESS;
+    }
+    for m in mismatch {
+        eprintln!("WARNING: the log does not match the vehicle: {m}");
+    }
+    eprintln!(
+        "exit 1: the comparison is not a validation of this vehicle (`mismatch` in summary.json); \
+         check that --vehicle is the vehicle that flew --log"
+    );
+    ExitCode::from(1)
 }
 
 #[derive(Serialize)]
@@ -65,6 +95,10 @@ struct NeuroBemSummary {
     format: &'static str,
     log_file: String,
     vehicle: String,
+    /// The log does not match the vehicle (`mismatch_reasons`); exit code 1.
+    mismatch: bool,
+    /// Why (empty when it matches).
+    mismatch_reasons: Vec<String>,
     rows: usize,
     /// RMSE over the four rotors and all rows, divided by the mean measured speed.
     rotor_speed_rmse_rel: f64,
@@ -95,7 +129,7 @@ struct Halves {
     second_half: ValidationMetrics,
 }
 
-fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode> {
+fn neurobem(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode> {
     let fv = FlightVehicle::load(vehicle_path)?;
     let log = NeuroBemLog::read(log_path)?;
     if fv.vehicle.powertrain.rotors != 4 {
@@ -145,7 +179,6 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
     )
     .map_err(|e| anyhow!("{}: fit: {e}", log_path.display()))?;
 
-    let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     let title = file_name(log_path);
     // Predicted against measured rotor speed, every 8th row of each rotor (2 ms rows).
     let mut fig = XyFigure::new(
@@ -195,11 +228,21 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
             "second half (held out of the fits)",
         ))
         .write(dir.path(), "rotor_speed_time")?;
+    let mut mismatch = Vec::new();
+    if v.metrics.rotor_speed_rmse_rel > ROTOR_SPEED_MISMATCH_REL {
+        mismatch.push(format!(
+            "rotor-speed RMSE {:.1} % of the mean measured speed (above {:.0} %)",
+            100.0 * v.metrics.rotor_speed_rmse_rel,
+            100.0 * ROTOR_SPEED_MISMATCH_REL
+        ));
+    }
     let s = NeuroBemSummary {
         command: "validate",
         format: "neurobem",
         log_file: log_path.display().to_string(),
         vehicle: fv.vehicle.file.name.clone(),
+        mismatch: !mismatch.is_empty(),
+        mismatch_reasons: mismatch.clone(),
         rows: v.metrics.rows,
         rotor_speed_rmse_rel: v.metrics.rotor_speed_rmse_rel,
         thrust_rmse_rel: v.metrics.thrust_rmse_rel,
@@ -251,7 +294,7 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
         100.0 * s.fitted_on_first_half.heldout.thrust_rmse_rel
     );
     outln!("results in {}", path.display());
-    Ok(ExitCode::SUCCESS)
+    Ok(verdict(&mismatch))
 }
 
 #[derive(Serialize)]
@@ -260,6 +303,10 @@ struct M100Summary {
     format: &'static str,
     log_file: String,
     vehicle: String,
+    /// The log does not match the vehicle (`mismatch_reasons`); exit code 1.
+    mismatch: bool,
+    /// Why (empty when it matches).
+    mismatch_reasons: Vec<String>,
     current_rmse_a: f64,
     current_rmse_rel: f64,
     voltage_rmse_v: f64,
@@ -276,12 +323,11 @@ struct M100Summary {
     clamped_rotor_steps: usize,
 }
 
-fn m100(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode> {
+fn m100(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode> {
     let data = sortie_planner::data::data_dir(&std::env::current_dir().unwrap_or_default());
     let model = M100Model::load(vehicle_path, &data)?;
     let log = M100Log::read(log_path)?;
     let r = m100_replay(&log, &model).map_err(|e| anyhow!("{}: {e}", log_path.display()))?;
-    let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     let title = file_name(log_path);
     let t: Vec<f64> = r.series.iter().map(|s| s.t_s).collect();
     let get = |f: fn(&sortie_planner::m100::ReplaySample) -> f64| {
@@ -304,11 +350,33 @@ fn m100(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode> {
     .series(Series::line("predicted", t, get(|s| s.v_pred_v)).color(PALETTE[3]))
     .write(dir.path(), "voltage")?;
     let m = r.metrics;
+    let mut mismatch = Vec::new();
+    let ratio = m.mean_current_meas_a / m.mean_current_pred_a;
+    if !(1.0 / CURRENT_MISMATCH_FACTOR..=CURRENT_MISMATCH_FACTOR).contains(&ratio) {
+        mismatch.push(format!(
+            "mean measured current {:.2} A is {ratio:.2} × the {:.2} A the vehicle draws for the \
+             logged flight (outside 1/{f}..{f})",
+            m.mean_current_meas_a,
+            m.mean_current_pred_a,
+            f = CURRENT_MISMATCH_FACTOR
+        ));
+    }
+    let saturated = r.saturated_steps as f64 / r.series.len().max(1) as f64;
+    if saturated > SATURATED_MISMATCH_FRACTION {
+        mismatch.push(format!(
+            "{:.1} % of the compared steps saturated (above {:.0} %): the vehicle cannot fly \
+             what was logged",
+            100.0 * saturated,
+            100.0 * SATURATED_MISMATCH_FRACTION
+        ));
+    }
     let s = M100Summary {
         command: "validate",
         format: "m100",
         log_file: log_path.display().to_string(),
         vehicle: vehicle_path.display().to_string(),
+        mismatch: !mismatch.is_empty(),
+        mismatch_reasons: mismatch.clone(),
         current_rmse_a: m.current_rmse_a,
         current_rmse_rel: m.current_rmse_rel,
         voltage_rmse_v: m.voltage_rmse_v,
@@ -335,5 +403,5 @@ fn m100(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode> {
         100.0 * s.energy_error_rel
     );
     outln!("results in {}", path.display());
-    Ok(ExitCode::SUCCESS)
+    Ok(verdict(&mismatch))
 }

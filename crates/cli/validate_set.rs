@@ -55,6 +55,8 @@ struct Summary {
     dir: String,
     vehicle: String,
     files: usize,
+    /// Files with a replay or a pre-flight figure; 0 makes the exit code 1.
+    evaluated: usize,
     kinds: std::collections::BTreeMap<&'static str, usize>,
     split: &'static str,
     /// Files without a replay or a pre-flight figure, and why.
@@ -274,6 +276,9 @@ fn print_groups(name: &str, g: &Groups) {
 }
 
 pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<ExitCode> {
+    // First: refuse an --out sortie did not write before reading the logs.
+    let outdir =
+        OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     let data = sortie_planner::data::data_dir(&std::env::current_dir().unwrap_or_default());
     let fv = load_flight_vehicle(vehicle, &data)?;
     let model = M100Model::from_flight_vehicle(&fv)?;
@@ -309,8 +314,6 @@ pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<E
         None
     };
 
-    let outdir =
-        OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     write_table(
         &outdir.join("flights.csv"),
         &base,
@@ -340,6 +343,10 @@ pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<E
         dir: dir.display().to_string(),
         vehicle: vehicle.display().to_string(),
         files: base.len(),
+        evaluated: base
+            .iter()
+            .filter(|o| o.replay.is_ok() || o.preflight.is_ok())
+            .count(),
         kinds,
         split: "training = cruise flights whose number is ≡ 0 (mod 3); held out = the rest",
         not_evaluated,
@@ -377,5 +384,14 @@ pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<E
         print_groups("fitted", &fd.stats);
     }
     outln!("results in {}", path.display());
+    if summary.evaluated == 0 {
+        eprintln!(
+            "WARNING: none of the {} logs in {} could be evaluated (reasons in summary.json's \
+             `not_evaluated` and above); exit 1: there is no result to use",
+            summary.files,
+            dir.display()
+        );
+        return Ok(ExitCode::from(1));
+    }
     Ok(ExitCode::SUCCESS)
 }
