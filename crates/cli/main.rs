@@ -199,6 +199,11 @@ enum ObjectiveArg {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // A SORTIE_DATA_DIR that names no folder is refused whatever the command.
+    if let Err(e) = sortie_planner::data::configured_data_dir() {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     // Fleet studies and repeated evaluations reuse freed columns (no result changes).
     sortie_planner::memory::retain_freed_memory();
     let result = match cli.command {

@@ -277,8 +277,8 @@ struct M100Summary {
 }
 
 fn m100(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode> {
-    let data = sortie_planner::data::data_dir(&std::env::current_dir().unwrap_or_default());
-    let model = M100Model::load(vehicle_path, &data)?;
+    // The APC table as the vehicle file names it (beside it, or in $SORTIE_DATA_DIR).
+    let model = M100Model::from_flight_vehicle(&FlightVehicle::load(vehicle_path)?)?;
     let log = M100Log::read(log_path)?;
     let r = m100_replay(&log, &model).map_err(|e| anyhow!("{}: {e}", log_path.display()))?;
     let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;

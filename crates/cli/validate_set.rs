@@ -13,7 +13,8 @@ use serde::Serialize;
 use sortie_planner::data::m100::M100Log;
 use sortie_planner::m100::fit::{fit, is_training, model_with, FitReport};
 use sortie_planner::m100::set::{evaluate_files, list_logs, FlightKind, FlightOutcome, SetStats};
-use sortie_planner::m100::{load_flight_vehicle, M100Model};
+use sortie_planner::m100::M100Model;
+use sortie_planner::vehicle::FlightVehicle;
 use sortie_report::{write_json, OutputDir, RefLine, Series, XyFigure, PALETTE};
 
 /// Statistics of one model over the groups of flights.
@@ -274,8 +275,8 @@ fn print_groups(name: &str, g: &Groups) {
 }
 
 pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<ExitCode> {
-    let data = sortie_planner::data::data_dir(&std::env::current_dir().unwrap_or_default());
-    let fv = load_flight_vehicle(vehicle, &data)?;
+    // The APC table as the vehicle file names it (beside it, or in $SORTIE_DATA_DIR).
+    let fv = FlightVehicle::load(vehicle)?;
     let model = M100Model::from_flight_vehicle(&fv)?;
     if !dir.is_dir() {
         bail!("{}: not a folder of Matrice 100 logs", dir.display());

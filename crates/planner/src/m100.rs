@@ -65,8 +65,8 @@ pub mod fit;
 pub mod preflight;
 pub mod set;
 
-/// Loads a vehicle file as a [`FlightVehicle`], taking its APC table from
-/// `data_dir/apc_propellers/` when it is there (else as
+/// Loads a vehicle file as a [`FlightVehicle`]; an APC table that is not beside the
+/// vehicle file is taken from `data_dir/apc_propellers/` when it is there (else as
 /// [`crate::vehicle::resolve_apc_table`] says).
 pub fn load_flight_vehicle(
     vehicle_path: &std::path::Path,
@@ -76,7 +76,8 @@ pub fn load_flight_vehicle(
     if let Some(p) = vehicle.file.propeller.as_mut() {
         if let Some(name) = p.apc_table.as_ref() {
             let in_data = data_dir.join("apc_propellers").join(name);
-            if !std::path::Path::new(name).is_absolute() && in_data.is_file() {
+            let beside = crate::vehicle::relative_to(vehicle_path, name);
+            if !std::path::Path::new(name).is_absolute() && !beside.is_file() && in_data.is_file() {
                 p.apc_table = Some(in_data.to_string_lossy().into_owned());
             }
         }

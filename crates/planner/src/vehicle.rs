@@ -10,7 +10,7 @@ use thiserror::Error;
 
 use crate::atmosphere::SEA_LEVEL_DENSITY_KG_M3;
 use crate::data::apc::PropTable;
-use crate::data::{DataError, DATA_DIR_ENV};
+use crate::data::{configured_data_dir, DataError, DATA_DIR_ENV};
 use crate::flatness::{Airframe, DragModel, GRAVITY_M_S2};
 use crate::mixer::{
     AeroMoment, Mixer, MixerError, QuadXCorner, SpinDirection, NEUROBEM_ORDER, NEUROBEM_SPIN,
@@ -98,8 +98,8 @@ pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PropellerConfig {
-    /// APC performance file name, looked up in `$SORTIE_DATA_DIR/apc_propellers/`, or a
-    /// path relative to the vehicle file.
+    /// APC performance file: a path relative to the vehicle file (or absolute), else a
+    /// name looked up in `$SORTIE_DATA_DIR/apc_propellers/` ([`resolve_apc_table`]).
     pub apc_table: Option<String>,
     /// Diameter [in].
     pub diameter_in: f64,
@@ -804,45 +804,29 @@ pub(crate) fn relative_to(file: &Path, name: &str) -> PathBuf {
     }
 }
 
-/// Finds the APC table `name` of the vehicle file `vehicle_path`, in this order:
-/// an absolute path; relative to the vehicle file's folder; in
-/// `$SORTIE_DATA_DIR/apc_propellers/`; in `<repo>/../shared/data/apc_propellers/`, where
-/// `<repo>` is the nearest folder above the vehicle file holding a `Cargo.toml`. The
+/// Finds the APC table `name` of the vehicle file `vehicle_path`: an absolute path as
+/// given; a relative one first relative to the vehicle file's folder (the shipped
+/// vehicles name `propellers/…` beside them), then in `$SORTIE_DATA_DIR/apc_propellers/`
+/// if that variable is set. There is no other default. A set `SORTIE_DATA_DIR` that is
+/// not a folder is an error even when the table is found beside the vehicle file. The
 /// error lists every place tried.
 pub fn resolve_apc_table(name: &str, vehicle_path: &Path) -> Result<PathBuf, String> {
+    let data = configured_data_dir().map_err(|e| e.to_string())?;
     let p = Path::new(name);
-    let mut tried = Vec::new();
-    if p.is_absolute() {
-        if p.is_file() {
-            return Ok(p.to_path_buf());
-        }
-        tried.push(p.to_path_buf());
-    } else {
-        let dir = vehicle_path.parent().unwrap_or(Path::new("."));
-        let mut candidates = vec![dir.join(p)];
-        if let Some(d) = std::env::var_os(DATA_DIR_ENV).filter(|d| !d.is_empty()) {
-            candidates.push(PathBuf::from(d).join("apc_propellers").join(p));
-        }
-        let abs = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
-        if let Some(repo) = abs.ancestors().find(|a| a.join("Cargo.toml").is_file()) {
-            candidates.push(
-                repo.join("..")
-                    .join("shared")
-                    .join("data")
-                    .join("apc_propellers")
-                    .join(p),
-            );
-        }
-        for c in candidates {
-            if c.is_file() {
-                return Ok(c);
-            }
-            tried.push(c);
-        }
+    let mut candidates = vec![relative_to(vehicle_path, name)];
+    if let (false, Some(d)) = (p.is_absolute(), &data) {
+        candidates.push(d.join("apc_propellers").join(p));
     }
-    let list: Vec<String> = tried.iter().map(|t| t.display().to_string()).collect();
+    if let Some(found) = candidates.iter().find(|c| c.is_file()) {
+        return Ok(found.clone());
+    }
+    let list: Vec<String> = candidates.iter().map(|t| t.display().to_string()).collect();
+    let hint = match data {
+        Some(_) => String::new(),
+        None => format!(" ({DATA_DIR_ENV} is not set)"),
+    };
     Err(format!(
-        "APC table `{name}` not found (looked in: {}); set {DATA_DIR_ENV} to the data folder that holds apc_propellers/, or give a path relative to the vehicle file",
+        "APC table `{name}` not found (looked in: {}){hint}; give a path relative to the vehicle file, or set {DATA_DIR_ENV} to the data folder that holds apc_propellers/",
         list.join(", ")
     ))
 }
