@@ -5,7 +5,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-use common::{apc_available as data_available, root as repo};
+use common::root as repo;
 
 fn check(args: &[&str]) -> Output {
     let mut all = vec!["check"];
@@ -30,9 +30,6 @@ fn summary(dir: &Path) -> serde_json::Value {
 
 #[test]
 fn feasible_mission_writes_everything_and_exits_0() {
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("res");
     let o = check(&["missions/figure8.toml", "--out", out.to_str().unwrap()]);
@@ -97,9 +94,6 @@ fn feasible_mission_writes_everything_and_exits_0() {
 
 #[test]
 fn infeasible_mission_exits_1_with_violations() {
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("res");
     let o = check(&["missions/delivery-far.toml", "--out", out.to_str().unwrap()]);
@@ -213,9 +207,6 @@ fn a_missing_apc_table_names_the_file_and_the_variable() {
 
 #[test]
 fn endurance_reports_laps() {
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("res");
     let o = check(&[
@@ -238,9 +229,6 @@ fn endurance_reports_laps() {
 
 #[test]
 fn two_runs_give_identical_summary_bytes() {
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
     for d in [&a, &b] {
@@ -250,4 +238,101 @@ fn two_runs_give_identical_summary_bytes() {
     let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
     assert_eq!(read(&a, "summary.json"), read(&b, "summary.json"));
     assert_eq!(read(&a, "timeseries.csv"), read(&b, "timeseries.csv"));
+}
+
+/// `sortie check` on `mission` with `SORTIE_DATA_DIR` set to `data` (or removed).
+fn check_with_data_dir(data: Option<&Path>, mission: &Path, out: &Path) -> Output {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_sortie"));
+    c.args([
+        "check",
+        mission.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .current_dir(repo());
+    match data {
+        Some(d) => c.env("SORTIE_DATA_DIR", d),
+        None => c.env_remove("SORTIE_DATA_DIR"),
+    };
+    c.output().expect("the sortie binary runs")
+}
+
+#[test]
+fn a_data_dir_that_is_not_a_folder_exits_2_naming_the_variable_and_the_path() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("r");
+    let gone = tmp.path().join("no-such-data");
+    // The shipped mission needs no data folder, but a wrong one is still refused.
+    let o = check_with_data_dir(Some(&gone), &repo().join("missions/survey.toml"), &out);
+    common::assert_input_error(&o, "SORTIE_DATA_DIR", &out);
+    assert!(
+        common::stderr(&o).contains(gone.to_str().unwrap()),
+        "{}",
+        common::stderr(&o)
+    );
+    // A file is not a folder either.
+    let file = tmp.path().join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let o = check_with_data_dir(Some(&file), &repo().join("missions/survey.toml"), &out);
+    common::assert_input_error(&o, "a-file", &out);
+}
+
+#[test]
+fn the_apc_table_is_looked_up_beside_the_vehicle_then_in_the_data_dir_only() {
+    let tmp = tempfile::tempdir().unwrap();
+    let shipped = common::shipped_apc_table("PER3_5x37E-3.dat");
+    // A data folder of our own holding a copy of the table, and a vehicle in another
+    // folder naming the table by its bare file name.
+    let data = tmp.path().join("data");
+    std::fs::create_dir_all(data.join("apc_propellers")).unwrap();
+    std::fs::copy(&shipped, data.join("apc_propellers/PER3_5x37E-3.dat")).unwrap();
+    let vdir = tmp.path().join("vehicles");
+    std::fs::create_dir(&vdir).unwrap();
+    let text = std::fs::read_to_string(repo().join("missions/vehicles/quad-4s2p.toml")).unwrap();
+    let bare = text.replace(
+        "apc_table = \"propellers/PER3_5x37E-3.dat\"",
+        "apc_table = \"PER3_5x37E-3.dat\"",
+    );
+    assert_ne!(bare, text, "test edit did not apply");
+    std::fs::write(vdir.join("v.toml"), &bare).unwrap();
+    let m = vdir.join("m.toml");
+    std::fs::write(
+        &m,
+        "vehicle = \"v.toml\"\nwaypoints = [[0.0, 0.0, 1.0], [5.0, 0.0, 1.0]]\nhover_s = 1.0\n",
+    )
+    .unwrap();
+    let table_of = |out: &Path| {
+        let s = summary(out);
+        PathBuf::from(s["rotor_calibration"]["apc_table"].as_str().unwrap())
+    };
+    // Not beside the vehicle and no SORTIE_DATA_DIR: refused, naming where it looked
+    // and that the variable is not set (no default data folder).
+    let out = tmp.path().join("r0");
+    let o = check_with_data_dir(None, &m, &out);
+    common::assert_input_error(&o, "SORTIE_DATA_DIR is not set", &out);
+    assert!(common::stderr(&o).contains("propeller.apc_table"));
+    // In $SORTIE_DATA_DIR/apc_propellers/.
+    let out1 = tmp.path().join("r1");
+    let o = check_with_data_dir(Some(&data), &m, &out1);
+    assert_eq!(o.status.code(), Some(0), "{}", common::stderr(&o));
+    assert_eq!(
+        table_of(&out1),
+        data.join("apc_propellers/PER3_5x37E-3.dat")
+    );
+    // A copy beside the vehicle wins over the data folder.
+    std::fs::copy(&shipped, vdir.join("PER3_5x37E-3.dat")).unwrap();
+    let out2 = tmp.path().join("r2");
+    let o = check_with_data_dir(Some(&data), &m, &out2);
+    assert_eq!(o.status.code(), Some(0), "{}", common::stderr(&o));
+    assert_eq!(table_of(&out2), vdir.join("PER3_5x37E-3.dat"));
+    // Same table bytes, same calibration and results: the summaries differ only in
+    // the table's path.
+    let (mut a, mut b) = (summary(&out1), summary(&out2));
+    a["rotor_calibration"]["apc_table"] = serde_json::Value::Null;
+    b["rotor_calibration"]["apc_table"] = serde_json::Value::Null;
+    assert_eq!(a, b);
+    assert_eq!(
+        std::fs::read(out1.join("timeseries.csv")).unwrap(),
+        std::fs::read(out2.join("timeseries.csv")).unwrap()
+    );
 }

@@ -6,7 +6,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-use common::{apc_available as data_available, sortie};
+use common::sortie;
 
 fn missions() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("missions")
@@ -241,9 +241,6 @@ fn merge_with_a_missing_shard_exits_2() {
 
 #[test]
 fn the_demo_study_runs() {
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("demo");
     // One shard of eight keeps the debug-build test quick; the study is the shipped one.
@@ -303,9 +300,6 @@ fn assert_deterministic(tmp: &Path, study: &Path, n: u32) -> PathBuf {
 
 #[test]
 fn mission_study_is_deterministic_across_threads_and_shards() {
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let study = mission_study(tmp.path(), "", "");
     let dir = assert_deterministic(tmp.path(), &study, 3);

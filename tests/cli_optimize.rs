@@ -8,18 +8,6 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn data_available() -> bool {
-    let dir = match std::env::var_os("SORTIE_DATA_DIR") {
-        Some(d) => PathBuf::from(d),
-        None => repo().join("../shared/data"),
-    };
-    let ok = dir.join("apc_propellers/PER3_5x37E-3.dat").is_file();
-    if !ok {
-        println!("SKIP: APC table not found under {}", dir.display());
-    }
-    ok
-}
-
 fn sortie(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_sortie"))
         .args(args)
@@ -69,9 +57,6 @@ fn csv_column(path: &Path, name: &str) -> Vec<f64> {
 
 #[test]
 fn shipped_missions_beat_the_best_constant_speed_and_hold_the_voltage() {
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let mut names: Vec<PathBuf> = std::fs::read_dir(repo().join("missions"))
         .unwrap()
@@ -158,9 +143,6 @@ fn shipped_missions_beat_the_best_constant_speed_and_hold_the_voltage() {
 
 #[test]
 fn trajectory_csv_is_consistent_in_time() {
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("f8");
     let o = sortie(&[
@@ -195,9 +177,6 @@ fn trajectory_csv_is_consistent_in_time() {
 
 #[test]
 fn long_straight_leg_cruises_at_the_max_range_speed() {
-    if !data_available() {
-        return;
-    }
     use sortie_planner::vehicle::FlightVehicle;
     // The rotor model's level-flight power curve, independently of the optimizer:
     // the max-range speed minimizes P(v)/v (the tangent from the origin).
@@ -253,9 +232,6 @@ fn long_straight_leg_cruises_at_the_max_range_speed() {
 
 #[test]
 fn a_mission_no_profile_can_fly_is_infeasible_with_the_reason() {
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     // Beyond the pack at any speed: 8 km out and back (20 Hz to keep the test short).
     let mission = write_mission(
@@ -292,9 +268,6 @@ fn a_mission_no_profile_can_fly_is_infeasible_with_the_reason() {
 
 #[test]
 fn bad_requests_exit_2_with_a_message() {
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("res");
     let o = sortie(&[

@@ -9,31 +9,35 @@ pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The data folder (`SORTIE_DATA_DIR`, default `<repo>/../shared/data`), or `None` with a
-/// printed `SKIP:` line when it is absent.
-pub fn data_dir(test: &str) -> Option<PathBuf> {
-    let d = std::env::var_os("SORTIE_DATA_DIR")
-        .filter(|v| !v.is_empty())
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join("../shared/data"));
-    if d.is_dir() {
-        Some(d)
-    } else {
-        eprintln!("SKIP: {test}: SORTIE_DATA_DIR not found ({})", d.display());
-        None
+/// Where the tests look for the data folder when `SORTIE_DATA_DIR` is unset:
+/// `<repo>/../shared/data` (the tool itself has no default).
+pub fn default_data_dir() -> PathBuf {
+    root().join("../shared/data")
+}
+
+/// The recorded data sets (NeuroBEM, Matrice 100, every APC table) for the tests of
+/// `tests/recorded/`: `Ok(Some(dir))` from `SORTIE_DATA_DIR`, or from
+/// [`default_data_dir`] when the variable is unset and that folder exists; `Ok(None)` when
+/// unset and absent (those tests are then ignored and counted once); an error naming the
+/// variable and the path when it is set but not a folder (never a silent skip).
+///
+/// Tests anywhere else need no data folder: the shipped vehicles' APC tables are in
+/// `missions/vehicles/propellers/` ([`shipped_apc_table`]).
+pub fn recorded_data() -> Result<Option<PathBuf>, String> {
+    match sortie_planner::data::configured_data_dir() {
+        Err(e) => Err(e.to_string()),
+        Ok(Some(dir)) => Ok(Some(dir)),
+        Ok(None) => {
+            let dir = default_data_dir();
+            Ok(dir.is_dir().then_some(dir))
+        }
     }
 }
 
-/// Whether the APC table the rotor model is calibrated to is in the data folder; prints a
-/// `SKIP:` line when it is not.
-pub fn apc_available() -> bool {
-    data_dir("APC table").is_some_and(|d| {
-        let ok = d.join("apc_propellers/PER3_5x37E-3.dat").is_file();
-        if !ok {
-            eprintln!("SKIP: APC table not found under {}", d.display());
-        }
-        ok
-    })
+/// A shipped APC table, e.g. `shipped_apc_table("PER3_5x37E-3.dat")`, by absolute path
+/// (for vehicle files a test writes elsewhere).
+pub fn shipped_apc_table(name: &str) -> PathBuf {
+    root().join("missions/vehicles/propellers").join(name)
 }
 
 /// Runs `sortie` with `args` from the repository root.

@@ -1,7 +1,7 @@
 //! The feasibility pipeline against closed forms and independent computations.
 //!
 //! Vehicles come from `missions/vehicles/`; the rotor model is calibrated from the APC
-//! table in `$SORTIE_DATA_DIR` (tests print SKIP and pass when it is absent).
+//! table shipped beside them (`missions/vehicles/propellers/`), so no data folder is needed.
 
 use std::path::{Path, PathBuf};
 
@@ -9,7 +9,7 @@ use approx::assert_relative_eq;
 use sortie_planner::check::{evaluate, evaluate_with, CheckOptions};
 use sortie_planner::flatness::GRAVITY_M_S2;
 use sortie_planner::mission::Mission;
-use sortie_planner::vehicle::{FlightVehicle, LoadError};
+use sortie_planner::vehicle::FlightVehicle;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -19,16 +19,9 @@ fn vehicle_path(name: &str) -> PathBuf {
     repo().join("missions/vehicles").join(name)
 }
 
-/// Loads the vehicle, or None (SKIP) when the APC table is not available.
-fn vehicle(name: &str) -> Option<FlightVehicle> {
-    match FlightVehicle::load(&vehicle_path(name)) {
-        Ok(v) => Some(v),
-        Err(LoadError::Param { error, .. }) if error.field == "propeller.apc_table" => {
-            println!("SKIP: {}", error.reason);
-            None
-        }
-        Err(e) => panic!("{e}"),
-    }
+/// Loads the shipped vehicle (its APC table is shipped beside it).
+fn vehicle(name: &str) -> FlightVehicle {
+    FlightVehicle::load(&vehicle_path(name)).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// A mission written to a temp dir, pointing at the shipped vehicle by absolute path.
@@ -45,9 +38,7 @@ fn mission(dir: &Path, body: &str) -> Mission {
 
 #[test]
 fn hover_thrust_rotor_speed_and_flight_time() {
-    let Some(v) = vehicle("quad-4s2p.toml") else {
-        return;
-    };
+    let v = vehicle("quad-4s2p.toml");
     let dir = tempfile::tempdir().unwrap();
     let m = mission(
         dir.path(),
@@ -118,9 +109,7 @@ fn hover_thrust_rotor_speed_and_flight_time() {
 
 #[test]
 fn a_mission_longer_than_the_pack_is_infeasible() {
-    let Some(v) = vehicle("quad-4s2p.toml") else {
-        return;
-    };
+    let v = vehicle("quad-4s2p.toml");
     let dir = tempfile::tempdir().unwrap();
     // 40 min hover: twice what a 4000 mAh pack gives at ≈ 10 A.
     let m = mission(
@@ -139,9 +128,7 @@ fn a_mission_longer_than_the_pack_is_infeasible() {
 
 #[test]
 fn tight_turns_at_speed_with_a_low_tilt_limit_flag_tilt() {
-    let Some(v) = vehicle("quad-4s2p.toml") else {
-        return;
-    };
+    let v = vehicle("quad-4s2p.toml");
     let dir = tempfile::tempdir().unwrap();
     let body = "waypoints = [[0.0, 0.0, 10.0], [20.0, 0.0, 10.0], [30.0, 10.0, 10.0], [20.0, 20.0, 10.0], [0.0, 20.0, 10.0]]\n\
                 cruise_speed_mps = 10.0\n[constraints]\nmax_tilt_deg = 10.0\n";
@@ -161,9 +148,7 @@ fn tight_turns_at_speed_with_a_low_tilt_limit_flag_tilt() {
 
 #[test]
 fn tilt_is_bounded_by_the_acceleration_without_drag() {
-    let Some(v) = vehicle("quad-4s2p.toml") else {
-        return;
-    };
+    let v = vehicle("quad-4s2p.toml");
     // No drag: tan θ = a/g with a = |a| of the trajectory at every sample.
     let mut v = v;
     v.airframe.drag = sortie_planner::flatness::DragModel::None;
@@ -179,9 +164,7 @@ fn tilt_is_bounded_by_the_acceleration_without_drag() {
 
 #[test]
 fn endurance_on_a_short_lap_counts_laps() {
-    let Some(v) = vehicle("quad-4s2p.toml") else {
-        return;
-    };
+    let v = vehicle("quad-4s2p.toml");
     let dir = tempfile::tempdir().unwrap();
     let body = "waypoints = [[0.0, 0.0, 10.0], [30.0, 0.0, 10.0], [30.0, 30.0, 10.0], [0.0, 30.0, 10.0], [0.0, 0.0, 10.0]]\n";
     let m = mission(dir.path(), body);
@@ -199,9 +182,7 @@ fn endurance_on_a_short_lap_counts_laps() {
 
 #[test]
 fn evaluation_is_deterministic() {
-    let Some(v) = vehicle("quad-4s2p.toml") else {
-        return;
-    };
+    let v = vehicle("quad-4s2p.toml");
     let m = Mission::load(&repo().join("missions/figure8.toml")).unwrap();
     let a = evaluate(&m, &v).unwrap();
     let b = evaluate(&m, &v).unwrap();
@@ -212,9 +193,7 @@ fn evaluation_is_deterministic() {
 
 #[test]
 fn climb_costs_more_power_than_descent() {
-    let Some(v) = vehicle("quad-4s2p.toml") else {
-        return;
-    };
+    let v = vehicle("quad-4s2p.toml");
     // V_⊥ > 0 in climb (air enters the disk from above): more induced power than hover.
     let dir = tempfile::tempdir().unwrap();
     let m = mission(
@@ -237,9 +216,7 @@ fn climb_costs_more_power_than_descent() {
 
 #[test]
 fn every_shipped_mission_loads_and_evaluates_without_nan() {
-    let Some(v) = vehicle("quad-4s2p.toml") else {
-        return;
-    };
+    let v = vehicle("quad-4s2p.toml");
     let dir = repo().join("missions");
     let mut n = 0;
     for e in std::fs::read_dir(&dir).unwrap() {
@@ -271,9 +248,7 @@ fn every_shipped_mission_loads_and_evaluates_without_nan() {
 
 #[test]
 fn vehicle_calibration_error_is_kept_and_small() {
-    let Some(v) = vehicle("neurobem-quad.toml") else {
-        return;
-    };
+    let v = vehicle("neurobem-quad.toml");
     let c = &v.calibration;
     assert!(c.max_abs_rel_power_err.unwrap() < 0.03);
     assert!(c.n_points >= 20);

@@ -5,30 +5,24 @@
 //! and the whole result the same on one thread and on two.
 //!
 //! Vehicles come from `missions/vehicles/`; the rotor model is calibrated from the APC
-//! table in `$SORTIE_DATA_DIR` (tests print SKIP and pass when it is absent).
+//! table shipped beside them (`missions/vehicles/propellers/`), so no data folder is needed.
 
 use std::path::PathBuf;
 
 use sortie_energy::{run, RotorInputs, RunOptions, Trace};
 use sortie_planner::check::{evaluate, CheckResult};
 use sortie_planner::mission::Mission;
-use sortie_planner::vehicle::{FlightVehicle, LoadError};
+use sortie_planner::vehicle::FlightVehicle;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-/// The shipped mission and its vehicle, or None (SKIP) when the APC table is absent.
-fn load(name: &str) -> Option<(Mission, FlightVehicle)> {
+/// The shipped mission and its vehicle (whose APC table is shipped beside it).
+fn load(name: &str) -> (Mission, FlightVehicle) {
     let m = Mission::load(&repo().join("missions").join(name)).unwrap_or_else(|e| panic!("{e}"));
-    match FlightVehicle::load(&m.vehicle_path) {
-        Ok(v) => Some((m, v)),
-        Err(LoadError::Param { error, .. }) if error.field == "propeller.apc_table" => {
-            println!("SKIP: {}", error.reason);
-            None
-        }
-        Err(e) => panic!("{e}"),
-    }
+    let v = FlightVehicle::load(&m.vehicle_path).unwrap_or_else(|e| panic!("{e}"));
+    (m, v)
 }
 
 fn on_threads(t: usize, m: &Mission, v: &FlightVehicle) -> CheckResult {
@@ -43,9 +37,7 @@ fn on_threads(t: usize, m: &Mission, v: &FlightVehicle) -> CheckResult {
 fn the_fed_run_is_one_plain_run_with_the_step_by_step_trace() {
     // Over 2 048 samples (several chunks) each; delivery-far crosses the cut-off.
     for name in ["survey.toml", "delivery-far.toml", "hover-5min.toml"] {
-        let Some((m, v)) = load(name) else {
-            return;
-        };
+        let (m, v) = load(name);
         let one = on_threads(1, &m, &v);
         let two = on_threads(2, &m, &v);
         assert_eq!(format!("{one:?}"), format!("{two:?}"), "{name}");

@@ -1,5 +1,5 @@
-//! Tests of the NeuroBEM log reader: synthetic fixtures, broken variants, and (when the
-//! data folder is present) the six real segments.
+//! Tests of the NeuroBEM log reader: synthetic fixtures and broken variants. The six
+//! real segments are read by `tests/recorded/neurobem.rs` (root package).
 
 use std::path::{Path, PathBuf};
 
@@ -10,17 +10,6 @@ fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/fixtures")
         .join(name)
-}
-
-fn neurobem_dir() -> Option<PathBuf> {
-    let repo_root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let dir = sortie_planner::data::data_dir(&repo_root).join("neurobem_segments");
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        println!("SKIP: SORTIE_DATA_DIR not found ({})", dir.display());
-        None
-    }
 }
 
 fn check_small(log: &NeuroBemLog) {
@@ -133,59 +122,4 @@ fn bad_values_are_refused_with_line_and_column() {
     // Trailing blank lines and CRLF are fine.
     let crlf = text.replace('\n', "\r\n") + "\r\n\r\n";
     check_small(&NeuroBemLog::parse(&crlf, "x.csv").expect("crlf"));
-}
-
-const SEGMENTS: [(&str, usize); 6] = [
-    ("merged_2021-02-18-17-03-20_seg_2_bemnn.csv", 14306),
-    ("merged_2021-02-18-17-19-08_seg_2_bemnn.csv", 12724),
-    ("merged_2021-02-18-17-26-00_seg_1_bemnn.csv", 10452),
-    ("merged_2021-02-23-10-48-03_seg_2_bemnn.csv", 11749),
-    ("merged_2021-02-23-11-41-38_seg_3_bemnn.csv", 11431),
-    ("merged_2021-02-23-17-27-24_seg_2_bemnn.csv", 9400),
-];
-
-#[test]
-fn real_segments_load() {
-    let Some(dir) = neurobem_dir() else { return };
-    for (name, rows) in SEGMENTS {
-        let log = NeuroBemLog::read(dir.join(name)).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(log.len(), rows, "{name}");
-        assert_relative_eq!(log.dt, 0.0025, max_relative = 1e-6);
-        assert_eq!(log.extra_names.len(), 12, "{name}");
-        assert!(log.extra_column("pred force z").is_some());
-        assert!(log.vbat_v.iter().all(|&v| v > 13.0 && v < 17.0), "{name}");
-        // Unit quaternions (as logged, not renormalised: up to 5.5e-3 off).
-        let mut worst: f64 = 0.0;
-        for q in &log.quat {
-            let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
-            worst = worst.max((n - 1.0).abs());
-        }
-        println!("{name}: max ||q| - 1| = {worst:.2e}");
-        assert!(worst < 1e-2, "{name}: max ||q| - 1| = {worst}");
-    }
-}
-
-#[test]
-fn real_lemniscate() {
-    let Some(dir) = neurobem_dir() else { return };
-    let path = dir.join("merged_2021-02-23-10-48-03_seg_2_bemnn.csv");
-    let start = std::time::Instant::now();
-    let log = NeuroBemLog::read(&path).unwrap_or_else(|e| panic!("{e}"));
-    println!("read {} rows in {:?}", log.len(), start.elapsed());
-    assert_eq!(log.len(), 11_749);
-    assert_relative_eq!(log.dt, 0.0025, max_relative = 1e-6);
-    assert_relative_eq!(log.duration_s(), 11_748.0 * 0.0025, max_relative = 1e-6);
-    let vmean = log.vbat_v.iter().sum::<f64>() / log.len() as f64;
-    assert!((vmean - 16.0).abs() < 0.3, "mean vbat {vmean}");
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for m in &log.mot_rad_s {
-        for &w in m {
-            lo = lo.min(w);
-            hi = hi.max(w);
-        }
-    }
-    assert!(lo > 950.0 && hi < 1300.0, "motor speeds {lo}..{hi} rad/s");
-    // Hover-ish specific force: mean body z ≈ g or more.
-    let az = log.acc_body.iter().map(|a| a[2]).sum::<f64>() / log.len() as f64;
-    assert!(az > 9.0 && az < 12.0, "{az}");
 }

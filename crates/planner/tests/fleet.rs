@@ -11,22 +11,7 @@ use sortie_planner::fleet::{
     Study, StudyHeader, Workload,
 };
 
-/// Whether the APC table the mission evaluator calibrates its rotors to is available
-/// (`SORTIE_DATA_DIR`, default `../shared/data`); prints SKIP when it is not.
-fn data_available() -> bool {
-    let dir = match std::env::var_os("SORTIE_DATA_DIR") {
-        Some(d) => PathBuf::from(d),
-        None => Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../..")
-            .join("../shared/data"),
-    };
-    let ok = dir.join("apc_propellers/PER3_5x37E-3.dat").is_file();
-    if !ok {
-        println!("SKIP: APC table not found under {}", dir.display());
-    }
-    ok
-}
-
+/// The shipped vehicle; its APC table is shipped beside it (no data folder needed).
 fn vehicle() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../missions/vehicles/quad-4s2p.toml")
 }
@@ -435,10 +420,6 @@ fn sampled_wind_is_the_mission_wind_and_a_headwind_costs_charge() {
     use sortie_planner::check::{self, CheckOptions};
     use sortie_planner::mission::Mission;
     use sortie_planner::vehicle::FlightVehicle;
-
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     east_leg(tmp.path(), "calm.toml", "");
     // 6 m/s from the east (90°), the north (0°) and the south (180°); calm; 15 m/s from
@@ -497,10 +478,6 @@ fn a_mission_sample_equals_a_fresh_check_of_the_modified_mission() {
     use sortie_planner::check::{self, CheckOptions};
     use sortie_planner::mission::Mission;
     use sortie_planner::vehicle::FlightVehicle;
-
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let leg = east_leg(tmp.path(), "leg.toml", "payload_mass_kg = 0.1");
     let study = mission_study(
@@ -535,9 +512,6 @@ fn a_mission_sample_equals_a_fresh_check_of_the_modified_mission() {
 
 #[test]
 fn mission_endurance_scales_with_capacity_for_the_constant_voltage_baseline() {
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     east_leg(tmp.path(), "leg.toml", "[constraints]\nsoc_reserve = 0.2");
     let study = mission_study(
@@ -567,9 +541,6 @@ fn mission_endurance_scales_with_capacity_for_the_constant_voltage_baseline() {
 
 #[test]
 fn mission_rows_do_not_depend_on_threads_or_shards() {
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     east_leg(tmp.path(), "a.toml", "");
     east_leg(tmp.path(), "b.toml", "payload_mass_kg = 0.2");
@@ -665,9 +636,6 @@ fn bad_mission_studies_name_the_field() {
 /// and the optimized flight uses less charge than the nominal one.
 #[test]
 fn an_optimize_sample_flies_what_the_nominal_plan_cannot() {
-    if !data_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let far = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../missions/delivery-far.toml");
     let far = far.display().to_string();

@@ -1,6 +1,6 @@
 //! The Matrice 100 log reader: fixtures (plain, gzip, broken variants), the ENU
-//! conversion against a hand computation, the gap-aware resampler, and every stored
-//! recording (skipped with a `SKIP:` line when the data folder is missing).
+//! conversion against a hand computation, the gap-aware resampler. Every stored
+//! recording is read by `tests/recorded/m100.rs` (root package).
 
 use sortie_planner::data::m100::{
     enu_from_geodetic, M100Log, CURRENT_OFFSET_A, WGS84_A_M, WGS84_F,
@@ -10,13 +10,6 @@ use std::path::PathBuf;
 
 fn fixture() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/m100_small.csv")
-}
-
-fn data_dir() -> PathBuf {
-    match std::env::var_os("SORTIE_DATA_DIR") {
-        Some(d) if !d.is_empty() => PathBuf::from(d),
-        _ => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
-    }
 }
 
 fn broken(edit: impl Fn(&mut Vec<String>)) -> String {
@@ -160,68 +153,4 @@ fn resampling_never_bridges_a_gap() {
     // A larger threshold bridges it.
     assert_eq!(log.resample(0.1, 2.0).expect("resample").len(), 1);
     assert!(log.resample(0.0, 1.0).is_err());
-}
-
-#[test]
-fn every_stored_recording_parses() {
-    let dir = data_dir().join("m100_delivery_energy");
-    if !dir.exists() {
-        println!("SKIP: {} not found (set SORTIE_DATA_DIR)", dir.display());
-        return;
-    }
-    let list = |sub: &str| -> Vec<PathBuf> {
-        let mut v: Vec<PathBuf> = std::fs::read_dir(dir.join(sub))
-            .map(|d| d.filter_map(|e| e.ok()).map(|e| e.path()).collect())
-            .unwrap_or_default();
-        v.sort();
-        v
-    };
-    let plain = list("flights_csv");
-    let gz = list("flights_gz");
-    assert_eq!(plain.len(), 21);
-    assert_eq!(gz.len(), 209);
-    for p in &gz {
-        let log = M100Log::read(p).unwrap_or_else(|e| panic!("{e}"));
-        assert!(log.len() > 300, "{}", p.display());
-        assert!(log.pos_enu_m.iter().flatten().all(|x| x.is_finite()));
-        assert!(log.pos_enu_m.iter().all(|p| p[0].hypot(p[1]) < 3000.0));
-    }
-    for p in &plain {
-        let a = M100Log::read(p).unwrap_or_else(|e| panic!("{e}"));
-        let name = format!(
-            "{}.gz",
-            p.file_name().and_then(|n| n.to_str()).unwrap_or("")
-        );
-        let b = M100Log::read(dir.join("flights_gz").join(name)).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(a.t_s, b.t_s);
-        assert_eq!(a.voltage_v, b.voltage_v);
-    }
-}
-
-#[test]
-fn body_velocity_rotated_to_world_matches_the_position_track() {
-    // The frame claim: v_world = R(q)·v_body (all three components) agrees with
-    // d(position)/dt. Flight 88 (8 m/s, 100 m).
-    let path = data_dir().join("m100_delivery_energy/flights_csv/88.csv");
-    if !path.exists() {
-        println!("SKIP: {} not found (set SORTIE_DATA_DIR)", path.display());
-        return;
-    }
-    let log = M100Log::read(&path).expect("read");
-    let mut se = [0.0; 3];
-    let mut n = 0.0;
-    for k in 2..log.len() - 2 {
-        let dt = log.t_s[k + 2] - log.t_s[k - 2];
-        if dt > 1.0 {
-            continue;
-        }
-        for (c, s) in se.iter_mut().enumerate() {
-            let d = (log.pos_enu_m[k + 2][c] - log.pos_enu_m[k - 2][c]) / dt;
-            *s += (d - log.vel_world_m_s[k][c]).powi(2);
-        }
-        n += 1.0;
-    }
-    let rms = se.map(|s| (s / n).sqrt());
-    println!("flight 88: RMS(d(pos)/dt − R·v_body) E/N/U = {rms:?} m/s");
-    assert!(rms.iter().all(|&r| r < 0.4), "{rms:?}");
 }

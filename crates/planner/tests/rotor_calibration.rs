@@ -1,15 +1,9 @@
 //! Calibration of the rotor model to the APC 5x3.7E static table
-//! (`apc_propellers/PER3_5x37E-3.dat`, computed by APC at ρ = 1.225 kg/m³).
+//! (`PER3_5x37E-3.dat`, computed by APC at ρ = 1.225 kg/m³), the copy shipped in
+//! `missions/vehicles/propellers/`.
 
 use sortie_planner::rotor::{RotorModel, StaticPoint};
 use std::path::PathBuf;
-
-fn data_dir() -> PathBuf {
-    match std::env::var_os("SORTIE_DATA_DIR") {
-        Some(d) => PathBuf::from(d),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
-    }
-}
 
 /// Tiny ad-hoc parser of the V = 0 rows of an APC PER3 table: after each
 /// "PROP RPM = N" line, the first row whose tokens are all numeric is V = 0.
@@ -38,15 +32,12 @@ fn parse_static(text: &str) -> Vec<StaticPoint> {
     out
 }
 
-fn load() -> Option<Vec<StaticPoint>> {
-    let path = data_dir().join("apc_propellers/PER3_5x37E-3.dat");
-    match std::fs::read_to_string(&path) {
-        Ok(t) => Some(parse_static(&t)),
-        Err(_) => {
-            println!("SKIP: {} not found (set SORTIE_DATA_DIR)", path.display());
-            None
-        }
-    }
+/// The static points of the shipped table, read by the ad-hoc parser above.
+fn load() -> Vec<StaticPoint> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../missions/vehicles/propellers/PER3_5x37E-3.dat");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    parse_static(&text)
 }
 
 fn print_report(report: &sortie_planner::rotor::CalibrationReport) {
@@ -87,7 +78,7 @@ fn print_report(report: &sortie_planner::rotor::CalibrationReport) {
 
 #[test]
 fn apc_5x37e_static_power_within_3_percent() {
-    let Some(points) = load() else { return };
+    let points = load();
     assert_eq!(
         points.len(),
         35,
@@ -135,7 +126,7 @@ fn apc_5x37e_static_power_within_3_percent() {
 
 #[test]
 fn apc_5x37e_hover_to_cruise_range() {
-    let Some(points) = load() else { return };
+    let points = load();
     // Hover to ≈ 6× hover thrust per rotor, the range NeuroBEM's flights use.
     let (_, report) =
         RotorModel::calibrate(&points, 5.0 * 0.0254, 1.225, [1.5, 12.0]).expect("fit");
@@ -145,7 +136,7 @@ fn apc_5x37e_hover_to_cruise_range() {
 
 #[test]
 fn too_few_points_is_an_error() {
-    let Some(points) = load() else { return };
+    let points = load();
     let r = RotorModel::calibrate(&points, 5.0 * 0.0254, 1.225, [100.0, 200.0]);
     assert!(r.is_err());
 }

@@ -3,13 +3,12 @@
 //! - Synthetic self-consistency: a log generated forward from a known trajectory through
 //!   flatness, the aero moment, the mixer and the rotor law is validated back → zero
 //!   error (chain wiring, frames, quaternion order, gravity sign, spins).
-//! - The six stored NeuroBEM segments (skipped with a `SKIP:` line when the data folder
-//!   is missing) through the vehicle file `missions/vehicles/neurobem-quad.toml` as
-//!   `sortie validate` uses it ([`ValidationModel::from_vehicle`]); its coefficients were
-//!   fitted on the FIRST HALF of every segment (`Split::FirstFraction { train_fraction:
-//!   0.5 }`, `examples/validate_neurobem.rs`); checked here on the held-out SECOND HALF.
+//! - The six stored NeuroBEM segments through the vehicle file
+//!   `missions/vehicles/neurobem-quad.toml` (its coefficients fitted on the FIRST HALF of
+//!   every segment, `examples/validate_neurobem.rs`), checked on the held-out SECOND
+//!   HALF: `tests/recorded/neurobem.rs` (root package), which needs the data folder.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use sortie_planner::data::neurobem::NeuroBemLog;
 use sortie_planner::flatness::{flat_to_state, v3, DragModel, FlatState, GRAVITY_M_S2};
@@ -19,7 +18,6 @@ use sortie_planner::validate::neurobem::{
     fit, frame_check, metrics_rows, validate_log, AeroMoment, FitOptions, InflowThrust,
     MomentTerms, Split, ValidationModel,
 };
-use sortie_planner::vehicle::FlightVehicle;
 
 // ---- Coefficients of the synthetic truth (the first pooled fit; any values would do). ----
 const DIAMETER_M: f64 = 0.127;
@@ -35,32 +33,6 @@ const AERO_K: [[f64; 3]; 3] = [
     [-0.00082, 0.00497, -0.00129],
 ];
 const AERO_TAU0_NM: [f64; 3] = [0.00479, -0.00423, 0.00415];
-
-/// Held-out (second half) rotor_speed_rmse_rel reached per segment by the vehicle file,
-/// fitted on the first halves (release run of `examples/validate_neurobem.rs`), rounded
-/// up: a regression bound for the physical chain alone. It meets the 5 % on three
-/// of six; with the vehicle file's learned speed residual all six meet it
-/// (`tests/speed_residual.rs`; README, "Validation against real flights").
-const SEGMENTS: [(&str, f64); 6] = [
-    ("2021-02-18-17-03-20_seg_2", 0.045), // Figure-8_1: 4.0 %
-    ("2021-02-18-17-19-08_seg_2", 0.057), // Race track_1: 5.35 %
-    ("2021-02-18-17-26-00_seg_1", 0.065), // Race track_2: 6.1 %
-    ("2021-02-23-10-48-03_seg_2", 0.020), // Figure-8_2: 1.5 %
-    ("2021-02-23-11-41-38_seg_3", 0.040), // Melon_1: 3.35 %
-    ("2021-02-23-17-27-24_seg_2", 0.069), // Figure-8_4: 6.6 %
-];
-
-fn vehicle_file_model() -> Option<ValidationModel> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let apc = sortie_planner::data::data_dir(&root).join("apc_propellers");
-    if !apc.is_dir() {
-        println!("SKIP: SORTIE_DATA_DIR not found ({})", apc.display());
-        return None;
-    }
-    let v = FlightVehicle::load(&root.join("missions/vehicles/neurobem-quad.toml"))
-        .expect("vehicle file");
-    Some(ValidationModel::from_vehicle(&v, RHO_KG_M3).expect("model"))
-}
 
 fn shipped_model() -> ValidationModel {
     let rotor = RotorModel::new(DIAMETER_M, CT0, 1.15, 0.01).expect("rotor");
@@ -84,17 +56,6 @@ fn shipped_model() -> ValidationModel {
         ..AeroMoment::NONE
     };
     m
-}
-
-fn neurobem_dir() -> Option<PathBuf> {
-    let repo_root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let dir = sortie_planner::data::data_dir(&repo_root).join("neurobem_segments");
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        println!("SKIP: SORTIE_DATA_DIR not found ({})", dir.display());
-        None
-    }
 }
 
 /// Flat state of a tilted, climbing, yawing circle (analytic derivatives).
@@ -377,35 +338,6 @@ fn gauss_newton_reaches_the_speed_least_squares_optimum() {
     // (No held-out comparison: this short circle does not excite the 39 coefficients
     // independently, and with the disturbance both fits extrapolate the collinear
     // combinations badly to the second half; the real segments are what is held out.)
-}
-
-#[test]
-fn real_segments_held_out_rotor_speed_error() {
-    let Some(dir) = neurobem_dir() else {
-        return;
-    };
-    let Some(model) = vehicle_file_model() else {
-        return;
-    };
-    // The vehicle file carries the physics: rectangular hubs, airspeed terms of the
-    // thrust law, aerodynamic moment, yaw ratio.
-    let [x, y] = model.rotor_xy_m();
-    assert!(y > 1.5 * x, "rectangular frame expected: {x} {y}");
-    assert!(model.rotor.inflow.ct_per_j < 0.0 && model.inflow == model.rotor.inflow);
-    assert!(!model.aero_moment.is_none());
-    for (seg, bound) in SEGMENTS {
-        let log = NeuroBemLog::read(dir.join(format!("merged_{seg}_bemnn.csv"))).expect("log");
-        let half = log.len() / 2;
-        // Held-out half only; every row (the chain is cheap, reading dominates).
-        let m = metrics_rows(&log, &model, half..log.len()).expect("validate");
-        println!(
-            "{seg}: held-out rotor_speed_rmse_rel {:.4} (bound {bound}), thrust_rmse_rel {:.4}, rows {}",
-            m.rotor_speed_rmse_rel, m.thrust_rmse_rel, m.rows
-        );
-        assert!(m.rotor_speed_rmse_rel <= bound, "{seg}: {m:?}");
-        assert!(m.thrust_rmse_rel < 0.10, "{seg}: {m:?}");
-        assert!(m.rotor_speed_rmse_rel.is_finite() && m.mean_measured_rad_s > 1000.0);
-    }
 }
 
 #[test]

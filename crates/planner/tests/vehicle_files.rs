@@ -92,11 +92,6 @@ fn bad_vehicle_files_are_refused_with_file_and_line_or_field() {
 /// non-finite one is refused naming `airframe.aero_moment`.
 #[test]
 fn aero_moment_keys_default_to_zero_and_are_validated() {
-    let apc = sortie_planner::data::data_dir(&vehicles().join("../..")).join("apc_propellers");
-    if !apc.is_dir() {
-        println!("SKIP: SORTIE_DATA_DIR not found ({})", apc.display());
-        return;
-    }
     for name in ["quad-4s2p.toml", "m100.toml"] {
         let v = FlightVehicle::load(&vehicles().join(name)).unwrap();
         assert_eq!(v.aero_moment, AeroMoment::NONE, "{name}");
@@ -110,11 +105,12 @@ fn aero_moment_keys_default_to_zero_and_are_validated() {
     let bad = text.replace("nm_per_n = [", "nm_per_n = [nan, ");
     let bad = bad.replacen("nm_per_n = [nan, -0.000061, ", "nm_per_n = [nan, ", 1);
     assert!(bad.contains("nm_per_n = [nan, "), "test edit did not apply");
-    let table = apc.join("PER3_5x37E-3.dat");
+    let table = vehicles().join("propellers/PER3_5x37E-3.dat");
     let bad = bad.replace(
-        "apc_table = \"PER3_5x37E-3.dat\"",
+        "apc_table = \"propellers/PER3_5x37E-3.dat\"",
         &format!("apc_table = {:?}", table.display().to_string()),
     );
+    assert!(bad.contains("apc_table = \"/"), "test edit did not apply");
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("v.toml");
     std::fs::write(&p, bad).unwrap();
