@@ -258,6 +258,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     exit_cleanly_on_signals();
     sortie_report::set_manifest_command(cli.command.name());
+    // A SORTIE_DATA_DIR that names no folder is refused whatever the command.
+    if let Err(e) = sortie_planner::data::configured_data_dir() {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     // Fleet studies and repeated evaluations reuse freed columns (no result changes).
     sortie_planner::memory::retain_freed_memory();
     let result = match cli.command {
