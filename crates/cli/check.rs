@@ -98,7 +98,7 @@ pub fn run_cmd(
             run: *s,
         },
     )?;
-    let title = format!("{} on {}", vehicle.vehicle.file.name, mission.name());
+    let title = format!("{} ({})", mission.name(), vehicle.vehicle.file.name);
     plots::battery(
         dir.path(),
         &title,
@@ -106,7 +106,10 @@ pub fn run_cmd(
             label: "",
             trace: &r.trace,
         }],
-        Some(r.limits.v_cutoff_v),
+        plots::Limits {
+            cutoff_v: Some(r.limits.v_cutoff_v),
+            soc_reserve: Some(r.limits.soc_reserve),
+        },
     )?;
     path_plots(dir.path(), &title, &r)?;
     let path = dir.commit()?;
@@ -254,7 +257,29 @@ fn path_plots(dir: &Path, title: &str, r: &CheckResult) -> Result<()> {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
             (a.min(v), b.max(v))
         });
-    let range = |f: PathFigure| {
+    // Each violation marked where it begins (first violating step; its row of the lap).
+    let marks: Vec<(String, usize)> = r
+        .violations()
+        .iter()
+        .filter_map(|v| {
+            let t = v.first_t_s.unwrap_or(v.t_s);
+            let k = r
+                .trace
+                .t_s
+                .partition_point(|&x| x < t - 1e-9)
+                .min(r.trace.len().checked_sub(1)?);
+            let row = r.trace.input_row.get(k).copied()?;
+            (row < n).then(|| {
+                let name = plots::constraint_name(v.constraint);
+                (format!("{name} from t = {t:.1} s"), row)
+            })
+        })
+        .collect();
+    let range = |mut f: PathFigure, xs: &[f64], ys: &[f64]| {
+        for (k, (label, row)) in marks.iter().enumerate() {
+            let c = plots::MARKS[k % plots::MARKS.len()];
+            f = f.mark(label.clone(), xs[*row], ys[*row], c);
+        }
         if hi > lo {
             f.value_range(lo, hi)
         } else {
@@ -263,23 +288,27 @@ fn path_plots(dir: &Path, title: &str, r: &CheckResult) -> Result<()> {
     };
     range(
         PathFigure::new(
-            format!("{title}: path from above"),
+            plots::title("Path from above", title),
             "x east [m]",
             "y north [m]",
             "battery current I_B [A]",
         )
-        .path(x, y, i_b.clone()),
+        .path(x.clone(), y.clone(), i_b.clone()),
+        &x,
+        &y,
     )
     .write(dir, "path_top")?;
     range(
         PathFigure::new(
-            format!("{title}: path from the side"),
+            plots::title("Path from the side", title),
             "horizontal distance flown [m]",
             "altitude z [m]",
             "battery current I_B [A]",
         )
         .equal_aspect(false)
-        .path(dist, z, i_b),
+        .path(dist.clone(), z.clone(), i_b),
+        &dist,
+        &z,
     )
     .write(dir, "path_side")?;
     Ok(())

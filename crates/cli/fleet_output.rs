@@ -5,8 +5,9 @@
 //! [`StudyHeader`], so a merge of shards — which replays the shards' rows in sample
 //! order into the same writer — produces the same bytes as the unsharded run.
 //!
-//! Memory: rows are written as they come; only the flight times and minimum voltages
-//! (16 bytes a sample, for the percentiles and the histogram) and a subsample of at most
+//! Memory: rows are written as they come; only the flight times, minimum voltages and
+//! missions (18 bytes a sample, for the percentiles and the per-mission histogram) and a
+//! subsample of at most
 //! [`SUBSAMPLE_MAX`] rows (for the rank correlations and the scatter plots) are kept.
 //!
 //! The planner yields the rows ([`sortie_planner::fleet::run`]); this module, in the CLI,
@@ -27,8 +28,9 @@ use sortie_planner::fleet::{
     FleetError, SampleOutcome, SampleRow, Shard, Sink, StudyHeader, Summary,
 };
 use sortie_report::{
-    format_f64, write_json, CdfFigure, HistogramFigure, OutputDir, ParquetColumn, ParquetType,
-    ParquetWriter, ReportError, Series, XyFigure, DEFAULT_ROW_GROUP_ROWS,
+    format_f64, write_json, CdfFigure, HistogramFigure, MarkerShape, OutputDir, ParquetColumn,
+    ParquetType, ParquetWriter, ReportError, Rgb, Series, XyFigure, DEFAULT_ROW_GROUP_ROWS,
+    PALETTE,
 };
 
 /// What can go wrong while writing or merging a study's results.
@@ -128,6 +130,13 @@ pub struct FleetWriter {
     sub_params: Vec<Vec<f64>>,
     sub_flight: Vec<f64>,
     sub_feasible: Vec<f64>,
+    /// Mission names in the order first met (sample order: the same for every shard
+    /// split), for the per-mission plots.
+    missions: Vec<String>,
+    /// Index into `missions` of each sample (parallel to `flight`).
+    flight_mission: Vec<u16>,
+    /// Index into `missions` of each subsampled row.
+    sub_mission: Vec<u16>,
 }
 
 impl std::fmt::Debug for FleetWriter {
@@ -218,6 +227,9 @@ impl FleetWriter {
             sub_params: vec![Vec::new(); n_params],
             sub_flight: Vec::new(),
             sub_feasible: Vec::new(),
+            missions: Vec::new(),
+            flight_mission: Vec::new(),
+            sub_mission: Vec::new(),
         })
     }
 
@@ -291,6 +303,8 @@ impl FleetWriter {
             self.feasible += u64::from(o.feasible);
             self.flight.push(o.flight_time_s);
             self.vmin.push(o.v_b_min_v);
+            let m = self.mission_index(&name);
+            self.flight_mission.push(m);
             count(&mut self.reasons, &why);
             if !o.feasible {
                 count(&mut self.failed, &fail);
@@ -308,6 +322,7 @@ impl FleetWriter {
                 }
                 self.sub_flight.push(o.flight_time_s);
                 self.sub_feasible.push(f64::from(u8::from(o.feasible)));
+                self.sub_mission.push(m);
             }
             mission.push(name.into_owned());
             reason.push(why.into_owned());
@@ -400,69 +415,152 @@ impl FleetWriter {
         Ok((path, summary))
     }
 
+    /// The index of mission `name` in `self.missions` (added when first met).
+    fn mission_index(&mut self, name: &str) -> u16 {
+        if let Some(k) = self.missions.iter().position(|m| m == name) {
+            return k as u16;
+        }
+        self.missions.push(name.to_string());
+        (self.missions.len() - 1) as u16
+    }
+
+    /// The values of `v` whose mission (parallel `of`) is mission `m`.
+    fn of_mission(v: &[f64], of: &[u16], m: usize) -> Vec<f64> {
+        v.iter()
+            .zip(of)
+            .filter(|(_, &k)| usize::from(k) == m)
+            .map(|(&x, _)| x)
+            .collect()
+    }
+
+    /// The missions in name order, with their indices (plots list them sorted).
+    fn missions_sorted(&self) -> Vec<(usize, &str)> {
+        let mut v: Vec<(usize, &str)> = self
+            .missions
+            .iter()
+            .enumerate()
+            .map(|(k, m)| (k, m.as_str()))
+            .collect();
+        v.sort_by(|a, b| a.1.cmp(b.1));
+        v
+    }
+
+    /// Flight-time histogram and CDF per mission; feasibility and flight time against
+    /// the three most influential parameters, one series per mission (feasible and
+    /// infeasible samples in two colours). When no parameter changes flight time or
+    /// feasibility (every Spearman ρ is 0), no parameter is named and the histogram
+    /// says so.
     fn plots(&self, influence: &[Influence]) -> Result<Vec<String>, OutputError> {
         let mut stems = Vec::new();
         if self.flight.is_empty() {
             return Ok(stems);
         }
         let dir = self.dir.path();
-        let title = &self.header.name;
-        HistogramFigure::new(
-            format!("{title}: flight time"),
-            "flight time [s]",
-            self.flight.clone(),
-        )
-        .write(dir, "flight_time_hist")?;
+        let title = |what: &str| format!("{what} — {}", self.header.name);
+        let missions = self.missions_sorted();
+        let ranked: Vec<&Influence> = influence
+            .iter()
+            .filter(|i| i.spearman_flight_time != 0.0 || i.spearman_feasible != 0.0)
+            .collect();
+        let mut hist =
+            HistogramFigure::grouped(title("Flight time per mission"), "flight time [s]");
+        for &(k, name) in &missions {
+            hist = hist.group(
+                name,
+                Self::of_mission(&self.flight, &self.flight_mission, k),
+            );
+        }
+        if ranked.is_empty() {
+            hist = hist.note(if influence.is_empty() {
+                "no sampled parameter varies: none is ranked"
+            } else {
+                "no sampled parameter changes flight time or feasibility (every Spearman ρ = 0)"
+            });
+        }
+        hist.write(dir, "flight_time_hist")?;
         stems.push("flight_time_hist".to_string());
-        let mut sorted = self.flight.clone();
-        sorted.sort_by(f64::total_cmp);
-        let m = sorted.len().min(SUBSAMPLE_MAX as usize);
-        let picked: Vec<f64> = if m < 2 {
-            sorted.clone()
-        } else {
-            (0..m)
-                .map(|j| sorted[j * (sorted.len() - 1) / (m - 1)])
-                .collect()
-        };
-        drop(sorted);
-        CdfFigure::new(format!("{title}: flight time CDF"), "flight time [s]")
-            .sample("samples", &picked)
-            .write(dir, "flight_time_cdf")?;
+        let mut cdf = CdfFigure::new(title("Flight time CDF per mission"), "flight time [s]");
+        for &(k, name) in &missions {
+            let mut sorted = Self::of_mission(&self.flight, &self.flight_mission, k);
+            sorted.sort_by(f64::total_cmp);
+            // At most SUBSAMPLE_MAX points in all, shared out by mission size.
+            let cap = (SUBSAMPLE_MAX as usize * sorted.len()).div_ceil(self.flight.len());
+            let m = sorted.len().min(cap.max(2));
+            let picked: Vec<f64> = if m < 2 || sorted.len() < 2 {
+                sorted.clone()
+            } else {
+                (0..m)
+                    .map(|j| sorted[j * (sorted.len() - 1) / (m - 1)])
+                    .collect()
+            };
+            cdf = cdf.sample(name, &picked);
+        }
+        cdf.write(dir, "flight_time_cdf")?;
         stems.push("flight_time_cdf".to_string());
-        for inf in influence.iter().take(3) {
+        const FEASIBLE: Rgb = Rgb(44, 160, 44);
+        const INFEASIBLE: Rgb = Rgb(214, 39, 40);
+        const SHAPES: [MarkerShape; 4] = [
+            MarkerShape::Circle,
+            MarkerShape::Triangle,
+            MarkerShape::Square,
+            MarkerShape::Cross,
+        ];
+        for inf in ranked.iter().take(3) {
             let Some(j) = self.params.iter().position(|p| p.name() == inf.parameter) else {
                 continue;
             };
             let p = self.params[j];
+            let readable = p.label().split(" [").next().unwrap_or(p.label());
             let xs = &self.sub_params[j];
-            let (centres, fractions) = binned_fraction(xs, &self.sub_feasible, 10);
             let stem = format!("feasibility_vs_{}", p.name());
-            XyFigure::new(
-                format!("{title}: feasibility against {}", p.name()),
+            let mut fig = XyFigure::new(
+                title(&format!("Feasible fraction against {readable}")),
                 p.label(),
                 "feasible fraction [-]",
             )
-            .series(Series::line(
-                "feasible fraction",
-                centres.clone(),
-                fractions.clone(),
-            ))
-            .series(Series::markers("bins", centres, fractions))
-            .y_range(0.0, 1.0)
-            .write(dir, &stem)?;
+            .y_range(0.0, 1.0);
+            for (n, &(k, name)) in missions.iter().enumerate() {
+                let x = Self::of_mission(xs, &self.sub_mission, k);
+                let f = Self::of_mission(&self.sub_feasible, &self.sub_mission, k);
+                let (centres, fractions) = binned_fraction(&x, &f, 10);
+                let c = PALETTE[n % PALETTE.len()];
+                fig = fig
+                    .series(Series::line(name, centres.clone(), fractions.clone()).color(c))
+                    .series(
+                        Series::markers("", centres, fractions)
+                            .color(c)
+                            .shape(SHAPES[n % SHAPES.len()]),
+                    );
+            }
+            fig.write(dir, &stem)?;
             stems.push(stem);
             let stem = format!("flight_time_vs_{}", p.name());
-            XyFigure::new(
-                format!("{title}: flight time against {}", p.name()),
+            let mut fig = XyFigure::new(
+                title(&format!("Flight time against {readable}")),
                 p.label(),
                 "flight time [s]",
-            )
-            .series(Series::markers(
-                "samples",
-                xs.clone(),
-                self.sub_flight.clone(),
-            ))
-            .write(dir, &stem)?;
+            );
+            for (n, &(k, name)) in missions.iter().enumerate() {
+                for (ok, what, c) in [(1.0, "feasible", FEASIBLE), (0.0, "infeasible", INFEASIBLE)]
+                {
+                    let (x, y): (Vec<f64>, Vec<f64>) = xs
+                        .iter()
+                        .zip(&self.sub_flight)
+                        .zip(self.sub_mission.iter().zip(&self.sub_feasible))
+                        .filter(|(_, (&mk, &f))| usize::from(mk) == k && f == ok)
+                        .map(|((&a, &b), _)| (a, b))
+                        .unzip();
+                    if x.is_empty() {
+                        continue;
+                    }
+                    fig = fig.series(
+                        Series::markers(format!("{name}, {what}"), x, y)
+                            .color(c)
+                            .shape(SHAPES[n % SHAPES.len()]),
+                    );
+                }
+            }
+            fig.write(dir, &stem)?;
             stems.push(stem);
         }
         Ok(stems)

@@ -13,7 +13,9 @@ use sortie_planner::profile::mission::{
     SweepPoint,
 };
 use sortie_planner::vehicle::FlightVehicle;
-use sortie_report::{write_json, OutputDir, RefLine, Series, Table, TimeSeriesFigure, XyFigure};
+use sortie_report::{
+    write_json, OutputDir, RefLine, Series, Table, TimeSeriesFigure, XyFigure, PALETTE,
+};
 
 use crate::plots;
 
@@ -218,7 +220,7 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
     write_json(dir.join("summary.json"), &summary)?;
     profile_table(&r.path, opt, mission.dt_s)?.write_csv(dir.join("profile.csv"))?;
     trajectory_table(&mission, opt)?.write_csv(dir.join("trajectory.csv"))?;
-    let title = format!("{} on {}", vehicle.vehicle.file.name, mission.name());
+    let title = format!("{} ({})", mission.name(), vehicle.vehicle.file.name);
     figures(dir.path(), &title, &r, opt)?;
     let path = dir.commit()?;
     print_summary(&summary);
@@ -314,32 +316,16 @@ fn yaw(mission: &Mission, st: &[sortie_planner::trajectory::State]) -> Vec<f64> 
 }
 
 /// Speed vs path length (optimized and baselines), battery current/voltage/SoC vs time,
-/// charge per SCP iteration.
+/// charge per SCP iteration. The optimized profile is drawn last, on top, in
+/// [`plots::MAIN`].
 fn figures(dir: &Path, title: &str, r: &OptimizeResult, opt: &Candidate) -> Result<()> {
     let g = r.path.grid();
     if !g.s_m.is_empty() {
         let mut fig = XyFigure::new(
-            format!("{title}: speed along the path"),
+            plots::title("Speed along the path", title),
             "path length s [m]",
             "speed [m/s]",
-        )
-        .series(Series::line(
-            "optimized (grid profile)",
-            g.s_m.clone(),
-            opt.profile.v_mps.clone(),
-        ));
-        if let Some((v, c)) = &r.best_constant {
-            fig = fig.series(Series::line(
-                format!("best constant cruise {v:.2} m/s"),
-                g.s_m.clone(),
-                c.profile.v_mps.clone(),
-            ));
-        }
-        if let Some(c) = &r.time_optimal {
-            fig = fig.series(
-                Series::line("time-optimal", g.s_m.clone(), c.profile.v_mps.clone()).dashed(),
-            );
-        }
+        );
         // The mission's own plan: speed vs distance flown.
         let smp = &r.default_allocation.samples;
         let mut d = Vec::with_capacity(smp.len());
@@ -357,7 +343,37 @@ fn figures(dir: &Path, title: &str, r: &OptimizeResult, opt: &Candidate) -> Resu
             sortie_report::decimate_min_max(&d, &smp.speed_mps, (0.0, x_hi.max(1e-9)), 2000)
                 .into_iter()
                 .unzip();
-        fig = fig.series(Series::line("default allocation (check)", dd, vv).dashed());
+        fig = fig.series(
+            Series::line("default allocation (check)", dd, vv)
+                .color(PALETTE[7])
+                .dashed(),
+        );
+        if let Some(c) = &r.time_optimal {
+            fig = fig.series(
+                Series::line("time-optimal", g.s_m.clone(), c.profile.v_mps.clone())
+                    .color(PALETTE[2])
+                    .dashed(),
+            );
+        }
+        if let Some((v, c)) = &r.best_constant {
+            fig = fig.series(
+                Series::line(
+                    format!("best constant cruise {v:.2} m/s"),
+                    g.s_m.clone(),
+                    c.profile.v_mps.clone(),
+                )
+                .color(PALETTE[1]),
+            );
+        }
+        fig = fig.series(
+            Series::line(
+                "optimized (grid profile)",
+                g.s_m.clone(),
+                opt.profile.v_mps.clone(),
+            )
+            .color(plots::MAIN)
+            .width(3),
+        );
         fig.write(dir, "speed_profile")?;
     }
     let mut runs = vec![plots::Run {
@@ -370,9 +386,17 @@ fn figures(dir: &Path, title: &str, r: &OptimizeResult, opt: &Candidate) -> Resu
             trace: &c.result.trace,
         });
     }
-    plots::battery(dir, title, &runs, Some(r.limits.v_cutoff_v))?;
+    plots::battery(
+        dir,
+        title,
+        &runs,
+        plots::Limits {
+            cutoff_v: Some(r.limits.v_cutoff_v),
+            soc_reserve: Some(r.limits.soc_reserve),
+        },
+    )?;
     let mut fig = TimeSeriesFigure::new(
-        format!("{title}: simulated charge per SCP iteration"),
+        plots::title("Simulated charge per SCP iteration", title),
         "SCP iteration",
         "charge [Ah]",
     );
@@ -387,21 +411,37 @@ fn figures(dir: &Path, title: &str, r: &OptimizeResult, opt: &Candidate) -> Resu
             .map(|l| (l.iteration as f64, l.charge_ah))
             .unzip();
         fig = fig
-            .series(Series::line("candidate, simulated", it.clone(), q))
-            .series(Series::line("candidate, convex model", it, qm).dashed())
+            .series(Series::line("candidate, convex model", it.clone(), qm).dashed())
+            .series(Series::line("candidate, simulated", it, q))
             .series(Series::markers("accepted", ia, qa));
     } else {
-        fig = fig.series(Series::markers(
-            "final (no SCP iterations)",
-            vec![0.0],
-            vec![opt.result.summary.charge_ah],
-        ));
+        // Nothing to draw against iterations: say why, and give the result.
+        let q = opt.result.summary.charge_ah;
+        let same = |b: f64| format!("{b:.4}") == format!("{q:.4}");
+        let label = match &r.best_constant {
+            Some((_, c)) if same(c.result.summary.charge_ah) => {
+                format!("optimized {q:.4} Ah (the starting profile) = best constant speed")
+            }
+            _ => format!("optimized {q:.4} Ah (the starting profile)"),
+        };
+        fig = fig
+            .x_range(0.0, 10.0)
+            .reference_line(RefLine::horizontal(q, label).color(plots::MAIN))
+            .note(format!(
+                "no iteration needed: {}\nthe starting profile is the result, {q:.4} Ah simulated",
+                r.status.name()
+            ));
     }
     if let Some((_, c)) = &r.best_constant {
-        fig = fig.reference_line(RefLine::horizontal(
-            c.result.summary.charge_ah,
-            "best constant speed",
-        ));
+        let q = c.result.summary.charge_ah;
+        let merged =
+            r.log.is_empty() && format!("{q:.4}") == format!("{:.4}", opt.result.summary.charge_ah);
+        if !merged {
+            fig = fig.reference_line(RefLine::horizontal(
+                q,
+                format!("best constant speed {q:.4} Ah"),
+            ));
+        }
     }
     fig.write(dir, "scp_charge")?;
     Ok(())

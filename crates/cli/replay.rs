@@ -11,7 +11,9 @@ use sortie_planner::data::apc::PropTable;
 use sortie_planner::data::neurobem::NeuroBemLog;
 use sortie_planner::replay::inputs_from_log;
 use sortie_planner::vehicle::{parse_toml, Vehicle};
-use sortie_report::{write_json, OutputDir, RefLine, Series, TimeSeriesFigure, XyFigure, PALETTE};
+use sortie_report::{
+    write_json, Legend, OutputDir, RefLine, Series, TimeSeriesFigure, XyFigure, PALETTE,
+};
 
 use crate::simulate::file_name;
 
@@ -190,7 +192,8 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
     let dir =
         OutputDir::create(a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let title = file_name(a.log);
-    figures(dir.path(), &title, (&rc, &rt), pt, &curve, li.rpm_range)?;
+    let subject = format!("{title} ({})", vehicle.file.name);
+    figures(dir.path(), &subject, (&rc, &rt), pt, &curve, li.rpm_range)?;
     let summary = Summary {
         command: "replay",
         log_file: a.log.display().to_string(),
@@ -254,32 +257,42 @@ fn figures(
     curve: &sortie_planner::data::apc::StaticCurve,
     rpm_range: (f64, f64),
 ) -> Result<()> {
-    let pct = |v: &[f64]| v.iter().map(|s| 100.0 * s).collect::<Vec<f64>>();
+    // Headroom above the current peaks: the legend sits there, over no curve (the SoC
+    // is low by then at the right).
+    let i_max = c
+        .i_eps
+        .iter()
+        .chain(&t.i_eps)
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(0.0_f64, f64::max);
     TimeSeriesFigure::new(
-        format!("EPS current and state of charge, {title}"),
+        format!("EPS current and state of charge — {title}"),
         "time [s]",
         "total EPS current [A]",
     )
+    .y_range(0.0, (1.45 * i_max).max(1.0))
+    .legend(Legend::UpperRight)
     .series(
         Series::line("current, constant battery", c.t_s.clone(), c.i_eps.clone()).color(PALETTE[0]),
     )
     .series(
         Series::line("current, Thévenin battery", t.t_s.clone(), t.i_eps.clone()).color(PALETTE[3]),
     )
-    .right_axis("state of charge [%]")
+    .right_axis("state of charge [-]")
     .right_series(
-        Series::line("SoC, Thévenin battery", t.t_s.clone(), pct(&t.soc)).color(PALETTE[2]),
+        Series::line("SoC, Thévenin battery", t.t_s.clone(), t.soc.clone()).color(PALETTE[2]),
     )
     .right_series(
-        Series::line("SoC, constant battery", c.t_s.clone(), pct(&c.soc))
+        Series::line("SoC, constant battery", c.t_s.clone(), c.soc.clone())
             .color(PALETTE[1])
             .dashed(),
     )
-    .right_range(0.0, 100.0)
+    .right_range(0.0, 1.0)
     .write(dir, "eps_current_soc")?;
 
     TimeSeriesFigure::new(
-        format!("Battery terminal voltage, {title}"),
+        format!("Battery terminal voltage — {title}"),
         "time [s]",
         "terminal voltage V_B [V]",
     )

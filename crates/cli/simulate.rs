@@ -55,15 +55,21 @@ pub fn run_cmd(
             run: summary,
         },
     )?;
-    let title = format!("{} on {}", vehicle.file.name, file_name(inputs_path));
+    let title = format!("{} ({})", file_name(inputs_path), vehicle.file.name);
     plots::battery(
         dir.path(),
         &title,
         &[plots::Run {
-            label: model.name(),
+            label: match model {
+                BatteryModel::Thevenin => "Thévenin battery",
+                BatteryModel::Constant => "constant battery",
+            },
             trace: &trace,
         }],
-        opts.v_cutoff_v,
+        plots::Limits {
+            cutoff_v: opts.v_cutoff_v,
+            soc_reserve: None,
+        },
     )?;
     let path = dir.commit()?;
     print_summary(&summary);

@@ -147,9 +147,10 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
 
     let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     let title = file_name(log_path);
+    let subject = format!("{title} ({})", fv.vehicle.file.name);
     // Predicted against measured rotor speed, every 8th row of each rotor (2 ms rows).
     let mut fig = XyFigure::new(
-        format!("Rotor speed, predicted against measured: {title}"),
+        format!("Rotor speed, predicted against measured — {subject}"),
         "measured rotor speed [rad/s]",
         "predicted rotor speed [rad/s]",
     )
@@ -167,7 +168,7 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode
     fig.write(dir.path(), "rotor_speed_scatter")?;
     let col = |x: &[[f64; 4]], i: usize| x.iter().map(|r| r[i]).collect::<Vec<f64>>();
     let mut time_fig = TimeSeriesFigure::new(
-        format!("Rotor 1 speed, measured and predicted: {title}"),
+        format!("Rotor 1 speed, measured and predicted — {subject}"),
         "time [s]",
         "rotor speed [rad/s]",
     )
@@ -278,17 +279,19 @@ struct M100Summary {
 
 fn m100(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode> {
     let data = sortie_planner::data::data_dir(&std::env::current_dir().unwrap_or_default());
-    let model = M100Model::load(vehicle_path, &data)?;
+    let fv = sortie_planner::m100::load_flight_vehicle(vehicle_path, &data)?;
+    let model = M100Model::from_flight_vehicle(&fv)?;
     let log = M100Log::read(log_path)?;
     let r = m100_replay(&log, &model).map_err(|e| anyhow!("{}: {e}", log_path.display()))?;
     let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     let title = file_name(log_path);
+    let subject = format!("{title} ({})", fv.vehicle.file.name);
     let t: Vec<f64> = r.series.iter().map(|s| s.t_s).collect();
     let get = |f: fn(&sortie_planner::m100::ReplaySample) -> f64| {
         r.series.iter().map(f).collect::<Vec<f64>>()
     };
     TimeSeriesFigure::new(
-        format!("Battery current, predicted and measured: {title}"),
+        format!("Battery current, predicted and measured — {subject}"),
         "time [s]",
         "battery current [A]",
     )
@@ -296,7 +299,7 @@ fn m100(log_path: &Path, vehicle_path: &Path, out: &Path) -> Result<ExitCode> {
     .series(Series::line("predicted", t.clone(), get(|s| s.i_pred_a)).color(PALETTE[3]))
     .write(dir.path(), "current")?;
     TimeSeriesFigure::new(
-        format!("Battery voltage, predicted and measured: {title}"),
+        format!("Battery voltage, predicted and measured — {subject}"),
         "time [s]",
         "battery voltage [V]",
     )

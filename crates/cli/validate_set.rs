@@ -178,7 +178,12 @@ fn points(
 /// The x value of a flight in an error plot.
 type XOf = fn(&FlightOutcome) -> Option<f64>;
 
-fn plots(dir: &Path, base: &[FlightOutcome], fitted: Option<&[FlightOutcome]>) -> Result<()> {
+fn plots(
+    dir: &Path,
+    vehicle: &str,
+    base: &[FlightOutcome],
+    fitted: Option<&[FlightOutcome]>,
+) -> Result<()> {
     let mut sets: Vec<(&str, &[FlightOutcome])> = vec![("vehicle file", base)];
     if let Some(f) = fitted {
         sets.push(("fitted", f));
@@ -196,7 +201,9 @@ fn plots(dir: &Path, base: &[FlightOutcome], fitted: Option<&[FlightOutcome]>) -
             .map(|p| (p.charge_meas_ah, p.charge_pred_ah))
     };
     let mut fig = XyFigure::new(
-        "Matrice 100 cruise flights: predicted against measured consumed charge",
+        format!(
+            "Matrice 100 cruise flights: predicted against measured consumed charge — {vehicle}"
+        ),
         "measured charge [Ah]",
         "predicted charge [Ah]",
     )
@@ -225,7 +232,7 @@ fn plots(dir: &Path, base: &[FlightOutcome], fitted: Option<&[FlightOutcome]>) -
     ];
     for (stem, xlabel, what, xf) in axes {
         let mut fig = XyFigure::new(
-            format!("Matrice 100 cruise flights: charge error against {what}"),
+            format!("Matrice 100 cruise flights: charge error against {what} — {vehicle}"),
             xlabel,
             "charge error, predicted − measured [%]",
         )
@@ -318,6 +325,7 @@ pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<E
     )?;
     plots(
         outdir.path(),
+        &fv.vehicle.file.name,
         &base,
         fitted.as_ref().map(|f| f.1.as_slice()),
     )?;

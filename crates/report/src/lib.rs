@@ -22,7 +22,7 @@ pub use crate::parquet::{ParquetColumn, ParquetType, ParquetWriter, DEFAULT_ROW_
 pub use error::{ReportError, Result};
 pub use out::OutputDir;
 pub use plot::{
-    decimate_min_max, empirical_cdf, histogram_bins, Bin, CdfFigure, HistogramFigure, Legend,
-    PathFigure, PlotFiles, RefLine, Rgb, Series, TimeSeriesFigure, XyFigure, PALETTE,
+    decimate_min_max, empirical_cdf, histogram_bins, Band, Bin, CdfFigure, HistogramFigure, Legend,
+    MarkerShape, PathFigure, PlotFiles, RefLine, Rgb, Series, TimeSeriesFigure, XyFigure, PALETTE,
 };
 pub use write::{format_f64, write_json, Column, Table};

@@ -81,6 +81,20 @@ enum Mark {
     Markers,
 }
 
+/// The shape of the markers of a [`Series::markers`] series.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum MarkerShape {
+    /// A filled circle (the default).
+    #[default]
+    Circle,
+    /// A filled upward triangle.
+    Triangle,
+    /// A filled square.
+    Square,
+    /// A diagonal cross.
+    Cross,
+}
+
 /// One data series: a label, x and y values, and how to draw them.
 ///
 /// `xs` and `ys` must have the same length (checked when the figure is written).
@@ -92,6 +106,8 @@ pub struct Series {
     color: Option<Rgb>,
     dashed: bool,
     mark: Mark,
+    width: Option<u32>,
+    shape: MarkerShape,
 }
 
 impl Series {
@@ -108,6 +124,8 @@ impl Series {
             color: None,
             dashed: false,
             mark: Mark::Line,
+            width: None,
+            shape: MarkerShape::Circle,
         }
     }
 
@@ -132,6 +150,19 @@ impl Series {
     /// Draws the line dashed (no effect on markers).
     pub fn dashed(mut self) -> Self {
         self.dashed = true;
+        self
+    }
+
+    /// Line width in pixels (default 2, or 1 for noisy data), e.g. 3 for the main
+    /// result among baselines. No effect on markers.
+    pub fn width(mut self, px: u32) -> Self {
+        self.width = Some(px.clamp(1, 8));
+        self
+    }
+
+    /// Marker shape (default [`MarkerShape::Circle`]; no effect on lines).
+    pub fn shape(mut self, shape: MarkerShape) -> Self {
+        self.shape = shape;
         self
     }
 
@@ -198,6 +229,36 @@ impl RefLine {
         self
     }
 }
+
+/// A shaded interval of x spanning the whole plot height, e.g. where a limit is
+/// violated. Bands with the same label share one legend entry.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Band {
+    lo: f64,
+    hi: f64,
+    label: String,
+    color: Option<Rgb>,
+}
+
+impl Band {
+    /// The interval `lo ≤ x ≤ hi` (the ends may come in either order).
+    pub fn x(lo: f64, hi: f64, label: impl Into<String>) -> Self {
+        Band {
+            lo: lo.min(hi),
+            hi: lo.max(hi),
+            label: label.into(),
+            color: None,
+        }
+    }
+
+    /// Fill colour (drawn translucent; default red).
+    pub fn color(mut self, color: Rgb) -> Self {
+        self.color = Some(color);
+        self
+    }
+}
+
+const BAND_RED: Rgb = Rgb(214, 39, 40);
 
 /// The two files written for one figure.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -542,8 +603,31 @@ struct Layer {
     color: RGBColor,
     dashed: bool,
     mark: Mark,
+    shape: MarkerShape,
     width: u32,
     runs: Vec<Vec<(f64, f64)>>,
+}
+
+impl Layer {
+    /// A layer that only reserves a legend entry (for sizing and placing the legend).
+    fn legend_only(label: &str) -> Self {
+        Layer {
+            label: label.to_string(),
+            color: BLACK,
+            dashed: false,
+            mark: Mark::Markers,
+            shape: MarkerShape::Circle,
+            width: 1,
+            runs: Vec::new(),
+        }
+    }
+}
+
+/// One histogram sample's bars, drawn side by side with the other groups' in each bin.
+struct BarGroup {
+    label: String,
+    color: Rgb,
+    bins: Vec<Bin>,
 }
 
 struct XySpec<'a> {
@@ -553,8 +637,9 @@ struct XySpec<'a> {
     left: &'a [Series],
     right: Option<(&'a str, &'a [Series])>,
     refs: &'a [RefLine],
-    bars: &'a [Bin],
-    bar_color: Rgb,
+    bands: &'a [Band],
+    note: Option<&'a str>,
+    bars: &'a [BarGroup],
     diagonal: bool,
     legend: Legend,
     x: (f64, f64),
@@ -852,10 +937,24 @@ fn draw_layers<'a, DB: DrawingBackend + 'a>(
         let empty: Vec<(f64, f64)> = Vec::new();
         let runs = if runs.is_empty() { vec![&empty] } else { runs };
         for run in runs {
+            let c = layer.color;
             let anno = match (layer.mark, layer.dashed) {
-                (Mark::Markers, _) => chart
-                    .draw_series(run.iter().map(|&p| Circle::new(p, 3, layer.color.filled())))
-                    .ds()?,
+                (Mark::Markers, _) => match layer.shape {
+                    MarkerShape::Circle => chart
+                        .draw_series(run.iter().map(|&p| Circle::new(p, 3, c.filled())))
+                        .ds()?,
+                    MarkerShape::Triangle => chart
+                        .draw_series(run.iter().map(|&p| TriangleMarker::new(p, 5, c.filled())))
+                        .ds()?,
+                    MarkerShape::Square => chart
+                        .draw_series(run.iter().map(|&p| {
+                            EmptyElement::at(p) + Rectangle::new([(-3, -3), (3, 3)], c.filled())
+                        }))
+                        .ds()?,
+                    MarkerShape::Cross => chart
+                        .draw_series(run.iter().map(|&p| Cross::new(p, 4, c.stroke_width(2))))
+                        .ds()?,
+                },
                 (Mark::Line, true) => chart
                     .draw_series(DashedLineSeries::new(run.iter().copied(), 9, 6, style))
                     .ds()?,
@@ -866,11 +965,28 @@ fn draw_layers<'a, DB: DrawingBackend + 'a>(
             if !labelled && !layer.label.is_empty() {
                 labelled = true;
                 anno.label(layer.label.clone());
-                let c = layer.color;
+                let shape = layer.shape;
                 match (layer.mark, layer.dashed) {
-                    (Mark::Markers, _) => {
-                        anno.legend(move |(x, y)| Circle::new((x + 12, y), 4, c.filled()));
-                    }
+                    (Mark::Markers, _) => match shape {
+                        MarkerShape::Circle => {
+                            anno.legend(move |(x, y)| Circle::new((x + 12, y), 4, c.filled()));
+                        }
+                        MarkerShape::Triangle => {
+                            anno.legend(move |(x, y)| {
+                                TriangleMarker::new((x + 12, y), 6, c.filled())
+                            });
+                        }
+                        MarkerShape::Square => {
+                            anno.legend(move |(x, y)| {
+                                Rectangle::new([(x + 8, y - 4), (x + 16, y + 4)], c.filled())
+                            });
+                        }
+                        MarkerShape::Cross => {
+                            anno.legend(move |(x, y)| {
+                                Cross::new((x + 12, y), 5, c.stroke_width(2))
+                            });
+                        }
+                    },
                     (Mark::Line, true) => {
                         anno.legend(move |(x, y)| {
                             EmptyElement::at((x, y))
@@ -965,6 +1081,80 @@ fn draw_refs<'a, DB: DrawingBackend + 'a>(
     Ok(())
 }
 
+/// Translucent vertical bands, under everything else; the first band of each label
+/// gets the legend entry.
+fn draw_bands<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart2d<'a, DB>,
+    bands: &[Band],
+    x: (f64, f64),
+    y: (f64, f64),
+) -> DResult {
+    let mut seen = HashSet::new();
+    for b in bands {
+        let (lo, hi) = (b.lo.max(x.0), b.hi.min(x.1));
+        if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+            continue;
+        }
+        let c = b.color.unwrap_or(BAND_RED).c();
+        let anno = chart
+            .draw_series([Rectangle::new([(lo, y.1), (hi, y.0)], c.mix(0.18).filled())])
+            .ds()?;
+        if !b.label.is_empty() && seen.insert(b.label.as_str()) {
+            anno.label(b.label.clone()).legend(move |(px, py)| {
+                Rectangle::new([(px + 2, py - 7), (px + 22, py + 7)], c.mix(0.3).filled())
+            });
+        }
+    }
+    Ok(())
+}
+
+/// A boxed note at the top centre of the plotting area (lines split at `\n`).
+fn draw_note<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart2d<'a, DB>,
+    note: &str,
+    x: (f64, f64),
+    y: (f64, f64),
+) -> DResult {
+    let lines: Vec<&str> = note.lines().collect();
+    let line_h = DESC_PX as i32 + 6;
+    let w = lines
+        .iter()
+        .map(|l| text_width(l, DESC_PX))
+        .max()
+        .unwrap_or(0) as i32;
+    let h = line_h * lines.len() as i32;
+    // Top centre, clear of the frame.
+    let (hw, hh) = (w / 2 + 14, h / 2 + 10);
+    let centre = ((x.0 + x.1) / 2.0, y.1);
+    let down = hh + 14;
+    let area = chart.plotting_area();
+    area.draw(
+        &(EmptyElement::at(centre)
+            + Rectangle::new([(-hw, down - hh), (hw, down + hh)], WHITE.filled())
+            + Rectangle::new(
+                [(-hw, down - hh), (hw, down + hh)],
+                RGBColor(120, 120, 120).stroke_width(1),
+            )),
+    )
+    .ds()?;
+    for (k, line) in lines.iter().enumerate() {
+        let dy = down - h / 2 + line_h * k as i32 + line_h / 2;
+        area.draw(
+            &(EmptyElement::at(centre)
+                + Text::new(
+                    line.to_string(),
+                    (0, dy),
+                    (FAMILY, DESC_PX)
+                        .into_font()
+                        .color(&BLACK)
+                        .pos(Pos::new(HPos::Center, VPos::Center)),
+                )),
+        )
+        .ds()?;
+    }
+    Ok(())
+}
+
 fn draw_mesh<'a, DB: DrawingBackend + 'a>(
     chart: &mut Chart2d<'a, DB>,
     x_label: &str,
@@ -1043,7 +1233,7 @@ impl XySpec<'_> {
             } else {
                 &s.ys
             };
-            let mut width = 2;
+            let mut width = s.width.unwrap_or(2);
             let runs = match s.mark {
                 Mark::Line => {
                     let runs: Vec<Vec<(f64, f64)>> = split_finite(&s.xs, ys_ref)
@@ -1062,8 +1252,9 @@ impl XySpec<'_> {
                         .sum();
                     if ink > 6.0 * pixels.0 as f64 {
                         // Noisy data (the line travels far more than the plot is
-                        // wide): 1 px lines, as in print, and no wide-line joins.
-                        width = 1;
+                        // wide): 1 px lines, as in print, and no wide-line joins
+                        // (one pixel less than asked for an emphasised series).
+                        width = s.width.map_or(1, |w| w.saturating_sub(1).max(1));
                         runs
                     } else {
                         runs.into_iter()
@@ -1088,6 +1279,7 @@ impl XySpec<'_> {
                 color,
                 dashed: s.dashed,
                 mark: s.mark,
+                shape: s.shape,
                 width,
                 runs,
             });
@@ -1100,6 +1292,7 @@ impl XySpec<'_> {
                 color: RGBColor(110, 110, 110),
                 dashed: true,
                 mark: Mark::Line,
+                shape: MarkerShape::Circle,
                 width: 2,
                 runs: if lo < hi {
                     vec![vec![(lo, lo), (hi, hi)]]
@@ -1119,20 +1312,70 @@ impl XySpec<'_> {
         pos: Option<SeriesLabelPosition>,
     ) -> DResult {
         let (x, y) = (self.x, self.y);
-        for b in self.bars {
-            let c = self.bar_color.c();
-            chart
-                .draw_series([
-                    Rectangle::new([(b.lo, 0.0), (b.hi, b.count as f64)], c.mix(0.7).filled()),
-                    Rectangle::new([(b.lo, 0.0), (b.hi, b.count as f64)], c.stroke_width(1)),
-                ])
-                .ds()?;
+        draw_bands(chart, self.bands, x, y)?;
+        let groups = self.bars.len().max(1) as f64;
+        for (g, group) in self.bars.iter().enumerate() {
+            let c = group.color.c();
+            let mut labelled = group.label.is_empty();
+            for b in &group.bins {
+                // Side by side within the bin, one slot per group.
+                let w = (b.hi - b.lo) / groups;
+                let (lo, hi) = (b.lo + w * g as f64, b.lo + w * (g + 1) as f64);
+                let top = b.count as f64;
+                let anno = chart
+                    .draw_series([
+                        Rectangle::new([(lo, 0.0), (hi, top)], c.mix(0.7).filled()),
+                        Rectangle::new([(lo, 0.0), (hi, top)], c.stroke_width(1)),
+                    ])
+                    .ds()?;
+                if !labelled {
+                    labelled = true;
+                    anno.label(group.label.clone()).legend(move |(px, py)| {
+                        Rectangle::new([(px + 4, py - 6), (px + 20, py + 6)], c.mix(0.7).filled())
+                    });
+                }
+            }
         }
         draw_refs(chart, refs, x, y, false)?;
         draw_layers(chart, layers)?;
         draw_refs(chart, refs, x, y, true)?;
+        if let Some(note) = self.note {
+            draw_note(chart, note, x, y)?;
+        }
         draw_frame(chart, x, y)?;
         draw_legend(chart, pos)
+    }
+
+    /// The layers that place the legend: the drawn ones, the bars (as vertical
+    /// strokes) and one legend-only entry per band label.
+    fn legend_layers(&self, layers: Vec<Layer>) -> Vec<Layer> {
+        let mut all = layers;
+        for group in self.bars {
+            all.push(Layer {
+                label: group.label.clone(),
+                color: BLACK,
+                dashed: false,
+                mark: Mark::Line,
+                shape: MarkerShape::Circle,
+                width: 1,
+                runs: group
+                    .bins
+                    .iter()
+                    .filter(|b| b.count > 0)
+                    .map(|b| {
+                        let mid = (b.lo + b.hi) / 2.0;
+                        vec![(mid, 0.0), (mid, b.count as f64)]
+                    })
+                    .collect(),
+            });
+        }
+        let mut seen = HashSet::new();
+        for b in self.bands {
+            if !b.label.is_empty() && seen.insert(b.label.as_str()) {
+                all.push(Layer::legend_only(&b.label));
+            }
+        }
+        all
     }
 
     fn ref_draws(&self) -> Vec<RefDraw> {
@@ -1187,7 +1430,8 @@ impl Render for XySpec<'_> {
         let pixels = chart.plotting_area().dim_in_pixel();
         let layers = self.layers(pixels);
         let refs = self.ref_draws();
-        let pos = legend_position(self.legend, &layers, x, y, pixels);
+        let placing = self.legend_layers(self.layers(pixels));
+        let pos = legend_position(self.legend, &placing, x, y, pixels);
         if let Some((label, _)) = self.right {
             // The secondary coordinate takes over the right label area, so the
             // primary mesh must be drawn after it is set up.
@@ -1238,6 +1482,8 @@ pub struct TimeSeriesFigure {
     right_label: Option<String>,
     right: Vec<Series>,
     refs: Vec<RefLine>,
+    bands: Vec<Band>,
+    note: Option<String>,
     legend: Legend,
     x_range: Option<(f64, f64)>,
     y_range: Option<(f64, f64)>,
@@ -1260,6 +1506,8 @@ impl TimeSeriesFigure {
             right_label: None,
             right: Vec::new(),
             refs: Vec::new(),
+            bands: Vec::new(),
+            note: None,
             legend: Legend::Auto,
             x_range: None,
             y_range: None,
@@ -1313,6 +1561,19 @@ impl TimeSeriesFigure {
         self
     }
 
+    /// Shades an interval of time (e.g. where a limit is violated).
+    pub fn band(mut self, b: Band) -> Self {
+        self.bands.push(b);
+        self
+    }
+
+    /// A boxed note at the top centre of the plot (e.g. why there is nothing to draw);
+    /// lines split at `\n`.
+    pub fn note(mut self, text: impl Into<String>) -> Self {
+        self.note = Some(text.into());
+        self
+    }
+
     /// Fixes the right y range (e.g. `0.0, 1.0` for a state of charge).
     pub fn right_range(mut self, min: f64, max: f64) -> Self {
         self.right_range = Some((min, max));
@@ -1354,8 +1615,9 @@ impl TimeSeriesFigure {
                 .as_deref()
                 .map(|l| (l, self.right.as_slice())),
             refs: &self.refs,
+            bands: &self.bands,
+            note: self.note.as_deref(),
             bars: &[],
-            bar_color: PALETTE[0],
             diagonal: false,
             legend: self.legend,
             x,
@@ -1385,6 +1647,7 @@ pub struct XyFigure {
     y_label: String,
     series: Vec<Series>,
     refs: Vec<RefLine>,
+    note: Option<String>,
     diagonal: bool,
     legend: Legend,
     x_range: Option<(f64, f64)>,
@@ -1405,6 +1668,7 @@ impl XyFigure {
             y_label: y_label.into(),
             series: Vec::new(),
             refs: Vec::new(),
+            note: None,
             diagonal: false,
             legend: Legend::Auto,
             x_range: None,
@@ -1416,6 +1680,13 @@ impl XyFigure {
     /// Adds a series.
     pub fn series(mut self, s: Series) -> Self {
         self.series.push(s);
+        self
+    }
+
+    /// A boxed note at the top centre of the plot (e.g. why there is nothing to draw);
+    /// lines split at `\n`.
+    pub fn note(mut self, text: impl Into<String>) -> Self {
+        self.note = Some(text.into());
         self
     }
 
@@ -1479,8 +1750,9 @@ impl XyFigure {
             left: &self.series,
             right: None,
             refs: &self.refs,
+            bands: &[],
+            note: self.note.as_deref(),
             bars: &[],
-            bar_color: PALETTE[0],
             diagonal: self.diagonal,
             legend: self.legend,
             x,
@@ -1493,12 +1765,17 @@ impl XyFigure {
 }
 
 /// A histogram of a sample (e.g. flight times), with optional vertical reference lines.
+///
+/// Several labelled samples ([`HistogramFigure::grouped`] and [`HistogramFigure::group`])
+/// share the bins and are drawn side by side within each bin, each in its colour.
 #[derive(Clone, Debug)]
 pub struct HistogramFigure {
     title: String,
     x_label: String,
     y_label: String,
     values: Vec<f64>,
+    groups: Vec<(String, Vec<f64>)>,
+    note: Option<String>,
     bins: Option<usize>,
     color: Rgb,
     refs: Vec<RefLine>,
@@ -1517,6 +1794,8 @@ impl HistogramFigure {
             x_label: x_label.into(),
             y_label: "count".to_string(),
             values: values.into(),
+            groups: Vec::new(),
+            note: None,
             bins: None,
             color: PALETTE[0],
             refs: Vec::new(),
@@ -1524,9 +1803,26 @@ impl HistogramFigure {
         }
     }
 
+    /// A histogram of labelled samples added with [`HistogramFigure::group`].
+    pub fn grouped(title: impl Into<String>, x_label: impl Into<String>) -> Self {
+        HistogramFigure::new(title, x_label, Vec::new())
+    }
+
+    /// Adds a labelled sample (palette colours in order, a legend entry each).
+    pub fn group(mut self, label: impl Into<String>, values: impl Into<Vec<f64>>) -> Self {
+        self.groups.push((label.into(), values.into()));
+        self
+    }
+
     /// Number of bins (default: `sqrt(n)` clamped to 5..=40).
     pub fn bins(mut self, bins: usize) -> Self {
         self.bins = Some(bins.max(1));
+        self
+    }
+
+    /// A boxed note at the top centre of the plot; lines split at `\n`.
+    pub fn note(mut self, text: impl Into<String>) -> Self {
+        self.note = Some(text.into());
         self
     }
 
@@ -1536,7 +1832,7 @@ impl HistogramFigure {
         self
     }
 
-    /// Bar colour.
+    /// Bar colour of the unlabelled sample.
     pub fn color(mut self, color: Rgb) -> Self {
         self.color = color;
         self
@@ -1556,21 +1852,46 @@ impl HistogramFigure {
 
     /// Writes `<dir>/<stem>.png` and `<dir>/<stem>.svg`.
     pub fn write(&self, dir: &Path, stem: &str) -> Result<PlotFiles> {
-        let n = self.values.iter().filter(|v| v.is_finite()).count();
+        let mut samples: Vec<(&str, &[f64], Rgb)> = Vec::new();
+        if !self.values.is_empty() || self.groups.is_empty() {
+            samples.push(("", &self.values, self.color));
+        }
+        for (k, (label, values)) in self.groups.iter().enumerate() {
+            samples.push((label, values, PALETTE[k % PALETTE.len()]));
+        }
+        let all: Vec<f64> = samples
+            .iter()
+            .flat_map(|(_, v, _)| v.iter().copied())
+            .collect();
+        let n = all.iter().filter(|v| v.is_finite()).count();
         let bins = self
             .bins
             .unwrap_or_else(|| ((n as f64).sqrt().ceil() as usize).clamp(5, 40));
-        let hist = histogram_bins(&self.values, bins);
+        let edges = histogram_bins(&all, bins);
+        let groups: Vec<BarGroup> = samples
+            .iter()
+            .map(|&(label, values, color)| BarGroup {
+                label: label.to_string(),
+                color,
+                bins: if samples.len() == 1 {
+                    edges.clone()
+                } else {
+                    rebin(&edges, values)
+                },
+            })
+            .collect();
+        let flat: Vec<Bin> = groups.iter().flat_map(|g| g.bins.clone()).collect();
         let (x, y, y2) = xy_ranges(
             &[],
             &[],
             &self.refs,
-            &hist,
+            &flat,
             false,
             0.02,
             (None, None, None),
             false,
         );
+        let labelled = groups.iter().any(|g| !g.label.is_empty());
         let spec = XySpec {
             title: &self.title,
             x_label: &self.x_label,
@@ -1578,10 +1899,15 @@ impl HistogramFigure {
             left: &[],
             right: None,
             refs: &self.refs,
-            bars: &hist,
-            bar_color: self.color,
+            bands: &[],
+            note: self.note.as_deref(),
+            bars: &groups,
             diagonal: false,
-            legend: Legend::Hidden,
+            legend: if labelled {
+                Legend::Auto
+            } else {
+                Legend::Hidden
+            },
             x,
             y,
             y2,
@@ -1589,6 +1915,20 @@ impl HistogramFigure {
         };
         write_both(&spec, dir, stem)
     }
+}
+
+/// Counts the finite `values` into the bins `edges` (as [`histogram_bins`] does: the
+/// last bin includes its upper edge).
+fn rebin(edges: &[Bin], values: &[f64]) -> Vec<Bin> {
+    let mut out: Vec<Bin> = edges.iter().map(|b| Bin { count: 0, ..*b }).collect();
+    let Some(last) = out.len().checked_sub(1) else {
+        return out;
+    };
+    for &v in values.iter().filter(|v| v.is_finite()) {
+        let k = out.partition_point(|b| b.hi <= v).min(last);
+        out[k].count += 1;
+    }
+    out
 }
 
 /// Empirical CDFs of one or more samples, drawn as step functions.
@@ -1677,8 +2017,9 @@ impl CdfFigure {
             left: &self.samples,
             right: None,
             refs: &self.refs,
+            bands: &[],
+            note: None,
             bars: &[],
-            bar_color: PALETTE[0],
             diagonal: false,
             legend: self.legend,
             x,
@@ -1743,6 +2084,7 @@ pub struct PathFigure {
     xs: Vec<f64>,
     ys: Vec<f64>,
     values: Vec<f64>,
+    marks: Vec<(String, f64, f64, Rgb)>,
     equal_aspect: bool,
     value_range: Option<(f64, f64)>,
     size: (u32, u32),
@@ -1764,6 +2106,7 @@ impl PathFigure {
             xs: Vec::new(),
             ys: Vec::new(),
             values: Vec::new(),
+            marks: Vec::new(),
             equal_aspect: true,
             value_range: None,
             size: DEFAULT_SIZE,
@@ -1780,6 +2123,13 @@ impl PathFigure {
         self.xs = xs.into();
         self.ys = ys.into();
         self.values = values.into();
+        self
+    }
+
+    /// Marks a point with a labelled cross (e.g. where a limit is first violated);
+    /// marks with the same label share one legend entry.
+    pub fn mark(mut self, label: impl Into<String>, x: f64, y: f64, color: Rgb) -> Self {
+        self.marks.push((label.into(), x, y, color));
         self
     }
 
@@ -1937,40 +2287,67 @@ impl Render for PathFigure {
                     .ds()?;
             }
         }
+        // Violation (or other) marks, then the end and, last, the start marker: on a
+        // closed path the start (a small filled dot) sits visibly inside the end ring.
         let mut markers = Vec::new();
-        if let (Some(&a), Some(&b)) = (idx.first(), idx.last()) {
-            markers.push(Layer {
-                label: "start".into(),
-                color: RGBColor(0, 0, 0),
-                dashed: false,
-                mark: Mark::Markers,
-                width: 2,
-                runs: vec![vec![(self.xs[a], self.ys[a])]],
-            });
-            if b != a {
+        let mut seen = HashSet::new();
+        for (label, mx, my, c) in &self.marks {
+            if !(mx.is_finite() && my.is_finite()) {
+                continue;
+            }
+            let c = c.c();
+            let anno = chart
+                .draw_series([
+                    Cross::new((*mx, *my), 8, WHITE.stroke_width(6)),
+                    Cross::new((*mx, *my), 8, c.stroke_width(3)),
+                ])
+                .ds()?;
+            if !label.is_empty() && seen.insert(label.as_str()) {
+                anno.label(label.clone())
+                    .legend(move |(px, py)| Cross::new((px + 12, py), 6, c.stroke_width(3)));
                 markers.push(Layer {
-                    label: "end".into(),
-                    color: RGBColor(214, 39, 40),
-                    dashed: false,
-                    mark: Mark::Markers,
-                    width: 2,
-                    runs: vec![vec![(self.xs[b], self.ys[b])]],
+                    runs: vec![vec![(*mx, *my)]],
+                    ..Layer::legend_only(label)
                 });
             }
         }
-        for m in &markers {
-            let c = m.color;
-            let p = m.runs[0][0];
-            let anno = chart
+        if let (Some(&a), Some(&b)) = (idx.first(), idx.last()) {
+            let end_c = RGBColor(214, 39, 40);
+            if b != a {
+                let p = (self.xs[b], self.ys[b]);
+                chart
+                    .draw_series([
+                        Circle::new(p, 10, WHITE.filled()),
+                        Circle::new(p, 10, end_c.stroke_width(3)),
+                    ])
+                    .ds()?
+                    .label("end")
+                    .legend(move |(px, py)| {
+                        EmptyElement::at((px + 12, py))
+                            + Circle::new((0, 0), 7, WHITE.filled())
+                            + Circle::new((0, 0), 7, end_c.stroke_width(3))
+                    });
+                markers.push(Layer {
+                    runs: vec![vec![p]],
+                    ..Layer::legend_only("end")
+                });
+            }
+            let p = (self.xs[a], self.ys[a]);
+            chart
                 .draw_series([
-                    Circle::new(p, 7, WHITE.filled()),
-                    Circle::new(p, 7, c.stroke_width(3)),
+                    Circle::new(p, 6, WHITE.filled()),
+                    Circle::new(p, 5, BLACK.filled()),
                 ])
-                .ds()?;
-            anno.label(m.label.clone()).legend(move |(px, py)| {
-                EmptyElement::at((px + 12, py))
-                    + Circle::new((0, 0), 6, WHITE.filled())
-                    + Circle::new((0, 0), 6, c.stroke_width(3))
+                .ds()?
+                .label("start")
+                .legend(move |(px, py)| {
+                    EmptyElement::at((px + 12, py))
+                        + Circle::new((0, 0), 6, WHITE.filled())
+                        + Circle::new((0, 0), 5, BLACK.filled())
+                });
+            markers.push(Layer {
+                runs: vec![vec![p]],
+                ..Layer::legend_only("start")
             });
         }
         draw_frame(&chart, x, y)?;
@@ -1981,6 +2358,7 @@ impl Render for PathFigure {
                 color: BLACK,
                 dashed: false,
                 mark: Mark::Line,
+                shape: MarkerShape::Circle,
                 width: 3,
                 runs: vec![pts.clone()],
             })

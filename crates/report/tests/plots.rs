@@ -1,8 +1,8 @@
 use std::path::Path;
 
 use sortie_report::{
-    decimate_min_max, empirical_cdf, histogram_bins, CdfFigure, HistogramFigure, Legend,
-    PathFigure, PlotFiles, RefLine, Rgb, Series, TimeSeriesFigure, XyFigure,
+    decimate_min_max, empirical_cdf, histogram_bins, Band, CdfFigure, HistogramFigure, Legend,
+    MarkerShape, PathFigure, PlotFiles, RefLine, Rgb, Series, TimeSeriesFigure, XyFigure,
 };
 
 /// Width and height from the PNG IHDR chunk.
@@ -349,4 +349,209 @@ fn a_million_points_render_quickly() {
     // SVG stays small because of decimation.
     assert!(std::fs::metadata(&f.svg).unwrap().len() < 2_000_000);
     assert!(std::fs::metadata(&p.svg).unwrap().len() < 2_000_000);
+}
+
+fn svg_of(files: &PlotFiles) -> String {
+    std::fs::read_to_string(&files.svg).unwrap()
+}
+
+fn stroke(c: Rgb) -> String {
+    format!("stroke=\"#{:02X}{:02X}{:02X}\"", c.0, c.1, c.2)
+}
+
+fn fill(c: Rgb) -> String {
+    format!("fill=\"#{:02X}{:02X}{:02X}\"", c.0, c.1, c.2)
+}
+
+/// The `<polyline …>` elements drawn in colour `c`, in document order.
+fn polylines<'a>(svg: &'a str, c: Rgb) -> Vec<(usize, &'a str)> {
+    let key = stroke(c);
+    svg.match_indices("<polyline")
+        .map(|(i, _)| (i, &svg[i..i + svg[i..].find("/>").unwrap()]))
+        .filter(|(_, el)| el.contains(&key))
+        .collect()
+}
+
+#[test]
+fn series_are_drawn_in_the_order_added_and_the_emphasised_one_is_wider() {
+    let dir = tempfile::tempdir().unwrap();
+    let s: Vec<f64> = (0..200).map(|i| i as f64).collect();
+    let base: Vec<f64> = s.iter().map(|x| 5.0 + (x * 0.05).sin()).collect();
+    let main: Vec<f64> = base.iter().map(|v| v + 0.01).collect(); // on top of the baseline
+    let (orange, blue) = (Rgb(255, 127, 14), Rgb(31, 119, 180));
+    let files = XyFigure::new("Speed along the path", "path length s [m]", "speed [m/s]")
+        .series(Series::line("baseline", s.clone(), base).color(orange))
+        .series(Series::line("optimized", s, main).color(blue).width(3))
+        .write(dir.path(), "speed")
+        .unwrap();
+    let svg = svg_of(&files);
+    let b = polylines(&svg, orange);
+    let m = polylines(&svg, blue);
+    assert!(!b.is_empty() && !m.is_empty(), "both series drawn");
+    // The data lines (the first of each colour; legend swatches come at the end).
+    assert!(
+        m[0].0 > b[0].0,
+        "optimized must be drawn after the baseline"
+    );
+    assert!(m[0].1.contains("stroke-width=\"3\""), "{}", m[0].1);
+    assert!(b[0].1.contains("stroke-width=\"2\""), "{}", b[0].1);
+    for label in ["baseline", "optimized"] {
+        assert!(svg.contains(&format!(">{label}<")), "legend entry {label}");
+    }
+}
+
+#[test]
+fn a_note_is_written_into_an_otherwise_empty_figure() {
+    let dir = tempfile::tempdir().unwrap();
+    let files = TimeSeriesFigure::new("Charge per SCP iteration", "SCP iteration", "charge [Ah]")
+        .x_range(0.0, 1.0)
+        .reference_line(RefLine::horizontal(2.8547, "optimized 2.8547 Ah"))
+        .note("no iteration needed: converged\nthe starting profile is the result")
+        .write(dir.path(), "scp")
+        .unwrap();
+    let svg = svg_of(&files);
+    assert!(svg.contains("no iteration needed: converged"));
+    assert!(svg.contains("the starting profile is the result"));
+    assert!(svg.contains("optimized 2.8547 Ah"));
+    // The y axis is around the reference value, not the −0.4…0.4 of a lone dot at 0.
+    assert!(svg.contains(">2.85<") || svg.contains(">2.855<") || svg.contains(">2.86<"));
+}
+
+#[test]
+fn closed_path_start_marker_is_drawn_after_and_inside_the_end_marker() {
+    let dir = tempfile::tempdir().unwrap();
+    let n = 400;
+    let a: Vec<f64> = (0..=n)
+        .map(|k| k as f64 / n as f64 * std::f64::consts::TAU)
+        .collect();
+    let x: Vec<f64> = a.iter().map(|t| 20.0 * t.sin()).collect();
+    let y: Vec<f64> = a.iter().map(|t| 10.0 * (2.0 * t).sin()).collect();
+    let v: Vec<f64> = a.iter().map(|t| 10.0 + t.cos()).collect();
+    let files = PathFigure::new(
+        "Path from above",
+        "x east [m]",
+        "y north [m]",
+        "current [A]",
+    )
+    .path(x, y, v)
+    .mark(
+        "battery voltage below cut-off from t = 5.0 s",
+        20.0,
+        0.0,
+        Rgb(214, 39, 40),
+    )
+    .write(dir.path(), "path")
+    .unwrap();
+    let svg = svg_of(&files);
+    let circles: Vec<&str> = svg
+        .match_indices("<circle")
+        .map(|(i, _)| &svg[i..i + svg[i..].find("/>").unwrap()])
+        .collect();
+    let end = circles
+        .iter()
+        .position(|c| c.contains(&stroke(Rgb(214, 39, 40))) && c.contains("r=\"10\""))
+        .expect("end ring");
+    let start = circles
+        .iter()
+        .position(|c| c.contains(&fill(Rgb(0, 0, 0))) && c.contains("r=\"5\""))
+        .expect("start dot");
+    assert!(
+        start > end,
+        "start must be drawn after (over) the end marker"
+    );
+    let centre = |c: &str| {
+        let attr = |k: &str| {
+            let i = c.find(&format!("{k}=\"")).unwrap() + k.len() + 2;
+            c[i..i + c[i..].find('"').unwrap()].parse::<f64>().unwrap()
+        };
+        (attr("cx"), attr("cy"))
+    };
+    assert_eq!(centre(circles[start]), centre(circles[end]), "closed path");
+    for label in [
+        "start",
+        "end",
+        "battery voltage below cut-off from t = 5.0 s",
+    ] {
+        assert!(svg.contains(&format!(">{label}<")), "legend entry {label}");
+    }
+}
+
+#[test]
+fn bands_shade_intervals_with_one_legend_entry_per_label() {
+    let dir = tempfile::tempdir().unwrap();
+    let (t, v) = wave(3000);
+    let files = TimeSeriesFigure::new("Battery voltage", "time [s]", "voltage [V]")
+        .series(Series::line("V_B terminal", t, v))
+        .reference_line(RefLine::horizontal(17.0, "cut-off 17.00 V"))
+        .band(Band::x(5.0, 8.0, "V_B below cut-off"))
+        .band(Band::x(20.0, 24.0, "V_B below cut-off"))
+        .write(dir.path(), "voltage")
+        .unwrap();
+    let svg = svg_of(&files);
+    assert_eq!(
+        svg.matches(">V_B below cut-off<").count(),
+        1,
+        "one legend entry"
+    );
+    let red = fill(Rgb(214, 39, 40));
+    // Two shaded intervals plus the legend swatch.
+    let shaded = svg
+        .match_indices("<rect")
+        .filter(|(i, _)| svg[*i..*i + svg[*i..].find("/>").unwrap()].contains(&red))
+        .count();
+    assert_eq!(shaded, 3);
+    // Drawn under the data: the first band comes before the series' line.
+    let first_band = svg.find(&red).unwrap();
+    let line = polylines(&svg, PALETTE_0)[0].0;
+    assert!(first_band < line);
+}
+
+const PALETTE_0: Rgb = Rgb(31, 119, 180);
+
+#[test]
+fn grouped_histogram_and_marker_shapes_have_a_legend_entry_each() {
+    let dir = tempfile::tempdir().unwrap();
+    let a: Vec<f64> = (0..100).map(|i| 200.0 + i as f64).collect();
+    let b: Vec<f64> = (0..60).map(|i| 500.0 + i as f64).collect();
+    let files = HistogramFigure::grouped("Flight time per mission", "flight time [s]")
+        .group("survey.toml", a.clone())
+        .group("delivery.toml", b.clone())
+        .bins(8)
+        .write(dir.path(), "hist")
+        .unwrap();
+    let svg = svg_of(&files);
+    for label in ["survey.toml", "delivery.toml"] {
+        assert!(svg.contains(&format!(">{label}<")), "legend entry {label}");
+    }
+    // Each group's bars in its own colour.
+    assert!(svg.contains(&fill(PALETTE_0)));
+    assert!(svg.contains(&fill(Rgb(255, 127, 14))));
+
+    let files = XyFigure::new(
+        "Flight time against payload",
+        "payload [kg]",
+        "flight time [s]",
+    )
+    .series(
+        Series::markers("survey, feasible", vec![0.1, 0.2], vec![500.0, 490.0])
+            .shape(MarkerShape::Circle),
+    )
+    .series(
+        Series::markers("delivery, feasible", vec![0.1], vec![236.0]).shape(MarkerShape::Triangle),
+    )
+    .series(
+        Series::markers("delivery, infeasible", vec![0.3], vec![236.0]).shape(MarkerShape::Square),
+    )
+    .series(Series::markers("hover, infeasible", vec![0.25], vec![300.0]).shape(MarkerShape::Cross))
+    .write(dir.path(), "scatter")
+    .unwrap();
+    let svg = svg_of(&files);
+    for label in [
+        "survey, feasible",
+        "delivery, feasible",
+        "delivery, infeasible",
+        "hover, infeasible",
+    ] {
+        assert!(svg.contains(&format!(">{label}<")), "legend entry {label}");
+    }
 }
