@@ -150,10 +150,20 @@ fn print_summary(s: &Summary) {
         let f: Vec<String> = s.failed.iter().map(|(k, n)| format!("{k} {n}")).collect();
         println!("infeasible by first failed constraint: {}", f.join(", "));
     }
-    if let Some(i) = s.influence.first() {
+    let ranked = s
+        .influence
+        .iter()
+        .find(|i| i.spearman_flight_time != 0.0 || i.spearman_feasible != 0.0);
+    if let Some(i) = ranked {
         println!(
             "most influential: {} (Spearman ρ with flight time {:.3})",
             i.parameter, i.spearman_flight_time
+        );
+    } else if s.influence.is_empty() {
+        println!("most influential: none (no sampled parameter varies)");
+    } else {
+        println!(
+            "most influential: none (no sampled parameter changes flight time or feasibility)"
         );
     }
 }

@@ -351,6 +351,11 @@ fn a_million_points_render_quickly() {
     assert!(std::fs::metadata(&p.svg).unwrap().len() < 2_000_000);
 }
 
+/// Whether the SVG has a `<text>` element reading exactly `text`.
+fn has_text(svg: &str, text: &str) -> bool {
+    svg.contains(&format!(">\n{text}\n</text>"))
+}
+
 fn svg_of(files: &PlotFiles) -> String {
     std::fs::read_to_string(&files.svg).unwrap()
 }
@@ -396,7 +401,7 @@ fn series_are_drawn_in_the_order_added_and_the_emphasised_one_is_wider() {
     assert!(m[0].1.contains("stroke-width=\"3\""), "{}", m[0].1);
     assert!(b[0].1.contains("stroke-width=\"2\""), "{}", b[0].1);
     for label in ["baseline", "optimized"] {
-        assert!(svg.contains(&format!(">{label}<")), "legend entry {label}");
+        assert!(has_text(&svg, label), "legend entry {label}");
     }
 }
 
@@ -414,7 +419,8 @@ fn a_note_is_written_into_an_otherwise_empty_figure() {
     assert!(svg.contains("the starting profile is the result"));
     assert!(svg.contains("optimized 2.8547 Ah"));
     // The y axis is around the reference value, not the −0.4…0.4 of a lone dot at 0.
-    assert!(svg.contains(">2.85<") || svg.contains(">2.855<") || svg.contains(">2.86<"));
+    assert!(["2.85", "2.855", "2.86"].iter().any(|t| has_text(&svg, t)));
+    assert!(!has_text(&svg, "-0.4"), "no lone-dot −0.4…0.4 axis");
 }
 
 #[test]
@@ -472,7 +478,7 @@ fn closed_path_start_marker_is_drawn_after_and_inside_the_end_marker() {
         "end",
         "battery voltage below cut-off from t = 5.0 s",
     ] {
-        assert!(svg.contains(&format!(">{label}<")), "legend entry {label}");
+        assert!(has_text(&svg, label), "legend entry {label}");
     }
 }
 
@@ -489,7 +495,7 @@ fn bands_shade_intervals_with_one_legend_entry_per_label() {
         .unwrap();
     let svg = svg_of(&files);
     assert_eq!(
-        svg.matches(">V_B below cut-off<").count(),
+        svg.matches(">\nV_B below cut-off\n</text>").count(),
         1,
         "one legend entry"
     );
@@ -521,7 +527,7 @@ fn grouped_histogram_and_marker_shapes_have_a_legend_entry_each() {
         .unwrap();
     let svg = svg_of(&files);
     for label in ["survey.toml", "delivery.toml"] {
-        assert!(svg.contains(&format!(">{label}<")), "legend entry {label}");
+        assert!(has_text(&svg, label), "legend entry {label}");
     }
     // Each group's bars in its own colour.
     assert!(svg.contains(&fill(PALETTE_0)));
@@ -552,6 +558,6 @@ fn grouped_histogram_and_marker_shapes_have_a_legend_entry_each() {
         "delivery, infeasible",
         "hover, infeasible",
     ] {
-        assert!(svg.contains(&format!(">{label}<")), "legend entry {label}");
+        assert!(has_text(&svg, label), "legend entry {label}");
     }
 }
