@@ -542,6 +542,17 @@ fn y_area_for(range: (f64, f64), fmt: &TickFmt) -> u32 {
     tick_label_width(range, fmt) + DESC_PX + 18
 }
 
+/// The title's font size: [`TITLE_PX`], smaller (down to 14 px) if the title would
+/// be wider than the figure.
+fn title_px(title: &str, width: u32) -> u32 {
+    let room = width.saturating_sub(2 * MARGIN);
+    let mut px = TITLE_PX;
+    while px > 14 && text_width(title, px) > room {
+        px -= 1;
+    }
+    px
+}
+
 trait Ds<T> {
     fn ds(self) -> std::result::Result<T, String>;
 }
@@ -1414,7 +1425,10 @@ impl Render for XySpec<'_> {
         let y2f = TickFmt::new(y2, N_Y_TICKS);
         let mut builder = ChartBuilder::on(root);
         builder
-            .caption(self.title, (FAMILY, TITLE_PX).into_font())
+            .caption(
+                self.title,
+                (FAMILY, title_px(self.title, self.size.0)).into_font(),
+            )
             .margin(MARGIN)
             .margin_right(if self.right.is_some() {
                 MARGIN
@@ -2175,7 +2189,10 @@ impl Render for PathFigure {
     fn render<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DResult {
         root.fill(&WHITE).ds()?;
         let area = root
-            .titled(&self.title, (FAMILY, TITLE_PX).into_font())
+            .titled(
+                &self.title,
+                (FAMILY, title_px(&self.title, self.size.0)).into_font(),
+            )
             .ds()?;
         let (w, h) = area.dim_in_pixel();
 

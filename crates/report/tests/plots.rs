@@ -561,3 +561,26 @@ fn grouped_histogram_and_marker_shapes_have_a_legend_entry_each() {
         assert!(has_text(&svg, label), "legend entry {label}");
     }
 }
+
+#[test]
+fn a_long_title_is_set_smaller_to_fit_the_figure() {
+    let dir = tempfile::tempdir().unwrap();
+    let (t, y) = wave(100);
+    let title = "Rotor 1 speed, measured and predicted — merged_2021-02-18-17-03-20_seg_2_bemnn.csv (neurobem-quad)";
+    let files = TimeSeriesFigure::new(title, "time [s]", "rotor speed [rad/s]")
+        .series(Series::line("measured", t, y))
+        .write(dir.path(), "long")
+        .unwrap();
+    let svg = svg_of(&files);
+    let i = svg.find(title).expect("title");
+    let el = &svg[svg[..i].rfind("<text").unwrap()..i];
+    let size: f64 = el
+        .split("font-size=\"")
+        .nth(1)
+        .and_then(|r| r.split('"').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap();
+    // Plotters scales font sizes by 1/1.24 in SVG: 26 px is written as ~20.97.
+    assert!(size < 26.0 / 1.24 - 0.5, "title font {size} not reduced");
+    assert!(size >= 14.0 / 1.24 - 0.01);
+}
