@@ -369,7 +369,7 @@ fn fill(c: Rgb) -> String {
 }
 
 /// The `<polyline …>` elements drawn in colour `c`, in document order.
-fn polylines<'a>(svg: &'a str, c: Rgb) -> Vec<(usize, &'a str)> {
+fn polylines(svg: &str, c: Rgb) -> Vec<(usize, &str)> {
     let key = stroke(c);
     svg.match_indices("<polyline")
         .map(|(i, _)| (i, &svg[i..i + svg[i..].find("/>").unwrap()]))
