@@ -63,8 +63,12 @@ pub fn intervals(t_s: &[f64], values: &[f64], bad: impl Fn(f64) -> bool) -> Vec<
     let n = t_s.len().min(values.len());
     let mut out = Vec::new();
     let mut start = None;
-    for k in 0..=n {
-        let here = k < n && bad(values[k]);
+    // A final `false` closes an interval still open at the end.
+    let flags = values[..n]
+        .iter()
+        .map(|&v| bad(v))
+        .chain(std::iter::once(false));
+    for (k, here) in flags.enumerate() {
         match (here, start) {
             (true, None) => start = Some(k),
             (false, Some(s)) => {
