@@ -26,7 +26,7 @@ pub use out::{
     TemporariesRemoved, MANIFEST, MARKER,
 };
 pub use plot::{
-    decimate_min_max, empirical_cdf, histogram_bins, Bin, CdfFigure, HistogramFigure, Legend,
-    PathFigure, PlotFiles, RefLine, Rgb, Series, TimeSeriesFigure, XyFigure, PALETTE,
+    decimate_min_max, empirical_cdf, histogram_bins, Band, Bin, CdfFigure, HistogramFigure, Legend,
+    MarkerShape, PathFigure, PlotFiles, RefLine, Rgb, Series, TimeSeriesFigure, XyFigure, PALETTE,
 };
 pub use write::{format_f64, write_json, Column, Table};
