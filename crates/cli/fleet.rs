@@ -12,7 +12,7 @@ use sortie_planner::fleet::{
     Workload,
 };
 
-use crate::inputs;
+use crate::{inputs, slurm};
 
 #[path = "fleet_output.rs"]
 pub mod output;
@@ -37,15 +37,7 @@ pub fn run_cmd(
     let threads = threads.unwrap_or_else(|| {
         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
     });
-    let eval: Box<dyn Evaluator> = match study.evaluate {
-        Evaluate::Electrical => Box::new(ElectricalEvaluator::new(
-            &study,
-            electrical_workload(&study, study_path)?,
-        )?),
-        Evaluate::Check | Evaluate::Endurance | Evaluate::Optimize => {
-            Box::new(MissionEvaluator::new(&study)?)
-        }
-    };
+    let eval = evaluator(&study, study_path)?;
     for (p, why) in eval.not_applied() {
         eprintln!(
             "warning: parameter `{}` is sampled and written but not applied: {why}",
@@ -85,6 +77,204 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path) -> Result<ExitCode> {
     print_summary(&summary);
     println!("results in {}", path.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// The study's evaluator (missions planned, rotors calibrated, workload read).
+fn evaluator(study: &Study, study_path: &Path) -> Result<Box<dyn Evaluator>> {
+    Ok(match study.evaluate {
+        Evaluate::Electrical => Box::new(ElectricalEvaluator::new(
+            study,
+            electrical_workload(study, study_path)?,
+        )?),
+        Evaluate::Check | Evaluate::Endurance | Evaluate::Optimize => {
+            Box::new(MissionEvaluator::new(study)?)
+        }
+    })
+}
+
+/// `sortie fleet STUDY --out DIR --slurm N …`: the options after `--slurm`.
+#[derive(Debug, Clone)]
+pub struct SlurmArgs {
+    /// Number of shards (array tasks).
+    pub shards: u64,
+    /// `--partition`.
+    pub partition: Option<String>,
+    /// `--time`.
+    pub time: Option<String>,
+    /// `--threads` per task.
+    pub threads: Option<usize>,
+    /// Write the scripts, submit nothing.
+    pub dry_run: bool,
+    /// Run only the shards whose folders are missing or incomplete.
+    pub resume: bool,
+}
+
+/// `sortie fleet STUDY --out DIR --slurm N`: checks the study as a run would (so a bad
+/// file fails here, not on the compute nodes), writes the job scripts into `DIR.work/`
+/// and submits the array and the merge job (see `slurm.rs`).
+pub fn slurm_cmd(study_path: &Path, out: &Path, args: &SlurmArgs) -> Result<ExitCode> {
+    let n = args.shards;
+    if n == 0 {
+        return Err(anyhow!("--slurm: the number of shards must be at least 1"));
+    }
+    if args.threads == Some(0) {
+        return Err(anyhow!("--threads: must be at least 1"));
+    }
+    if let Some(p) = &args.partition {
+        slurm::check_partition(p)?;
+    }
+    if let Some(t) = &args.time {
+        slurm::check_time(t)?;
+    }
+    let study = Study::load(study_path)?;
+    if n > study.samples {
+        return Err(anyhow!(
+            "--slurm {n}: more shards than the study's {} samples ({})",
+            study.samples,
+            study_path.display()
+        ));
+    }
+    let header = StudyHeader::new(&study, evaluator(&study, study_path)?.as_ref());
+    let absolute = |p: &Path, what: &str| {
+        std::path::absolute(p).map_err(|e| anyhow!("{what}: {}: {e}", p.display()))
+    };
+    let study_abs =
+        std::fs::canonicalize(study_path).map_err(|e| anyhow!("{}: {e}", study_path.display()))?;
+    let out_abs = absolute(out, "--out")?;
+    if out_abs.file_name().is_none() {
+        return Err(anyhow!(
+            "--out: {}: the path must end in a folder name",
+            out.display()
+        ));
+    }
+    let work = slurm::work_dir(&out_abs);
+    slurm::check_sbatch_path(&work, "--out")?;
+    let sortie = std::env::current_exe()
+        .map_err(|e| anyhow!("cannot find the sortie binary's own path: {e}"))?;
+    let data_dir = match std::env::var_os(sortie_planner::data::DATA_DIR_ENV) {
+        Some(d) if !d.is_empty() => Some(absolute(Path::new(&d), "SORTIE_DATA_DIR")?),
+        _ => None,
+    };
+    let previous = slurm::read_work_file(&work)?;
+    if !args.dry_run {
+        if let Some(id) = previous.as_ref().and_then(|w| w.array_job) {
+            if slurm::job_active(id) {
+                return Err(anyhow!(
+                    "{}: array job {id} of the last submission is still pending or                      running (squeue); wait for it, or `scancel {id}`, before submitting again",
+                    work.display()
+                ));
+            }
+        }
+    }
+    let run: Vec<u64> = (1..=n)
+        .filter(|&k| !(args.resume && shard_complete(&work, k, n, &header)))
+        .collect();
+    for sub in ["shards", "logs"] {
+        let d = work.join(sub);
+        std::fs::create_dir_all(&d).map_err(|e| anyhow!("creating {}: {e}", d.display()))?;
+    }
+    let jobs = slurm::Jobs {
+        sortie,
+        study: study_abs.clone(),
+        out: out_abs.clone(),
+        work: work.clone(),
+        name: study.name.clone(),
+        n,
+        run,
+        partition: args.partition.clone(),
+        time: args.time.clone(),
+        threads: args.threads,
+        data_dir,
+    };
+    let array = work.join("array.sbatch");
+    let merge = work.join("merge.sbatch");
+    let submit = work.join("submit.sh");
+    if jobs.run.is_empty() {
+        // Nothing to run: no array script (an empty --array is not valid).
+        match std::fs::remove_file(&array) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(anyhow!("removing {}: {e}", array.display())),
+        }
+    } else {
+        write_script(&array, &jobs.array_script())?;
+    }
+    write_script(&merge, &jobs.merge_script())?;
+    write_script(&submit, &jobs.submit_script())?;
+    let mut record = slurm::WorkFile {
+        format: slurm::WORK_FORMAT.into(),
+        study: study_abs,
+        out: out_abs.clone(),
+        shards: n,
+        submitted_shards: jobs.run.clone(),
+        array_job: None,
+        merge_job: None,
+    };
+    let list = if jobs.run.is_empty() {
+        "none".to_string()
+    } else {
+        slurm::array_list(&jobs.run)
+    };
+    println!(
+        "{}: shards to run {list} of {n}; scripts in {}",
+        study.name,
+        work.display()
+    );
+    if args.dry_run {
+        slurm::write_work_file(&work, &record)?;
+        println!(
+            "dry run: nothing submitted; submit with `bash {}`",
+            submit.display()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    if let Some(old) = previous.as_ref().and_then(|w| w.merge_job) {
+        // A merge job behind a failed array can never run; the new one replaces it.
+        slurm::scancel_quietly(old);
+    }
+    let mut merge_args = Vec::new();
+    if !jobs.run.is_empty() {
+        let id = slurm::sbatch(&[], &array)?;
+        record.array_job = Some(id);
+        slurm::write_work_file(&work, &record)?;
+        println!(
+            "array job {id}: shards {list} of {n} (logs {})",
+            work.join("logs").join("shard-K.out").display()
+        );
+        merge_args.push(format!("--dependency=afterok:{id}"));
+    }
+    let id = slurm::sbatch(&merge_args, &merge)?;
+    record.merge_job = Some(id);
+    slurm::write_work_file(&work, &record)?;
+    println!(
+        "merge job {id}{}: results in {} (log {})",
+        record
+            .array_job
+            .map_or(String::new(), |a| format!(" after array job {a}")),
+        out_abs.display(),
+        work.join("logs").join("merge.out").display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Whether `shards/K` of the work folder holds shard K/N of this very study, complete
+/// (a `shard.json` — written last — of the same study header, with all the shard's rows).
+fn shard_complete(work: &Path, k: u64, n: u64, header: &StudyHeader) -> bool {
+    let Ok(f) = output::read_shard_file(&slurm::shard_dir(work, k)) else {
+        return false;
+    };
+    f.study == *header && f.shard == Shard { k, n } && f.rows == f.shard.count(header.samples)
+}
+
+/// Writes a job script, executable.
+fn write_script(path: &Path, text: &str) -> Result<()> {
+    std::fs::write(path, text).map_err(|e| anyhow!("writing {}: {e}", path.display()))?;
+    #[cfg(unix)]
+    use std::os::unix::fs::PermissionsExt;
+    #[cfg(unix)]
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o755))
+        .map_err(|e| anyhow!("making {} executable: {e}", path.display()))?;
+    Ok(())
 }
 
 /// The `[workload]` of an electrical study (an inputs CSV is read here, with the CLI's

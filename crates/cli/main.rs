@@ -19,6 +19,7 @@ mod optimize;
 mod plots;
 mod replay;
 mod simulate;
+mod slurm;
 mod validate;
 mod validate_set;
 
@@ -107,9 +108,26 @@ enum Command {
         /// Run only shard K of N (K = 1..N): samples i with i % N == K − 1.
         #[arg(long, value_name = "K/N")]
         shard: Option<String>,
-        /// Worker threads (default: one per core).
+        /// Worker threads (default: one per core; with --slurm, one per task's CPU).
         #[arg(long)]
         threads: Option<usize>,
+        /// Submit the study to Slurm as an N-task job array of shards and a merge job
+        /// after it; shards and scripts go to DIR.work/ beside DIR (deploy/README.md).
+        #[arg(long, value_name = "N", conflicts_with = "shard")]
+        slurm: Option<u64>,
+        /// Slurm partition of the jobs (with --slurm).
+        #[arg(long, requires = "slurm")]
+        partition: Option<String>,
+        /// Slurm time limit of each job, e.g. 30 or 2:00:00 (with --slurm).
+        #[arg(long, requires = "slurm")]
+        time: Option<String>,
+        /// Write the job scripts, submit nothing (with --slurm).
+        #[arg(long, requires = "slurm")]
+        dry_run: bool,
+        /// Submit only the shards whose folders are missing or incomplete, and a new
+        /// merge job (with --slurm).
+        #[arg(long, requires = "slurm")]
+        resume: bool,
     },
     /// Merge shard folders of one study into what an unsharded run writes.
     FleetMerge {
@@ -254,8 +272,31 @@ fn main() -> ExitCode {
         Command::Fleet {
             study,
             out,
+            shard: _,
+            threads,
+            slurm: Some(shards),
+            partition,
+            time,
+            dry_run,
+            resume,
+        } => fleet::slurm_cmd(
+            &study,
+            &out,
+            &fleet::SlurmArgs {
+                shards,
+                partition,
+                time,
+                threads,
+                dry_run,
+                resume,
+            },
+        ),
+        Command::Fleet {
+            study,
+            out,
             shard,
             threads,
+            ..
         } => fleet::run_cmd(&study, &out, shard.as_deref(), threads),
         Command::FleetMerge { dirs, out } => fleet::merge_cmd(&dirs, &out),
     };
