@@ -471,7 +471,7 @@ fn bad_slurm_options_exit_2_naming_them() {
     );
     let names: Vec<_> = fs::read_dir(&work)
         .unwrap()
-        .map(|e| e.unwrap().file_name())
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     assert_eq!(names, ["notes.txt"]);
     assert_eq!(fs::read_to_string(work.join("notes.txt")).unwrap(), "mine");
