@@ -52,7 +52,7 @@ fn fake_slurm(dir: &Path) -> PathBuf {
         fs::write(
             &p,
             format!(
-                "#!/bin/sh\necho \"{name} $*\" >> '{}'\n{body}\n",
+                "#!/bin/sh\nPATH=/usr/bin:/bin\necho \"{name} $*\" >> '{}'\n{body}\n",
                 log.display()
             ),
         )
@@ -404,6 +404,37 @@ fn submission_chains_the_merge_job_after_the_array() {
     let w = common::read_json(&work.join("work.json"));
     assert_eq!(w["array_job"], 101);
     assert_eq!(w["merge_job"], 102);
+
+    // Resubmitting asks squeue whether array job 101 is still active (the stand-in
+    // says no), cancels the old merge job 102, and chains the new pair.
+    let o = sortie_with_path(
+        &[
+            "fleet",
+            study.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--slurm",
+            "4",
+            "--resume",
+        ],
+        bin.to_str().unwrap(),
+    );
+    ok(&o);
+    let calls = fs::read_to_string(tmp.path().join("calls.log")).unwrap();
+    let lines: Vec<&str> = calls.lines().skip(2).collect();
+    assert!(
+        lines[0].starts_with("squeue ") && lines[0].ends_with("--jobs=101"),
+        "{calls}"
+    );
+    assert_eq!(lines[1], "scancel 102", "{calls}");
+    assert_eq!(
+        lines[3],
+        format!(
+            "sbatch --parsable --dependency=afterok:103 {}/merge.sbatch",
+            work.display()
+        ),
+        "{calls}"
+    );
 }
 
 #[test]
