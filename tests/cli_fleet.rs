@@ -28,7 +28,7 @@ dt_s = 0.25
 [parameters]
 capacity_fade = {{ dist = "uniform", min = 0.0, max = 0.4 }}
 wind_speed_mps = {{ dist = "uniform", min = 0.0, max = 10.0 }}
-wind_dir_deg = {{ dist = "uniform", min = 0, max = 360 }}
+wind_from_deg = {{ dist = "uniform", min = 0, max = 360 }}
 payload_kg = {{ dist = "uniform", min = 0.0, max = 0.3 }}
 {extra_params}
 "#,
@@ -59,7 +59,7 @@ laps = 3
 [parameters]
 capacity_fade = {{ dist = "uniform", min = 0.0, max = 0.95 }}
 r_growth = {{ dist = "normal", mean = 1.5, sd = 0.5, min = 1.0, max = 4.0 }}
-wind_dir_deg = {{ dist = "uniform", min = 0, max = 360 }}
+wind_from_deg = {{ dist = "uniform", min = 0, max = 360 }}
 {extra}
 "#,
         m.join("vehicles/quad-4s2p.toml").display().to_string(),
@@ -105,7 +105,7 @@ fn whole_run_equals_merged_shards_and_thread_count_does_not_matter() {
     ok(&o);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(
-        stderr.contains("`wind_dir_deg`") && stderr.contains("not applied"),
+        stderr.contains("`wind_from_deg`") && stderr.contains("not applied"),
         "{stderr}"
     );
     assert!(
@@ -154,7 +154,7 @@ fn whole_run_equals_merged_shards_and_thread_count_does_not_matter() {
     assert!(lo <= f && f <= hi);
     let csv = fs::read_to_string(tmp.path().join("w1/samples.csv")).unwrap();
     assert!(csv.starts_with(
-        "sample,capacity_fade,r_growth,wind_dir_deg,mission,feasible,flight_time_s,charge_ah,\
+        "sample,capacity_fade,r_growth,wind_from_deg,mission,feasible,flight_time_s,charge_ah,\
          v_b_min_v,soc_end,laps,end_reason,failed\n"
     ));
     assert_eq!(csv.lines().count(), 14);

@@ -96,8 +96,52 @@ pub struct EnvironmentConfig {
     pub altitude_m: Option<f64>,
     /// Air temperature [°C] at that altitude (ISA pressure, ideal gas); default ISA.
     pub temperature_c: Option<f64>,
-    /// Constant wind velocity, world ENU [m/s] (the velocity of the air).
+    /// Constant horizontal wind speed [m/s] (≥ 0).
+    pub wind_speed_mps: Option<f64>,
+    /// Direction the wind blows FROM, degrees clockwise from true north
+    /// (meteorological: 270 = from the west, blowing east); needs `wind_speed_mps`.
+    pub wind_from_deg: Option<f64>,
+    /// Refused: the former ENU air-velocity vector. The error gives the
+    /// `wind_speed_mps` and `wind_from_deg` of the vector written.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wind_mps: Option<[f64; 3]>,
+}
+
+/// (sin θ, cos θ) of an angle in degrees, exact at the compass points (0, 90, 180,
+/// 270 modulo 360), so that a wind along an axis has exactly zero cross components;
+/// elsewhere `θ.to_radians()`'s sin and cos.
+fn sin_cos_deg(deg: f64) -> (f64, f64) {
+    let r = deg.rem_euclid(360.0);
+    if r == 0.0 {
+        (0.0, 1.0)
+    } else if r == 90.0 {
+        (1.0, 0.0)
+    } else if r == 180.0 {
+        (0.0, -1.0)
+    } else if r == 270.0 {
+        (-1.0, 0.0)
+    } else {
+        let t = deg.to_radians();
+        (t.sin(), t.cos())
+    }
+}
+
+/// The air velocity in world ENU [m/s] of a wind of `speed_mps` blowing from
+/// `from_deg` (degrees clockwise from true north): w = −s·(sin θ, cos θ, 0). The one
+/// conversion of the meteorological convention (missions and fleet studies); a
+/// negative zero is returned as +0.
+pub fn wind_enu(speed_mps: f64, from_deg: f64) -> Vec3 {
+    let (sin, cos) = sin_cos_deg(from_deg);
+    [-speed_mps * sin + 0.0, -speed_mps * cos + 0.0, 0.0]
+}
+
+/// The inverse of [`wind_enu`] for the horizontal part of `w`: (speed [m/s], the
+/// direction it blows from [deg clockwise from north, in [0, 360)]).
+pub fn wind_speed_from(w: Vec3) -> (f64, f64) {
+    let speed = w[0].hypot(w[1]);
+    // + 0.0: a calm or due-north wind gives +0, not −0.
+    let from = (-w[0]).atan2(-w[1]).to_degrees().rem_euclid(360.0) + 0.0;
+    (speed, if from >= 360.0 { 0.0 } else { from })
 }
 
 /// A mission file as written.
@@ -242,6 +286,15 @@ fn validate(f: &MissionFile, path: &Path) -> Result<Mission, ParamError> {
             return Err(bad(
                 format!("waypoints[{i}]"),
                 format!("coordinate {} is {}", ["x", "y", "z"][k], w[k]),
+            ));
+        }
+        if w[2] < 0.0 {
+            return Err(bad(
+                format!("waypoints[{i}]"),
+                format!(
+                    "z = {} m is below the take-off point (z is height above home, ≥ 0)",
+                    w[2]
+                ),
             ));
         }
         if i > 0 && *w == f.waypoints[i - 1] {
@@ -428,15 +481,114 @@ fn environment(e: &EnvironmentConfig) -> Result<Environment, ParamError> {
             SEA_LEVEL_DENSITY_KG_M3
         }
     };
-    let wind: Vec3 = e.wind_mps.unwrap_or([0.0; 3]);
-    if let Some(k) = wind.iter().position(|w| !w.is_finite()) {
+    if let Some(w) = e.wind_mps {
+        let hint = match w {
+            [x, y, z] if w.iter().all(|c| c.is_finite()) => {
+                let (speed, from) = wind_speed_from([x, y, z]);
+                let tidy = |v: f64| (v * 1e9).round() / 1e9;
+                let (speed, from) = (tidy(speed), tidy(from) % 360.0 + 0.0);
+                let vertical = if z != 0.0 {
+                    format!(" (its vertical {z} m/s is dropped)")
+                } else {
+                    String::new()
+                };
+                format!(
+                    "write `wind_speed_mps = {speed}` and `wind_from_deg = {from}` for \
+                     [{x}, {y}, {z}]{vertical}"
+                )
+            }
+            _ => "write `wind_speed_mps` and `wind_from_deg`".to_string(),
+        };
         return Err(bad(
-            format!("environment.wind_mps[{k}]"),
-            format!("must be finite, got {}", wind[k]),
+            "environment.wind_mps",
+            format!(
+                "no longer read: the wind is its horizontal speed and the direction it \
+                 blows FROM, degrees clockwise from north (a vertical component is not \
+                 supported); {hint}"
+            ),
         ));
     }
+    let wind: Vec3 = match (e.wind_speed_mps, e.wind_from_deg) {
+        (None, None) => [0.0; 3],
+        (Some(s), from) => {
+            if !(s.is_finite() && s >= 0.0) {
+                return Err(bad(
+                    "environment.wind_speed_mps",
+                    format!("must be finite and ≥ 0, got {s}"),
+                ));
+            }
+            let from = from.unwrap_or(0.0);
+            if !from.is_finite() {
+                return Err(bad(
+                    "environment.wind_from_deg",
+                    format!("must be finite, got {from}"),
+                ));
+            }
+            if s > 0.0 && e.wind_from_deg.is_none() {
+                return Err(bad(
+                    "environment.wind_from_deg",
+                    "missing: give the direction the wind blows from (degrees clockwise \
+                     from north) with wind_speed_mps",
+                ));
+            }
+            wind_enu(s, from)
+        }
+        (None, Some(_)) => {
+            return Err(bad(
+                "environment.wind_from_deg",
+                "needs wind_speed_mps (the wind's speed)",
+            ))
+        }
+    };
     Ok(Environment {
         wind_m_s: wind,
         rho_kg_m3: rho,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{wind_enu, wind_speed_from, Mission};
+
+    fn bits(w: [f64; 3]) -> [u64; 3] {
+        w.map(f64::to_bits)
+    }
+
+    #[test]
+    fn compass_winds_are_the_former_vectors_bit_for_bit() {
+        // The vectors the shipped missions wrote as `wind_mps` before the keys changed.
+        assert_eq!(bits(wind_enu(4.0, 90.0)), bits([-4.0, 0.0, 0.0]));
+        assert_eq!(bits(wind_enu(3.0, 270.0)), bits([3.0, 0.0, 0.0]));
+        assert_eq!(bits(wind_enu(5.0, 0.0)), bits([0.0, -5.0, 0.0]));
+        assert_eq!(bits(wind_enu(5.0, 180.0)), bits([0.0, 5.0, 0.0]));
+        assert_eq!(bits(wind_enu(5.0, -90.0)), bits([5.0, 0.0, 0.0]));
+        assert_eq!(bits(wind_enu(0.0, 0.0)), bits([0.0; 3]));
+    }
+
+    #[test]
+    fn shipped_missions_keep_their_wind_vectors() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../missions");
+        for (file, w) in [
+            ("delivery.toml", [-4.0, 0.0, 0.0]),
+            ("delivery-far.toml", [-4.0, 0.0, 0.0]),
+            ("inspection.toml", [3.0, 0.0, 0.0]),
+            ("survey.toml", [0.0, 0.0, 0.0]),
+        ] {
+            let m = Mission::load(&root.join(file)).unwrap();
+            assert_eq!(bits(m.environment.wind_m_s), bits(w), "{file}");
+        }
+    }
+
+    #[test]
+    fn conversion_round_trips_off_the_compass_points() {
+        for (s, d) in [(7.0, 33.0), (2.5, 123.4), (9.0, 301.0)] {
+            let w = wind_enu(s, d);
+            // Meteorological: the air moves towards d + 180°.
+            let towards = (d + 180.0_f64).to_radians();
+            assert!((w[0] - s * towards.sin()).abs() < 1e-12);
+            assert!((w[1] - s * towards.cos()).abs() < 1e-12);
+            let (s2, d2) = wind_speed_from(w);
+            assert!((s2 - s).abs() < 1e-12 && (d2 - d).abs() < 1e-9, "{s2} {d2}");
+        }
+    }
 }

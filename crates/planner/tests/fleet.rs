@@ -448,7 +448,7 @@ fn sampled_wind_is_the_mission_wind_and_a_headwind_costs_charge() {
         &["calm.toml"],
         "samples = 6\nevaluate = \"check\"",
         "wind_speed_mps = { values = [6.0, 6.0, 6.0, 0.0, 15.0, 15.0] }\n\
-         wind_dir_deg = { values = [90.0, 0.0, 180.0, 0.0, 90.0, 270.0] }",
+         wind_from_deg = { values = [90.0, 0.0, 180.0, 0.0, 90.0, 270.0] }",
     );
     let eval = MissionEvaluator::new(&study).unwrap();
     let rows = run_rows(&study, &eval, Shard::WHOLE, 2);
@@ -482,7 +482,7 @@ fn sampled_wind_is_the_mission_wind_and_a_headwind_costs_charge() {
     let windy = east_leg(
         tmp.path(),
         "windy.toml",
-        "[environment]\nwind_mps = [-6.0, 0.0, 0.0]",
+        "[environment]\nwind_speed_mps = 6.0\nwind_from_deg = 90.0",
     );
     let m = Mission::load(&windy).unwrap();
     let v = FlightVehicle::from_vehicle(study.vehicle.clone()).unwrap();
@@ -578,7 +578,7 @@ fn mission_rows_do_not_depend_on_threads_or_shards() {
         &["a.toml", "b.toml"],
         "samples = 9\nevaluate = \"check\"",
         "wind_speed_mps = { dist = \"uniform\", min = 0, max = 8 }\n\
-         wind_dir_deg = { dist = \"uniform\", min = 0, max = 360 }\n\
+         wind_from_deg = { dist = \"uniform\", min = 0, max = 360 }\n\
          temperature_c = { dist = \"uniform\", min = -10, max = 40 }\n\
          capacity_fade = { dist = \"uniform\", min = 0, max = 0.5 }",
     );

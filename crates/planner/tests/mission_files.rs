@@ -113,13 +113,14 @@ fn syntax_errors_give_the_line() {
 fn density_from_altitude_and_temperature() {
     let dir = tempfile::tempdir().unwrap();
     let body = format!(
-        "vehicle = {:?}\nwaypoints = [[0.0, 0.0, 0.0]]\nhover_s = 3.0\n[environment]\naltitude_m = 0.0\ntemperature_c = 15.0\nwind_mps = [1.0, 2.0, 0.0]\n",
+        "vehicle = {:?}\nwaypoints = [[0.0, 0.0, 0.0]]\nhover_s = 3.0\n[environment]\naltitude_m = 0.0\ntemperature_c = 15.0\nwind_speed_mps = 5.0\nwind_from_deg = 180.0\n",
         vehicle()
     );
     let m = load(dir.path(), &body).unwrap();
     // ISA sea level: 101 325 Pa / (287.05 J/(kg·K) · 288.15 K) = 1.225 kg/m³.
     assert!((m.environment.rho_kg_m3 - 1.225).abs() < 1e-3);
-    assert_eq!(m.environment.wind_m_s, [1.0, 2.0, 0.0]);
+    // 5 m/s from the south: the air moves north, exactly.
+    assert_eq!(m.environment.wind_m_s, [0.0, 5.0, 0.0]);
     assert_eq!(m.dt_s, 0.01);
 }
 

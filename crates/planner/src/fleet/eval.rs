@@ -156,7 +156,7 @@ impl Workload {
 ///   density ratio k_ρ = ρ/ρ_ref, every rotor speed × √(k_m/k_ρ) and torque × k_m
 ///   (thrust ∝ ρω² follows the weight, torque ∝ ρω²; shaft power ∝ m^1.5/√ρ as momentum
 ///   theory has it);
-/// * `wind_speed_mps`, `wind_dir_deg`: not applied (a hover or a replayed input has no
+/// * `wind_speed_mps`, `wind_from_deg`: not applied (a hover or a replayed input has no
 ///   airspeed model) — reported in [`Evaluator::not_applied`].
 ///
 /// `workload.mode = "check"`: fly `laps` laps; feasible if they are completed (no battery
@@ -290,7 +290,7 @@ impl Evaluator for ElectricalEvaluator {
         let mut out = Vec::new();
         for &p in &self.declared {
             let why = match p {
-                Param::WindSpeedMps | Param::WindDirDeg => Some(
+                Param::WindSpeedMps | Param::WindFromDeg => Some(
                     "the hover/inputs workload has no airspeed model (evaluate = \"check\" \
                      or \"endurance\" applies it to the missions)",
                 ),

@@ -45,7 +45,7 @@ struct Prepared {
 /// * `soc_initial`: the vehicle's initial SoC;
 /// * `i_aux_a`: replaces the mission's I_P + I_FCS (eq. 15's auxiliary current);
 /// * `payload_kg`: added to the mission's payload (mass in flatness, rotor thrust);
-/// * `wind_speed_mps` s and `wind_dir_deg` θ (meteorological: the direction the wind
+/// * `wind_speed_mps` s and `wind_from_deg` θ (meteorological: the direction the wind
 ///   blows *from*, clockwise from north = +y): the mission's constant wind becomes
 ///   w = (−s·sin θ, −s·cos θ, w_z) in ENU, keeping its vertical part; a speed alone
 ///   keeps the mission's wind direction (north if it has none), a direction alone its
@@ -164,7 +164,7 @@ impl MissionEvaluator {
         env.wind_m_s = wind(
             env.wind_m_s,
             p.get(Param::WindSpeedMps),
-            p.get(Param::WindDirDeg),
+            p.get(Param::WindFromDeg),
         );
         let b = &mut vehicle.vehicle.powertrain.battery.params;
         super::eval::age_battery(b, p);
@@ -176,19 +176,18 @@ impl MissionEvaluator {
 }
 
 /// The constant wind of a sample (see [`MissionEvaluator`]): `speed` [m/s] from
-/// `from_deg` (clockwise from north), ENU, keeping `base`'s vertical part.
+/// `from_deg` (clockwise from north), ENU ([`crate::mission::wind_enu`]), keeping
+/// `base`'s vertical part; a speed alone scales `base`'s horizontal part (north if it
+/// has none), a direction alone keeps its horizontal speed.
 pub fn wind(base: Vec3, speed: Option<f64>, from_deg: Option<f64>) -> Vec3 {
-    if speed.is_none() && from_deg.is_none() {
-        return base;
-    }
     let h = base[0].hypot(base[1]);
-    let s = speed.unwrap_or(h);
-    let from = match from_deg {
-        Some(d) => d.to_radians(),
-        None if h > 0.0 => (-base[0]).atan2(-base[1]),
-        None => 0.0,
+    let [x, y, _] = match (speed, from_deg) {
+        (None, None) => return base,
+        (s, Some(d)) => crate::mission::wind_enu(s.unwrap_or(h), d),
+        (Some(s), None) if h > 0.0 => [base[0] * (s / h), base[1] * (s / h), 0.0],
+        (Some(s), None) => crate::mission::wind_enu(s, 0.0),
     };
-    [-s * from.sin(), -s * from.cos(), base[2]]
+    [x, y, base[2]]
 }
 
 /// The row of a one-pass check result; `failed_instead` marks it infeasible for that

@@ -39,7 +39,7 @@
 //!
 //! Parameters ([`Param`]): `capacity_fade` (fraction of capacity lost, in [0, 1)),
 //! `r_growth` (factor > 0 on R0, RS and RL), `payload_kg` (≥ 0), `wind_speed_mps` (≥ 0),
-//! `wind_dir_deg`, `air_density_kg_m3` (> 0) or `temperature_c` (> −273.15, not both),
+//! `wind_from_deg`, `air_density_kg_m3` (> 0) or `temperature_c` (> −273.15, not both),
 //! `soc_initial` (in (soc_min, 1]), `i_aux_a` (≥ 0, replaces the vehicle's I_P + I_FCS).
 //!
 //! Sweeps: with `sweep = "cycle"` sample i takes `values[i % len]` of every list; with
@@ -164,8 +164,9 @@ pub enum Param {
     PayloadKg,
     /// Wind speed [m/s] (≥ 0).
     WindSpeedMps,
-    /// Wind direction [deg], the direction the wind blows from.
-    WindDirDeg,
+    /// Wind direction [deg]: where the wind blows from, clockwise from true north
+    /// (meteorological; the missions' `environment.wind_from_deg`).
+    WindFromDeg,
     /// Air density [kg/m³] (> 0).
     AirDensityKgM3,
     /// Air temperature [°C] (> −273.15); density at the study's `altitude_m`.
@@ -183,7 +184,7 @@ impl Param {
         Param::RGrowth,
         Param::PayloadKg,
         Param::WindSpeedMps,
-        Param::WindDirDeg,
+        Param::WindFromDeg,
         Param::AirDensityKgM3,
         Param::TemperatureC,
         Param::SocInitial,
@@ -197,7 +198,7 @@ impl Param {
             Param::RGrowth => "r_growth",
             Param::PayloadKg => "payload_kg",
             Param::WindSpeedMps => "wind_speed_mps",
-            Param::WindDirDeg => "wind_dir_deg",
+            Param::WindFromDeg => "wind_from_deg",
             Param::AirDensityKgM3 => "air_density_kg_m3",
             Param::TemperatureC => "temperature_c",
             Param::SocInitial => "soc_initial",
@@ -212,7 +213,7 @@ impl Param {
             Param::RGrowth => "internal-resistance growth [-]",
             Param::PayloadKg => "payload [kg]",
             Param::WindSpeedMps => "wind speed [m/s]",
-            Param::WindDirDeg => "wind direction [deg]",
+            Param::WindFromDeg => "wind from [deg clockwise from north]",
             Param::AirDensityKgM3 => "air density [kg/m³]",
             Param::TemperatureC => "temperature [°C]",
             Param::SocInitial => "initial SoC [-]",
@@ -230,6 +231,16 @@ impl Param {
         Param::ALL.into_iter().find(|p| p.name() == name)
     }
 
+    /// The key of the parameter's random stream: its name, except `wind_from_deg`,
+    /// which keeps the stream of its former name `wind_dir_deg` so that a study
+    /// samples the same directions as before the rename.
+    pub fn stream_key(self) -> &'static str {
+        match self {
+            Param::WindFromDeg => "wind_dir_deg",
+            p => p.name(),
+        }
+    }
+
     /// Checks that `v` is a possible value; the reason if not.
     fn check(self, v: f64, soc_min: f64) -> Result<(), String> {
         if !v.is_finite() {
@@ -239,7 +250,7 @@ impl Param {
             Param::CapacityFade => (0.0..1.0).contains(&v),
             Param::RGrowth | Param::AirDensityKgM3 => v > 0.0,
             Param::PayloadKg | Param::WindSpeedMps | Param::IAuxA => v >= 0.0,
-            Param::WindDirDeg => true,
+            Param::WindFromDeg => true,
             Param::TemperatureC => v > -273.15,
             Param::SocInitial => v > soc_min && v <= 1.0,
         };
@@ -250,7 +261,7 @@ impl Param {
             Param::CapacityFade => "in [0, 1)".to_string(),
             Param::RGrowth | Param::AirDensityKgM3 => "positive".to_string(),
             Param::PayloadKg | Param::WindSpeedMps | Param::IAuxA => "≥ 0".to_string(),
-            Param::WindDirDeg => "finite".to_string(),
+            Param::WindFromDeg => "finite".to_string(),
             Param::TemperatureC => "above −273.15 °C".to_string(),
             Param::SocInitial => format!("in (soc_min = {soc_min}, 1]"),
         };
@@ -626,6 +637,14 @@ impl Study {
 
         let mut parameters = Vec::new();
         for (key, value) in &f.parameters {
+            if key == "wind_dir_deg" {
+                return Err(field(
+                    &format!("parameters.{key}"),
+                    "renamed: write `wind_from_deg` (the same values: the direction the wind \
+                     blows from, degrees clockwise from north)"
+                        .to_string(),
+                ));
+            }
             let Some(param) = Param::from_name(key) else {
                 let known: Vec<&str> = Param::ALL.iter().map(|p| p.name()).collect();
                 return Err(field(
@@ -701,12 +720,12 @@ impl Study {
             let v = match &p.dist {
                 Dist::Fixed { value } => *value,
                 Dist::Uniform { min, max } => {
-                    let u = Stream::new(self.seed, index, p.param.name()).uniform();
+                    let u = Stream::new(self.seed, index, p.param.stream_key()).uniform();
                     (min + u * (max - min)).min(*max)
                 }
                 Dist::Normal { min, max, .. } if min >= max => *min,
                 Dist::Normal { mean, sd, min, max } => {
-                    let mut s = Stream::new(self.seed, index, p.param.name());
+                    let mut s = Stream::new(self.seed, index, p.param.stream_key());
                     truncated_normal(&mut s, *mean, *sd, *min, *max)
                 }
                 Dist::Values { values } => {

@@ -371,10 +371,14 @@ pub fn mission_from_route(
             air_density_kg_m3: None,
             altitude_m: Some(route.takeoff_altitude_m),
             temperature_c: None,
-            wind_mps: Some(route.wind_mps),
+            ..Default::default()
         },
     };
-    Mission::from_file(file, name).map_err(M100Error::from)
+    // The route's wind vector is set as estimated (not through the file's speed and
+    // direction keys, whose degrees would round it).
+    let mut mission = Mission::from_file(file, name).map_err(M100Error::from)?;
+    mission.environment.wind_m_s = route.wind_mps;
+    Ok(mission)
 }
 
 /// Pre-flight prediction of `log`: [`extract_route`], [`mission_from_route`] for `fv`
