@@ -13,6 +13,7 @@ macro_rules! outln {
 }
 
 mod check;
+mod envelope;
 mod fleet;
 mod inputs;
 mod optimize;
@@ -166,6 +167,29 @@ enum Command {
         #[arg(long)]
         profile: Option<PathBuf>,
     },
+    /// Flight envelope in calm air: hover, maximum-endurance and maximum-range speeds,
+    /// charge per km against speed (payload 0 and the vehicle's limit) and the limit
+    /// that binds, from steady level-flight checks; exit 0, 1 when it cannot hover,
+    /// 2 input error.
+    Envelope {
+        /// Vehicle file (TOML), e.g. missions/vehicles/m100.toml.
+        vehicle: PathBuf,
+        /// Results folder (written atomically).
+        #[arg(long)]
+        out: PathBuf,
+        /// A payload to add to 0 and the vehicle's `limits.max_payload_kg` [kg].
+        #[arg(long)]
+        payload_kg: Option<f64>,
+        /// Altitude above mean sea level [m] (ISA density); default sea level.
+        #[arg(long)]
+        altitude_m: Option<f64>,
+        /// Battery model.
+        #[arg(long, value_enum, default_value_t = Battery::Thevenin)]
+        battery: Battery,
+        /// Spacing of the speed sweep [m/s].
+        #[arg(long, default_value_t = sortie_planner::envelope::DEFAULT_SPEED_STEP_MPS)]
+        speed_step_mps: f64,
+    },
     /// Least-charge (or least-time) speed profile along the mission's path, with
     /// V_B ≥ cut-off: sequential convex programming (Clarabel SOCPs) judged by the full
     /// simulation, against the best constant speed, the time-optimal profile and the
@@ -235,6 +259,24 @@ fn main() -> ExitCode {
             endurance,
             profile,
         } => check::run_cmd(&mission, endurance, &out, profile.as_deref()),
+        Command::Envelope {
+            vehicle,
+            out,
+            payload_kg,
+            altitude_m,
+            battery,
+            speed_step_mps,
+        } => envelope::run_cmd(envelope::Args {
+            vehicle: &vehicle,
+            out: &out,
+            payload_kg,
+            altitude_m,
+            battery: match battery {
+                Battery::Thevenin => sortie_planner::mission::BatteryChoice::Thevenin,
+                Battery::Constant => sortie_planner::mission::BatteryChoice::Constant,
+            },
+            speed_step_mps,
+        }),
         Command::Optimize {
             mission,
             out,

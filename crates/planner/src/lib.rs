@@ -9,6 +9,7 @@
 pub mod atmosphere;
 pub mod check;
 pub mod data;
+pub mod envelope;
 pub mod flatness;
 pub mod fleet;
 mod lanes;

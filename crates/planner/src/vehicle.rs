@@ -236,6 +236,10 @@ pub struct LimitsConfig {
     /// Largest acceleration magnitude [m/s²] (default 4).
     #[serde(default = "default_accel")]
     pub max_accel_mps2: f64,
+    /// Largest payload the vehicle may carry [kg] (e.g. MTOW − `mass_kg`); none if
+    /// the vehicle file gives none. `sortie envelope` draws its curves for 0 and this.
+    #[serde(default)]
+    pub max_payload_kg: Option<f64>,
 }
 
 fn default_tilt() -> f64 {
@@ -254,6 +258,7 @@ impl Default for LimitsConfig {
             max_tilt_deg: default_tilt(),
             max_speed_mps: default_speed(),
             max_accel_mps2: default_accel(),
+            max_payload_kg: None,
         }
     }
 }
@@ -396,6 +401,14 @@ fn validate_flight_sections(file: &VehicleFile) -> Result<(), ParamError> {
         Some(l.max_speed_mps),
         Some(l.max_accel_mps2),
     )?;
+    if let Some(m) = l.max_payload_kg {
+        if !(m.is_finite() && m >= 0.0) {
+            return Err(ParamError::new(
+                "limits.max_payload_kg",
+                format!("must be finite and ≥ 0, got {m}"),
+            ));
+        }
+    }
     if let Some(a) = &file.airframe {
         if file.rotors != 4 {
             return Err(ParamError::new(
