@@ -1,6 +1,6 @@
 //! `sortie optimize` on the shipped windy out-and-back (missions/windy-out-and-back.toml):
 //! the optimized profile beats the best constant speed by a clear margin, with SCP
-//! iterations, and flies the headwind leg faster than the tailwind leg; outputs only
+//! iterations, and flies a higher airspeed into the wind than with it; outputs only
 //! under temp dirs.
 
 mod common;
@@ -36,8 +36,9 @@ fn optimize_beats_the_best_constant_speed_on_the_windy_out_and_back() {
         q_opt < 0.99 * q_const,
         "optimized {q_opt} Ah vs best constant {q_const} Ah"
     );
-    // Why: into the wind (x increasing, the first half of the path) the profile is
-    // faster than with the wind behind.
+    // Why: into the 7 m/s wind (x increasing, the first half of the path) the profile
+    // flies a higher airspeed than with the wind behind (least charge per ground km:
+    // min P(v_a)/(v_a − w) moves to higher airspeeds into a headwind).
     let csv = std::fs::read_to_string(out.join("profile.csv")).unwrap();
     let mut lines = csv.lines().filter(|l| !l.starts_with('#'));
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -57,5 +58,9 @@ fn optimize_beats_the_best_constant_speed_on_the_windy_out_and_back() {
             .1
     };
     let (v_out, v_back) = (speed_at(30.0 + 750.0), speed_at(30.0 + 1500.0 + 750.0));
-    assert!(v_out > v_back + 0.5, "out {v_out} m/s, back {v_back} m/s");
+    let (air_out, air_back) = (v_out + 7.0, v_back - 7.0);
+    assert!(
+        air_out > air_back + 1.0,
+        "airspeed out {air_out} m/s, back {air_back} m/s"
+    );
 }

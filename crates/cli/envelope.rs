@@ -240,6 +240,17 @@ fn plots(dir: &Path, name: &str, env: &Envelope, altitude_m: Option<f64>) -> Res
     for m in marks {
         charge = charge.series(m);
     }
+    // Near hover the charge per km grows without bound: the axis shows the cruise
+    // speeds, up to 3 × the least charge per km, so the minima are visible.
+    let q_min = env
+        .payloads
+        .iter()
+        .filter_map(|p| p.max_range.as_ref().and_then(|r| r.charge_per_km_ah))
+        .fold(f64::INFINITY, f64::min);
+    if q_min.is_finite() && q_min > 0.0 {
+        let v_hi = env.limits.max_speed_mps;
+        charge = charge.y_range(0.0, 3.0 * q_min).x_range(0.0, v_hi);
+    }
     charge.write(dir, "charge_per_km")?;
     current.write(dir, "current")?;
     Ok(())
