@@ -52,6 +52,7 @@ use crate::lanes::{flat_core_x4, YawTrig, L};
 use crate::mission::PLANNING_ACCEL_FRACTION;
 use crate::mission::{Mission, YawMode, DEFAULT_SOC_RESERVE, DEFAULT_V_CUTOFF_CELL_V};
 use crate::mixer::Mixer;
+use crate::progress::{Counter, NoProgress, Progress};
 use crate::rotor::{RotorKernel, RotorModel};
 use crate::trajectory::{
     allocate_times_along_move, fit_to_limits_trajectory, FitOptions, State, Trajectory,
@@ -1238,11 +1239,47 @@ impl Observer for FedTrace<'_, '_, '_> {
     }
 }
 
+/// Longest plan [`evaluate_with`] accepts, in samples (t_k = k·Δt): 2²⁷ ≈ 1.3·10⁸, e.g.
+/// 15.5 days of flight at the default Δt = 0.01 s or 37 h at 1 ms. Within it memory stays
+/// bounded by where the battery is done, not by the plan (see [`evaluate_with`]); a plan
+/// the battery outlasts allocates its whole flight (about 0.6 kB a sample).
+pub const MAX_PLAN_SAMPLES: usize = 1 << 27;
+
+/// Longest plan [`evaluate_with`] accepts [s]: 48 h, far beyond any battery flight.
+pub const MAX_PLAN_DURATION_S: f64 = 48.0 * 3600.0;
+
+/// Samples of the first part of a long plan that [`evaluate_with`] flies before the rest
+/// (2¹⁷ = 131 072, 21.8 min at Δt = 0.01 s); each further try doubles it.
+pub const FIRST_WINDOW_SAMPLES: usize = 1 << 17;
+
 /// Checks `mission` on `vehicle` with `opts` (no I/O).
+///
+/// A plan longer than [`FIRST_WINDOW_SAMPLES`] is flown in growing prefixes (doubling):
+/// when the electrical run of a prefix ends on the battery (SoC floor, cut-off, voltage
+/// collapse, saturation) before the prefix does, the whole plan's run would have ended at
+/// the same step with the same bits (the run is causal), so the flight stops there and
+/// the rest of the plan is never allocated; the verdict's mission-complete constraint,
+/// the endurance laps and the path length still refer to the whole plan, and the other
+/// constraints cover the part flown (and an `along_velocity` yaw held before the first
+/// move is that of the first move within the part flown, if any). Otherwise the prefix
+/// is doubled, and the last try
+/// is the whole plan, evaluated exactly as a short one. Plans beyond
+/// [`MAX_PLAN_DURATION_S`] or [`MAX_PLAN_SAMPLES`] are refused.
 pub fn evaluate_with(
     mission: &Mission,
     vehicle: &FlightVehicle,
     opts: &CheckOptions,
+) -> Result<CheckResult, CheckError> {
+    evaluate_observed(mission, vehicle, opts, &NoProgress)
+}
+
+/// [`evaluate_with`], reporting the usable charge drawn by an endurance run (stage
+/// [`ENDURANCE_STAGE`], in ‰ of the charge above the reserve) to `progress`.
+pub fn evaluate_observed(
+    mission: &Mission,
+    vehicle: &FlightVehicle,
+    opts: &CheckOptions,
+    progress: &dyn Progress,
 ) -> Result<CheckResult, CheckError> {
     let limits = EffectiveLimits::resolve(mission, vehicle);
     let plan = Plan::build(mission, limits.planning_accel_mps2).map_err(|source| {
@@ -1252,17 +1289,151 @@ pub fn evaluate_with(
         }
     })?;
     let dt = mission.dt_s;
+    check_plan_size(mission, plan.duration_s())?;
     let n = plan.steps(dt);
-    // 1: states at t_k = k·Δt, written in place (tasks of at least CHUNK samples, each
-    // walking the pieces forward from its first sample's).
-    let mut states: Vec<State> = Vec::with_capacity(n);
-    states.spare_capacity_mut()[..n]
-        .par_chunks_mut(CHUNK)
-        .enumerate()
-        .for_each(|(c, out)| plan.states_into(dt, c * CHUNK, out));
-    // SAFETY: `states_into` wrote every element of every chunk, 0..n.
-    unsafe { states.set_len(n) };
-    evaluate_states(mission, vehicle, opts, &states, plan.duration_s())
+    let mut len = n.min(FIRST_WINDOW_SAMPLES);
+    let mut path_length_m = None;
+    loop {
+        // 1: states at t_k = k·Δt, written in place (tasks of at least CHUNK samples,
+        // each walking the pieces forward from its first sample's).
+        let mut states: Vec<State> = Vec::with_capacity(len);
+        states.spare_capacity_mut()[..len]
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, out)| plan.states_into(dt, c * CHUNK, out));
+        // SAFETY: `states_into` wrote every element of every chunk, 0..len.
+        unsafe { states.set_len(len) };
+        let lap = (len < n).then(|| Prefix {
+            lap_samples: n,
+            path_length_m: *path_length_m.get_or_insert_with(|| plan_path_length(&plan, dt, n)),
+        });
+        let full = lap.is_none();
+        let r = evaluate_states_impl(
+            mission,
+            vehicle,
+            opts,
+            &states,
+            plan.duration_s(),
+            lap,
+            progress,
+        )?;
+        match r {
+            Some(r) => return Ok(r),
+            None if !full => len = (2 * len).min(n),
+            None => {
+                return Err(CheckError::Model {
+                    t_s: 0.0,
+                    reason: "the whole plan was flown as a prefix".to_owned(),
+                })
+            }
+        }
+    }
+}
+
+/// Refuses a plan beyond [`MAX_PLAN_DURATION_S`] or [`MAX_PLAN_SAMPLES`], naming the
+/// mission file.
+fn check_plan_size(mission: &Mission, duration_s: f64) -> Result<(), CheckError> {
+    let samples = duration_s / mission.dt_s;
+    let why = if duration_s > MAX_PLAN_DURATION_S {
+        format!(
+            "the plan lasts {duration_s:.0} s, beyond the limit of {MAX_PLAN_DURATION_S:.0} s \
+             (48 h)"
+        )
+    } else if samples >= MAX_PLAN_SAMPLES as f64 {
+        format!(
+            "the plan has {samples:.0} samples at dt_s = {} s, beyond the limit of \
+             {MAX_PLAN_SAMPLES} samples",
+            mission.dt_s
+        )
+    } else {
+        return Ok(());
+    };
+    // The hover at the end, when it makes most of the plan; else the legs and stops.
+    let field = if 2.0 * mission.file.hover_s >= duration_s {
+        "hover_s"
+    } else {
+        "waypoints"
+    };
+    Err(LoadError::param(&mission.path, ParamError::new(field, why)).into())
+}
+
+/// The path length of the plan's samples 0..`n`: the sum, in order, of the distances
+/// between consecutive positions (the same operations as over a position column),
+/// computed a chunk at a time.
+fn plan_path_length(plan: &Plan, dt: f64, n: usize) -> f64 {
+    let mut buf: Vec<MaybeUninit<State>> = Vec::with_capacity(CHUNK);
+    let mut total = 0.0;
+    let mut prev: Option<Vec3> = None;
+    let mut k0 = 0;
+    while k0 < n {
+        let m = CHUNK.min(n - k0);
+        // SAFETY: MaybeUninit needs no initialisation; `states_into` writes all m.
+        unsafe { buf.set_len(m) };
+        plan.states_into(dt, k0, &mut buf);
+        for st in &buf {
+            // SAFETY: written just above.
+            let p = unsafe { st.assume_init_ref() }.p;
+            if let Some(q) = prev {
+                total += v3::norm(v3::sub(p, q));
+            }
+            prev = Some(p);
+        }
+        k0 += m;
+    }
+    total
+}
+
+/// The flight handed to [`evaluate_states_impl`] is the first part of a longer lap.
+#[derive(Debug, Clone, Copy)]
+struct Prefix {
+    /// Samples of the whole lap.
+    lap_samples: usize,
+    /// Path length of the whole lap [m].
+    path_length_m: f64,
+}
+
+/// The progress stage of an endurance run ([`evaluate_observed`]).
+pub const ENDURANCE_STAGE: &str = "endurance (charge used, ‰)";
+const PERMILLE: u64 = 1000;
+
+/// A [`ScalarTrace`] that also reports how much of the usable charge (SoC₀ − SoC_min)
+/// the run has drawn, in ‰, each time that changes (no result depends on it).
+struct ChargeProgress<'t, 'c> {
+    trace: ScalarTrace<'t>,
+    counter: &'c Counter<'c>,
+    soc0: f64,
+    usable: f64,
+    last: u64,
+}
+
+impl<'t, 'c> ChargeProgress<'t, 'c> {
+    fn new(trace: ScalarTrace<'t>, counter: &'c Counter<'c>, soc0: f64, soc_min: f64) -> Self {
+        Self {
+            trace,
+            counter,
+            soc0,
+            usable: soc0 - soc_min,
+            last: 0,
+        }
+    }
+}
+
+impl Observer for ChargeProgress<'_, '_> {
+    const WANTS_BRANCHES: bool = false;
+    const BLOCKS: bool = true;
+    #[inline(always)]
+    fn step(&mut self, _: &StepRecord<'_>) {}
+    #[inline(always)]
+    fn block(&mut self, b: &BlockRecord<'_>) {
+        self.trace.block(b);
+        if let Some(&soc) = b.soc.last() {
+            let f = (self.soc0 - soc) / self.usable * PERMILLE as f64;
+            if f.is_finite() && f >= (self.last + 1) as f64 {
+                self.last = (f as u64).min(PERMILLE);
+                self.counter.raise_to(self.last);
+            }
+        }
+    }
 }
 
 /// Checks `mission` on `vehicle` flown along `states`, sampled at t_k = k·Δt with the
@@ -1275,6 +1446,34 @@ pub fn evaluate_states(
     states: &[State],
     mission_time_s: f64,
 ) -> Result<CheckResult, CheckError> {
+    evaluate_states_impl(
+        mission,
+        vehicle,
+        opts,
+        states,
+        mission_time_s,
+        None,
+        &NoProgress,
+    )?
+    .ok_or_else(|| CheckError::Model {
+        t_s: 0.0,
+        reason: "the flight was taken for a prefix".to_owned(),
+    })
+}
+
+/// [`evaluate_states`] on the whole flight (`prefix` = `None`), or on the first part of
+/// a longer one: then `None` when the electrical run reached the end of `states` (the
+/// battery was not done within them), else the result of the whole flight's run, which
+/// stops at the same step.
+fn evaluate_states_impl(
+    mission: &Mission,
+    vehicle: &FlightVehicle,
+    opts: &CheckOptions,
+    states: &[State],
+    mission_time_s: f64,
+    prefix: Option<Prefix>,
+    progress: &dyn Progress,
+) -> Result<Option<CheckResult>, CheckError> {
     let limits = EffectiveLimits::resolve(mission, vehicle);
     let mpath = &mission.path;
     let field_err =
@@ -1284,6 +1483,8 @@ pub fn evaluate_states(
     if n == 0 {
         return Err(field_err("waypoints", "the flight has no samples".to_owned()).into());
     }
+    // Samples of the whole lap (more than `n` when `states` is its first part).
+    let lap_n = prefix.map_or(n, |p| p.lap_samples.max(n));
     let env = mission.environment;
     let rho = env.rho_kg_m3;
     let mass = vehicle.airframe.mass_kg + mission.file.payload_mass_kg;
@@ -1348,7 +1549,8 @@ pub fn evaluate_states(
     let soc0 = vehicle.vehicle.powertrain.battery.params.soc_initial;
     let run_opts = RunOptions {
         model: mission.file.battery_model.into(),
-        repeat: opts.endurance,
+        // A prefix is flown once: its run must end on the battery within it.
+        repeat: opts.endurance && prefix.is_none(),
         max_time_s: None,
         soc_initial: soc0,
         soc_min: if opts.endurance {
@@ -1358,6 +1560,11 @@ pub fn evaluate_states(
         },
         v_cutoff_v: opts.endurance.then_some(limits.v_cutoff_v),
     };
+    let soc_min = run_opts.soc_min;
+    // An endurance run's progress: the usable charge drawn, in ‰ (the run's own stop).
+    let charge_counter = opts
+        .endurance
+        .then(|| Counter::new(progress, ENDURANCE_STAGE, PERMILLE));
     let mut trace = Trace::with_capacity(0, n);
     let chunks = n.div_ceil(CHUNK);
     // Chunks are claimed in order by the workers; a worker that finishes one and finds
@@ -1604,7 +1811,15 @@ pub fn evaluate_states(
                     (s, cols.thrust_max_n?)
                 }
                 None => {
-                    let summary = run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace))?;
+                    let summary = match &charge_counter {
+                        Some(c) => run(
+                            &pt,
+                            &inputs,
+                            &run_opts,
+                            &mut ChargeProgress::new(ScalarTrace(&mut trace), c, soc0, soc_min),
+                        )?,
+                        None => run(&pt, &inputs, &run_opts, &mut ScalarTrace(&mut trace))?,
+                    };
                     let (thrust_max_n, (duty, i_eps)) = rayon::join(
                         || -> Result<Vec<f64>, CheckError> {
                             let tl = ThrustLimit::new(rotor, &pt, rho)?;
@@ -1622,6 +1837,13 @@ pub fn evaluate_states(
                     (summary, thrust_max_n?)
                 }
             };
+            if prefix.is_some() && summary.end_reason == EndReason::InputsExhausted {
+                // The battery outlasts this prefix: the caller tries a longer one.
+                return Ok(None);
+            }
+            if let Some(c) = &charge_counter {
+                c.finish();
+            }
             let ctx = Ctx {
                 samples: ctx_samples,
                 trace: &trace,
@@ -1633,8 +1855,8 @@ pub fn evaluate_states(
             if opts.endurance {
                 let hard = ctx.first_saturation();
                 let end_k = hard.map_or(trace.len(), |(k, _)| k);
-                let laps = end_k as f64 / n as f64;
-                let laps_completed = (end_k / n) as u64;
+                let laps = end_k as f64 / lap_n as f64;
+                let laps_completed = (end_k / lap_n) as u64;
                 let end_reason = match hard {
                     Some((_, why)) => why,
                     None => summary.end_reason.name(),
@@ -1644,7 +1866,7 @@ pub fn evaluate_states(
                     laps,
                     flight_time_s: end_k as f64 * dt,
                     end_reason,
-                    lap_time_s: n as f64 * dt,
+                    lap_time_s: lap_n as f64 * dt,
                 });
                 let pos = |k: usize| states[trace.input_row.get(k).copied().unwrap_or(0)].p;
                 let ok = laps_completed >= 1;
@@ -1667,7 +1889,7 @@ pub fn evaluate_states(
                         [
                             ctx.battery_voltage(&summary),
                             ctx.soc_reserve(&summary),
-                            ctx.mission_complete(&summary, n),
+                            ctx.mission_complete(&summary, lap_n),
                             ctx.esc_duty(),
                         ]
                     },
@@ -1676,7 +1898,7 @@ pub fn evaluate_states(
                 constraints.extend(first);
                 constraints.push(thrust);
             }
-            Ok((summary, trace, thrust_max_n, constraints, endurance))
+            Ok(Some((summary, trace, thrust_max_n, constraints, endurance)))
         },
         || {
             // From the compact position column (the same values as the states').
@@ -1708,7 +1930,10 @@ pub fn evaluate_states(
             (path_length_m, kinematic)
         },
     );
-    let (summary, trace, thrust_max_n, mut constraints, endurance) = energy_side?;
+    let Some((summary, trace, thrust_max_n, mut constraints, endurance)) = energy_side? else {
+        return Ok(None);
+    };
+    let path_length_m = prefix.map_or(path_length_m, |p| p.path_length_m);
     let samples = Samples {
         t_s,
         position_m,
@@ -1723,7 +1948,7 @@ pub fn evaluate_states(
     };
     constraints.extend(kinematic);
     let feasible = constraints.iter().all(|c| c.satisfied);
-    Ok(CheckResult {
+    Ok(Some(CheckResult {
         feasible,
         limits,
         mass_kg: mass,
@@ -1743,7 +1968,7 @@ pub fn evaluate_states(
         samples,
         trace,
         thrust_max_n,
-    })
+    }))
 }
 
 /// The per-sample inputs of the constraint evaluators: t_k = k·Δt (the same values as

@@ -18,6 +18,7 @@ pub mod memory;
 pub mod mission;
 pub mod mixer;
 pub mod profile;
+pub mod progress;
 pub mod replay;
 pub mod rotor;
 pub mod trajectory;

@@ -26,6 +26,8 @@ pub mod summary;
 use rayon::prelude::*;
 use thiserror::Error;
 
+use crate::progress::{Counter, Progress};
+
 pub use eval::{ElectricalEvaluator, EvalError, Evaluator, SampleOutcome, Workload};
 pub use missions::MissionEvaluator;
 pub use shard::Shard;
@@ -100,6 +102,39 @@ pub fn run<E: Evaluator + ?Sized>(
     sink: &mut dyn Sink,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<RunStats, FleetError> {
+    /// The per-sample callback as a [`Progress`] observer.
+    struct Each<'a>(&'a (dyn Fn(u64) + Sync), std::sync::atomic::AtomicU64);
+    impl Progress for Each<'_> {
+        fn update(&self, _: &str, done: u64, _: u64) {
+            let before = self.1.swap(done, std::sync::atomic::Ordering::Relaxed);
+            if done > before {
+                (self.0)(done - before);
+            }
+        }
+    }
+    run_observed(
+        study,
+        eval,
+        shard,
+        threads,
+        sink,
+        &Each(progress, std::sync::atomic::AtomicU64::new(0)),
+    )
+}
+
+/// Progress stage of a fleet run: samples evaluated.
+pub const SAMPLES_STAGE: &str = "samples";
+
+/// [`run`], reporting the samples evaluated to `progress` (stage [`SAMPLES_STAGE`], of
+/// the shard's sample count).
+pub fn run_observed<E: Evaluator + ?Sized>(
+    study: &Study,
+    eval: &E,
+    shard: Shard,
+    threads: usize,
+    sink: &mut dyn Sink,
+    progress: &dyn Progress,
+) -> Result<RunStats, FleetError> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -108,6 +143,7 @@ pub fn run<E: Evaluator + ?Sized>(
             message: e.to_string(),
         })?;
     let total = shard.count(study.samples);
+    let count = Counter::new(progress, SAMPLES_STAGE, total);
     let mut done = 0u64;
     let mut vehicle_steps = 0u64;
     while done < total {
@@ -123,7 +159,7 @@ pub fn run<E: Evaluator + ?Sized>(
                         params,
                         outcome,
                     });
-                    progress(1);
+                    count.add(1);
                     row
                 })
                 .collect::<Result<Vec<_>, EvalError>>()

@@ -17,6 +17,7 @@ use super::preflight::{extract_route, preflight, Preflight, Route};
 use super::{replay, M100Model, M100Replay};
 use crate::data::m100::M100Log;
 use crate::data::DataError;
+use crate::progress::{Counter, NoProgress, Progress};
 use crate::vehicle::FlightVehicle;
 
 /// What a recording is (module docs).
@@ -234,9 +235,25 @@ pub fn evaluate_files(
     model: &M100Model,
     fv: &FlightVehicle,
 ) -> Vec<FlightOutcome> {
+    evaluate_files_observed(paths, model, fv, &NoProgress, "files")
+}
+
+/// [`evaluate_files`], reporting the files done to `progress` as stage `stage`.
+pub fn evaluate_files_observed(
+    paths: &[PathBuf],
+    model: &M100Model,
+    fv: &FlightVehicle,
+    progress: &dyn Progress,
+    stage: &str,
+) -> Vec<FlightOutcome> {
+    let count = Counter::new(progress, stage, paths.len() as u64);
     paths
         .par_iter()
-        .map(|p| evaluate_file(p, model, fv))
+        .map(|p| {
+            let o = evaluate_file(p, model, fv);
+            count.add(1);
+            o
+        })
         .collect()
 }
 

@@ -38,6 +38,7 @@ use crate::check::{
 };
 use crate::flatness::{DragModel, GRAVITY_M_S2};
 use crate::mission::Mission;
+use crate::progress::{Counter, NoProgress, Progress};
 use crate::trajectory::{Path, PathGrid, State, Trajectory};
 use crate::vehicle::FlightVehicle;
 
@@ -811,6 +812,24 @@ pub fn constant_speed_sweep(
     n_speeds: usize,
     deadline_s: Option<f64>,
 ) -> Result<(Vec<SweepPoint>, BestConstant), OptimizeError> {
+    constant_speed_sweep_observed(sim, params, n_speeds, deadline_s, &NoProgress)
+}
+
+/// [`constant_speed_sweep`], reporting the speeds flown to `progress` (stage
+/// [`SWEEP_STAGE`]; the total counts the golden-section steps, skipped when no speed is
+/// flyable).
+pub fn constant_speed_sweep_observed(
+    sim: &Simulator<'_>,
+    params: &ProfileParams,
+    n_speeds: usize,
+    deadline_s: Option<f64>,
+    progress: &dyn Progress,
+) -> Result<(Vec<SweepPoint>, BestConstant), OptimizeError> {
+    let count = Counter::new(
+        progress,
+        SWEEP_STAGE,
+        (n_speeds.max(2) + 2 * GOLDEN_STEPS) as u64,
+    );
     let vmax = params.v_max_mps.unwrap_or(15.0);
     let grid = sim.path.grid();
     let mut pts = Vec::new();
@@ -822,7 +841,9 @@ pub fn constant_speed_sweep(
             ..*params
         };
         let prof = time_optimal(grid, &p)?;
-        sim.run(&prof)
+        let c = sim.run(&prof);
+        count.add(1);
+        c
     };
     let take = |vs: &[f64],
                 pts: &mut Vec<SweepPoint>,
@@ -863,7 +884,7 @@ pub fn constant_speed_sweep(
     if let Some(vb) = best.as_ref().map(|(v, _)| *v) {
         let (mut lo, mut hi) = ((vb - step).max(1.0), (vb + step).min(vmax));
         let g = 0.5 * (5f64.sqrt() - 1.0);
-        for _ in 0..4 {
+        for _ in 0..GOLDEN_STEPS {
             let c1 = hi - g * (hi - lo);
             let c2 = lo + g * (hi - lo);
             let q = take(&[c1, c2], &mut pts, &mut best)?;
@@ -881,9 +902,25 @@ pub fn constant_speed_sweep(
             }
         }
     }
+    count.finish();
     pts.sort_by(|a, b| a.speed_mps.total_cmp(&b.speed_mps));
     Ok((pts, best))
 }
+
+/// Golden-section steps of the constant-speed sweep (two speeds each).
+const GOLDEN_STEPS: usize = 4;
+
+/// Progress stage of the constant-speed sweep (speeds flown).
+pub const SWEEP_STAGE: &str = "constant-speed sweep";
+/// Progress stage of the time-optimal profile (solve and flight: one unit).
+pub const TIME_OPTIMAL_STAGE: &str = "time-optimal profile";
+/// Progress stage of the SCP (simulated candidates, up to the iteration limit).
+pub const SCP_STAGE: &str = "SCP iterations";
+
+/// Largest `--grid` (points over the whole path) [`optimize`] accepts. Measured on
+/// `missions/figure8.toml` (see the crate's README): the SOCPs grow linearly with the
+/// grid and the SCP's iterations with it, so 20 000 points already take minutes.
+pub const MAX_GRID_POINTS: usize = 20_000;
 
 /// Optimizes the speed profile of `mission` on `vehicle` along its plan's path (see
 /// the module docs).
@@ -892,6 +929,24 @@ pub fn optimize(
     vehicle: &FlightVehicle,
     opts: &OptimizeOptions,
 ) -> Result<OptimizeResult, OptimizeError> {
+    optimize_observed(mission, vehicle, opts, &NoProgress)
+}
+
+/// [`optimize`], reporting its stages to `progress`: [`TIME_OPTIMAL_STAGE`],
+/// [`SWEEP_STAGE`], [`SCP_STAGE`]. No result depends on `progress`.
+pub fn optimize_observed(
+    mission: &Mission,
+    vehicle: &FlightVehicle,
+    opts: &OptimizeOptions,
+    progress: &dyn Progress,
+) -> Result<OptimizeResult, OptimizeError> {
+    if opts.grid_points > MAX_GRID_POINTS {
+        return Err(ProfileError::InvalidParams(format!(
+            "grid of {} points: the limit is {MAX_GRID_POINTS}",
+            opts.grid_points
+        ))
+        .into());
+    }
     let limits = EffectiveLimits::resolve(mission, vehicle);
     let default_allocation = evaluate_with(mission, vehicle, &CheckOptions::default())?;
     let plan = Plan::build(mission, limits.planning_accel_mps2).map_err(|source| {
@@ -946,6 +1001,7 @@ pub fn optimize(
     }
     let grid = path.grid();
     // Time-optimal.
+    let t_count = Counter::new(progress, TIME_OPTIMAL_STAGE, 1);
     let t_opt = time_optimal(grid, &params)?;
     let overhead = path.overhead_s(dt, opts.smoothing_s);
     let t_opt_flight = path.flight_time_s(&path.move_times_s(&t_opt), dt, opts.smoothing_s);
@@ -968,13 +1024,15 @@ pub fn optimize(
         None => None,
     };
     let c_topt = sim.run(&t_opt)?;
+    t_count.finish();
     out.time_optimal = Some(c_topt.clone());
     if opts.objective == Objective::Time {
         out.status = status_of(&c_topt, OptimizeStatus::TimeOptimal);
         out.optimized = Some(c_topt);
         return Ok(out);
     }
-    let (sweep, best) = constant_speed_sweep(&sim, &params, opts.sweep_points, opts.deadline_s)?;
+    let (sweep, best) =
+        constant_speed_sweep_observed(&sim, &params, opts.sweep_points, opts.deadline_s, progress)?;
     out.sweep = sweep;
     out.best_constant = best.clone();
     // SCP from the best constant speed (so it can only improve on it), or from the
@@ -1003,7 +1061,9 @@ pub fn optimize(
         ..ScpOptions::default()
     };
     let last: std::cell::RefCell<Option<Candidate>> = std::cell::RefCell::new(None);
+    let scp_count = Counter::new(progress, SCP_STAGE, opts.max_iterations as u64);
     let model = |p: &SpeedProfile| -> Result<ChargeEval, ProfileError> {
+        scp_count.add(1);
         let c = sim.run(p).map_err(|e| match e {
             OptimizeError::Profile(p) => p,
             other => ProfileError::InvalidParams(other.to_string()),
@@ -1013,6 +1073,7 @@ pub fn optimize(
         Ok(ev)
     };
     let r = min_charge_scp(grid, &params, &scp_opts, &model)?;
+    scp_count.finish();
     out.log = r.log.clone();
     out.scp_initial_charge_ah = Some(r.initial_charge_ah);
     // The accepted profile's simulation (re-run: the last evaluated may be a rejected
