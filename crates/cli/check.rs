@@ -7,13 +7,14 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 use sortie_energy::RunSummary;
 use sortie_planner::check::{
-    evaluate_with, CheckOptions, CheckResult, EffectiveLimits, Endurance, HoverPoint, Margin,
+    evaluate_observed, CheckOptions, CheckResult, EffectiveLimits, Endurance, HoverPoint, Margin,
     Violation,
 };
 use sortie_planner::mission::Mission;
 use sortie_planner::vehicle::{FlightVehicle, RotorCalibration};
 use sortie_report::{write_json, OutputDir, PathFigure, Table};
 
+use crate::progress::Bars;
 use crate::{plots, simulate};
 
 #[derive(Serialize)]
@@ -50,16 +51,20 @@ pub fn run_cmd(
     endurance: bool,
     out: &Path,
     profile: Option<&Path>,
+    every: usize,
 ) -> Result<ExitCode> {
+    simulate::check_every(every)?;
     let mission = Mission::load(mission_path)?;
     let vehicle = FlightVehicle::load(&mission.vehicle_path)?;
+    let bars = Bars::stderr();
     let r = match profile {
-        None => evaluate_with(&mission, &vehicle, &CheckOptions { endurance })?,
+        None => evaluate_observed(&mission, &vehicle, &CheckOptions { endurance }, &bars)?,
         Some(p) => fly_profile(&mission, &vehicle, endurance, p)?,
     };
+    bars.finish();
 
     let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
-    timeseries(&r)?.write_csv(dir.join("timeseries.csv"))?;
+    timeseries(&r, every)?.write_csv(dir.join("timeseries.csv"))?;
     let s = &r.summary;
     let (flight_time_s, soc_end) = match &r.endurance {
         Some(e) => (
@@ -199,11 +204,12 @@ fn soc_at(r: &CheckResult, k: usize) -> f64 {
 }
 
 /// The `simulate` columns plus position, speed, thrust, rotor speeds, tilt and the
-/// rotors' thrust limit.
-fn timeseries(r: &CheckResult) -> Result<Table> {
-    let mut t = simulate::timeseries_table(&r.trace)?;
+/// rotors' thrust limit; every `every`-th step and the last.
+fn timeseries(r: &CheckResult, every: usize) -> Result<Table> {
+    let steps = simulate::kept_rows(r.trace.len(), every);
+    let mut t = simulate::timeseries_table(&r.trace, &steps)?;
     let s = &r.samples;
-    let rows = &r.trace.input_row;
+    let rows = &simulate::pick(&r.trace.input_row, &steps);
     let col = |f: &dyn Fn(usize) -> f64| -> Vec<f64> { rows.iter().map(|&i| f(i)).collect() };
     for (k, name) in ["x_m", "y_m", "z_m"].iter().enumerate() {
         t.push_column(*name, col(&|i| s.position_m[i][k]))?;
@@ -218,7 +224,7 @@ fn timeseries(r: &CheckResult) -> Result<Table> {
             col(&|i| s.rotor_thrust_n[i][j]),
         )?;
     }
-    t.push_column("thrust_max_n", r.thrust_max_n.clone())?;
+    t.push_column("thrust_max_n", simulate::pick(&r.thrust_max_n, &steps))?;
     for j in 0..4 {
         t.push_column(
             format!("rpm_{}", j + 1),

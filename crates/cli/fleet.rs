@@ -1,11 +1,9 @@
 //! `sortie fleet` and `sortie fleet-merge`: fleet studies, sharded and merged.
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{anyhow, Result};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use sortie_planner::fleet::study::WorkloadSpec;
 use sortie_planner::fleet::{
     ElectricalEvaluator, Evaluate, Evaluator, MissionEvaluator, Shard, Study, StudyHeader, Summary,
@@ -13,6 +11,7 @@ use sortie_planner::fleet::{
 };
 
 use crate::inputs;
+use crate::progress::Bars;
 
 #[path = "fleet_output.rs"]
 pub mod output;
@@ -54,15 +53,18 @@ pub fn run_cmd(
     }
     let header = StudyHeader::new(&study, eval.as_ref());
     let mut writer = FleetWriter::create(out, header, shard)?;
-    let count = shard.count(study.samples);
-    let bar = progress_bar(count);
+    let bars = Bars::stderr();
     let start = std::time::Instant::now();
-    let stats =
-        sortie_planner::fleet::run(&study, eval.as_ref(), shard, threads, &mut writer, &|n| {
-            bar.inc(n)
-        })?;
+    let stats = sortie_planner::fleet::run_observed(
+        &study,
+        eval.as_ref(),
+        shard,
+        threads,
+        &mut writer,
+        &bars,
+    )?;
     let elapsed = start.elapsed().as_secs_f64();
-    bar.finish_and_clear();
+    bars.finish();
     let (path, summary) = writer.finish()?;
     // Timing goes to stderr only: the result folder stays a function of the study.
     let secs = elapsed.max(1e-9);
@@ -106,20 +108,6 @@ fn electrical_workload(study: &Study, study_path: &Path) -> Result<Workload> {
             ))
         }
     })
-}
-
-/// A progress bar on stderr when it is a terminal, hidden otherwise.
-fn progress_bar(len: u64) -> ProgressBar {
-    if !std::io::stderr().is_terminal() {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr());
-    if let Ok(style) =
-        ProgressStyle::with_template("{bar:40} {pos}/{len} samples  {per_sec}  eta {eta}")
-    {
-        bar.set_style(style);
-    }
-    bar
 }
 
 fn print_summary(s: &Summary) {

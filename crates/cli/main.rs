@@ -17,6 +17,7 @@ mod fleet;
 mod inputs;
 mod optimize;
 mod plots;
+mod progress;
 mod replay;
 mod simulate;
 mod validate;
@@ -76,6 +77,9 @@ enum Command {
         /// Results folder (written atomically).
         #[arg(long)]
         out: PathBuf,
+        /// Write every N-th row of the per-step CSV (and always the last); 1 = all.
+        #[arg(long, value_name = "N", default_value_t = 1)]
+        timeseries_every: usize,
     },
     /// Reproduce the paper's Table II and Figure 3: a NeuroBEM log replayed as a lap until
     /// the battery is empty, with the constant-voltage and Thévenin battery models.
@@ -165,6 +169,9 @@ enum Command {
         /// the mission's path instead of the mission's own timing.
         #[arg(long)]
         profile: Option<PathBuf>,
+        /// Write every N-th row of the timeseries.csv (and always the last); 1 = all.
+        #[arg(long, value_name = "N", default_value_t = 1)]
+        timeseries_every: usize,
     },
     /// Least-charge (or least-time) speed profile along the mission's path, with
     /// V_B ≥ cut-off: sequential convex programming (Clarabel SOCPs) judged by the full
@@ -182,9 +189,12 @@ enum Command {
         /// Total flight time limit [s] (holds included).
         #[arg(long)]
         deadline_s: Option<f64>,
-        /// Grid points along the whole path.
+        /// Grid points along the whole path (at most 20 000).
         #[arg(long, default_value_t = 500)]
         grid: usize,
+        /// Write every N-th row of the per-step trajectory.csv (and always the last); 1 = all.
+        #[arg(long, value_name = "N", default_value_t = 1)]
+        timeseries_every: usize,
     },
 }
 
@@ -208,7 +218,15 @@ fn main() -> ExitCode {
             battery,
             repeat_until_empty,
             out,
-        } => simulate::run_cmd(&vehicle, &inputs, battery.into(), repeat_until_empty, &out),
+            timeseries_every,
+        } => simulate::run_cmd(
+            &vehicle,
+            &inputs,
+            battery.into(),
+            repeat_until_empty,
+            &out,
+            timeseries_every,
+        ),
         Command::Replay {
             log,
             prop,
@@ -234,13 +252,21 @@ fn main() -> ExitCode {
             out,
             endurance,
             profile,
-        } => check::run_cmd(&mission, endurance, &out, profile.as_deref()),
+            timeseries_every,
+        } => check::run_cmd(
+            &mission,
+            endurance,
+            &out,
+            profile.as_deref(),
+            timeseries_every,
+        ),
         Command::Optimize {
             mission,
             out,
             objective,
             deadline_s,
             grid,
+            timeseries_every,
         } => optimize::run_cmd(optimize::Args {
             mission: &mission,
             out: &out,
@@ -250,6 +276,7 @@ fn main() -> ExitCode {
             },
             deadline_s,
             grid,
+            timeseries_every,
         }),
         Command::Fleet {
             study,

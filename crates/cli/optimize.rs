@@ -9,13 +9,14 @@ use serde::Serialize;
 use sortie_planner::check::{Violation, YAW_MIN_SPEED_MPS};
 use sortie_planner::mission::{Mission, YawMode};
 use sortie_planner::profile::mission::{
-    optimize, Candidate, MissionPath, Objective, OptimizeOptions, OptimizeResult, OptimizeStatus,
-    SweepPoint,
+    optimize_observed, Candidate, MissionPath, Objective, OptimizeOptions, OptimizeResult,
+    OptimizeStatus, SweepPoint, MAX_GRID_POINTS,
 };
 use sortie_planner::vehicle::FlightVehicle;
 use sortie_report::{write_json, OutputDir, RefLine, Series, Table, TimeSeriesFigure, XyFigure};
 
 use crate::plots;
+use crate::progress::Bars;
 
 /// Command-line arguments of `sortie optimize`.
 pub struct Args<'a> {
@@ -24,6 +25,7 @@ pub struct Args<'a> {
     pub objective: Objective,
     pub deadline_s: Option<f64>,
     pub grid: usize,
+    pub timeseries_every: usize,
 }
 
 #[derive(Serialize)]
@@ -111,6 +113,14 @@ struct Summary {
 pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
     let mission = Mission::load(a.mission)?;
     let vehicle = FlightVehicle::load(&mission.vehicle_path)?;
+    crate::simulate::check_every(a.timeseries_every)?;
+    if a.grid > MAX_GRID_POINTS {
+        bail!(
+            "--grid {}: beyond the limit of {MAX_GRID_POINTS} points (the SOCPs and the \
+             SCP grow with the grid; e.g. --grid 2000)",
+            a.grid
+        );
+    }
     if a.grid < 2 {
         bail!(
             "--grid {}: the path grid needs at least 2 points (e.g. --grid 500)",
@@ -128,8 +138,10 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
         grid_points: a.grid,
         ..OptimizeOptions::default()
     };
-    let r = optimize(&mission, &vehicle, &opts)
+    let bars = Bars::stderr();
+    let r = optimize_observed(&mission, &vehicle, &opts, &bars)
         .with_context(|| format!("optimize {}", a.mission.display()))?;
+    bars.finish();
     let Some(opt) = &r.optimized else {
         bail!("no profile was produced");
     };
@@ -217,7 +229,7 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
     };
     write_json(dir.join("summary.json"), &summary)?;
     profile_table(&r.path, opt, mission.dt_s)?.write_csv(dir.join("profile.csv"))?;
-    trajectory_table(&mission, opt)?.write_csv(dir.join("trajectory.csv"))?;
+    trajectory_table(&mission, opt, a.timeseries_every)?.write_csv(dir.join("trajectory.csv"))?;
     let title = format!("{} on {}", vehicle.vehicle.file.name, mission.name());
     figures(dir.path(), &title, &r, opt)?;
     let path = dir.commit()?;
@@ -261,14 +273,17 @@ fn profile_table(path: &MissionPath, c: &Candidate, dt: f64) -> Result<Table> {
     Ok(tab)
 }
 
-/// The flight in time, for a flight stack: t, position, velocity, acceleration, yaw.
-fn trajectory_table(mission: &Mission, c: &Candidate) -> Result<Table> {
-    let st = &c.flight.states;
+/// The flight in time, for a flight stack: t, position, velocity, acceleration, yaw;
+/// every `every`-th step and the last.
+fn trajectory_table(mission: &Mission, c: &Candidate, every: usize) -> Result<Table> {
+    let all = &c.flight.states;
     let dt = mission.dt_s;
+    let steps = crate::simulate::kept_rows(all.len(), every);
+    let st = &crate::simulate::pick(all, &steps);
     let mut tab = Table::new();
     tab.push_column(
         "t_s",
-        (0..st.len()).map(|k| k as f64 * dt).collect::<Vec<f64>>(),
+        steps.iter().map(|&k| k as f64 * dt).collect::<Vec<f64>>(),
     )?;
     type Get = fn(&sortie_planner::trajectory::State) -> f64;
     let cols: [(&str, Get); 9] = [
@@ -285,7 +300,7 @@ fn trajectory_table(mission: &Mission, c: &Candidate) -> Result<Table> {
     for (name, f) in cols {
         tab.push_column(name, st.iter().map(f).collect::<Vec<f64>>())?;
     }
-    tab.push_column("yaw_rad", yaw(mission, st))?;
+    tab.push_column("yaw_rad", crate::simulate::pick(&yaw(mission, all), &steps))?;
     Ok(tab)
 }
 

@@ -29,7 +29,9 @@ pub fn run_cmd(
     model: BatteryModel,
     repeat: bool,
     out: &Path,
+    every: usize,
 ) -> Result<ExitCode> {
+    check_every(every)?;
     let vehicle = Vehicle::load(vehicle_path)?;
     let pt = &vehicle.powertrain;
     let inputs = inputs::read(inputs_path, pt.rotors, &vehicle.file.loads)?;
@@ -42,7 +44,8 @@ pub fn run_cmd(
         .map_err(|e| anyhow!("{}: {e}", inputs_path.display()))?;
 
     let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
-    timeseries_table(&trace)?.write_csv(dir.join("timeseries.csv"))?;
+    let rows = kept_rows(trace.len(), every);
+    timeseries_table(&trace, &rows)?.write_csv(dir.join("timeseries.csv"))?;
     write_json(
         dir.join("summary.json"),
         &Summary {
@@ -78,30 +81,50 @@ pub fn file_name(p: &Path) -> String {
     )
 }
 
+/// `--timeseries-every N`: at least 1.
+pub fn check_every(every: usize) -> Result<()> {
+    if every == 0 {
+        anyhow::bail!("--timeseries-every 0: must be at least 1 (1 writes every row)");
+    }
+    Ok(())
+}
+
+/// The rows `--timeseries-every N` keeps of `len`: 0, N, 2N, … and always the last.
+pub fn kept_rows(len: usize, every: usize) -> Vec<usize> {
+    let mut rows: Vec<usize> = (0..len).step_by(every.max(1)).collect();
+    if len > 0 && rows.last() != Some(&(len - 1)) {
+        rows.push(len - 1);
+    }
+    rows
+}
+
+/// `col` at `rows`.
+pub fn pick<T: Copy>(col: &[T], rows: &[usize]) -> Vec<T> {
+    rows.iter().map(|&k| col[k]).collect()
+}
+
 /// The per-step columns `simulate` writes: t_s, soc, v_b, i_b, v_oc, v_s, v_l,
-/// i_eps_total, duty_i, i_eps_i, saturated.
-pub fn timeseries_table(trace: &Trace) -> Result<Table> {
+/// i_eps_total, duty_i, i_eps_i, saturated; at the steps `rows` ([`kept_rows`]).
+pub fn timeseries_table(trace: &Trace, rows: &[usize]) -> Result<Table> {
     let mut t = Table::new();
-    t.push_column("t_s", trace.t_s.clone())?;
-    t.push_column("soc", trace.soc.clone())?;
-    t.push_column("v_b", trace.v_b.clone())?;
-    t.push_column("i_b", trace.i_b.clone())?;
-    t.push_column("v_oc", trace.v_oc.clone())?;
-    t.push_column("v_s", trace.v_s.clone())?;
-    t.push_column("v_l", trace.v_l.clone())?;
-    t.push_column("i_eps_total", trace.i_eps_total.clone())?;
+    t.push_column("t_s", pick(&trace.t_s, rows))?;
+    t.push_column("soc", pick(&trace.soc, rows))?;
+    t.push_column("v_b", pick(&trace.v_b, rows))?;
+    t.push_column("i_b", pick(&trace.i_b, rows))?;
+    t.push_column("v_oc", pick(&trace.v_oc, rows))?;
+    t.push_column("v_s", pick(&trace.v_s, rows))?;
+    t.push_column("v_l", pick(&trace.v_l, rows))?;
+    t.push_column("i_eps_total", pick(&trace.i_eps_total, rows))?;
     for (i, d) in trace.duty.iter().enumerate() {
-        t.push_column(format!("duty_{}", i + 1), d.clone())?;
+        t.push_column(format!("duty_{}", i + 1), pick(d, rows))?;
     }
     for (i, e) in trace.i_eps.iter().enumerate() {
-        t.push_column(format!("i_eps_{}", i + 1), e.clone())?;
+        t.push_column(format!("i_eps_{}", i + 1), pick(e, rows))?;
     }
     t.push_column(
         "saturated",
-        trace
-            .saturated
-            .iter()
-            .map(|&s| u64::from(s))
+        rows.iter()
+            .map(|&k| u64::from(trace.saturated[k]))
             .collect::<Vec<u64>>(),
     )?;
     Ok(t)

@@ -12,7 +12,9 @@ use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use sortie_planner::data::m100::M100Log;
 use sortie_planner::m100::fit::{fit, is_training, model_with, FitReport};
-use sortie_planner::m100::set::{evaluate_files, list_logs, FlightKind, FlightOutcome, SetStats};
+use sortie_planner::m100::set::{
+    evaluate_files_observed, list_logs, FlightKind, FlightOutcome, SetStats,
+};
 use sortie_planner::m100::{load_flight_vehicle, M100Model};
 use sortie_report::{write_json, OutputDir, RefLine, Series, XyFigure, PALETTE};
 
@@ -284,7 +286,8 @@ pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<E
     if paths.is_empty() {
         bail!("{}: no .csv or .csv.gz logs in the folder", dir.display());
     }
-    let base = evaluate_files(&paths, &model, &fv);
+    let bars = crate::progress::Bars::stderr();
+    let base = evaluate_files_observed(&paths, &model, &fv, &bars, "files");
     let fitted = if do_fit {
         let train: Vec<&FlightOutcome> = base
             .iter()
@@ -303,12 +306,13 @@ pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<E
         let numbers = train.iter().filter_map(|o| o.number).collect();
         let report = fit(&fv, &model, &logs, numbers)?;
         let (fv2, m2) = model_with(&report.fitted, &fv, &model)?;
-        let outcomes = evaluate_files(&paths, &m2, &fv2);
+        let outcomes = evaluate_files_observed(&paths, &m2, &fv2, &bars, "files (fitted vehicle)");
         Some((report, outcomes))
     } else {
         None
     };
 
+    bars.finish();
     let outdir =
         OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     write_table(

@@ -917,9 +917,10 @@ pub const TIME_OPTIMAL_STAGE: &str = "time-optimal profile";
 /// Progress stage of the SCP (simulated candidates, up to the iteration limit).
 pub const SCP_STAGE: &str = "SCP iterations";
 
-/// Largest `--grid` (points over the whole path) [`optimize`] accepts. Measured on
-/// `missions/figure8.toml` (see the crate's README): the SOCPs grow linearly with the
-/// grid and the SCP's iterations with it, so 20 000 points already take minutes.
+/// Largest `--grid` (points over the whole path) [`optimize`] accepts. Every SOCP (the
+/// time-optimal one, the sweep's 20, up to 30 SCP subproblems) grows with the grid;
+/// `figure8 --grid 100000` ran for more than 10 min at 2.1 GB (issue #15) and was killed.
+/// 20 000 points are 40 times the default 500.
 pub const MAX_GRID_POINTS: usize = 20_000;
 
 /// Optimizes the speed profile of `mission` on `vehicle` along its plan's path (see
