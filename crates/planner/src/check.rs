@@ -1930,9 +1930,13 @@ fn evaluate_states_impl(
             (path_length_m, kinematic)
         },
     );
-    let Some((summary, trace, thrust_max_n, mut constraints, endurance)) = energy_side? else {
+    let Some((mut summary, trace, thrust_max_n, mut constraints, endurance)) = energy_side? else {
         return Ok(None);
     };
+    if prefix.is_some() {
+        // Laps of the whole plan's inputs, as the whole plan's run counts them.
+        summary.laps = summary.steps as f64 / lap_n as f64;
+    }
     let path_length_m = prefix.map_or(path_length_m, |p| p.path_length_m);
     let samples = Samples {
         t_s,
