@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{apc_available, assert_input_error, read_json, root, sortie, stderr};
+use common::{assert_input_error, read_json, root, sortie, stderr};
 
 /// The first step's battery current of `check` on a hover mission for `vehicle`.
 fn check_hover_current(dir: &std::path::Path, vehicle: &str, body_extra: &str) -> f64 {
@@ -34,9 +34,6 @@ fn check_hover_current(dir: &std::path::Path, vehicle: &str, body_extra: &str) -
 
 #[test]
 fn hover_current_equals_check_of_a_hover_mission() {
-    if !apc_available() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     for (vehicle, extra, args) in [
         ("missions/vehicles/quad-4s2p.toml", "", vec![]),
@@ -78,9 +75,6 @@ fn hover_current_equals_check_of_a_hover_mission() {
 
 #[test]
 fn m100_max_range_speed_lies_inside_its_speed_limit() {
-    if !apc_available() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("m100");
     let o = sortie(&[
@@ -141,9 +135,6 @@ fn bad_vehicle_file_is_an_input_error() {
 
 #[test]
 fn payload_beyond_the_limit_names_the_flag() {
-    if !apc_available() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     for (p, needle) in [

@@ -5,7 +5,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::{apc_available, assert_input_error, read_json, sortie, stderr};
+use common::{assert_input_error, read_json, sortie, stderr};
 
 /// A mission file in `dir` that flies the shipped 4S2P quad (absolute vehicle path).
 fn write_mission(dir: &Path, name: &str, body: &str) -> PathBuf {
@@ -41,9 +41,6 @@ fn lines(p: &Path) -> Vec<String> {
 
 #[test]
 fn a_grid_beyond_the_limit_is_refused_with_the_limit() {
-    if !apc_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("res");
     let o = sortie(&[
@@ -60,9 +57,6 @@ fn a_grid_beyond_the_limit_is_refused_with_the_limit() {
 
 #[test]
 fn a_plan_beyond_48_h_is_refused_with_the_limit() {
-    if !apc_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let m = write_mission(
         tmp.path(),
@@ -107,9 +101,6 @@ fn timeseries_every_zero_is_refused() {
 /// part only.
 #[test]
 fn a_100000_s_hover_stops_where_the_battery_is_done() {
-    if !apc_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let long = write_mission(
         tmp.path(),
@@ -176,9 +167,6 @@ fn a_100000_s_hover_stops_where_the_battery_is_done() {
 
 #[test]
 fn timeseries_every_n_keeps_rows_0_n_2n_and_the_last() {
-    if !apc_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let m = common::root().join("missions/figure8.toml");
     let run = |name: &str, extra: &[&str]| {

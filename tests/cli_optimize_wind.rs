@@ -5,13 +5,10 @@
 
 mod common;
 
-use common::{apc_available, read_json, sortie, stderr};
+use common::{read_json, sortie, stderr};
 
 #[test]
 fn optimize_beats_the_best_constant_speed_on_the_windy_out_and_back() {
-    if !apc_available() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("opt");
     let o = sortie(&[

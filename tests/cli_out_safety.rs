@@ -166,9 +166,7 @@ fn simulate_out_safety() {
 fn check_out_safety() {
     let check = |out: &str| owned(&["check", "missions/figure8.toml", "--out", out]);
     refuses_a_user_folder(check);
-    if apc_available() {
-        full_cycle("check", check, 0, "summary.json");
-    }
+    full_cycle("check", check, 0, "summary.json");
 }
 
 #[test]
@@ -186,9 +184,7 @@ fn optimize_out_safety() {
         ])
     };
     refuses_a_user_folder(optimize);
-    if apc_available() {
-        full_cycle("optimize", optimize, 0, "summary.json");
-    }
+    full_cycle("optimize", optimize, 0, "summary.json");
 }
 
 /// A small electrical fleet study (no data needed) in `dir`, with `samples` samples.
@@ -450,3 +446,4 @@ fn sigint_and_sigterm_remove_the_temporary_folder_and_leave_out_untouched() {
         assert_no_temporaries(&out);
     }
 }
+

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{apc_available, sortie, stderr, stdout};
+use common::{sortie, stderr, stdout};
 
 /// No bar, no cursor movement, no stage name of a bar on stderr.
 fn assert_no_bar(err: &str) {
@@ -23,9 +23,6 @@ fn assert_no_bar(err: &str) {
 
 #[test]
 fn check_endurance_and_optimize_print_no_bar_when_stderr_is_a_pipe() {
-    if !apc_available() {
-        return;
-    }
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("e");
     let o = sortie(&[

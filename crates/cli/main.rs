@@ -302,6 +302,7 @@ impl Command {
             Command::ValidateSet { .. } => "validate-set",
             Command::Check { .. } => "check",
             Command::Optimize { .. } => "optimize",
+            Command::Envelope { .. } => "envelope",
         }
     }
 }

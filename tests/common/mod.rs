@@ -77,3 +77,18 @@ pub fn assert_input_error(o: &Output, needle: &str, out: &Path) {
 pub fn read_json(p: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
+
+/// The recorded data folder for a test outside `tests/recorded/` that needs a real log for
+/// its second half (its first half, a refusal, runs everywhere). A `SORTIE_DATA_DIR` set to
+/// a missing folder fails the test; without any data folder the rest is skipped with a
+/// `SKIP:` line (not counted in `tests/recorded/`'s total).
+pub fn data_dir(test: &str) -> Option<PathBuf> {
+    match recorded_data() {
+        Err(e) => panic!("{test}: {e}"),
+        Ok(Some(d)) => Some(d),
+        Ok(None) => {
+            eprintln!("SKIP: {test}: the rest needs the recorded data");
+            None
+        }
+    }
+}

@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use crate::common::{assert_input_error, read_json, sortie, stderr};
+use crate::common::{assert_input_error, read_json, sortie, stderr, stdout};
 
 crate::trials!(
     lemniscate_reproduces_table_ii,
