@@ -199,7 +199,7 @@ fn validate_m100_log_against_the_wrong_vehicle_warns_flags_and_exits_1() {
     assert!((0.5..=2.0).contains(&ratio), "{ratio}");
 
     // A 1 kg "Matrice 100" draws a fraction of the measured current.
-    let text = fs::read_to_string(root().join("missions/vehicles/m100.toml")).unwrap();
+    let text = shipped_vehicle_text("m100.toml");
     assert!(text.contains("mass_kg = 2.655"));
     let light = tmp.path().join("light.toml");
     fs::write(&light, text.replace("mass_kg = 2.655", "mass_kg = 1.0")).unwrap();
@@ -230,7 +230,7 @@ fn validate_neurobem_log_against_a_doubled_mass_warns_flags_and_exits_1() {
     let log = data.join("neurobem_segments/merged_2021-02-23-10-48-03_seg_2_bemnn.csv");
     let tmp = tempfile::tempdir().unwrap();
     let vdir = root().join("missions/vehicles");
-    let text = fs::read_to_string(vdir.join("neurobem-quad.toml")).unwrap();
+    let text = shipped_vehicle_text("neurobem-quad.toml");
     assert!(text.contains("mass_kg = 0.752"));
     let residual = "speed_residual = \"neurobem-quad.speed-residual.json\"";
     assert!(text.contains(residual));

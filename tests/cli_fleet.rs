@@ -70,11 +70,10 @@ wind_from_deg = {{ dist = "uniform", min = 0, max = 360 }}
     p
 }
 
-/// The results in `dir` with their bytes (not the manifest, which names the command).
+/// The results in `dir` with their bytes (the manifest too: a merge writes the same one).
 fn listing(dir: &Path) -> Vec<(String, Vec<u8>)> {
     let mut v: Vec<_> = fs::read_dir(dir)
         .unwrap()
-        .filter(|e| e.as_ref().unwrap().file_name() != ".sortie-manifest.json")
         .map(|e| {
             let e = e.unwrap();
             (

@@ -140,7 +140,11 @@ fn a_100000_s_hover_stops_where_the_battery_is_done() {
     let o = check(&short, &out_short, &[]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let r = read_json(&out_short.join("summary.json"));
-    assert_eq!(s["run"], r["run"], "the electrical runs differ");
+    // `laps` is the share of the plan flown, and the two plans differ in length.
+    let (mut run_long, mut run_short) = (s["run"].clone(), r["run"].clone());
+    run_long["laps"] = serde_json::Value::Null;
+    run_short["laps"] = serde_json::Value::Null;
+    assert_eq!(run_long, run_short, "the electrical runs differ");
     for k in [
         "flight_time_s",
         "charge_ah",

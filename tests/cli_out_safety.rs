@@ -99,7 +99,10 @@ fn full_cycle(command: &str, args: impl Fn(&str) -> Vec<String>, code: i32, resu
     assert!(out.join(result).is_file(), "{command}: no {result}");
     let m = read_json(&out.join(MANIFEST));
     assert_eq!(m["tool"], "sortie");
-    assert_eq!(m["command"], command);
+    assert!(
+        m.get("command").is_none(),
+        "{command}: the manifest names no command"
+    );
     let files: Vec<&str> = m["files"]
         .as_array()
         .unwrap()
@@ -446,4 +449,3 @@ fn sigint_and_sigterm_remove_the_temporary_folder_and_leave_out_untouched() {
         assert_no_temporaries(&out);
     }
 }
-

@@ -398,7 +398,8 @@ capacity_fade = {{ dist = "uniform", min = 0.0, max = 0.9 }}
         "--out",
         out.to_str().unwrap(),
         "--data",
-        "/nonexistent",
+        // Any existing folder: the study needs no data (a missing one is an error).
+        tmp.path().to_str().unwrap(),
         "--shards",
         "3",
     ]);

@@ -373,6 +373,13 @@ fn print_verdict(
         soc_end,
         r.limits.soc_reserve
     );
+    if s.end_reason == sortie_energy::EndReason::VoltageCollapse {
+        outln!(
+            "           VOLTAGE COLLAPSE at t = {:.2} s: the pack cannot deliver the power this \
+             mission demands there (the run stops; I_B max is the demand at the last step)",
+            s.flight_time_s
+        );
+    }
     let c = &r.calibration;
     if let (Some(max), Some(rms)) = (c.max_abs_rel_power_err, c.rms_rel_power_err) {
         outln!(

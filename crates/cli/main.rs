@@ -290,27 +290,9 @@ fn exit_cleanly_on_signals() {
     });
 }
 
-impl Command {
-    /// The subcommand's name, as typed.
-    fn name(&self) -> &'static str {
-        match self {
-            Command::Simulate { .. } => "simulate",
-            Command::Replay { .. } => "replay",
-            Command::Fleet { .. } => "fleet",
-            Command::FleetMerge { .. } => "fleet-merge",
-            Command::Validate { .. } => "validate",
-            Command::ValidateSet { .. } => "validate-set",
-            Command::Check { .. } => "check",
-            Command::Optimize { .. } => "optimize",
-            Command::Envelope { .. } => "envelope",
-        }
-    }
-}
-
 fn main() -> ExitCode {
     let cli = Cli::parse();
     exit_cleanly_on_signals();
-    sortie_report::set_manifest_command(cli.command.name());
     // A SORTIE_DATA_DIR that names no folder is refused whatever the command.
     if let Err(e) = sortie_planner::data::configured_data_dir() {
         eprintln!("error: {e}");

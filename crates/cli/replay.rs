@@ -1,5 +1,5 @@
 //! `sortie replay`: the paper's Table II and Figure 3 from a NeuroBEM log and an APC
-//! propeller table (MODEL.md "Reproducing Table II").
+//! propeller table (docs/model.md#reproducing-table-ii).
 
 use std::path::Path;
 use std::process::ExitCode;

@@ -92,3 +92,14 @@ pub fn data_dir(test: &str) -> Option<PathBuf> {
         }
     }
 }
+
+/// The text of a shipped vehicle file, with its `propellers/…` table named by absolute path,
+/// for a modified copy that a test writes elsewhere.
+pub fn shipped_vehicle_text(name: &str) -> String {
+    let vdir = root().join("missions/vehicles");
+    let text = std::fs::read_to_string(vdir.join(name)).unwrap();
+    text.replace(
+        "apc_table = \"propellers/",
+        &format!("apc_table = \"{}/", vdir.join("propellers").display()),
+    )
+}

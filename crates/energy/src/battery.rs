@@ -1,4 +1,4 @@
-//! Second-order Thévenin battery (paper §II.B, eq. 1–4 as corrected in MODEL.md) and
+//! Second-order Thévenin battery (paper §II.B, eq. 1–4 as corrected in docs/model.md#battery) and
 //! the constant-voltage baseline of Table II.
 
 use serde::{Deserialize, Serialize};
@@ -119,7 +119,7 @@ impl Battery {
         Ok(Self { params, ocv })
     }
 
-    /// The exact zero-order-hold discretization for step `dt_s` (MODEL.md: the paper's
+    /// The exact zero-order-hold discretization for step `dt_s` (docs/model.md#battery: the paper's
     /// printed `exp(Δt/C)` form is dimensionally wrong; both agree to first order).
     pub fn discretize(&self, dt_s: f64) -> Discrete {
         let p = &self.params;

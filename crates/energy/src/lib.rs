@@ -2,7 +2,7 @@
 //!
 //! The electrical energy model of a multirotor, after Honcharenko & Yesilevskyi,
 //! "An Analytical Model of Quadrotor Electrical Energy Consumption" (the seed paper),
-//! with the corrections of the project's `MODEL.md`:
+//! with the corrections in [docs/model.md](../../docs/model.md#corrections-to-the-printed-paper):
 //!
 //! - [`battery`]: second-order Thévenin pack, eq. (1)–(4), exact zero-order hold; and
 //!   the constant-voltage baseline;

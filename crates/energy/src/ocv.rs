@@ -532,7 +532,7 @@ mod tests {
         assert_relative_eq!(ocv.eval(0.0), 4.0 * 2.7, max_relative = 1e-15);
         let sum: f64 = TABLE_I.iter().sum();
         assert_relative_eq!(ocv.eval(1.0), 4.0 * sum, max_relative = 1e-12);
-        // MODEL.md: it peaks near 3.86 V per cell around SoC 0.85, ends at 3.80 V.
+        // docs/model.md#open-circuit-voltage: it peaks near 3.86 V per cell around SoC 0.85, ends at 3.80 V.
         assert!((sum - 3.80).abs() < 0.01, "{sum}");
         assert!(!ocv.is_monotone());
     }

@@ -347,7 +347,7 @@ impl RunOptions {
     }
 }
 
-/// Energy accounting of a run (MODEL.md): every term in Wh. The source side
+/// Energy accounting of a run (docs/model.md#energy-breakdown): every term in Wh. The source side
 /// `chemical = terminal + r0 + rc_short + rc_long` and the load side
 /// `terminal = auxiliary + esc_conduction + esc_switching + phase_conversion +
 /// motor_copper + motor_no_load + mechanical` hold to rounding error.
@@ -427,9 +427,11 @@ pub struct RunSummary {
     pub charge_ah: f64,
     /// Energy delivered at the terminals Σ V_B·I_B·Δt [Wh].
     pub energy_wh: f64,
-    /// Lowest terminal voltage over V_B,0..V_B,K, the state after the last step included [V].
+    /// Lowest terminal voltage over V_B,0..V_B,K, the state after the last step included [V]
+    /// (never below 0: see [`RunSummary::v_b_end_v`]).
     pub v_b_min_v: f64,
-    /// Terminal voltage after the last step [V].
+    /// Terminal voltage after the last step [V]; 0 when the run ended in a
+    /// [`EndReason::VoltageCollapse`] (the model's state is then ≤ 0 V, which no pack has).
     pub v_b_end_v: f64,
     /// SoC after the last step.
     pub soc_end: f64,
@@ -698,7 +700,7 @@ impl Trace {
     }
 }
 
-/// Runs the model over `inputs` until a stop condition (MODEL.md "the run"):
+/// Runs the model over `inputs` until a stop condition (docs/model.md#the-run):
 /// SoC ≤ floor, V_B < cut-off, V_B ≤ 0, inputs exhausted (no repeat), time limit.
 /// Allocates nothing per step; `obs` sees every step.
 pub fn run<O: Observer>(
@@ -1531,7 +1533,14 @@ impl Acc {
         let (e_aux, e_cond) = (total(6), total(7));
         let max_i_b = self.max_i_b[0].max(self.max_i_b[1]);
         let max_i_eps = self.max_i_eps[0].max(self.max_i_eps[1]);
-        let v_b_min = self.v_b_min[0].min(self.v_b_min[1]).min(st.v_b);
+        // A collapsed pack (the demanded power beyond what it can deliver) leaves the
+        // model's state at a terminal voltage ≤ 0 that no pack has: reported as 0 V.
+        let v_b_end = if end == EndReason::VoltageCollapse {
+            st.v_b.max(0.0)
+        } else {
+            st.v_b
+        };
+        let v_b_min = self.v_b_min[0].min(self.v_b_min[1]).min(v_b_end);
         RunSummary {
             battery_model: model,
             end_reason: end,
@@ -1547,7 +1556,7 @@ impl Acc {
             charge_ah: sum_i_b * wh,
             energy_wh: e_term * wh,
             v_b_min_v: v_b_min,
-            v_b_end_v: st.v_b,
+            v_b_end_v: v_b_end,
             soc_end: st.soc,
             breakdown: EnergyBreakdown {
                 chemical_wh: e_chem * wh,

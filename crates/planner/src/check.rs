@@ -1,4 +1,4 @@
-//! The pre-flight feasibility check (PLANNER.md §5): mission → minimum-snap trajectory
+//! The pre-flight feasibility check (docs/planner.md#feasibility-verdict): mission → minimum-snap trajectory
 //! → differential flatness → mixer → momentum-theory rotors → the electrical model →
 //! verdict.
 //!

@@ -26,7 +26,7 @@ pub const DEFAULT_CORNER_STOP_DEG: f64 = 60.0;
 /// gives no `accel_mps2` (the fit is exact only on its own samples).
 pub const PLANNING_ACCEL_FRACTION: f64 = 0.95;
 
-/// How the heading is chosen along the path (PLANNER.md §1).
+/// How the heading is chosen along the path (docs/planner.md#minimum-snap-trajectory).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum YawMode {
@@ -215,8 +215,16 @@ pub struct Mission {
 
 impl Mission {
     /// Loads and validates a mission file (the vehicle file is only located, not read).
+    ///
+    /// A mission file's waypoints must not lie below the take-off point (z < 0): a planned
+    /// mission does not fly into the ground. Routes read off a log ([`Mission::from_file`])
+    /// may end a little below their take-off point (a landing pad lower than the start,
+    /// barometer drift) and are not held to this.
     pub fn load(path: &Path) -> Result<Self, LoadError> {
         let file: MissionFile = read_toml(path)?;
+        if let Some(e) = below_take_off(&file) {
+            return Err(LoadError::param(path, e));
+        }
         Self::from_file(file, path)
     }
 
@@ -277,6 +285,18 @@ fn finite_non_negative(field: &str, v: f64) -> Result<(), ParamError> {
     }
 }
 
+/// The first waypoint below the take-off point (z < 0), as an error naming it.
+fn below_take_off(f: &MissionFile) -> Option<ParamError> {
+    let (i, w) = f.waypoints.iter().enumerate().find(|(_, w)| w[2] < 0.0)?;
+    Some(bad(
+        format!("waypoints[{i}]"),
+        format!(
+            "z = {} m is below the take-off point (z is height above home, ≥ 0)",
+            w[2]
+        ),
+    ))
+}
+
 fn validate(f: &MissionFile, path: &Path) -> Result<Mission, ParamError> {
     if f.waypoints.is_empty() {
         return Err(bad("waypoints", "no waypoints: at least one is needed"));
@@ -286,15 +306,6 @@ fn validate(f: &MissionFile, path: &Path) -> Result<Mission, ParamError> {
             return Err(bad(
                 format!("waypoints[{i}]"),
                 format!("coordinate {} is {}", ["x", "y", "z"][k], w[k]),
-            ));
-        }
-        if w[2] < 0.0 {
-            return Err(bad(
-                format!("waypoints[{i}]"),
-                format!(
-                    "z = {} m is below the take-off point (z is height above home, ≥ 0)",
-                    w[2]
-                ),
             ));
         }
         if i > 0 && *w == f.waypoints[i - 1] {

@@ -1,4 +1,4 @@
-//! MODEL.md's recipe for replaying a NeuroBEM log through the electrical model
+//! docs/model.md#reproducing-table-ii: the recipe for replaying a NeuroBEM log through the electrical model
 //! (the reproduction of the paper's Table II).
 //!
 //! 1. rotor speed ω_i from the log's `mot i` [rad/s];

@@ -1,4 +1,4 @@
-//! Per-rotor model from momentum theory (PLANNER.md §3; Leishman, *Principles of
+//! Per-rotor model from momentum theory (docs/planner.md#rotor-model; Leishman, *Principles of
 //! Helicopter Aerodynamics*, ch. 2–5), calibrated to static propeller data.
 //!
 //! For a rotor of diameter D (radius R, disk area A = πR²) producing thrust T in air of
@@ -526,7 +526,7 @@ impl RotorModel {
     /// `rho_kg_m3`, using the points whose thrust lies in `thrust_range_n` = [lo, hi] N.
     ///
     /// 1. C_T: least squares of T_i against ρ n_i² D⁴ (closed form).
-    /// 2. Pure momentum theory, as PLANNER.md states it: in hover
+    /// 2. Pure momentum theory, as docs/planner.md#calibration-to-the-apc-table states it: in hover
     ///    `P = κ T v_h + ρA(ΩR)³ σC_d0/8` is linear in (κ, σC_d0); solved in closed form
     ///    (2×2 normal equations, relative residuals, measured Ω). Reported in
     ///    [`CalibrationReport::momentum_only`]. On APC tables it is ill-conditioned (both

@@ -110,7 +110,7 @@ pub struct PropellerConfig {
 }
 
 /// `[airframe]`: the rigid body and quad-X geometry used by differential flatness and
-/// the mixer (PLANNER.md §2). The mass is the file's top-level `mass_kg`.
+/// the mixer (docs/planner.md#mixer). The mass is the file's top-level `mass_kg`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AirframeConfig {
@@ -164,7 +164,7 @@ pub enum RotorSource {
     Coefficients,
 }
 
-/// `[rotor]`: the momentum-theory rotor model of PLANNER.md §3.
+/// `[rotor]`: the momentum-theory rotor model of docs/planner.md#rotor-model.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RotorConfig {
@@ -626,7 +626,7 @@ pub struct RotorCalibration {
 }
 
 /// A vehicle ready to fly a mission: the electrical model plus airframe, mixer geometry,
-/// a calibrated momentum-theory rotor model (PLANNER.md §2–3) and kinematic limits.
+/// a calibrated momentum-theory rotor model (docs/planner.md#mixer, #rotor-model) and kinematic limits.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FlightVehicle {
     /// The vehicle file and its electrical model.

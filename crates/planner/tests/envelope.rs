@@ -10,7 +10,7 @@ use sortie_planner::check::{evaluate_states, CheckOptions};
 use sortie_planner::envelope::{evaluate, EnvelopeOptions, ENVELOPE_DT_S, LAP_S};
 use sortie_planner::mission::{BatteryChoice, Mission};
 use sortie_planner::trajectory::State;
-use sortie_planner::vehicle::{FlightVehicle, LoadError};
+use sortie_planner::vehicle::FlightVehicle;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -19,10 +19,6 @@ fn repo() -> PathBuf {
 fn vehicle(name: &str) -> Option<FlightVehicle> {
     match FlightVehicle::load(&repo().join("missions/vehicles").join(name)) {
         Ok(v) => Some(v),
-        Err(LoadError::Param { error, .. }) if error.field == "propeller.apc_table" => {
-            println!("SKIP: {}", error.reason);
-            None
-        }
         Err(e) => panic!("{e}"),
     }
 }

@@ -14,7 +14,7 @@ use sortie_planner::profile::mission::{
     optimize, optimize_observed, OptimizeOptions, MAX_GRID_POINTS, SCP_STAGE, SWEEP_STAGE,
     TIME_OPTIMAL_STAGE,
 };
-use sortie_planner::vehicle::{FlightVehicle, LoadError};
+use sortie_planner::vehicle::FlightVehicle;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -28,10 +28,6 @@ fn vehicle_path() -> PathBuf {
 fn vehicle() -> Option<FlightVehicle> {
     match FlightVehicle::load(&vehicle_path()) {
         Ok(v) => Some(v),
-        Err(LoadError::Param { error, .. }) if error.field == "propeller.apc_table" => {
-            println!("SKIP: {}", error.reason);
-            None
-        }
         Err(e) => panic!("{e}"),
     }
 }
@@ -213,7 +209,11 @@ fn a_hover_longer_than_the_battery_stops_where_it_is_done() {
         ),
     );
     let s = evaluate_with(&short, &v, &CheckOptions::default()).unwrap();
-    assert_eq!(r.summary, s.summary);
+    // `laps` is the share of the plan flown, and the two plans differ in length.
+    let (mut long_run, mut short_run) = (r.summary.clone(), s.summary.clone());
+    long_run.laps = 0.0;
+    short_run.laps = 0.0;
+    assert_eq!(long_run, short_run);
     assert_eq!(r.trace, s.trace);
     assert_eq!(r.thrust_max_n, s.thrust_max_n);
     // A hover stays put: the whole plan's path length is the climb from the ground

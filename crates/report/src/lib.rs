@@ -22,8 +22,8 @@ mod write;
 pub use crate::parquet::{ParquetColumn, ParquetType, ParquetWriter, DEFAULT_ROW_GROUP_ROWS};
 pub use error::{ReportError, Result};
 pub use out::{
-    check_output_target, remove_temporaries_for_exit, set_manifest_command, OutputDir,
-    TemporariesRemoved, MANIFEST, MARKER,
+    check_output_target, remove_temporaries_for_exit, OutputDir, TemporariesRemoved, MANIFEST,
+    MARKER,
 };
 pub use plot::{
     decimate_min_max, empirical_cdf, histogram_bins, Band, Bin, CdfFigure, HistogramFigure, Legend,

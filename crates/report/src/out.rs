@@ -1,7 +1,8 @@
 //! Atomic results folders that never replace what sortie did not write.
 //!
 //! * Every committed folder holds a manifest, [`MANIFEST`] (`.sortie-manifest.json`): the
-//!   tool, its version, the command and the relative path of every entry sortie wrote.
+//!   tool, its version and the relative path of every entry sortie wrote (no command, no
+//!   time: a merged fleet folder has the bytes of a one-machine run, manifest included).
 //! * An existing target is replaced only if it is an empty folder, or a folder with a
 //!   valid manifest in which every entry present is listed; anything else (a file, a
 //!   symbolic link, a folder sortie did not write or to which something was added) is
@@ -17,7 +18,7 @@ use std::ffi::{OsStr, OsString};
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Mutex, MutexGuard, OnceLock};
+use std::sync::{Mutex, MutexGuard};
 
 use serde::{Deserialize, Serialize};
 
@@ -37,15 +38,6 @@ static COUNTER: AtomicU64 = AtomicU64::new(0);
 /// The live temporary folders of this process (see [`remove_temporaries_for_exit`]).
 static LIVE: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 
-/// The command recorded in manifests (see [`set_manifest_command`]).
-static COMMAND: OnceLock<String> = OnceLock::new();
-
-/// Records `command` (e.g. `"check"`) as the command in the manifests this process
-/// writes. Only the first call counts; without one the command is empty.
-pub fn set_manifest_command(command: &str) {
-    let _ = COMMAND.set(command.to_string());
-}
-
 fn live() -> MutexGuard<'static, Vec<PathBuf>> {
     LIVE.lock().unwrap_or_else(|e| e.into_inner())
 }
@@ -57,8 +49,6 @@ struct Manifest {
     tool: String,
     /// The version that wrote the folder.
     version: String,
-    /// The command that wrote it (`check`, `fleet`, …).
-    command: String,
     /// Every entry written, relative to the folder, `/`-separated; folders end in `/`.
     /// The manifest itself is not listed.
     files: Vec<String>,
@@ -441,7 +431,6 @@ impl OutputDir {
         let manifest = Manifest {
             tool: TOOL.into(),
             version: env!("CARGO_PKG_VERSION").into(),
-            command: COMMAND.get().cloned().unwrap_or_default(),
             files,
         };
         let path = self.tmp.join(MANIFEST);

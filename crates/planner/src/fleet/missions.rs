@@ -1,5 +1,5 @@
 //! The mission evaluator (`evaluate = "check"`, `"endurance"` or `"optimize"`): each sample flies one
-//! of the study's missions through the whole check pipeline (PLANNER.md §1–5: minimum
+//! of the study's missions through the whole check pipeline (docs/planner.md: minimum
 //! snap, flatness, mixer, momentum-theory rotors, the paper's electrical model eq. 1–15,
 //! the constraint pass) with its sampled parameters applied.
 //!

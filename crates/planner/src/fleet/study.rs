@@ -96,7 +96,7 @@ pub const DEFAULT_OPTIMIZE_GRID: usize = 100;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Evaluate {
-    /// Each sample checks one mission (PLANNER.md §5) with its parameters applied.
+    /// Each sample checks one mission (docs/planner.md#feasibility-verdict) with its parameters applied.
     Check,
     /// Each sample flies one mission as laps until a battery stop (`CheckOptions {
     /// endurance: true }`).

@@ -1,4 +1,4 @@
-//! Flatness + mixer + rotor model against the NeuroBEM flights (PLANNER.md §3, "Check
+//! Flatness + mixer + rotor model against the NeuroBEM flights (docs/validation.md#neurobem-rotor-speeds, "Check
 //! against real flights").
 //!
 //! # The chain, per log row

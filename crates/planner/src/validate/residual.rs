@@ -2,7 +2,7 @@
 //! first-principles model plus a learned correction).
 //!
 //! The physical chain of [`super::neurobem`] — flatness, the mixer with the fitted
-//! aerodynamic moment, the momentum-theory rotor (PLANNER.md §2–3) — predicts each
+//! aerodynamic moment, the momentum-theory rotor (docs/planner.md#mixer, #rotor-model) — predicts each
 //! rotor's speed Ω_i from the required wrench. What it leaves, measured − predicted, is
 //! mostly in the yaw mode (T1 + T4 − T2 − T3) and in the collective, and no linear term in
 //! the logged state removes it (README, "Validation against real flights"). A
