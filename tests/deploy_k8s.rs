@@ -234,7 +234,8 @@ fn the_manifest_is_an_indexed_job_and_a_merge_job() {
 #[test]
 fn the_checker_refuses_what_the_api_server_would() {
     let good = render_docs(&DEMO).remove(0);
-    let broken: [(&str, fn(&mut Yaml)); 6] = [
+    type Breakage = (&'static str, fn(&mut Yaml));
+    let broken: [Breakage; 6] = [
         ("spec.completions: required", |d| {
             d["spec"]
                 .as_mut_hash()

@@ -63,7 +63,7 @@ struct PayloadHead<'a> {
 fn payloads(requested: Option<f64>, limit: Option<f64>) -> Vec<f64> {
     let mut v = vec![0.0];
     for m in [limit, requested].into_iter().flatten() {
-        if !v.iter().any(|x| *x == m) {
+        if !v.contains(&m) {
             v.push(m);
         }
     }

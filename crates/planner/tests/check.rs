@@ -227,13 +227,11 @@ fn every_shipped_mission_loads_and_evaluates_without_nan() {
         if p.extension().is_some_and(|x| x == "toml") && !is_study {
             let m = Mission::load(&p).unwrap_or_else(|e| panic!("{e}"));
             // The default quad, or the Matrice 100 of the windy out-and-back.
-            let v = m
-                .vehicle_path
-                .file_name()
-                .unwrap()
-                .to_string_lossy()
-                .into_owned();
-            assert!(["quad-4s2p.toml", "m100.toml"].contains(&v.as_str()), "{v}");
+            let vname = m.vehicle_path.file_name().unwrap().to_string_lossy();
+            assert!(
+                ["quad-4s2p.toml", "m100.toml"].contains(&vname.as_ref()),
+                "{vname}"
+            );
             let r = evaluate(&m, &v).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
             for c in &r.constraints {
                 assert!(c.value.is_finite() && c.limit.is_finite() && c.margin.is_finite());

@@ -105,7 +105,7 @@ fn a_grid_beyond_the_limit_is_refused_naming_it() {
         grid_points: MAX_GRID_POINTS + 1,
         ..OptimizeOptions::default()
     };
-    let e = optimize(&m, &v, &opts).err().expect("refused").to_string();
+    let e = optimize(&m, &v, &opts).expect_err("refused").to_string();
     assert!(e.contains(&MAX_GRID_POINTS.to_string()), "{e}");
 }
 
@@ -210,7 +210,7 @@ fn a_hover_longer_than_the_battery_stops_where_it_is_done() {
     );
     let s = evaluate_with(&short, &v, &CheckOptions::default()).unwrap();
     // `laps` is the share of the plan flown, and the two plans differ in length.
-    let (mut long_run, mut short_run) = (r.summary.clone(), s.summary.clone());
+    let (mut long_run, mut short_run) = (r.summary, s.summary);
     long_run.laps = 0.0;
     short_run.laps = 0.0;
     assert_eq!(long_run, short_run);
