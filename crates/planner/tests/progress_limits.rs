@@ -226,5 +226,10 @@ fn a_hover_longer_than_the_battery_stops_where_it_is_done() {
     assert_eq!(ee.laps_completed, 0);
     assert_eq!(ee.flight_time_s, ees.flight_time_s);
     assert_eq!(ee.end_reason, ees.end_reason);
-    assert_eq!(ee.lap_time_s, 100000.0);
+    // The lap is the whole plan: the hover, to within one step Δt = 0.01 s.
+    assert!(
+        (ee.lap_time_s - 100000.0).abs() <= 0.0101,
+        "{}",
+        ee.lap_time_s
+    );
 }
