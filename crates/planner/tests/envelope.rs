@@ -2,7 +2,7 @@
 //! check machinery directly (not the envelope's search), and the capacity closed form.
 //!
 //! Vehicles come from `missions/vehicles/`; the rotor model is calibrated from the APC
-//! table in `$SORTIE_DATA_DIR` (tests print SKIP and pass when it is absent).
+//! table shipped in `missions/vehicles/propellers/`.
 
 use std::path::PathBuf;
 
