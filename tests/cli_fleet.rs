@@ -6,7 +6,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-use common::sortie;
+use common::{listing, sortie};
 
 fn missions() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("missions")
@@ -68,22 +68,6 @@ wind_from_deg = {{ dist = "uniform", min = 0, max = 360 }}
     let p = dir.join("small.toml");
     fs::write(&p, text).unwrap();
     p
-}
-
-/// The results in `dir` with their bytes (the manifest too: a merge writes the same one).
-fn listing(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut v: Vec<_> = fs::read_dir(dir)
-        .unwrap()
-        .map(|e| {
-            let e = e.unwrap();
-            (
-                e.file_name().to_string_lossy().into_owned(),
-                fs::read(e.path()).unwrap(),
-            )
-        })
-        .collect();
-    v.sort();
-    v
 }
 
 fn ok(o: &Output) {

@@ -345,21 +345,6 @@ fn run_container(doc: &Yaml, bin: &Path, extra: &[(&str, String)]) -> Output {
     cmd.output().unwrap()
 }
 
-fn listing(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut v: Vec<_> = fs::read_dir(dir)
-        .unwrap()
-        .map(|e| {
-            let e = e.unwrap();
-            (
-                e.file_name().to_string_lossy().into_owned(),
-                fs::read(e.path()).unwrap(),
-            )
-        })
-        .collect();
-    v.sort();
-    v
-}
-
 #[test]
 fn the_containers_commands_shard_and_merge_to_the_one_machine_bytes() {
     let tmp = tempfile::tempdir().unwrap();
@@ -443,7 +428,7 @@ capacity_fade = {{ dist = "uniform", min = 0.0, max = 0.9 }}
         ])
         .output()
         .unwrap());
-    let (a, b) = (listing(&whole), listing(&out));
+    let (a, b) = (common::listing(&whole), common::listing(&out));
     assert_eq!(
         a.iter().map(|f| &f.0).collect::<Vec<_>>(),
         b.iter().map(|f| &f.0).collect::<Vec<_>>()

@@ -103,3 +103,20 @@ pub fn shipped_vehicle_text(name: &str) -> String {
         &format!("apc_table = \"{}/", vdir.join("propellers").display()),
     )
 }
+
+/// Every file of a folder (not recursive), sorted by name, with its bytes: for comparing
+/// two results folders byte for byte (the manifest included).
+pub fn listing(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
