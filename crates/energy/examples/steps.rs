@@ -3,7 +3,7 @@
 //! instruction counts, which stay repeatable on a loaded machine:
 //!
 //! ```text
-//! cargo build --release -p sortie-energy --example steps
+//! cargo build --release -p sortie-energy --features research --example steps
 //! target/release/examples/steps [--vehicle FILE] [--constant] [--steps N] [--reps R] [--batch J]
 //! ```
 //!

@@ -2,7 +2,7 @@
 //! `planner/check_10_min_mission_100_hz` bench: `Plan::build`, sampling the plan, and
 //! `evaluate_states` (flatness, mixer, rotors, electrical model, verdict), each the
 //! minimum over `SORTIE_TIMING_RUNS` runs (default 20).
-//! `cargo run --release -p sortie-planner --example check_stages`
+//! `cargo run --release -p sortie-planner --features research --example check_stages`
 
 use std::path::PathBuf;
 use std::time::Instant;

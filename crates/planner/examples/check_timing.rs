@@ -1,5 +1,5 @@
 //! Times `check::evaluate` on a 10-minute mission at 100 Hz (60 000 samples):
-//! `cargo run --release -p sortie-planner --example check_timing`.
+//! `cargo run --release -p sortie-planner --features research --example check_timing`.
 //! Start-up (loading and calibrating the vehicle) is excluded. `SORTIE_TIMING_RUNS=N`
 //! sets the number of timed runs (default 20), e.g. 1 under
 //! `valgrind --tool=callgrind` with `RAYON_NUM_THREADS=1`.

@@ -1,5 +1,5 @@
 //! Renders one example of every figure type into a folder (default
-//! `/tmp/report-examples`): `cargo run -p sortie-report --example gallery [DIR]`.
+//! `/tmp/report-examples`): `cargo run -p sortie-report --features research --example gallery [DIR]`.
 
 use std::path::PathBuf;
 use std::time::Instant;

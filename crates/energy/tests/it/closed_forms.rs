@@ -1,6 +1,6 @@
 //! The model against closed-form answers and hand calculations.
 
-mod common;
+use crate::common;
 
 use approx::assert_relative_eq;
 use common::*;

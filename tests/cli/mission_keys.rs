@@ -2,7 +2,7 @@
 //! former `wind_mps` vector (its message gives the converted keys); outputs only under
 //! temp dirs. Mission validation needs no data files.
 
-mod common;
+use crate::common;
 
 use common::{assert_input_error, root, sortie, stderr};
 

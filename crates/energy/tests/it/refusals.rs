@@ -1,6 +1,6 @@
 //! Every refusal of the library, with the field it names.
 
-mod common;
+use crate::common;
 
 use common::*;
 use sortie_energy::*;

@@ -2,7 +2,7 @@
 //! a run prints its normal messages and nothing else, and its results are the same bytes
 //! as the library's (the bars are drawn by the CLI from the observer's counts).
 
-mod common;
+use crate::common;
 
 use common::{sortie, stderr, stdout};
 

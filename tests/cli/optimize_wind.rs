@@ -3,7 +3,7 @@
 //! iterations, and flies a higher airspeed into the wind than with it; outputs only
 //! under temp dirs.
 
-mod common;
+use crate::common;
 
 use common::{read_json, sortie, stderr};
 

@@ -3,7 +3,7 @@
 //! ended, a log that does not match the vehicle, a set of logs none of which could be
 //! evaluated), with a warning on stderr and the reason in summary.json.
 
-mod common;
+use crate::common;
 
 use std::fs;
 use std::path::Path;

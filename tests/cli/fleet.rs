@@ -1,6 +1,6 @@
 //! `sortie fleet` and `sortie fleet-merge` end to end, through the real binary.
 
-mod common;
+use crate::common;
 
 use std::fs;
 use std::path::{Path, PathBuf};

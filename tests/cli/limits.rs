@@ -1,7 +1,7 @@
 //! Documented limits (exit 2 with the limit in the message), the long hover that stops
 //! where the battery is done, and `--timeseries-every N`.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

@@ -1,6 +1,6 @@
 //! `sortie check` end to end through the real binary; outputs only under temp dirs.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Output;

@@ -1,6 +1,6 @@
 //! `sortie simulate` end to end: outputs, refusals with exit 2, no half-written folder.
 
-mod common;
+use crate::common;
 
 use common::*;
 

@@ -1,6 +1,6 @@
 //! Invariants under arbitrary non-negative loads (proptest).
 
-mod common;
+use crate::common;
 
 use common::*;
 use proptest::prelude::*;

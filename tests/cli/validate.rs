@@ -2,7 +2,7 @@
 //! recorded flight; outputs only under temp dirs. The runs on real segments are in
 //! `tests/recorded/cli.rs`.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 

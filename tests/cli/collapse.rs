@@ -1,7 +1,7 @@
 //! A mission the pack cannot power (a 60 m/s wind): the run stops at the voltage collapse
 //! and says so; no negative pack voltage is reported anywhere.
 
-mod common;
+use crate::common;
 
 use common::{read_json, root, sortie, stderr, stdout};
 

@@ -4,7 +4,7 @@
 //! submission chains the merge job after the array (with a stand-in `sbatch`). The real
 //! Slurm run is `deploy/slurm/test-local.sh`.
 
-mod common;
+use crate::common;
 
 use std::fs;
 use std::path::{Path, PathBuf};

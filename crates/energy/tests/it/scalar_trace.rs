@@ -5,7 +5,7 @@
 //! `Trace::fill_branches` (its `Trace::branch_columns`) is bit for bit the `Trace` of the
 //! same run, also when the rows wrap around in a repeated run.
 
-mod common;
+use crate::common;
 
 use common::*;
 use sortie_energy::*;

@@ -2,7 +2,7 @@
 //! shipped APC table; no recorded flight needed). The run on copies of real Matrice 100
 //! logs is in `tests/recorded/cli.rs`.
 
-mod common;
+use crate::common;
 
 use common::{assert_input_error, sortie};
 

@@ -5,7 +5,7 @@
 //! (compared through `Debug`), with the step-by-step `Trace` and with `ScalarTrace`.
 //! It refuses what `RotorInputs::new` and `run` refuse, with the same messages.
 
-mod common;
+use crate::common;
 
 use common::*;
 use sortie_energy::*;

@@ -6,7 +6,7 @@
 use sortie_energy::ocv::Interpolation;
 use sortie_energy::*;
 
-mod common;
+use crate::common;
 
 fn table(soc: Vec<f64>, v: Vec<f64>, interpolation: Interpolation) -> Ocv {
     OcvConfig::Table {

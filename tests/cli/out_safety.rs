@@ -4,7 +4,7 @@
 //! leftovers of a killed run are removed only when they are sortie's and for the same
 //! folder; SIGINT/SIGTERM remove the temporary folder and leave `--out` as it was.
 
-mod common;
+use crate::common;
 
 use std::fs;
 use std::path::{Path, PathBuf};

@@ -1,7 +1,7 @@
 //! `sortie envelope` end to end through the real binary, against `sortie check` of a
 //! hover mission (an independent path through the binary); outputs only under temp dirs.
 
-mod common;
+use crate::common;
 
 use common::{assert_input_error, read_json, root, sortie, stderr};
 

@@ -4,7 +4,7 @@
 //! would run them (`/bin/sh -c`, the manifest's env, `JOB_COMPLETION_INDEX` = 0..N−1):
 //! the merge of the shards they write equals a one-machine run, byte for byte.
 
-mod common;
+use crate::common;
 
 use std::fs;
 use std::path::{Path, PathBuf};

@@ -4,7 +4,7 @@
 //! counts (compared through `Debug`, which prints every `f64` exactly and tells −0 from
 //! +0).
 
-mod common;
+use crate::common;
 
 use common::*;
 use proptest::prelude::*;

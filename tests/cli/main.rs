@@ -1,0 +1,23 @@
+//! End-to-end tests through the `sortie` binary, one module per command or concern,
+//! in one test binary (one link instead of one per file). The tests that need the
+//! recorded data sets are in `tests/recorded/`, a binary with its own harness.
+
+#[path = "../common/mod.rs"]
+mod common;
+
+mod check;
+mod collapse;
+mod envelope;
+mod exit_codes;
+mod fleet;
+mod limits;
+mod mission_keys;
+mod optimize;
+mod optimize_wind;
+mod out_safety;
+mod progress;
+mod simulate;
+mod slurm;
+mod validate;
+mod validate_set;
+mod deploy_k8s;
