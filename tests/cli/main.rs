@@ -5,8 +5,10 @@
 #[path = "../common/mod.rs"]
 mod common;
 
+mod byte_identity;
 mod check;
 mod collapse;
+mod deploy_k8s;
 mod envelope;
 mod exit_codes;
 mod fleet;
@@ -20,4 +22,3 @@ mod simulate;
 mod slurm;
 mod validate;
 mod validate_set;
-mod deploy_k8s;

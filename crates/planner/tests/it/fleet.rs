@@ -1,6 +1,6 @@
 //! Fleet studies through the library: determinism across threads and shards (rows), the
 //! closed forms, sampling, validation, and the mission evaluators (wind, payload). The
-//! byte-level checks of the result folders are the CLI's (tests/cli_fleet.rs).
+//! byte-level checks of the result folders are the CLI's (tests/cli/fleet.rs).
 
 use std::fs;
 use std::path::{Path, PathBuf};
