@@ -6,7 +6,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use sortie_planner::flatness::GRAVITY_M_S2;
 use sortie_planner::mission::Mission;
-use sortie_planner::profile::mission::{optimize, OptimizeOptions};
+use sortie_planner::profile::along_path::{optimize, OptimizeOptions};
 use sortie_planner::profile::{
     min_charge_scp, straight_line, time_optimal_with, ChargeEval, ProfileError, ProfileParams,
     ScpOptions, SpeedProfile,

@@ -137,7 +137,7 @@ fn fly_profile(
     csv_path: &Path,
 ) -> Result<CheckResult> {
     use sortie_planner::check::Plan;
-    use sortie_planner::profile::mission::{profile_on_grid, MissionPath, DEFAULT_SMOOTHING_S};
+    use sortie_planner::profile::along_path::{profile_on_grid, MissionPath, DEFAULT_SMOOTHING_S};
     let (s_m, v_mps) = read_profile_csv(csv_path)?;
     let limits = EffectiveLimits::resolve(mission, vehicle);
     let plan = Plan::build(mission, limits.planning_accel_mps2)

@@ -180,9 +180,9 @@ impl FleetWriter {
     /// Starts the results folder `out` (atomic: it appears on [`FleetWriter::finish`])
     /// for `shard` of the study described by `header`.
     pub fn create(out: &Path, header: StudyHeader, shard: Shard) -> Result<Self, OutputError> {
-        let params = header.params().map_err(|reason| OutputError::Merge {
+        let params = header.params().map_err(|e| OutputError::Merge {
             dir: out.to_path_buf(),
-            reason,
+            reason: e.to_string(),
         })?;
         let dir = OutputDir::create(out)?;
         let csv_path = dir.join("samples.csv");
@@ -727,7 +727,9 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(PathBuf, Summary), OutputE
         ));
     }
     let header = first.study.clone();
-    let params = header.params().map_err(|r| merge_err(first_dir, r))?;
+    let params = header
+        .params()
+        .map_err(|e| merge_err(first_dir, e.to_string()))?;
     let columns = header.columns().join(",");
     let mut readers = Vec::with_capacity(n as usize);
     for slot in &by_k {

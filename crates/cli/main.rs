@@ -378,8 +378,8 @@ fn main() -> ExitCode {
             mission: &mission,
             out: &out,
             objective: match objective {
-                ObjectiveArg::Charge => sortie_planner::profile::mission::Objective::Charge,
-                ObjectiveArg::Time => sortie_planner::profile::mission::Objective::Time,
+                ObjectiveArg::Charge => sortie_planner::profile::along_path::Objective::Charge,
+                ObjectiveArg::Time => sortie_planner::profile::along_path::Objective::Time,
             },
             deadline_s,
             grid,

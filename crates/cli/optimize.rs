@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use sortie_planner::check::{Violation, YAW_MIN_SPEED_MPS};
 use sortie_planner::mission::{Mission, YawMode};
-use sortie_planner::profile::mission::{
+use sortie_planner::profile::along_path::{
     optimize_observed, Candidate, MissionPath, Objective, OptimizeOptions, OptimizeResult,
     OptimizeStatus, SweepPoint, MAX_GRID_POINTS,
 };

@@ -11,9 +11,9 @@ use anyhow::{anyhow, bail, Context, Result};
 use serde::Serialize;
 use sortie_planner::data::m100::M100Log;
 use sortie_planner::data::neurobem::NeuroBemLog;
-use sortie_planner::m100::{replay as m100_replay, M100Model, ReplayMetrics};
+use sortie_planner::m100_replay::{replay as m100_replay, M100Model, ReplayMetrics};
 use sortie_planner::mixer::QuadXCorner;
-use sortie_planner::validate::neurobem::{
+use sortie_planner::validate::rotor_speeds::{
     fit, validate_log_split_with, FitOptions, FitReport, Split, ValidationError, ValidationMetrics,
     ValidationModel,
 };
@@ -333,7 +333,7 @@ fn m100(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode
     let title = file_name(log_path);
     let subject = format!("{title} ({})", fv.vehicle.file.name);
     let t: Vec<f64> = r.series.iter().map(|s| s.t_s).collect();
-    let get = |f: fn(&sortie_planner::m100::ReplaySample) -> f64| {
+    let get = |f: fn(&sortie_planner::m100_replay::ReplaySample) -> f64| {
         r.series.iter().map(f).collect::<Vec<f64>>()
     };
     TimeSeriesFigure::new(

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use approx::assert_relative_eq;
 use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS};
-use sortie_planner::validate::neurobem::{
+use sortie_planner::validate::rotor_speeds::{
     metrics_rows, metrics_rows_with, validate_log_split_with, ValidationModel,
 };
 use sortie_planner::vehicle::FlightVehicle;

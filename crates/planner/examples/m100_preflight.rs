@@ -6,8 +6,8 @@
 
 use sortie_planner::data::data_dir;
 use sortie_planner::data::m100::M100Log;
-use sortie_planner::m100::preflight::{extract_route, preflight};
-use sortie_planner::m100::{load_flight_vehicle, M100Model};
+use sortie_planner::m100_replay::preflight::{extract_route, preflight};
+use sortie_planner::m100_replay::{load_flight_vehicle, M100Model};
 use std::path::PathBuf;
 
 fn main() {

@@ -10,7 +10,7 @@
 use rayon::prelude::*;
 use sortie_planner::data::data_dir;
 use sortie_planner::data::m100::M100Log;
-use sortie_planner::m100::{replay, M100Model, WindSource};
+use sortie_planner::m100_replay::{replay, M100Model, WindSource};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 

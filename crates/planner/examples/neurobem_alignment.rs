@@ -10,7 +10,7 @@
 mod common;
 
 use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
-use sortie_planner::validate::neurobem::{metrics_rows, validate_log_rows};
+use sortie_planner::validate::rotor_speeds::{metrics_rows, validate_log_rows};
 
 /// Centred moving average of width 2h+1 (shrinking at the ends).
 fn smooth(x: &[[f64; 3]], h: usize) -> Vec<[f64; 3]> {

@@ -32,7 +32,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
-use sortie_planner::validate::neurobem::{residual_inputs, validate_log, Split};
+use sortie_planner::validate::rotor_speeds::{residual_inputs, validate_log, Split};
 
 const HEADER: &str = "seg,train,t_s,vx,vy,vz,thrust_n,tau_x,tau_y,tau_z,wx,wy,wz,dwx,dwy,dwz,\
 ax,ay,az,upx,upy,upz,z_m,vperp_1,vperp_2,vperp_3,vperp_4,vpar_1,vpar_2,vpar_3,vpar_4,\

@@ -8,7 +8,9 @@ use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS 
 use sortie_planner::data::{apc::PropTable, data_dir};
 use sortie_planner::mixer::NEUROBEM_SPIN;
 use sortie_planner::rotor::RotorModel;
-use sortie_planner::validate::neurobem::{fit, FitOptions, MomentTerms, Split, ValidationModel};
+use sortie_planner::validate::rotor_speeds::{
+    fit, FitOptions, MomentTerms, Split, ValidationModel,
+};
 use sortie_planner::vehicle::FlightVehicle;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -31,7 +31,7 @@
 mod common;
 
 use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
-use sortie_planner::validate::neurobem::{row_state, AeroMoment, Split};
+use sortie_planner::validate::rotor_speeds::{row_state, AeroMoment, Split};
 
 const MODES: [[f64; 4]; 3] = [
     [-1.0, -1.0, 1.0, 1.0],

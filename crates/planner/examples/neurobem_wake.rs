@@ -50,7 +50,7 @@ mod common;
 
 use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
 use sortie_planner::flatness::rotation_from_quaternion;
-use sortie_planner::validate::neurobem::{row_state, validate_log, Split};
+use sortie_planner::validate::rotor_speeds::{row_state, validate_log, Split};
 
 /// Collective, roll, pitch, yaw patterns over rotors 1..4 (1 BR, 2 FR, 3 BL, 4 FL).
 const MODES: [[f64; 4]; 4] = [
@@ -376,7 +376,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         return Ok(());
     };
     let mut raw_model = model;
-    raw_model.aero_moment = sortie_planner::validate::neurobem::AeroMoment::NONE;
+    raw_model.aero_moment = sortie_planner::validate::rotor_speeds::AeroMoment::NONE;
     let split = Split::FirstFraction {
         train_fraction: 0.5,
     };

@@ -25,7 +25,7 @@ mod common;
 
 use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
 use sortie_planner::rotor::RotorModel;
-use sortie_planner::validate::neurobem::{row_state, Split, ValidationModel};
+use sortie_planner::validate::rotor_speeds::{row_state, Split, ValidationModel};
 
 /// Roll, pitch, yaw thrust modes over rotors 1..4 (1 BR, 2 FR, 3 BL, 4 FL); the yaw row is
 /// also the spin sign s_i (rotors 1, 4 clockwise).

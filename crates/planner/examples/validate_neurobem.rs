@@ -14,7 +14,7 @@ use sortie_planner::data::{apc::PropTable, data_dir};
 use sortie_planner::flatness::DragModel;
 use sortie_planner::mixer::NEUROBEM_SPIN;
 use sortie_planner::rotor::{RotorModel, StaticPoint};
-use sortie_planner::validate::neurobem::{
+use sortie_planner::validate::rotor_speeds::{
     apc_ct_per_j, fit, frame_check, geometry_evidence, metrics_rows, FitOptions, InflowThrust,
     MomentTerms, Split, ValidationModel,
 };

@@ -1,5 +1,5 @@
 //! Small dense linear algebra on faer, shared by the mixer (its 4×4 allocation inverse)
-//! and the least-squares fits of `validate::neurobem` and of the NeuroBEM study examples
+//! and the least-squares fits of `validate::rotor_speeds` and of the NeuroBEM study examples
 //! ([`lstsq`] is public for them).
 //!
 //! Every entry refuses an ill-conditioned problem (`None`) rather than return a

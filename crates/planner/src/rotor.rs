@@ -29,7 +29,7 @@
 //! k_J < 0. With them, Ω for a given T is the positive root of a quadratic in n
 //! ([`RotorModel::omega_for_thrust_rad_s`]); the power law above is unchanged and
 //! evaluated at that Ω. The NeuroBEM vehicle file carries coefficients fitted to logged
-//! rotor speeds (`sortie validate`, [`crate::validate::neurobem`]).
+//! rotor speeds (`sortie validate`, [`crate::validate::rotor_speeds`]).
 //!
 //! # Descent
 //! The Newton solve always picks the *normal working state* branch (V_⊥ + v_i ≥ 0) when

@@ -8,91 +8,19 @@ use serde::{Deserialize, Serialize};
 use sortie_energy::{BatteryConfig, EscConfig, LoadsConfig, MotorConfig, ParamError, Powertrain};
 use thiserror::Error;
 
+pub use crate::toml_file::{line_col, parse_toml, read_toml, LoadError};
+
 use crate::atmosphere::SEA_LEVEL_DENSITY_KG_M3;
 use crate::data::apc::PropTable;
-use crate::data::{configured_data_dir, DataError, DATA_DIR_ENV};
+use crate::data::{configured_data_dir, DataDirError, DATA_DIR_ENV};
 use crate::flatness::{Airframe, DragModel, GRAVITY_M_S2};
 use crate::mixer::{
     AeroMoment, Mixer, MixerError, QuadXCorner, SpinDirection, NEUROBEM_ORDER, NEUROBEM_SPIN,
 };
-use crate::rotor::{CalibrationReport, InflowThrust, RotorModel, StaticPoint, PROFILE_POWER_K};
-use crate::validate::residual::SpeedResidual;
-
-/// A file that could not be loaded: names the file and the line or field.
-#[derive(Debug, Error)]
-pub enum LoadError {
-    /// The file could not be read.
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        /// The file.
-        file: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
-    },
-    /// TOML syntax or a key of the wrong type, unknown or missing.
-    #[error("{file}:{line}:{column}: {message}")]
-    Syntax {
-        /// The file.
-        file: PathBuf,
-        /// 1-based line.
-        line: usize,
-        /// 1-based column.
-        column: usize,
-        /// What the parser expected.
-        message: String,
-    },
-    /// A value that parses but is not physically possible.
-    #[error("{file}: field `{}`: {}", .error.field, .error.reason)]
-    Param {
-        /// The file.
-        file: PathBuf,
-        /// The field and the reason.
-        error: ParamError,
-    },
-    /// A data file the vehicle refers to (the APC table) could not be read.
-    #[error("{0}")]
-    Data(#[from] DataError),
-}
-
-impl LoadError {
-    /// A parameter error for `file`.
-    pub fn param(file: &Path, error: ParamError) -> Self {
-        LoadError::Param {
-            file: file.to_path_buf(),
-            error,
-        }
-    }
-}
-
-/// Reads `path` and deserializes it as TOML, mapping errors to file, line and column.
-pub fn read_toml<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, LoadError> {
-    let text = std::fs::read_to_string(path).map_err(|source| LoadError::Io {
-        file: path.to_path_buf(),
-        source,
-    })?;
-    parse_toml(&text, path)
-}
-
-/// Deserializes TOML `text` that came from `path`.
-pub fn parse_toml<T: for<'de> Deserialize<'de>>(text: &str, path: &Path) -> Result<T, LoadError> {
-    toml::from_str(text).map_err(|e| {
-        let (line, column) = e.span().map(|s| line_col(text, s.start)).unwrap_or((1, 1));
-        LoadError::Syntax {
-            file: path.to_path_buf(),
-            line,
-            column,
-            message: e.message().trim().to_string(),
-        }
-    })
-}
-
-/// 1-based line and column of byte `offset` in `text`.
-pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let before = &text[..offset.min(text.len())];
-    let line = before.matches('\n').count() + 1;
-    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    (line, column)
-}
+use crate::rotor::{
+    CalibrationReport, InflowThrust, RotorError, RotorModel, StaticPoint, PROFILE_POWER_K,
+};
+use crate::speed_residual::SpeedResidual;
 
 /// `[propeller]`: the rotor's geometry and the APC table it is calibrated from.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -713,7 +641,7 @@ impl FlightVehicle {
                     )
                 })?;
                 let table_path = resolve_apc_table(name, &path)
-                    .map_err(|reason| err("propeller.apc_table", reason))?;
+                    .map_err(|e| err("propeller.apc_table", e.to_string()))?;
                 let table = PropTable::read(&table_path)?;
                 let points: Vec<StaticPoint> = table.static_curve().rotor_points();
                 let t_max = points.iter().map(|p| p.thrust_n).fold(0.0, f64::max);
@@ -792,18 +720,59 @@ impl FlightVehicle {
     /// [`Self::rotor_order`], spins [`Self::spin`], yaw ratio
     /// [`Self::yaw_torque_ratio_m`] or else the rotor model's Q/T at `hover_thrust_n`
     /// per rotor in air of density `rho_kg_m3`, and [`Self::aero_moment`].
-    pub fn mixer(&self, hover_thrust_n: f64, rho_kg_m3: f64) -> Result<Mixer, String> {
+    pub fn mixer(&self, hover_thrust_n: f64, rho_kg_m3: f64) -> Result<Mixer, VehicleMixerError> {
         let c = match self.yaw_torque_ratio_m {
             Some(c) => c,
-            None => self
-                .rotor
-                .torque_to_thrust_m(hover_thrust_n, rho_kg_m3)
-                .map_err(|e| e.to_string())?,
+            None => self.rotor.torque_to_thrust_m(hover_thrust_n, rho_kg_m3)?,
         };
-        Mixer::rectangular(self.rotor_xy_m, self.rotor_order, self.spin, c)
-            .map(|m| m.with_aero_moment(self.aero_moment))
-            .map_err(|e: MixerError| e.to_string())
+        Ok(
+            Mixer::rectangular(self.rotor_xy_m, self.rotor_order, self.spin, c)?
+                .with_aero_moment(self.aero_moment),
+        )
     }
+}
+
+/// Why [`FlightVehicle::mixer`] could not build the vehicle's mixer.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum VehicleMixerError {
+    /// The rotor model gave no torque-to-thrust ratio at the hover thrust.
+    #[error("{0}")]
+    Rotor(#[from] RotorError),
+    /// The geometry, spins or torque ratio do not make a mixer.
+    #[error("{0}")]
+    Mixer(#[from] MixerError),
+}
+
+/// Why [`resolve_apc_table`] found no APC table.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum ApcTableError {
+    /// `$SORTIE_DATA_DIR` is set but names no folder.
+    #[error("{0}")]
+    DataDir(#[from] DataDirError),
+    /// The table is in none of the places tried.
+    #[error("{}", not_found_message(.name, .tried, *.data_dir_set))]
+    NotFound {
+        /// The name in the vehicle file.
+        name: String,
+        /// Every place looked in, in order.
+        tried: Vec<PathBuf>,
+        /// Whether `$SORTIE_DATA_DIR` was set (else the message says it is not).
+        data_dir_set: bool,
+    },
+}
+
+/// The message of [`ApcTableError::NotFound`]: every place tried and what to do.
+fn not_found_message(name: &str, tried: &[PathBuf], data_dir_set: bool) -> String {
+    let list: Vec<String> = tried.iter().map(|t| t.display().to_string()).collect();
+    let hint = if data_dir_set {
+        String::new()
+    } else {
+        format!(" ({DATA_DIR_ENV} is not set)")
+    };
+    format!(
+        "APC table `{name}` not found (looked in: {}){hint}; give a path relative to the vehicle file, or set {DATA_DIR_ENV} to the data folder that holds apc_propellers/",
+        list.join(", ")
+    )
 }
 
 /// `name` as written in the file `file`: itself if absolute, else relative to the file's
@@ -823,8 +792,8 @@ pub(crate) fn relative_to(file: &Path, name: &str) -> PathBuf {
 /// if that variable is set. There is no other default. A set `SORTIE_DATA_DIR` that is
 /// not a folder is an error even when the table is found beside the vehicle file. The
 /// error lists every place tried.
-pub fn resolve_apc_table(name: &str, vehicle_path: &Path) -> Result<PathBuf, String> {
-    let data = configured_data_dir().map_err(|e| e.to_string())?;
+pub fn resolve_apc_table(name: &str, vehicle_path: &Path) -> Result<PathBuf, ApcTableError> {
+    let data = configured_data_dir()?;
     let p = Path::new(name);
     let mut candidates = vec![relative_to(vehicle_path, name)];
     if let (false, Some(d)) = (p.is_absolute(), &data) {
@@ -833,25 +802,9 @@ pub fn resolve_apc_table(name: &str, vehicle_path: &Path) -> Result<PathBuf, Str
     if let Some(found) = candidates.iter().find(|c| c.is_file()) {
         return Ok(found.clone());
     }
-    let list: Vec<String> = candidates.iter().map(|t| t.display().to_string()).collect();
-    let hint = match data {
-        Some(_) => String::new(),
-        None => format!(" ({DATA_DIR_ENV} is not set)"),
-    };
-    Err(format!(
-        "APC table `{name}` not found (looked in: {}){hint}; give a path relative to the vehicle file, or set {DATA_DIR_ENV} to the data folder that holds apc_propellers/",
-        list.join(", ")
-    ))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn line_and_column_of_an_offset() {
-        assert_eq!(line_col("ab\ncd\nef", 0), (1, 1));
-        assert_eq!(line_col("ab\ncd\nef", 4), (2, 2));
-        assert_eq!(line_col("ab\ncd\nef", 6), (3, 1));
-    }
+    Err(ApcTableError::NotFound {
+        name: name.to_owned(),
+        tried: candidates,
+        data_dir_set: data.is_some(),
+    })
 }

@@ -2,6 +2,8 @@
 
 use std::path::PathBuf;
 
+use crate::out::{MANIFEST, TOOL};
+
 /// Result alias for this crate.
 pub type Result<T, E = ReportError> = std::result::Result<T, E>;
 
@@ -66,12 +68,12 @@ pub enum ReportError {
     #[error("invalid plot input: {0}")]
     InvalidPlot(String),
     /// The plotting library failed while drawing or encoding a figure.
-    #[error("drawing `{path}`: {message}")]
+    #[error("drawing `{path}`: {source}")]
     Draw {
         /// Output file.
         path: PathBuf,
         /// What went wrong.
-        message: String,
+        source: DrawError,
     },
     /// The output path holds something sortie did not write (or cannot replace): nothing
     /// was written or removed.
@@ -80,11 +82,63 @@ pub enum ReportError {
         /// The output folder given.
         path: PathBuf,
         /// Why it is refused (naming the first foreign entry, if any).
-        reason: String,
+        reason: Refusal,
     },
     /// The embedded font could not be registered.
     #[error("embedded font could not be loaded: {0}")]
-    Font(String),
+    Font(#[from] FontError),
+}
+
+/// The plotting library's message when drawing or encoding a figure failed (plotters'
+/// errors are generic over the drawing backend, so the message is what is kept).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct DrawError(pub String);
+
+/// The vendored font file is not one plotters can load.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("DejaVuSans.ttf is not a valid font file")]
+pub struct FontError;
+
+/// Why an output path is not one sortie may write into or replace ([`ReportError::OutputRefused`]).
+#[derive(Debug, thiserror::Error)]
+pub enum Refusal {
+    /// The path is a symbolic link.
+    #[error("it is a symbolic link (sortie never writes through or replaces one)")]
+    SymbolicLink,
+    /// The path is a file.
+    #[error("it is a file, not a folder")]
+    NotAFolder,
+    /// The manifest exists but cannot be read.
+    #[error("its {MANIFEST} cannot be read ({0})")]
+    ManifestUnreadable(#[source] std::io::Error),
+    /// The manifest is not JSON of the form sortie writes.
+    #[error("its {MANIFEST} is not one sortie writes ({0})")]
+    ManifestForeign(#[source] serde_json::Error),
+    /// The manifest names another tool.
+    #[error("its {MANIFEST} names the tool {tool:?}, not {TOOL:?}")]
+    ManifestOtherTool {
+        /// The tool the manifest names.
+        tool: String,
+    },
+    /// The manifest is a folder, link or other non-regular file.
+    #[error("its {MANIFEST} is not a regular file")]
+    ManifestNotAFile,
+    /// A non-empty folder without a manifest.
+    #[error("it is not empty (first entry: `{first}`) and has no {MANIFEST}, so sortie did not write it")]
+    NotEmpty {
+        /// The first entry in name order.
+        first: String,
+    },
+    /// The folder cannot be listed.
+    #[error("it cannot be listed ({0})")]
+    Unlistable(#[source] std::io::Error),
+    /// An entry the manifest does not list.
+    #[error("`{entry}` is not in its {MANIFEST}, so sortie did not write it")]
+    Unlisted {
+        /// The entry, relative to the folder, `/`-separated.
+        entry: String,
+    },
 }
 
 impl ReportError {

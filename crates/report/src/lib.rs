@@ -20,7 +20,7 @@ mod plot;
 mod write;
 
 pub use crate::parquet::{ParquetColumn, ParquetType, ParquetWriter, DEFAULT_ROW_GROUP_ROWS};
-pub use error::{ReportError, Result};
+pub use error::{DrawError, FontError, Refusal, ReportError, Result};
 pub use out::{
     check_output_target, remove_temporaries_for_exit, OutputDir, TemporariesRemoved, MANIFEST,
     MARKER,

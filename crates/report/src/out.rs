@@ -22,7 +22,7 @@ use std::sync::{Mutex, MutexGuard};
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{ReportError, Result};
+use crate::error::{Refusal, ReportError, Result};
 
 /// The manifest's file name, at the top of every results folder sortie commits.
 pub const MANIFEST: &str = ".sortie-manifest.json";
@@ -31,7 +31,7 @@ pub const MANIFEST: &str = ".sortie-manifest.json";
 pub const MARKER: &str = ".sortie-temporary";
 
 /// The manifest's `tool`.
-const TOOL: &str = "sortie";
+pub(crate) const TOOL: &str = "sortie";
 
 static COUNTER: AtomicU64 = AtomicU64::new(0);
 
@@ -102,7 +102,7 @@ enum Target {
     Replaceable,
 }
 
-fn refused(path: &Path, reason: String) -> ReportError {
+fn refused(path: &Path, reason: Refusal) -> ReportError {
     ReportError::OutputRefused {
         path: path.to_path_buf(),
         reason,
@@ -125,13 +125,10 @@ fn inspect(path: &Path) -> Result<Target> {
         Err(e) => return Err(ReportError::io("inspecting", path, e)),
     };
     if meta.file_type().is_symlink() {
-        return Err(refused(
-            path,
-            "it is a symbolic link (sortie never writes through or replaces one)".into(),
-        ));
+        return Err(refused(path, Refusal::SymbolicLink));
     }
     if !meta.is_dir() {
-        return Err(refused(path, "it is a file, not a folder".into()));
+        return Err(refused(path, Refusal::NotAFolder));
     }
     ours(path).map_err(|reason| refused(path, reason))?;
     Ok(Target::Replaceable)
@@ -139,52 +136,44 @@ fn inspect(path: &Path) -> Result<Target> {
 
 /// `Ok` if the folder `dir` is empty, or holds a valid manifest listing every entry in
 /// it; otherwise why not.
-fn ours(dir: &Path) -> std::result::Result<(), String> {
+fn ours(dir: &Path) -> std::result::Result<(), Refusal> {
     let manifest_path = dir.join(MANIFEST);
     let listed: BTreeSet<String> = match fs::symlink_metadata(&manifest_path) {
         Ok(m) if m.is_file() => {
-            let text = fs::read_to_string(&manifest_path)
-                .map_err(|e| format!("its {MANIFEST} cannot be read ({e})"))?;
-            let m: Manifest = serde_json::from_str(&text)
-                .map_err(|e| format!("its {MANIFEST} is not one sortie writes ({e})"))?;
+            let text = fs::read_to_string(&manifest_path).map_err(Refusal::ManifestUnreadable)?;
+            let m: Manifest = serde_json::from_str(&text).map_err(Refusal::ManifestForeign)?;
             if m.tool != TOOL {
-                return Err(format!(
-                    "its {MANIFEST} names the tool {:?}, not {TOOL:?}",
-                    m.tool
-                ));
+                return Err(Refusal::ManifestOtherTool { tool: m.tool });
             }
             m.files.into_iter().collect()
         }
-        Ok(_) => return Err(format!("its {MANIFEST} is not a regular file")),
+        Ok(_) => return Err(Refusal::ManifestNotAFile),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             return match first_entry(dir)? {
                 None => Ok(()),
-                Some(first) => Err(format!(
-                    "it is not empty (first entry: `{first}`) and has no {MANIFEST}, so sortie \
-                     did not write it"
-                )),
+                Some(first) => Err(Refusal::NotEmpty { first }),
             }
         }
-        Err(e) => return Err(format!("its {MANIFEST} cannot be read ({e})")),
+        Err(e) => return Err(Refusal::ManifestUnreadable(e)),
     };
     let mut present = Vec::new();
-    walk(dir, "", &mut present).map_err(|e| format!("it cannot be listed ({e})"))?;
+    walk(dir, "", &mut present).map_err(Refusal::Unlistable)?;
     match present
         .iter()
         .find(|p| p.as_str() != MANIFEST && !listed.contains(p.as_str()))
     {
         None => Ok(()),
-        Some(foreign) => Err(format!(
-            "`{foreign}` is not in its {MANIFEST}, so sortie did not write it"
-        )),
+        Some(foreign) => Err(Refusal::Unlisted {
+            entry: foreign.clone(),
+        }),
     }
 }
 
 /// The first entry of `dir` in name order, if any.
-fn first_entry(dir: &Path) -> std::result::Result<Option<String>, String> {
+fn first_entry(dir: &Path) -> std::result::Result<Option<String>, Refusal> {
     let mut names: Vec<OsString> = fs::read_dir(dir)
         .and_then(|rd| rd.map(|e| e.map(|e| e.file_name())).collect())
-        .map_err(|e| format!("it cannot be listed ({e})"))?;
+        .map_err(Refusal::Unlistable)?;
     names.sort();
     Ok(names.first().map(|n| n.to_string_lossy().into_owned()))
 }

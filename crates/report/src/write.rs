@@ -177,30 +177,30 @@ impl Table {
         self.columns.iter().find(|(n, _)| n == name).map(|(_, c)| c)
     }
 
-    fn write_to<W: Write>(&self, w: W) -> std::result::Result<W, String> {
+    fn write_to<W: Write>(&self, w: W) -> std::result::Result<W, csv::Error> {
         let mut wr = csv::WriterBuilder::new()
             .terminator(csv::Terminator::Any(b'\n'))
             .from_writer(w);
         if !self.columns.is_empty() {
-            wr.write_record(self.columns.iter().map(|(n, _)| n.as_str()))
-                .map_err(|e| e.to_string())?;
+            wr.write_record(self.columns.iter().map(|(n, _)| n.as_str()))?;
         }
         let mut record: Vec<String> = Vec::with_capacity(self.columns.len());
         for row in 0..self.n_rows() {
             record.clear();
             record.extend(self.columns.iter().map(|(_, c)| c.cell(row)));
-            wr.write_record(&record).map_err(|e| e.to_string())?;
+            wr.write_record(&record)?;
         }
-        wr.into_inner().map_err(|e| e.to_string())
+        wr.into_inner()
+            .map_err(|e| csv::Error::from(e.into_error()))
     }
 
     /// The CSV text (header + rows, `\n` line endings).
     pub fn to_csv_string(&self) -> Result<String> {
         let bytes = self
             .write_to(Vec::new())
-            .map_err(|message| ReportError::Serialize {
+            .map_err(|e| ReportError::Serialize {
                 path: "<memory>".into(),
-                message,
+                message: e.to_string(),
             })?;
         String::from_utf8(bytes).map_err(|e| ReportError::Serialize {
             path: "<memory>".into(),
@@ -214,9 +214,9 @@ impl Table {
         let file = File::create(path).map_err(|e| ReportError::io("creating", path, e))?;
         let w = self
             .write_to(BufWriter::new(file))
-            .map_err(|message| ReportError::Serialize {
+            .map_err(|e| ReportError::Serialize {
                 path: path.to_path_buf(),
-                message,
+                message: e.to_string(),
             })?;
         finish(w, path)
     }

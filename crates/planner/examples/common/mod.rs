@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use sortie_planner::data::data_dir;
-use sortie_planner::validate::neurobem::ValidationModel;
+use sortie_planner::validate::rotor_speeds::ValidationModel;
 use sortie_planner::vehicle::FlightVehicle;
 
 /// The stored segments' folder (`$SORTIE_DATA_DIR/neurobem_segments`) and the chain of

@@ -21,7 +21,7 @@ use crate::atmosphere::air_density_kg_m3;
 use crate::check::{self, CheckOptions, EffectiveLimits, Plan};
 use crate::flatness::Vec3;
 use crate::mission::{BatteryChoice, Mission};
-use crate::profile::mission::{optimize, OptimizeOptions};
+use crate::profile::along_path::{optimize, OptimizeOptions};
 use crate::trajectory::State;
 use crate::vehicle::FlightVehicle;
 

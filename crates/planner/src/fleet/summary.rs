@@ -131,15 +131,18 @@ impl StudyHeader {
     }
 
     /// The declared parameters, parsed back from their names.
-    pub fn params(&self) -> Result<Vec<Param>, String> {
+    pub fn params(&self) -> Result<Vec<Param>, UnknownParam> {
         self.parameters
             .iter()
-            .map(|p| {
-                Param::from_name(&p.name).ok_or_else(|| format!("unknown parameter `{}`", p.name))
-            })
+            .map(|p| Param::from_name(&p.name).ok_or_else(|| UnknownParam(p.name.clone())))
             .collect()
     }
 }
+
+/// A study header names a parameter this version does not know.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown parameter `{0}`")]
+pub struct UnknownParam(pub String);
 
 /// `shard.json`: which share of which study a folder holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

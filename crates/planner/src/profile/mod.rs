@@ -23,10 +23,10 @@
 //!   programme ([`KinematicSocp`]) the minimum-charge SCP builds on.
 //! * [`scp`]: the minimum-charge sequential convex programme ([`min_charge_scp`]).
 //! * [`constant_speed_profile`], [`profile_from_speeds`]: baselines.
-//! * [`mission`]: a mission's plan path re-timed by a profile, flown through the full
-//!   simulation; [`mission::optimize`] (`sortie optimize`).
+//! * [`along_path`]: a mission's plan path re-timed by a profile, flown through the full
+//!   simulation; [`along_path::optimize`] (`sortie optimize`).
 
-pub mod mission;
+pub mod along_path;
 pub mod scp;
 pub mod socp;
 mod time_opt;

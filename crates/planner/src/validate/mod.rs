@@ -1,11 +1,11 @@
 //! Validation of the planner's physics against measured flights.
 //!
-//! - [`neurobem`]: the flatness → mixer → rotor chain fed with the logged state of the
+//! - [`rotor_speeds`]: the flatness → mixer → rotor chain fed with the logged state of the
 //!   NeuroBEM flights (Bauersfeld et al., RSS 2021) and compared with the measured rotor
 //!   speeds; fitting of the rotor/airframe coefficients on a training split with
 //!   held-out errors.
-//! - [`residual`]: a learned rotor-speed residual (an MLP ensemble fitted outside the
-//!   project) added to that chain's predicted speeds by `sortie validate`.
+//! - [`crate::speed_residual`]: a learned rotor-speed residual (an MLP ensemble fitted
+//!   outside the project) added to that chain's predicted speeds by `sortie validate`;
+//!   a vehicle file names it, so it lives beside the vehicle, not here.
 
-pub mod neurobem;
-pub mod residual;
+pub mod rotor_speeds;

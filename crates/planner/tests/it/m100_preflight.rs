@@ -2,7 +2,7 @@
 //! on synthetic data. The tests on the recorded flights are in `tests/recorded/m100.rs`
 //! (root package).
 
-use sortie_planner::m100::preflight::rdp;
+use sortie_planner::m100_replay::preflight::rdp;
 
 #[test]
 fn rdp_keeps_the_corners_of_a_noisy_triangle() {

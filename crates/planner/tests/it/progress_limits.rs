@@ -10,7 +10,7 @@ use sortie_planner::check::{
 };
 use sortie_planner::fleet::{self, ElectricalEvaluator, SampleRow, Shard, Study, Workload};
 use sortie_planner::mission::Mission;
-use sortie_planner::profile::mission::{
+use sortie_planner::profile::along_path::{
     optimize, optimize_observed, OptimizeOptions, MAX_GRID_POINTS, SCP_STAGE, SWEEP_STAGE,
     TIME_OPTIMAL_STAGE,
 };

@@ -1,5 +1,5 @@
 //! The learned rotor-speed residual of `missions/vehicles/neurobem-quad.toml`
-//! (`[validation] speed_residual`, `validate::residual`).
+//! (`[validation] speed_residual`, `speed_residual`).
 //!
 //! - Its evaluation here against the fitting code's own (scikit-learn's) outputs for the
 //!   check rows the file carries: an independent implementation of the same networks.
@@ -11,7 +11,7 @@
 
 use std::path::{Path, PathBuf};
 
-use sortie_planner::validate::residual::{SpeedResidual, N_INPUTS};
+use sortie_planner::speed_residual::{SpeedResidual, N_INPUTS};
 use sortie_planner::vehicle::FlightVehicle;
 
 fn root() -> PathBuf {

@@ -14,7 +14,7 @@ use sortie_planner::data::neurobem::NeuroBemLog;
 use sortie_planner::flatness::{flat_to_state, v3, DragModel, FlatState, GRAVITY_M_S2};
 use sortie_planner::mixer::NEUROBEM_SPIN;
 use sortie_planner::rotor::RotorModel;
-use sortie_planner::validate::neurobem::{
+use sortie_planner::validate::rotor_speeds::{
     fit, frame_check, metrics_rows, validate_log, AeroMoment, FitOptions, InflowThrust,
     MomentTerms, Split, ValidationModel,
 };

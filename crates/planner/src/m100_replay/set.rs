@@ -9,12 +9,14 @@
 //! kept, with the reason ([`FlightOutcome::error`]).
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use rayon::prelude::*;
 use serde::Serialize;
+use thiserror::Error;
 
 use super::preflight::{extract_route, preflight, Preflight, Route};
-use super::{replay, M100Model, M100Replay};
+use super::{replay, M100Error, M100Model, M100Replay};
 use crate::data::m100::M100Log;
 use crate::data::DataError;
 use crate::progress::{Counter, NoProgress, Progress};
@@ -109,16 +111,42 @@ pub struct FlightOutcome {
     /// Its route (cruise and hover flights with a take-off).
     pub route: Option<Route>,
     /// Replay figures, or why there are none.
-    pub replay: Result<ReplayRow, String>,
+    pub replay: Result<ReplayRow, FlightError>,
     /// Pre-flight figures, or why there are none.
-    pub preflight: Result<Preflight, String>,
+    pub preflight: Result<Preflight, FlightError>,
+}
+
+/// Why one flight has no replay or no pre-flight figure: the replay's error, shared
+/// (cheap to clone) so that an unreadable file can give both the same reason. Serializes
+/// as its message.
+#[derive(Debug, Clone, Error)]
+#[error(transparent)]
+pub struct FlightError(Arc<M100Error>);
+
+impl From<M100Error> for FlightError {
+    fn from(e: M100Error) -> Self {
+        Self(Arc::new(e))
+    }
+}
+
+impl FlightError {
+    /// The underlying error.
+    pub fn error(&self) -> &M100Error {
+        &self.0
+    }
+}
+
+impl Serialize for FlightError {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
 }
 
 impl FlightOutcome {
     /// Why this flight lacks a replay or a pre-flight figure, if it does.
     pub fn error(&self) -> Option<String> {
         match (&self.replay, &self.preflight) {
-            (Err(a), Err(b)) if a == b => Some(a.clone()),
+            (Err(a), Err(b)) if a.to_string() == b.to_string() => Some(a.to_string()),
             (Err(a), Err(b)) => Some(format!("replay: {a}; pre-flight: {b}")),
             (Err(a), Ok(_)) => Some(format!("replay: {a}")),
             (Ok(_), Err(b)) => Some(format!("pre-flight: {b}")),
@@ -178,9 +206,9 @@ pub fn evaluate_log(
     let number = flight.parse().ok();
     let replay = replay(log, model)
         .map(|r| ReplayRow::from(&r))
-        .map_err(|e| e.to_string());
+        .map_err(FlightError::from);
     let on = log.current_a.iter().any(|&i| i > model.motors_on_a);
-    let route = extract_route(log, model);
+    let route = extract_route(log, model).map_err(FlightError::from);
     let climbs = log
         .pos_enu_m
         .iter()
@@ -196,8 +224,8 @@ pub fn evaluate_log(
     let preflight = match &route {
         Ok(_) => preflight(log, model, fv)
             .map(|p| p.0)
-            .map_err(|e| e.to_string()),
-        Err(e) => Err(e.to_string()),
+            .map_err(FlightError::from),
+        Err(e) => Err(e.clone()),
     };
     FlightOutcome {
         path: path.to_path_buf(),
@@ -215,6 +243,7 @@ pub fn evaluate_file(path: &Path, model: &M100Model, fv: &FlightVehicle) -> Flig
     match M100Log::read(path) {
         Ok(log) => evaluate_log(path, &log, model, fv),
         Err(e) => {
+            let e = FlightError::from(M100Error::from(e));
             let flight = flight_name(path);
             FlightOutcome {
                 path: path.to_path_buf(),
@@ -222,8 +251,8 @@ pub fn evaluate_file(path: &Path, model: &M100Model, fv: &FlightVehicle) -> Flig
                 flight,
                 kind: FlightKind::Unreadable,
                 route: None,
-                replay: Err(e.to_string()),
-                preflight: Err(e.to_string()),
+                replay: Err(e.clone()),
+                preflight: Err(e),
             }
         }
     }

@@ -26,7 +26,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use sortie_energy::ParamError;
 
-use crate::vehicle::LoadError;
+use crate::toml_file::LoadError;
 
 /// Number of input features.
 pub const N_INPUTS: usize = 38;
