@@ -808,3 +808,35 @@ pub fn resolve_apc_table(name: &str, vehicle_path: &Path) -> Result<PathBuf, Apc
         data_dir_set: data.is_some(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_missing_apc_table_names_every_place_tried_and_the_unset_data_folder() {
+        let e = ApcTableError::NotFound {
+            name: "PER3_10x45MR.dat".into(),
+            tried: vec![
+                PathBuf::from("/v/propellers/PER3_10x45MR.dat"),
+                PathBuf::from("/d/apc_propellers/PER3_10x45MR.dat"),
+            ],
+            data_dir_set: false,
+        };
+        assert_eq!(
+            e.to_string(),
+            "APC table `PER3_10x45MR.dat` not found (looked in: /v/propellers/PER3_10x45MR.dat, \
+             /d/apc_propellers/PER3_10x45MR.dat) (SORTIE_DATA_DIR is not set); give a path \
+             relative to the vehicle file, or set SORTIE_DATA_DIR to the data folder that \
+             holds apc_propellers/"
+        );
+        let set = ApcTableError::NotFound {
+            name: "a.dat".into(),
+            tried: vec![PathBuf::from("a.dat")],
+            data_dir_set: true,
+        };
+        assert!(set
+            .to_string()
+            .starts_with("APC table `a.dat` not found (looked in: a.dat); "));
+    }
+}

@@ -154,3 +154,27 @@ impl ReportError {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refusals_read_as_sentences_naming_the_manifest() {
+        let r = Refusal::NotEmpty {
+            first: "notes.txt".into(),
+        };
+        assert_eq!(
+            r.to_string(),
+            "it is not empty (first entry: `notes.txt`) and has no .sortie-manifest.json, so \
+             sortie did not write it"
+        );
+        let r = Refusal::ManifestOtherTool {
+            tool: "other".into(),
+        };
+        assert_eq!(
+            r.to_string(),
+            "its .sortie-manifest.json names the tool \"other\", not \"sortie\""
+        );
+    }
+}

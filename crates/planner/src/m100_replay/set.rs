@@ -370,3 +370,27 @@ impl SetStats {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_flight_error_serializes_as_its_message_and_clones_share_it() {
+        let e = FlightError::from(M100Error::Model("not a quadrotor (6 rotors)".into()));
+        assert_eq!(
+            serde_json::to_string(&e).unwrap(),
+            "\"not a quadrotor (6 rotors)\""
+        );
+        let both = FlightOutcome {
+            path: PathBuf::from("7.csv"),
+            flight: "7".into(),
+            number: Some(7),
+            kind: FlightKind::Unreadable,
+            route: None,
+            replay: Err(e.clone()),
+            preflight: Err(e),
+        };
+        assert_eq!(both.error().as_deref(), Some("not a quadrotor (6 rotors)"));
+    }
+}
