@@ -387,7 +387,7 @@ impl Plan {
     pub fn states_into(&self, dt_s: f64, k0: usize, out: &mut [MaybeUninit<State>]) {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx") {
+            if crate::simd::avx() {
                 // SAFETY: the CPU has AVX, checked just above.
                 return unsafe { self.states_into_avx(dt_s, k0, out) };
             }
@@ -1040,7 +1040,7 @@ impl Chain {
     ) -> Result<RowCheck, CheckError> {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx") {
+            if crate::simd::avx() {
                 // SAFETY: the CPU has AVX, checked just above.
                 return unsafe { self.chunk_avx(states, yaw0, k0, dt, cols) };
             }

@@ -32,6 +32,7 @@
 //! approximation of it. For [`DragModel::None`] the rates equal the closed form
 //! h = (m/T)(j − (z_b·j) z_b), p = −h·y_b, q = h·x_b.
 
+use crate::simd::{vec3, Lanes};
 use serde::{Deserialize, Serialize};
 use std::ops::{Add, Div, Mul, Sub};
 use thiserror::Error;
@@ -51,47 +52,45 @@ pub const FREE_FALL_SPECIFIC_FORCE_M_S2: f64 = 1e-6 * GRAVITY_M_S2;
 /// vector) the heading construction is singular: [`FlatnessError::HeadingSingular`].
 pub const HEADING_SINGULARITY_TOL: f64 = 1e-6;
 
-/// Small allocation-free 3-vector helpers.
+/// Small allocation-free 3-vector helpers: the scalar case of [`crate::simd`]'s lane
+/// vectors.
 pub mod v3 {
     use super::Vec3;
+    use crate::simd::vec3;
     /// a + b
     #[inline]
     pub fn add(a: Vec3, b: Vec3) -> Vec3 {
-        [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+        vec3::add(a, b)
     }
     /// a − b
     #[inline]
     pub fn sub(a: Vec3, b: Vec3) -> Vec3 {
-        [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+        vec3::sub(a, b)
     }
     /// k·a
     #[inline]
     pub fn scale(a: Vec3, k: f64) -> Vec3 {
-        [k * a[0], k * a[1], k * a[2]]
+        vec3::scale(a, k)
     }
     /// a·b
     #[inline]
     pub fn dot(a: Vec3, b: Vec3) -> f64 {
-        a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+        vec3::dot(a, b)
     }
     /// a × b
     #[inline]
     pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
-        [
-            a[1] * b[2] - a[2] * b[1],
-            a[2] * b[0] - a[0] * b[2],
-            a[0] * b[1] - a[1] * b[0],
-        ]
+        vec3::cross(a, b)
     }
     /// ‖a‖
     #[inline]
     pub fn norm(a: Vec3) -> f64 {
-        dot(a, a).sqrt()
+        vec3::norm(a)
     }
     /// Elementwise product (diagonal matrix times vector).
     #[inline]
     pub fn mul_elem(a: Vec3, b: Vec3) -> Vec3 {
-        [a[0] * b[0], a[1] * b[1], a[2] * b[2]]
+        vec3::mul_elem(a, b)
     }
     /// R·a for a row-major matrix.
     #[inline]
@@ -420,11 +419,14 @@ pub fn rigid_body_torque_nm(
     body_rates_rad_s: Vec3,
     body_ang_acc_rad_s2: Vec3,
 ) -> Vec3 {
-    let jw = v3::mul_elem(inertia_kg_m2, body_rates_rad_s);
-    v3::add(
-        v3::mul_elem(inertia_kg_m2, body_ang_acc_rad_s2),
-        v3::cross(body_rates_rad_s, jw),
-    )
+    rigid_body_torque(inertia_kg_m2, body_rates_rad_s, body_ang_acc_rad_s2)
+}
+
+/// [`rigid_body_torque_nm`] on any lanes.
+#[inline(always)]
+fn rigid_body_torque<F: Lanes>(inertia: [F; 3], rates: [F; 3], ang_acc: [F; 3]) -> [F; 3] {
+    let jw = vec3::mul_elem(inertia, rates);
+    vec3::add(vec3::mul_elem(inertia, ang_acc), vec3::cross(rates, jw))
 }
 
 /// Aerodynamic force on the vehicle (N, world frame) for air-relative velocity
@@ -513,60 +515,147 @@ pub(crate) struct FlatCore {
     pub torque_nm: Vec3,
 }
 
-/// A world vector and its first two time derivatives.
+/// A world vector and its first two time derivatives, on lanes.
 #[derive(Debug, Clone, Copy)]
-struct VJet {
-    v: Vec3,
-    d: Vec3,
-    dd: Vec3,
+struct VJet<F> {
+    v: [F; 3],
+    d: [F; 3],
+    dd: [F; 3],
 }
 
-impl VJet {
+impl<F: Lanes> VJet<F> {
     #[inline(always)]
-    fn add_scaled(self, o: VJet, k: f64) -> VJet {
+    fn add_scaled(self, o: VJet<F>, k: F) -> VJet<F> {
         VJet {
-            v: v3::add(self.v, v3::scale(o.v, k)),
-            d: v3::add(self.d, v3::scale(o.d, k)),
-            dd: v3::add(self.dd, v3::scale(o.dd, k)),
+            v: vec3::add(self.v, vec3::scale(o.v, k)),
+            d: vec3::add(self.d, vec3::scale(o.d, k)),
+            dd: vec3::add(self.dd, vec3::scale(o.dd, k)),
+        }
+    }
+
+    /// Per lane: `if m { a } else { b }`.
+    #[inline(always)]
+    fn select(m: F::Mask, a: VJet<F>, b: VJet<F>) -> VJet<F> {
+        let s = |x: [F; 3], y: [F; 3]| -> [F; 3] {
+            [
+                F::select(m, x[0], y[0]),
+                F::select(m, x[1], y[1]),
+                F::select(m, x[2], y[2]),
+            ]
+        };
+        VJet {
+            v: s(a.v, b.v),
+            d: s(a.d, b.d),
+            dd: s(a.dd, b.dd),
         }
     }
 }
 
 /// (a × b) with derivatives: (a×b)˙ = ȧ×b + a×ḃ, (a×b)¨ = ä×b + 2ȧ×ḃ + a×b̈.
 #[inline(always)]
-fn vj_cross(a: &VJet, b: &VJet) -> VJet {
+fn vj_cross<F: Lanes>(a: &VJet<F>, b: &VJet<F>) -> VJet<F> {
     VJet {
-        v: v3::cross(a.v, b.v),
-        d: v3::add(v3::cross(a.d, b.v), v3::cross(a.v, b.d)),
-        dd: v3::add(
-            v3::add(v3::cross(a.dd, b.v), v3::cross(a.v, b.dd)),
-            v3::scale(v3::cross(a.d, b.d), 2.0),
+        v: vec3::cross(a.v, b.v),
+        d: vec3::add(vec3::cross(a.d, b.v), vec3::cross(a.v, b.d)),
+        dd: vec3::add(
+            vec3::add(vec3::cross(a.dd, b.v), vec3::cross(a.v, b.dd)),
+            vec3::scale(vec3::cross(a.d, b.d), F::splat(2.0)),
         ),
     }
 }
 
-/// u/‖u‖ with derivatives, and ‖u‖: with s = ‖u‖, n = u/s, ṡ = n·u̇,
+/// u/‖u‖ with derivatives: with s = ‖u‖, n = u/s, ṡ = n·u̇,
 /// ṅ = (u̇ − ṡ n)/s, s̈ = n·ü + s‖ṅ‖², n̈ = (ü − s̈ n − 2ṡ ṅ)/s.
 #[inline(always)]
-fn vj_normalize(u: &VJet) -> (VJet, f64) {
-    let s = v3::norm(u.v);
-    let inv = 1.0 / s;
-    let n = v3::scale(u.v, inv);
-    let sd = v3::dot(n, u.d);
-    let nd = v3::scale(v3::sub(u.d, v3::scale(n, sd)), inv);
-    let sdd = v3::dot(n, u.dd) + s * v3::dot(nd, nd);
-    let ndd = v3::scale(
-        v3::sub(v3::sub(u.dd, v3::scale(n, sdd)), v3::scale(nd, 2.0 * sd)),
+fn vj_normalize<F: Lanes>(u: &VJet<F>) -> VJet<F> {
+    let s = vec3::norm(u.v);
+    let inv = F::splat(1.0) / s;
+    let n = vec3::scale(u.v, inv);
+    let sd = vec3::dot(n, u.d);
+    let nd = vec3::scale(vec3::sub(u.d, vec3::scale(n, sd)), inv);
+    let sdd = vec3::dot(n, u.dd) + s * vec3::dot(nd, nd);
+    let ndd = vec3::scale(
+        vec3::sub(
+            vec3::sub(u.dd, vec3::scale(n, sdd)),
+            vec3::scale(nd, F::splat(2.0) * sd),
+        ),
         inv,
     );
-    (
-        VJet {
-            v: n,
-            d: nd,
-            dd: ndd,
-        },
-        s,
-    )
+    VJet {
+        v: n,
+        d: nd,
+        dd: ndd,
+    }
+}
+
+/// The inputs of [`flat_core_lanes`]: a flat state's derivatives on lanes, with
+/// sin ψ and cos ψ computed by the caller.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct FlatLanes<F> {
+    pub vel_m_s: [F; 3],
+    pub acc_m_s2: [F; 3],
+    pub jerk_m_s3: [F; 3],
+    pub snap_m_s4: [F; 3],
+    pub sin_yaw: F,
+    pub cos_yaw: F,
+    pub yaw_rate_rad_s: F,
+    pub yaw_acc_rad_s2: F,
+}
+
+/// The outputs of [`flat_core_lanes`] and the quantities of its regularity tests.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CoreLanes<F: Lanes> {
+    thrust_n: F,
+    thrust_rate_n_s: F,
+    x_b: [F; 3],
+    y_b: [F; 3],
+    z_b: [F; 3],
+    rates: [F; 3],
+    ang_acc: [F; 3],
+    torque: [F; 3],
+    /// ‖β‖ and ‖α‖ (for [`DragModel::None`] and `Quadratic`, β = α).
+    beta_norm: F,
+    alpha_norm: F,
+    /// ‖β × x_c‖, and ‖y_b × α‖ for [`DragModel::LinearRotorDrag`] (else ‖α‖).
+    y_norm: F,
+    x_norm: F,
+    /// ‖β‖ or ‖α‖ below [`FREE_FALL_SPECIFIC_FORCE_M_S2`].
+    pub free_fall: F::Mask,
+    /// y_b (or x_b) undefined: the heading along the thrust axis.
+    pub y_singular: F::Mask,
+    pub x_singular: F::Mask,
+    /// Thrust below m·[`FREE_FALL_SPECIFIC_FORCE_M_S2`].
+    pub low_thrust: F::Mask,
+}
+
+impl<F: Lanes> CoreLanes<F> {
+    /// Lane `l`'s outputs (meaningful where no test of that lane failed).
+    #[inline(always)]
+    pub(crate) fn lane(&self, l: usize) -> FlatCore {
+        let v = |a: [F; 3]| [a[0].lane(l), a[1].lane(l), a[2].lane(l)];
+        let (xb, yb, zb) = (v(self.x_b), v(self.y_b), v(self.z_b));
+        FlatCore {
+            thrust_n: self.thrust_n.lane(l),
+            thrust_rate_n_s: self.thrust_rate_n_s.lane(l),
+            rotation: [
+                [xb[0], yb[0], zb[0]],
+                [xb[1], yb[1], zb[1]],
+                [xb[2], yb[2], zb[2]],
+            ],
+            body_rates_rad_s: v(self.rates),
+            body_ang_acc_rad_s2: v(self.ang_acc),
+            torque_nm: v(self.torque),
+        }
+    }
+
+    /// Whether lane `l` failed a regularity test.
+    #[inline(always)]
+    pub(crate) fn irregular(&self, l: usize) -> bool {
+        F::mask_lane(
+            self.free_fall | self.y_singular | self.x_singular | self.low_thrust,
+            l,
+        )
+    }
 }
 
 /// The closed-form flatness map without input validation (callers check the
@@ -577,10 +666,58 @@ pub(crate) fn flat_core(
     airframe: &Airframe,
     env: &Environment,
 ) -> Result<FlatCore, FlatnessError> {
-    let m = airframe.mass_kg;
+    let (sin_yaw, cos_yaw) = state.yaw_rad.sin_cos();
+    let c = flat_core_lanes(
+        &FlatLanes {
+            vel_m_s: state.vel_m_s,
+            acc_m_s2: state.acc_m_s2,
+            jerk_m_s3: state.jerk_m_s3,
+            snap_m_s4: state.snap_m_s4,
+            sin_yaw,
+            cos_yaw,
+            yaw_rate_rad_s: state.yaw_rate_rad_s,
+            yaw_acc_rad_s2: state.yaw_acc_rad_s2,
+        },
+        airframe,
+        env,
+    );
+    if c.free_fall {
+        return Err(FlatnessError::FreeFall {
+            thrust_n: airframe.mass_kg * c.beta_norm,
+        });
+    }
+    if c.y_singular {
+        return Err(FlatnessError::HeadingSingular {
+            cross_norm: c.y_norm / c.beta_norm,
+        });
+    }
+    if c.x_singular {
+        return Err(FlatnessError::HeadingSingular {
+            cross_norm: c.x_norm / c.alpha_norm,
+        });
+    }
+    if c.low_thrust {
+        return Err(FlatnessError::FreeFall {
+            thrust_n: c.thrust_n,
+        });
+    }
+    Ok(c.lane(0))
+}
+
+/// The flatness map on any lanes ([`flat_core`] on one, `lanes::flat_core_x4` on four
+/// samples): every vector of the attitude construction carried with its first two
+/// time derivatives, in closed form. A lane's outputs are meaningful only where its
+/// regularity tests passed ([`CoreLanes::irregular`]).
+#[inline(always)]
+pub(crate) fn flat_core_lanes<F: Lanes>(
+    state: &FlatLanes<F>,
+    airframe: &Airframe,
+    env: &Environment,
+) -> CoreLanes<F> {
+    let m = F::splat(airframe.mass_kg);
     // Air-relative velocity u = v − wind (wind constant): u̇ = a, ü = j.
     let u = VJet {
-        v: v3::sub(state.vel_m_s, env.wind_m_s),
+        v: vec3::sub(state.vel_m_s, env.wind_m_s.map(F::splat)),
         d: state.acc_m_s2,
         dd: state.jerk_m_s3,
     };
@@ -590,118 +727,124 @@ pub(crate) fn flat_core(
         d: state.jerk_m_s3,
         dd: state.snap_m_s4,
     };
-    base.v[2] += GRAVITY_M_S2;
+    base.v[2] = base.v[2] + F::splat(GRAVITY_M_S2);
 
     let (alpha, beta, gamma) = match airframe.drag {
         DragModel::None => (base, base, base),
         DragModel::Quadratic { cd_area_m2 } => {
             // −f_aero/m = k ‖u‖u, k = ½ρC_dA/m; ‖u‖u is C¹ at u = 0 but not C²: there
             // it is taken as zero with zero derivatives (documented regularization).
-            let k = 0.5 * env.rho_kg_m3 * cd_area_m2 / m;
-            let speed = v3::norm(u.v);
-            let t = if speed > 1e-9 && k > 0.0 {
+            let k = 0.5 * env.rho_kg_m3 * cd_area_m2 / airframe.mass_kg;
+            let t = if k > 0.0 {
                 // s = ‖u‖: ṡ = u·u̇/s, s̈ = (u̇·u̇ + u·ü − ṡ²)/s; (s u)˙ = ṡu + su̇,
                 // (s u)¨ = s̈u + 2ṡu̇ + sü.
-                let sd = v3::dot(u.v, u.d) / speed;
-                let sdd = (v3::dot(u.d, u.d) + v3::dot(u.v, u.dd) - sd * sd) / speed;
+                let speed = vec3::norm(u.v);
+                let sd = vec3::dot(u.v, u.d) / speed;
+                let sdd = (vec3::dot(u.d, u.d) + vec3::dot(u.v, u.dd) - sd * sd) / speed;
                 let f = VJet {
-                    v: v3::scale(u.v, speed),
-                    d: v3::add(v3::scale(u.v, sd), v3::scale(u.d, speed)),
-                    dd: v3::add(
-                        v3::add(v3::scale(u.v, sdd), v3::scale(u.d, 2.0 * sd)),
-                        v3::scale(u.dd, speed),
+                    v: vec3::scale(u.v, speed),
+                    d: vec3::add(vec3::scale(u.v, sd), vec3::scale(u.d, speed)),
+                    dd: vec3::add(
+                        vec3::add(vec3::scale(u.v, sdd), vec3::scale(u.d, F::splat(2.0) * sd)),
+                        vec3::scale(u.dd, speed),
                     ),
                 };
-                base.add_scaled(f, k)
+                let moving = speed.gt(F::splat(1e-9));
+                VJet::select(moving, base.add_scaled(f, F::splat(k)), base)
             } else {
                 base
             };
             (t, t, t)
         }
         DragModel::LinearRotorDrag { dx, dy, dz } => (
-            base.add_scaled(u, dx),
-            base.add_scaled(u, dy),
-            base.add_scaled(u, dz),
+            base.add_scaled(u, F::splat(dx)),
+            base.add_scaled(u, F::splat(dy)),
+            base.add_scaled(u, F::splat(dz)),
         ),
     };
 
-    let beta_norm = v3::norm(beta.v);
-    let alpha_norm = v3::norm(alpha.v);
-    if beta_norm < FREE_FALL_SPECIFIC_FORCE_M_S2 || alpha_norm < FREE_FALL_SPECIFIC_FORCE_M_S2 {
-        return Err(FlatnessError::FreeFall {
-            thrust_n: m * beta_norm,
-        });
-    }
+    let ff = F::splat(FREE_FALL_SPECIFIC_FORCE_M_S2);
+    let beta_norm = vec3::norm(beta.v);
+    let alpha_norm = vec3::norm(alpha.v);
+    let free_fall = beta_norm.lt(ff) | alpha_norm.lt(ff);
 
     // Heading vector x_c = (cos ψ, sin ψ, 0) with derivatives.
-    let (sn, cs) = state.yaw_rad.sin_cos();
+    let (sn, cs) = (state.sin_yaw, state.cos_yaw);
     let w = state.yaw_rate_rad_s;
     let wd = state.yaw_acc_rad_s2;
+    let zero = F::splat(0.0);
     let x_c = VJet {
-        v: [cs, sn, 0.0],
-        d: [-sn * w, cs * w, 0.0],
-        dd: [-cs * w * w - sn * wd, -sn * w * w + cs * wd, 0.0],
+        v: [cs, sn, zero],
+        d: [-sn * w, cs * w, zero],
+        dd: [-cs * w * w - sn * wd, -sn * w * w + cs * wd, zero],
     };
 
     // y_b = β × x_c / ‖·‖ (≡ z_b × x_c / ‖·‖ when β ∥ z_b).
+    let tol = F::splat(HEADING_SINGULARITY_TOL);
     let y_raw = vj_cross(&beta, &x_c);
-    let y_norm = v3::norm(y_raw.v);
-    if y_norm < HEADING_SINGULARITY_TOL * beta_norm {
-        return Err(FlatnessError::HeadingSingular {
-            cross_norm: y_norm / beta_norm,
-        });
-    }
-    let (y_b, _) = vj_normalize(&y_raw);
-    let (x_b, z_b) = if matches!(airframe.drag, DragModel::LinearRotorDrag { .. }) {
-        // x_b = y_b × α / ‖·‖ (≡ y_b × z_b).
-        let x_raw = vj_cross(&y_b, &alpha);
-        let x_norm = v3::norm(x_raw.v);
-        if x_norm < HEADING_SINGULARITY_TOL * alpha_norm {
-            return Err(FlatnessError::HeadingSingular {
-                cross_norm: x_norm / alpha_norm,
-            });
-        }
-        let (x_b, _) = vj_normalize(&x_raw);
-        (x_b, vj_cross(&x_b, &y_b))
-    } else {
-        // α = β: y_b ⊥ α, so y_b × α / ‖·‖ = y_b × z_b with z_b = α/‖α‖ (the same
-        // frame, one cross product fewer; ‖y_b × α‖ = ‖α‖ is never singular).
-        let (z_b, _) = vj_normalize(&alpha);
-        (vj_cross(&y_b, &z_b), z_b)
-    };
-    let thrust = m * v3::dot(z_b.v, gamma.v);
-    if thrust < m * FREE_FALL_SPECIFIC_FORCE_M_S2 {
-        return Err(FlatnessError::FreeFall { thrust_n: thrust });
-    }
-    let thrust_rate = m * (v3::dot(z_b.d, gamma.v) + v3::dot(z_b.v, gamma.d));
+    let y_norm = vec3::norm(y_raw.v);
+    let y_singular = y_norm.lt(tol * beta_norm);
+    let y_b = vj_normalize(&y_raw);
+    let (x_b, z_b, x_norm, x_singular) =
+        if matches!(airframe.drag, DragModel::LinearRotorDrag { .. }) {
+            // x_b = y_b × α / ‖·‖ (≡ y_b × z_b).
+            let x_raw = vj_cross(&y_b, &alpha);
+            let x_norm = vec3::norm(x_raw.v);
+            let x_b = vj_normalize(&x_raw);
+            (
+                x_b,
+                vj_cross(&x_b, &y_b),
+                x_norm,
+                x_norm.lt(tol * alpha_norm),
+            )
+        } else {
+            // α = β: y_b ⊥ α, so y_b × α / ‖·‖ = y_b × z_b with z_b = α/‖α‖ (the same
+            // frame, one cross product fewer; ‖y_b × α‖ = ‖α‖ is never singular).
+            let z_b = vj_normalize(&alpha);
+            (
+                vj_cross(&y_b, &z_b),
+                z_b,
+                alpha_norm,
+                F::mask_from_fn(|_| false),
+            )
+        };
+    let thrust = m * vec3::dot(z_b.v, gamma.v);
+    let low_thrust = thrust.lt(m * ff);
+    let thrust_rate = m * (vec3::dot(z_b.d, gamma.v) + vec3::dot(z_b.v, gamma.d));
 
     let (xb, yb, zb) = (x_b.v, y_b.v, z_b.v);
     let (xd, yd, zd) = (x_b.d, y_b.d, z_b.d);
     let (xdd, ydd, zdd) = (x_b.dd, y_b.dd, z_b.dd);
     // [ω]× = RᵀṘ (antisymmetric part), [ω̇]× = skew(RᵀR̈).
+    let half = F::splat(0.5);
     let rates = [
-        0.5 * (v3::dot(zb, yd) - v3::dot(yb, zd)),
-        0.5 * (v3::dot(xb, zd) - v3::dot(zb, xd)),
-        0.5 * (v3::dot(yb, xd) - v3::dot(xb, yd)),
+        half * (vec3::dot(zb, yd) - vec3::dot(yb, zd)),
+        half * (vec3::dot(xb, zd) - vec3::dot(zb, xd)),
+        half * (vec3::dot(yb, xd) - vec3::dot(xb, yd)),
     ];
     let ang_acc = [
-        0.5 * (v3::dot(zb, ydd) - v3::dot(yb, zdd)),
-        0.5 * (v3::dot(xb, zdd) - v3::dot(zb, xdd)),
-        0.5 * (v3::dot(yb, xdd) - v3::dot(xb, ydd)),
+        half * (vec3::dot(zb, ydd) - vec3::dot(yb, zdd)),
+        half * (vec3::dot(xb, zdd) - vec3::dot(zb, xdd)),
+        half * (vec3::dot(yb, xdd) - vec3::dot(xb, ydd)),
     ];
-    let rotation = [
-        [xb[0], yb[0], zb[0]],
-        [xb[1], yb[1], zb[1]],
-        [xb[2], yb[2], zb[2]],
-    ];
-    Ok(FlatCore {
+    CoreLanes {
         thrust_n: thrust,
         thrust_rate_n_s: thrust_rate,
-        rotation,
-        body_rates_rad_s: rates,
-        body_ang_acc_rad_s2: ang_acc,
-        torque_nm: rigid_body_torque_nm(airframe.inertia_kg_m2, rates, ang_acc),
-    })
+        x_b: xb,
+        y_b: yb,
+        z_b: zb,
+        rates,
+        ang_acc,
+        torque: rigid_body_torque(airframe.inertia_kg_m2.map(F::splat), rates, ang_acc),
+        beta_norm,
+        alpha_norm,
+        y_norm,
+        x_norm,
+        free_fall,
+        y_singular,
+        x_singular,
+        low_thrust,
+    }
 }
 
 /// Validates what [`flat_core`] assumes once for a whole series: airframe and density.

@@ -22,6 +22,7 @@ pub mod profile;
 pub mod progress;
 pub mod replay;
 pub mod rotor;
+pub mod simd;
 pub mod trajectory;
 pub mod validate;
 pub mod vehicle;

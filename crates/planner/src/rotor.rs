@@ -40,6 +40,7 @@
 //! root exists (fast descent with in-plane speed), that root is taken and the induced
 //! power term κT(V_⊥ + v_i) is clamped at 0: no energy is regenerated.
 
+use crate::simd::{Lanes, F4};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use thiserror::Error;
@@ -803,7 +804,6 @@ impl RotorKernel {
         v_par_mps: f64,
         induced_guess_mps: Option<f64>,
     ) -> (f64, f64, f64) {
-        let m = &self.model;
         let v_i = glauert_induced_velocity_warm_mps(
             thrust_n,
             self.area,
@@ -812,39 +812,14 @@ impl RotorKernel {
             v_par_mps,
             induced_guess_mps,
         );
-        let omega = if m.inflow.is_static() {
-            self.omega_per_sqrt_t * thrust_n.max(0.0).sqrt()
-        } else {
-            let v_h = (thrust_n / (2.0 * self.rho * self.area)).sqrt();
-            m.omega_inflow_rad_s(thrust_n, v_perp_mps, v_par_mps, v_i, v_h, self.rho)
-        };
-        let tip = omega * self.radius;
-        let kappa = if m.kappa1 == 0.0 && m.kappa2 == 0.0 {
-            m.kappa0
-        } else {
-            let [lo, hi] = m.kappa_log_range;
-            let l = if thrust_n > 0.0 {
-                (fast_ln(thrust_n) - self.ln_ref).clamp(lo, hi)
-            } else {
-                lo
-            };
-            m.kappa0 + l * (m.kappa1 + l * m.kappa2)
-        };
-        let induced = kappa * thrust_n * (v_perp_mps + v_i).max(0.0);
-        let profile = self.profile * tip * (tip * tip + m.k_mu * v_par_mps * v_par_mps);
-        let power = induced + profile;
-        let torque = if omega > 0.0 { power / omega } else { 0.0 };
+        let (omega, torque) = self.omega_torque(thrust_n, v_perp_mps, v_par_mps, v_i);
         (omega, torque, v_i)
     }
-}
 
-impl RotorKernel {
-    /// [`Self::omega_torque_induced`] for four rotors at once (`[f64; 4]` lanes that
-    /// compile to packed SIMD; no FMA, no reassociation): lane `l` is bit-for-bit
-    /// `omega_torque_induced(thrust_n[l], v_perp_mps[l], v_par_mps[l], guess[l])`. The
-    /// Glauert Newton iteration runs on all lanes with a per-lane certified stop (a lane
-    /// that has stopped keeps its value; the loop ends when all four have). Lanes
-    /// outside the normal working state (or at zero thrust) take the scalar solve.
+    /// [`Self::omega_torque_induced`] for four rotors at once: lane `l` is bit-for-bit
+    /// `omega_torque_induced(thrust_n[l], v_perp_mps[l], v_par_mps[l], guess[l])` (the
+    /// same generic code on [`F4`] lanes). The Glauert Newton iteration runs on all
+    /// lanes with a per-lane certified stop ([`glauert_induced_velocity_x4`]).
     #[inline(always)]
     pub fn omega_torque_induced_x4(
         &self,
@@ -853,7 +828,6 @@ impl RotorKernel {
         v_par_mps: [f64; 4],
         induced_guess_mps: [Option<f64>; 4],
     ) -> ([f64; 4], [f64; 4], [f64; 4]) {
-        let m = &self.model;
         let v_i = glauert_induced_velocity_x4(
             thrust_n,
             self.area,
@@ -862,96 +836,113 @@ impl RotorKernel {
             v_par_mps,
             induced_guess_mps,
         );
-        let mut omega = [0.0; 4];
-        if m.inflow.is_static() {
-            for l in 0..4 {
-                omega[l] = self.omega_per_sqrt_t * thrust_n[l].max(0.0).sqrt();
-            }
+        let (omega, torque) = self.omega_torque(
+            F4::new(thrust_n),
+            F4::new(v_perp_mps),
+            F4::new(v_par_mps),
+            F4::new(v_i),
+        );
+        (omega.to_array(), torque.to_array(), v_i)
+    }
+
+    /// Ω and Q = P/Ω (0 where Ω = 0) given the induced velocity `v_i`, on any lanes:
+    /// the power law of the module docs with κ(T) by [`fast_ln`].
+    #[inline(always)]
+    fn omega_torque<F: Lanes>(&self, thrust_n: F, v_perp_mps: F, v_par_mps: F, v_i: F) -> (F, F) {
+        let m = &self.model;
+        let zero = F::splat(0.0);
+        let omega = if m.inflow.is_static() {
+            F::splat(self.omega_per_sqrt_t) * thrust_n.max(zero).sqrt()
         } else {
-            for l in 0..4 {
-                let v_h = (thrust_n[l] / (2.0 * self.rho * self.area)).sqrt();
-                omega[l] = m.omega_inflow_rad_s(
-                    thrust_n[l],
-                    v_perp_mps[l],
-                    v_par_mps[l],
-                    v_i[l],
+            F::from_fn(|l| {
+                let t = thrust_n.lane(l);
+                let v_h = (t / (2.0 * self.rho * self.area)).sqrt();
+                m.omega_inflow_rad_s(
+                    t,
+                    v_perp_mps.lane(l),
+                    v_par_mps.lane(l),
+                    v_i.lane(l),
                     v_h,
                     self.rho,
-                );
-            }
-        }
-        let kappa = if m.kappa1 == 0.0 && m.kappa2 == 0.0 {
-            [m.kappa0; 4]
-        } else {
-            let [lo, hi] = m.kappa_log_range;
-            let ln = fast_ln_x4(thrust_n);
-            // lo ≤ hi: `RotorKernel::new` validated the model.
-            let mut kappa = [0.0; 4];
-            for l in 0..4 {
-                // `clamp` written out (the same comparisons), as selects.
-                let c = ln[l] - self.ln_ref;
-                let c = if c < lo { lo } else { c };
-                let c = if c > hi { hi } else { c };
-                let x = if thrust_n[l] > 0.0 { c } else { lo };
-                kappa[l] = m.kappa0 + x * (m.kappa1 + x * m.kappa2);
-            }
-            kappa
+                )
+            })
         };
-        let mut torque = [0.0; 4];
-        for l in 0..4 {
-            let tip = omega[l] * self.radius;
-            let induced = kappa[l] * thrust_n[l] * (v_perp_mps[l] + v_i[l]).max(0.0);
-            let profile = self.profile * tip * (tip * tip + m.k_mu * v_par_mps[l] * v_par_mps[l]);
-            let power = induced + profile;
-            let q = power / omega[l];
-            torque[l] = if omega[l] > 0.0 { q } else { 0.0 };
-        }
-        (omega, torque, v_i)
+        let kappa = if m.kappa1 == 0.0 && m.kappa2 == 0.0 {
+            F::splat(m.kappa0)
+        } else {
+            // lo ≤ hi: `RotorKernel::new` validated the model.
+            let [lo, hi] = m.kappa_log_range.map(F::splat);
+            let c = (fast_ln_lanes(thrust_n) - F::splat(self.ln_ref)).clamp(lo, hi);
+            let x = F::select(thrust_n.gt(zero), c, lo);
+            F::splat(m.kappa0) + x * (F::splat(m.kappa1) + x * F::splat(m.kappa2))
+        };
+        let tip = omega * F::splat(self.radius);
+        let induced = kappa * thrust_n * (v_perp_mps + v_i).max(zero);
+        let profile =
+            F::splat(self.profile) * tip * (tip * tip + F::splat(m.k_mu) * v_par_mps * v_par_mps);
+        let power = induced + profile;
+        let torque = F::select(omega.gt(zero), power / omega, zero);
+        (omega, torque)
     }
 }
 
-/// [`fast_ln`] on four lanes (the same operations per lane; lanes that `fast_ln` sends
-/// to `f64::ln` make the whole call take the scalar function per lane).
+/// [`fast_ln`] on four lanes (lanes that `fast_ln` sends to `f64::ln` make the whole
+/// call take the scalar function per lane).
 #[inline(always)]
 pub fn fast_ln_x4(x: [f64; 4]) -> [f64; 4] {
-    let regular = |x: f64| {
-        let exp = (x.to_bits() >> 52) & 0x7ff;
-        !(x.is_sign_negative() || exp == 0 || exp == 0x7ff)
-    };
-    if !x.iter().all(|&x| regular(x)) {
-        return x.map(fast_ln);
+    fast_ln_lanes(F4::new(x)).to_array()
+}
+
+/// Whether [`fast_ln`] takes its series for `x` (positive, normal, finite).
+#[inline(always)]
+fn fast_ln_regular(x: f64) -> bool {
+    let exp = (x.to_bits() >> 52) & 0x7ff;
+    !(x.is_sign_negative() || exp == 0 || exp == 0x7ff)
+}
+
+/// [`fast_ln`] on any lanes: the series where every lane is regular, else per lane.
+#[inline(always)]
+fn fast_ln_lanes<F: Lanes>(x: F) -> F {
+    if !F::all(F::mask_from_fn(|l| fast_ln_regular(x.lane(l)))) {
+        return F::from_fn(|l| {
+            let x = x.lane(l);
+            if fast_ln_regular(x) {
+                fast_ln_series(x)
+            } else {
+                x.ln()
+            }
+        });
     }
-    let mut e = [0.0; 4];
-    let mut f = [0.0; 4];
-    for l in 0..4 {
-        let bits = x[l].to_bits();
-        let exp = ((bits >> 52) & 0x7ff) as i64;
-        let m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
-        let big = m > std::f64::consts::SQRT_2;
-        let m = if big { m * 0.5 } else { m };
-        e[l] = (exp - 1023 + i64::from(big)) as f64;
-        f[l] = (m - 1.0) / (m + 1.0);
-    }
-    let f2 = f.map(|f| f * f);
-    let mut p = [1.0 / 19.0; 4];
+    fast_ln_series(x)
+}
+
+/// The series of [`fast_ln`] for regular lanes: x = 2^e·m, m ∈ [√½, √2),
+/// ln x = e ln 2 + 2 atanh((m − 1)/(m + 1)).
+#[inline(always)]
+fn fast_ln_series<F: Lanes>(x: F) -> F {
+    let bits = |l: usize| x.lane(l).to_bits();
+    let e = F::from_fn(|l| (((bits(l) >> 52) & 0x7ff) as i64 - 1023) as f64);
+    let m =
+        F::from_fn(|l| f64::from_bits((bits(l) & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000));
+    let big = m.gt(F::splat(std::f64::consts::SQRT_2));
+    let m = F::select(big, m * F::splat(0.5), m);
+    let e = F::select(big, e + F::splat(1.0), e);
+    let one = F::splat(1.0);
+    let f = (m - one) / (m + one);
+    let f2 = f * f;
+    let mut p = F::splat(1.0 / 19.0);
     for k in (0..9).rev() {
-        let c = 1.0 / (2 * k + 1) as f64;
-        for l in 0..4 {
-            p[l] = p[l] * f2[l] + c;
-        }
+        p = p * f2 + F::splat(1.0 / (2 * k + 1) as f64);
     }
-    let mut out = [0.0; 4];
-    for l in 0..4 {
-        out[l] = e[l] * std::f64::consts::LN_2 + 2.0 * f[l] * p[l];
-    }
-    out
+    e * F::splat(std::f64::consts::LN_2) + F::splat(2.0) * f * p
 }
 
 /// [`glauert_induced_velocity_warm_mps`] for four rotors: lane `l` is bit-for-bit the
 /// scalar result. When every lane is in the normal working state at positive thrust,
-/// the Newton iteration runs on the lanes together, each lane stopping by the scalar
-/// rule (its certified error bound) and keeping its value while the others go on;
-/// otherwise each lane takes the scalar function.
+/// the Newton iteration ([`glauert_normal`]) runs on the lanes together, each lane
+/// stopping by the scalar rule (its certified error bound) and keeping its value while
+/// the others go on; otherwise each lane takes the scalar function. Compiled for AVX
+/// where the CPU has it ([`crate::simd::avx`]), the same code either way.
 #[inline(always)]
 pub fn glauert_induced_velocity_x4(
     thrust_n: [f64; 4],
@@ -961,140 +952,33 @@ pub fn glauert_induced_velocity_x4(
     v_par_mps: [f64; 4],
     guess_mps: [Option<f64>; 4],
 ) -> [f64; 4] {
-    let scalar = || {
-        std::array::from_fn(|l| {
-            glauert_induced_velocity_warm_mps(
-                thrust_n[l],
-                disk_area_m2,
-                rho_kg_m3,
-                v_perp_mps[l],
-                v_par_mps[l],
-                guess_mps[l],
-            )
-        })
-    };
     #[cfg(target_arch = "x86_64")]
     {
-        if std::is_x86_feature_detected!("avx") {
+        if crate::simd::avx() {
             // SAFETY: the CPU has AVX, checked just above.
-            let lanes = unsafe {
+            return unsafe {
                 glauert_x4_avx(
                     thrust_n,
-                    2.0 * rho_kg_m3 * disk_area_m2,
+                    disk_area_m2,
+                    rho_kg_m3,
                     v_perp_mps,
                     v_par_mps,
                     guess_mps,
                 )
             };
-            return lanes.unwrap_or_else(scalar);
         }
     }
-    let mut vh2 = [0.0; 4];
-    let mut vpar2 = [0.0; 4];
-    let mut v_lo = [0.0; 4];
-    let mut vh = [0.0; 4];
-    let mut normal = true;
-    for l in 0..4 {
-        vh2[l] = thrust_n[l] / (2.0 * rho_kg_m3 * disk_area_m2);
-        vpar2[l] = v_par_mps[l] * v_par_mps[l];
-        v_lo[l] = (-v_perp_mps[l]).max(0.0);
-        vh[l] = vh2[l].sqrt();
-        let vp = v_perp_mps[l];
-        let w = vp + v_lo[l];
-        let s = (vpar2[l] + w * w).sqrt();
-        normal &= vh2[l].is_finite() && vh2[l] > 0.0 && (vp >= 0.0 || v_lo[l] * s - vh2[l] <= 0.0);
-    }
-    if !normal {
-        return scalar();
-    }
-    let mut cap = [0.0; 4];
-    let mut v = [0.0; 4];
-    let mut from_below = [false; 4];
-    let mut tol = [0.0; 4];
-    for l in 0..4 {
-        cap[l] = if v_perp_mps[l] >= 0.0 {
-            vh[l]
-        } else {
-            v_lo[l] + vh[l]
-        };
-        (v[l], from_below[l]) =
-            match guess_mps[l].filter(|g| g.is_finite() && *g > v_lo[l] && *g < cap[l]) {
-                Some(g) => (g, true),
-                None if v_par_mps[l].abs() > 0.0 => (
-                    cap[l].min((vh2[l] / v_par_mps[l].abs()).max(v_lo[l])),
-                    false,
-                ),
-                None => (cap[l], false),
-            };
-        tol[l] = 1e-13 * vh[l];
-    }
-    newton_x4(v, v_perp_mps, vpar2, vh2, v_lo, cap, from_below, tol)
+    glauert_x4(
+        thrust_n,
+        disk_area_m2,
+        rho_kg_m3,
+        v_perp_mps,
+        v_par_mps,
+        guess_mps,
+    )
 }
 
-/// The normal-working-state Newton iteration of [`glauert_induced_velocity_x4`] on four
-/// lanes, from the starts `v`: per lane the scalar loop of
-/// [`glauert_induced_velocity_warm_mps`] (the same operations and exits), a lane that
-/// has stopped keeping its value while the others go on.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn newton_x4(
-    mut v: [f64; 4],
-    v_perp_mps: [f64; 4],
-    vpar2: [f64; 4],
-    vh2: [f64; 4],
-    v_lo: [f64; 4],
-    cap: [f64; 4],
-    mut from_below: [bool; 4],
-    tol: [f64; 4],
-) -> [f64; 4] {
-    // A lane that has stopped keeps `out` and stays stopped; the others take the
-    // scalar loop's step.
-    let mut done = [false; 4];
-    let mut out = [0.0; 4];
-    for _ in 0..60 {
-        for l in 0..4 {
-            let v_l = v[l];
-            let w = v_perp_mps[l] + v_l;
-            let s2 = vpar2[l] + w * w;
-            let s = s2.sqrt();
-            let f = v_l * s - vh2[l];
-            let den = s2 + v_l * w;
-            let q = 1.0 / den;
-            let step = f * s * q;
-            let next = (v_l - step).max(v_lo[l]).min(cap[l]);
-            let bound = 2.0 * (2.0 * s + v_l) * step * step * q;
-            // The scalar loop's exits, in its order: the value is already the root (or
-            // above it after a step from below), g' is not positive, the step is
-            // certified.
-            let at_root = f == 0.0 || (f < 0.0 && !from_below[l]);
-            let flat = den.is_nan() || den <= 0.0;
-            let certified = step.abs() <= tol[l] || bound <= tol[l] || next == v_l;
-            let stop = at_root || flat || certified;
-            let value = if at_root || flat { v_l } else { next };
-            let active = !done[l];
-            out[l] = if active && stop { value } else { out[l] };
-            v[l] = if active && !stop { next } else { v_l };
-            done[l] = done[l] || stop;
-            from_below[l] = false;
-        }
-        if done[0] && done[1] && done[2] && done[3] {
-            return out;
-        }
-    }
-    for l in 0..4 {
-        out[l] = if done[l] { out[l] } else { v[l] };
-    }
-    out
-}
-
-/// [`glauert_induced_velocity_x4`] written with AVX intrinsics (the compiler keeps the
-/// generic version's per-lane tests and exits as scalar code; this runs the four lanes
-/// in packed registers): `None` when a lane is not in the normal working state at
-/// positive thrust (the caller then takes the scalar function per lane), else the four
-/// roots of [`newton_x4`]'s iteration from the same starts. The same IEEE operations in
-/// the same order (no FMA); `f64::max`/`f64::min` written as `maxpd(lo, x)` (x on ties)
-/// with lo where x is NaN, so each lane is bit-for-bit the scalar result
-/// (`tests/rotor_lanes.rs` compares the bits). `two_rho_area` is 2ρA.
+/// [`glauert_x4`] compiled with AVX enabled.
 ///
 /// # Safety
 /// The CPU must support AVX.
@@ -1103,137 +987,134 @@ fn newton_x4(
 #[inline]
 unsafe fn glauert_x4_avx(
     thrust_n: [f64; 4],
-    two_rho_area: f64,
+    disk_area_m2: f64,
+    rho_kg_m3: f64,
     v_perp_mps: [f64; 4],
     v_par_mps: [f64; 4],
     guess_mps: [Option<f64>; 4],
-) -> Option<[f64; 4]> {
-    use std::arch::x86_64::*;
-    let ld = |a: &[f64; 4]| _mm256_loadu_pd(a.as_ptr());
-    let zero = _mm256_setzero_pd();
-    let one = _mm256_set1_pd(1.0);
-    let two = _mm256_set1_pd(2.0);
-    let all = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
-    let abs_mask = _mm256_castsi256_pd(_mm256_set1_epi64x(i64::MAX));
-    // x.max(lo) and x.min(hi) as `f64::max`/`f64::min` compile them.
-    let max = |x: __m256d, lo: __m256d| {
-        _mm256_blendv_pd(
-            _mm256_max_pd(lo, x),
-            lo,
-            _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x),
-        )
-    };
-    let min = |x: __m256d, hi: __m256d| {
-        _mm256_blendv_pd(
-            _mm256_min_pd(hi, x),
-            hi,
-            _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x),
-        )
-    };
-    let vp = ld(&v_perp_mps);
-    let vpar = ld(&v_par_mps);
-    let vh2 = _mm256_div_pd(ld(&thrust_n), _mm256_set1_pd(two_rho_area));
-    let vpar2 = _mm256_mul_pd(vpar, vpar);
-    let v_lo = max(_mm256_xor_pd(vp, _mm256_set1_pd(-0.0)), zero);
-    let vh = _mm256_sqrt_pd(vh2);
-    let w = _mm256_add_pd(vp, v_lo);
-    let s = _mm256_sqrt_pd(_mm256_add_pd(vpar2, _mm256_mul_pd(w, w)));
-    // Normal working state at positive thrust: 0 < v_h² < ∞ and (V_⊥ ≥ 0 or
-    // v_lo·s − v_h² ≤ 0).
-    let climb = _mm256_cmp_pd::<_CMP_GE_OQ>(vp, zero);
-    let normal = _mm256_and_pd(
-        _mm256_and_pd(
-            _mm256_cmp_pd::<_CMP_GT_OQ>(vh2, zero),
-            _mm256_cmp_pd::<_CMP_LT_OQ>(vh2, _mm256_set1_pd(f64::INFINITY)),
-        ),
-        _mm256_or_pd(
-            climb,
-            _mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_sub_pd(_mm256_mul_pd(v_lo, s), vh2), zero),
-        ),
+) -> [f64; 4] {
+    glauert_x4(
+        thrust_n,
+        disk_area_m2,
+        rho_kg_m3,
+        v_perp_mps,
+        v_par_mps,
+        guess_mps,
+    )
+}
+
+/// The body of [`glauert_induced_velocity_x4`].
+#[inline(always)]
+fn glauert_x4(
+    thrust_n: [f64; 4],
+    disk_area_m2: f64,
+    rho_kg_m3: f64,
+    v_perp_mps: [f64; 4],
+    v_par_mps: [f64; 4],
+    guess_mps: [Option<f64>; 4],
+) -> [f64; 4] {
+    let lanes = glauert_normal(
+        F4::new(thrust_n),
+        F4::splat(2.0 * rho_kg_m3 * disk_area_m2),
+        F4::new(v_perp_mps),
+        F4::new(v_par_mps),
+        F4::from_fn(|l| guess_mps[l].unwrap_or(0.0)),
+        F4::mask_from_fn(|l| guess_mps[l].is_some()),
     );
-    if _mm256_movemask_pd(normal) != 0xf {
+    match lanes {
+        Some(v) => v.to_array(),
+        None => std::array::from_fn(|l| {
+            glauert_induced_velocity_warm_mps(
+                thrust_n[l],
+                disk_area_m2,
+                rho_kg_m3,
+                v_perp_mps[l],
+                v_par_mps[l],
+                guess_mps[l],
+            )
+        }),
+    }
+}
+
+/// The normal-working-state solve of [`glauert_induced_velocity_warm_mps`] on any
+/// lanes: `None` unless every lane is in the normal working state at positive thrust
+/// (0 < v_h² < ∞, and V_⊥ ≥ 0 or g(v_lo) ≤ 0), else the root of
+/// g(v) = v √(V_∥² + (V_⊥ + v)²) − v_h² by Newton from the start (the guess where one
+/// is given (`has_guess`) inside (v_lo, cap), else an upper bound of the root). Each
+/// lane stops by the scalar rule and keeps its value while the others go on; on one
+/// lane this is the scalar loop. `two_rho_area` is 2ρA.
+#[inline(always)]
+fn glauert_normal<F: Lanes>(
+    thrust_n: F,
+    two_rho_area: F,
+    v_perp_mps: F,
+    v_par_mps: F,
+    guess_mps: F,
+    has_guess: F::Mask,
+) -> Option<F> {
+    let zero = F::splat(0.0);
+    let vh2 = thrust_n / two_rho_area;
+    let vpar2 = v_par_mps * v_par_mps;
+    let v_lo = (-v_perp_mps).max(zero);
+    let vh = vh2.sqrt();
+    let w = v_perp_mps + v_lo;
+    let s = (vpar2 + w * w).sqrt();
+    let climb = v_perp_mps.ge(zero);
+    let normal =
+        vh2.gt(zero) & vh2.lt(F::splat(f64::INFINITY)) & (climb | (v_lo * s - vh2).le(zero));
+    if !F::all(normal) {
         return None;
     }
-    let cap = _mm256_blendv_pd(_mm256_add_pd(v_lo, vh), vh, climb);
-    // The start: the guess where it lies in (v_lo, cap) (finite then), else
-    // cap.min((v_h²/|V_∥|).max(v_lo)) where V_∥ ≠ 0, else cap.
-    let bits = |b: bool| if b { -1i64 } else { 0 };
-    let has = _mm256_castsi256_pd(_mm256_set_epi64x(
-        bits(guess_mps[3].is_some()),
-        bits(guess_mps[2].is_some()),
-        bits(guess_mps[1].is_some()),
-        bits(guess_mps[0].is_some()),
-    ));
-    let g = _mm256_set_pd(
-        guess_mps[3].unwrap_or(0.0),
-        guess_mps[2].unwrap_or(0.0),
-        guess_mps[1].unwrap_or(0.0),
-        guess_mps[0].unwrap_or(0.0),
-    );
-    let take = _mm256_and_pd(
-        has,
-        _mm256_and_pd(
-            _mm256_cmp_pd::<_CMP_GT_OQ>(g, v_lo),
-            _mm256_cmp_pd::<_CMP_LT_OQ>(g, cap),
-        ),
-    );
-    let vpar_abs = _mm256_and_pd(vpar, abs_mask);
-    let edge = min(max(_mm256_div_pd(vh2, vpar_abs), v_lo), cap);
-    let cold = _mm256_blendv_pd(cap, edge, _mm256_cmp_pd::<_CMP_GT_OQ>(vpar_abs, zero));
-    let mut v = _mm256_blendv_pd(cold, g, take);
+    // Upper bounds of the root: v_lo + v_h, and v_h in climb; a guess inside
+    // (v_lo, bound) is taken as it is (from below, the first step lands above the
+    // root, capped at the bound; from above the iteration decreases monotonically).
+    let cap = F::select(climb, vh, v_lo + vh);
+    let take = has_guess & guess_mps.gt(v_lo) & guess_mps.lt(cap);
+    let vpar_abs = v_par_mps.abs();
+    let edge = (vh2 / vpar_abs).max(v_lo).min(cap);
+    let cold = F::select(vpar_abs.gt(zero), edge, cap);
+    let mut v = F::select(take, guess_mps, cold);
     let mut from_below = take;
-    let tol = _mm256_mul_pd(_mm256_set1_pd(1e-13), vh);
-    let mut done = zero;
+    let tol = F::splat(1e-13) * vh;
+    let two = F::splat(2.0);
+    // A lane that has stopped keeps `out` and stays stopped; the others take the
+    // scalar loop's step.
+    let mut done = F::mask_from_fn(|_| false);
     let mut out = zero;
     for _ in 0..60 {
-        let w = _mm256_add_pd(vp, v);
-        let s2 = _mm256_add_pd(vpar2, _mm256_mul_pd(w, w));
-        let s = _mm256_sqrt_pd(s2);
-        let f = _mm256_sub_pd(_mm256_mul_pd(v, s), vh2);
-        let den = _mm256_add_pd(s2, _mm256_mul_pd(v, w));
-        let q = _mm256_div_pd(one, den);
-        let step = _mm256_mul_pd(_mm256_mul_pd(f, s), q);
-        let next = min(max(_mm256_sub_pd(v, step), v_lo), cap);
-        // 2(2s + v)·step·step·q, grouped as the scalar expression.
-        let bound = _mm256_mul_pd(
-            _mm256_mul_pd(
-                _mm256_mul_pd(
-                    _mm256_mul_pd(two, _mm256_add_pd(_mm256_mul_pd(two, s), v)),
-                    step,
-                ),
-                step,
-            ),
-            q,
-        );
-        // The scalar loop's exits: at the root (or above it after a step from below),
-        // g' not positive (or NaN), the step certified.
-        let at_root = _mm256_or_pd(
-            _mm256_cmp_pd::<_CMP_EQ_OQ>(f, zero),
-            _mm256_andnot_pd(from_below, _mm256_cmp_pd::<_CMP_LT_OQ>(f, zero)),
-        );
-        let flat = _mm256_cmp_pd::<_CMP_NGT_UQ>(den, zero);
-        let certified = _mm256_or_pd(
-            _mm256_or_pd(
-                _mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_and_pd(step, abs_mask), tol),
-                _mm256_cmp_pd::<_CMP_LE_OQ>(bound, tol),
-            ),
-            _mm256_cmp_pd::<_CMP_EQ_OQ>(next, v),
-        );
-        let keep = _mm256_or_pd(at_root, flat);
-        let stop = _mm256_or_pd(keep, certified);
-        let value = _mm256_blendv_pd(next, v, keep);
+        let w = v_perp_mps + v;
+        let s2 = vpar2 + w * w;
+        let s = s2.sqrt();
+        let f = v * s - vh2;
+        // g' = s + v w / s = (s² + v w)/s: one division per step.
+        let den = s2 + v * w;
+        let q = F::splat(1.0) / den;
+        let step = f * s * q;
+        let next = (v - step).max(v_lo).min(cap);
+        // Newton's error after the step is g''(ξ)/(2g') e² with e ≈ step, and
+        // g'' = 2w/s + v V_∥²/s³ ≤ 2 + v/s on this branch (|w| ≤ s, V_∥ ≤ s): stop
+        // when that bound, 2(2 + v/s) e²/g' = 2(2s + v) e²/(s² + v w) (a factor 4
+        // of margin), is below the tolerance.
+        let bound = two * (two * s + v) * step * step * q;
+        // The scalar loop's exits, in its order: the value is already the root (or
+        // above it after a step from below), g' is not positive (or NaN), the step is
+        // certified.
+        let at_root = f.eq(zero) | (f.lt(zero) & !from_below);
+        let flat = den.is_nan() | den.le(zero);
+        let certified = step.abs().le(tol) | bound.le(tol) | next.eq(v);
+        let keep = at_root | flat;
+        let stop = keep | certified;
+        let value = F::select(keep, v, next);
         // Active lanes that stop take `value`; active lanes that go on take `next`.
-        out = _mm256_blendv_pd(out, value, _mm256_andnot_pd(done, stop));
-        v = _mm256_blendv_pd(v, next, _mm256_andnot_pd(_mm256_or_pd(done, stop), all));
-        done = _mm256_or_pd(done, stop);
-        from_below = zero;
-        if _mm256_movemask_pd(done) == 0xf {
-            break;
+        out = F::select(!done & stop, value, out);
+        v = F::select(!(done | stop), next, v);
+        done = done | stop;
+        from_below = F::mask_from_fn(|_| false);
+        if F::all(done) {
+            return Some(out);
         }
     }
-    let mut o = [0.0; 4];
-    _mm256_storeu_pd(o.as_mut_ptr(), _mm256_blendv_pd(v, out, done));
-    Some(o)
+    Some(F::select(done, out, v))
 }
 
 /// Natural logarithm to within a few ulp without a library call: x = 2^e·m with
@@ -1242,24 +1123,7 @@ unsafe fn glauert_x4_avx(
 /// subnormal and non-finite x.
 #[inline]
 pub fn fast_ln(x: f64) -> f64 {
-    let bits = x.to_bits();
-    let exp = ((bits >> 52) & 0x7ff) as i64;
-    if x.is_sign_negative() || exp == 0 || exp == 0x7ff {
-        return x.ln();
-    }
-    let mut e = exp - 1023;
-    let mut m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
-    if m > std::f64::consts::SQRT_2 {
-        m *= 0.5;
-        e += 1;
-    }
-    let f = (m - 1.0) / (m + 1.0);
-    let f2 = f * f;
-    let mut p = 1.0 / 19.0;
-    for k in (0..9).rev() {
-        p = p * f2 + 1.0 / (2 * k + 1) as f64;
-    }
-    e as f64 * std::f64::consts::LN_2 + 2.0 * f * p
+    fast_ln_lanes(x)
 }
 
 /// The plain two-parameter momentum-theory fit (constant κ) of [`RotorModel::calibrate`].
@@ -1368,56 +1232,23 @@ pub fn glauert_induced_velocity_warm_mps(
     if !vh2.is_finite() || vh2 <= 0.0 {
         return 0.0;
     }
+    // Normal working state: the lane solve on one lane.
+    if let Some(v) = glauert_normal(
+        thrust_n,
+        2.0 * rho_kg_m3 * disk_area_m2,
+        v_perp_mps,
+        v_par_mps,
+        guess_mps.unwrap_or(0.0),
+        guess_mps.is_some(),
+    ) {
+        return v;
+    }
     let vpar2 = v_par_mps * v_par_mps;
     let s_at = |v: f64| {
         let w = v_perp_mps + v;
         (vpar2 + w * w).sqrt()
     };
     let v_lo = (-v_perp_mps).max(0.0);
-    if v_perp_mps >= 0.0 || v_lo * s_at(v_lo) - vh2 <= 0.0 {
-        // Normal working state: Newton, monotone from above after at most one step.
-        // Upper bounds of the root: v_lo + v_h, and v_h in climb; a guess inside
-        // (v_lo, bound) is taken as it is (from below, the first step lands above the
-        // root, capped at the bound; from above the iteration decreases monotonically).
-        let vh = vh2.sqrt();
-        let cap = if v_perp_mps >= 0.0 { vh } else { v_lo + vh };
-        let (mut v, mut from_below) = match guess_mps
-            .filter(|g| g.is_finite() && *g > v_lo && *g < cap)
-        {
-            Some(g) => (g, true),
-            None if v_par_mps.abs() > 0.0 => (cap.min((vh2 / v_par_mps.abs()).max(v_lo)), false),
-            None => (cap, false),
-        };
-        let tol = 1e-13 * vh;
-        for _ in 0..60 {
-            let w = v_perp_mps + v;
-            let s2 = vpar2 + w * w;
-            let s = s2.sqrt();
-            let f = v * s - vh2;
-            if f == 0.0 || (f < 0.0 && !from_below) {
-                return v;
-            }
-            from_below = false;
-            // g' = s + v w / s = (s² + v w)/s: one division per step.
-            let den = s2 + v * w;
-            if den.is_nan() || den <= 0.0 {
-                break;
-            }
-            let q = 1.0 / den;
-            let step = f * s * q;
-            let next = (v - step).max(v_lo).min(cap);
-            // Newton's error after the step is g''(ξ)/(2g') e² with e ≈ step, and
-            // g'' = 2w/s + v V_∥²/s³ ≤ 2 + v/s on this branch (|w| ≤ s, V_∥ ≤ s): stop
-            // when that bound, 2(2 + v/s) e²/g' = 2(2s + v) e²/(s² + v w) (a factor 4
-            // of margin), is below the tolerance.
-            let bound = 2.0 * (2.0 * s + v) * step * step * q;
-            if step.abs() <= tol || bound <= tol || next == v {
-                return next;
-            }
-            v = next;
-        }
-        return v;
-    }
     let vh = vh2.sqrt();
     // Windmill state: the root lies in [0, v_lo].
     let (mut lo, mut hi) = (0.0, v_lo);

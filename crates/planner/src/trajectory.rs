@@ -29,6 +29,7 @@
 //! and the uniform-in-arc-length [`PathGrid`] used by the speed-profile
 //! optimizer.
 
+use crate::simd::{Lanes, F4};
 use thiserror::Error;
 
 /// Number of polynomial coefficients per segment and axis (7th degree).
@@ -470,40 +471,23 @@ fn taylor5(c: &[f64; N_COEFFS], x: f64) -> [f64; 5] {
     d
 }
 
-/// [`taylor5`] of the three axes at once, on four lanes (x, y, z and an idle one) that
-/// compile to packed arithmetic: per lane the same operations in the same order, so
-/// `taylor5_x3(c, x)[m][k]` is bit-for-bit `taylor5(&c[k], x)[m]`.
+/// [`taylor5`] of the three axes at once, on four [`F4`] lanes (x, y, z and an idle
+/// one): per lane the same multiplications and additions in the same order (no FMA), so
+/// `taylor5_x3(c, x)[m][k]` is bit-for-bit `taylor5(&c[k], x)[m]`. Compiled for AVX where
+/// the CPU has it ([`crate::simd::avx`]), the same code either way.
 #[inline(always)]
 fn taylor5_x3(c: &[[f64; N_COEFFS]; 3], x: f64) -> [[f64; 4]; 5] {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::is_x86_feature_detected!("avx") {
+        if crate::simd::avx() {
             // SAFETY: the CPU has AVX, checked just above.
             return unsafe { taylor5_x3_avx(c, x) };
         }
     }
-    let mut b = [[0.0; 4]; N_COEFFS];
-    for (n, bn) in b.iter_mut().enumerate() {
-        *bn = [c[0][n], c[1][n], c[2][n], 0.0];
-    }
-    let mut d = [[0.0; 4]; 5];
-    for (m, dm) in d.iter_mut().enumerate() {
-        for n in (m + 1..N_COEFFS).rev() {
-            let hi = b[n];
-            let lo = &mut b[n - 1];
-            lo[0] += x * hi[0];
-            lo[1] += x * hi[1];
-            lo[2] += x * hi[2];
-            lo[3] += x * hi[3];
-        }
-        *dm = b[m];
-    }
-    d
+    taylor5_x3_lanes(c, x)
 }
 
-/// [`taylor5_x3`] in AVX registers (the compiler splits the generic version's three
-/// live lanes into a pair and a single): the same multiplications and additions in the
-/// same order, no FMA, so the same bits.
+/// [`taylor5_x3_lanes`] compiled with AVX enabled.
 ///
 /// # Safety
 /// The CPU must support AVX.
@@ -511,16 +495,20 @@ fn taylor5_x3(c: &[[f64; N_COEFFS]; 3], x: f64) -> [[f64; 4]; 5] {
 #[target_feature(enable = "avx")]
 #[inline]
 unsafe fn taylor5_x3_avx(c: &[[f64; N_COEFFS]; 3], x: f64) -> [[f64; 4]; 5] {
-    use std::arch::x86_64::*;
-    let xv = _mm256_set1_pd(x);
-    let mut b: [__m256d; N_COEFFS] =
-        std::array::from_fn(|n| _mm256_set_pd(0.0, c[2][n], c[1][n], c[0][n]));
+    taylor5_x3_lanes(c, x)
+}
+
+/// The body of [`taylor5_x3`]: repeated synthetic division on lanes.
+#[inline(always)]
+fn taylor5_x3_lanes(c: &[[f64; N_COEFFS]; 3], x: f64) -> [[f64; 4]; 5] {
+    let xv = F4::splat(x);
+    let mut b: [F4; N_COEFFS] = std::array::from_fn(|n| F4::new([c[0][n], c[1][n], c[2][n], 0.0]));
     let mut d = [[0.0; 4]; 5];
     for (m, dm) in d.iter_mut().enumerate() {
         for n in (m + 1..N_COEFFS).rev() {
-            b[n - 1] = _mm256_add_pd(b[n - 1], _mm256_mul_pd(xv, b[n]));
+            b[n - 1] = b[n - 1] + xv * b[n];
         }
-        _mm256_storeu_pd(dm.as_mut_ptr(), b[m]);
+        *dm = b[m].to_array();
     }
     d
 }

@@ -9,6 +9,7 @@ mod envelope;
 mod flatness;
 mod flatness_mixer;
 mod fleet;
+mod kernel_paths;
 mod m100_preflight;
 mod m100_reader;
 mod m100_replay;

@@ -142,7 +142,7 @@ fn lane_ln_equals_scalar_ln() {
 }
 
 /// The lanes are not just close to the scalar kernel but equal to it, bit for bit (on
-/// an AVX machine this is the intrinsics path of `glauert_induced_velocity_x4`), over
+/// an AVX machine this is the AVX build of `glauert_induced_velocity_x4`), over
 /// the random points above and over a smooth sweep with warm starts extrapolated from
 /// the two previous samples, as `check` drives it.
 #[test]
