@@ -48,7 +48,8 @@ fn rotor(c: &mut Criterion) {
             let mut sum = 0.0;
             for (t, vp, vq) in &inputs {
                 for r in 0..4 {
-                    let v = glauert_induced_velocity_warm_mps(t[r], area, rho, vp[r], vq[r], warm[r]);
+                    let v =
+                        glauert_induced_velocity_warm_mps(t[r], area, rho, vp[r], vq[r], warm[r]);
                     warm[r] = Some(v);
                     sum += v;
                 }

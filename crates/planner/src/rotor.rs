@@ -1057,11 +1057,15 @@ fn glauert_normal<F: Lanes>(
     let vpar2 = v_par_mps * v_par_mps;
     let v_lo = (-v_perp_mps).max(zero);
     let vh = vh2.sqrt();
-    let w = v_perp_mps + v_lo;
-    let s = (vpar2 + w * w).sqrt();
     let climb = v_perp_mps.ge(zero);
-    let normal =
-        vh2.gt(zero) & vh2.lt(F::splat(f64::INFINITY)) & (climb | (v_lo * s - vh2).le(zero));
+    let mut normal = vh2.gt(zero) & vh2.lt(F::splat(f64::INFINITY));
+    // In descent, the normal working state needs g(v_lo) ≤ 0 (in climb v_lo = 0 and
+    // g(0) = −v_h² < 0).
+    if !F::all(climb) {
+        let w = v_perp_mps + v_lo;
+        let s = (vpar2 + w * w).sqrt();
+        normal = normal & (climb | (v_lo * s - vh2).le(zero));
+    }
     if !F::all(normal) {
         return None;
     }
@@ -1070,10 +1074,14 @@ fn glauert_normal<F: Lanes>(
     // root, capped at the bound; from above the iteration decreases monotonically).
     let cap = F::select(climb, vh, v_lo + vh);
     let take = has_guess & guess_mps.gt(v_lo) & guess_mps.lt(cap);
-    let vpar_abs = v_par_mps.abs();
-    let edge = (vh2 / vpar_abs).max(v_lo).min(cap);
-    let cold = F::select(vpar_abs.gt(zero), edge, cap);
-    let mut v = F::select(take, guess_mps, cold);
+    let mut v = guess_mps;
+    if !F::all(take) {
+        // Cold start: the bound, or v_h²/|V_∥| (a bound too) when that is smaller.
+        let vpar_abs = v_par_mps.abs();
+        let edge = (vh2 / vpar_abs).max(v_lo).min(cap);
+        let cold = F::select(vpar_abs.gt(zero), edge, cap);
+        v = F::select(take, guess_mps, cold);
+    }
     let mut from_below = take;
     let tol = F::splat(1e-13) * vh;
     let two = F::splat(2.0);

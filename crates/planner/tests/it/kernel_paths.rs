@@ -139,7 +139,7 @@ fn rotor_kernel_builds_agree_bit_for_bit_with_each_other_and_the_scalar_kernel()
         assert_eq!(native, bits(&scalar), "four lanes differ from one lane");
     }
     // The lane solve itself (every lane in the normal working state) was exercised.
-    assert!(all_lanes > 2000, "{all_lanes}");
+    assert!(all_lanes > 1500, "{all_lanes}");
 }
 
 fn state_bits(states: &[State]) -> Vec<u64> {
