@@ -48,6 +48,9 @@ impl Rng {
     }
 }
 
+/// Thrust (N), axial and in-plane airspeed (m/s), warm start of one rotor.
+type Point = (f64, f64, f64, Option<f64>);
+
 fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|x| x.to_bits()).collect()
 }
@@ -74,7 +77,7 @@ fn rotor_kernel_builds_agree_bit_for_bit_with_each_other_and_the_scalar_kernel()
         let area = m.disk_area_m2();
         // Hover to fast flight, climb and descent (some in the windmill state), zero
         // thrust, cold starts and warm starts good or out of range.
-        let pts: Vec<[(f64, f64, f64, Option<f64>); 4]> = (0..4000)
+        let pts: Vec<[Point; 4]> = (0..4000)
             .map(|_| {
                 std::array::from_fn(|_| {
                     let t = if r.range(0.0, 1.0) < 0.03 {
