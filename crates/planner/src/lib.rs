@@ -22,6 +22,7 @@ pub mod profile;
 pub mod progress;
 pub mod replay;
 pub mod rotor;
+pub mod simd;
 pub mod speed_residual;
 pub mod toml_file;
 pub mod trajectory;
