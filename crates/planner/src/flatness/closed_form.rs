@@ -7,11 +7,17 @@ use super::*;
 /// [`crate::check`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct FlatCore {
+    /// Collective thrust T, N (docs/planner.md §2).
     pub thrust_n: f64,
+    /// Its time derivative Ṫ, N/s.
     pub thrust_rate_n_s: f64,
+    /// Body-to-world rotation R (columns x_b, y_b, z_b).
     pub rotation: Mat3,
+    /// Body rates ω, rad/s (from the jerk).
     pub body_rates_rad_s: Vec3,
+    /// Body angular acceleration ω̇, rad/s² (from the snap).
     pub body_ang_acc_rad_s2: Vec3,
+    /// Rigid-body torque τ = Jω̇ + ω × Jω, N·m.
     pub torque_nm: Vec3,
 }
 
@@ -92,13 +98,21 @@ pub(super) fn vj_normalize<F: Lanes>(u: &VJet<F>) -> VJet<F> {
 /// sin ψ and cos ψ computed by the caller.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct FlatLanes<F> {
+    /// Velocity, m/s (world ENU).
     pub vel_m_s: [F; 3],
+    /// Acceleration, m/s².
     pub acc_m_s2: [F; 3],
+    /// Jerk, m/s³.
     pub jerk_m_s3: [F; 3],
+    /// Snap, m/s⁴.
     pub snap_m_s4: [F; 3],
+    /// sin ψ of the yaw ψ.
     pub sin_yaw: F,
+    /// cos ψ.
     pub cos_yaw: F,
+    /// Yaw rate ψ̇, rad/s.
     pub yaw_rate_rad_s: F,
+    /// Yaw acceleration ψ̈, rad/s².
     pub yaw_acc_rad_s2: F,
 }
 
@@ -123,6 +137,7 @@ pub(crate) struct CoreLanes<F: Lanes> {
     pub free_fall: F::Mask,
     /// y_b (or x_b) undefined: the heading along the thrust axis.
     pub y_singular: F::Mask,
+    /// x_b undefined (the heading along the thrust axis, x-first construction).
     pub x_singular: F::Mask,
     /// Thrust below m·[`FREE_FALL_SPECIFIC_FORCE_M_S2`].
     pub low_thrust: F::Mask,
