@@ -1,6 +1,9 @@
 //! Fleet-study benchmarks (issue #7): samples per second of the demo study
 //! (`missions/fleet-demo.toml`, mission checks) on 1 and 2 threads — the speed-up should
-//! be at least 1.8× on 2 cores — and vehicle steps per second per core inside a study.
+//! be at least 1.8× on 2 cores — and vehicle steps per second per core inside a study;
+//! and the electrical study (`missions/fleet-electrical.toml`) on one thread, batched in
+//! lockstep lanes (`ElectricalEvaluator::evaluate_batch`, `sortie_energy::run_batch`)
+//! against one sample at a time (`fleet/electrical/one_by_one`, the scalar `run`).
 //!
 //! `cargo bench --bench fleet` (needs the APC table in `SORTIE_DATA_DIR`). Each iteration
 //! runs one quarter of the demo (shard 1/4, 75 samples) through `fleet::run` on a rayon
@@ -10,7 +13,15 @@
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use sortie_planner::fleet::{self, FleetError, MissionEvaluator, SampleRow, Shard, Sink, Study};
+use sortie_planner::fleet::{
+    self, ElectricalEvaluator, EvalError, Evaluator, FleetError, MissionEvaluator, SampleOutcome,
+    SampleParams, SampleRow, Shard, Sink, Study, Workload,
+};
+
+/// The `simulate` inputs reader of the CLI (the electrical study's workload file).
+#[path = "../crates/cli/inputs.rs"]
+#[allow(dead_code)]
+mod inputs;
 
 /// Counts rows and drops them.
 struct Discard(u64);
@@ -63,10 +74,56 @@ fn vehicle_steps_per_second(c: &mut Criterion) {
     g.finish();
 }
 
-/// Start-up: glibc keeps freed memory for reuse, as in the `sortie` binary
-/// (`sortie_planner::memory`); runs before the other targets.
-fn start_up(_: &mut Criterion) {
-    sortie_planner::memory::retain_freed_memory();
+/// An evaluator that forwards only [`Evaluator::evaluate`]: the fleet runner's batches
+/// then go one sample at a time through the scalar run.
+struct OneByOne<'a>(&'a ElectricalEvaluator);
+
+impl Evaluator for OneByOne<'_> {
+    fn evaluate(&self, p: &SampleParams) -> Result<SampleOutcome, EvalError> {
+        self.0.evaluate(p)
+    }
+}
+
+fn electrical() -> Option<(Study, ElectricalEvaluator)> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let study = Study::load(&root.join("missions/fleet-electrical.toml"))
+        .map_err(|e| eprintln!("SKIP: electrical fleet bench: {e}"))
+        .ok()?;
+    let Some(fleet::study::WorkloadSpec::Inputs { file }) = &study.workload else {
+        eprintln!("SKIP: fleet-electrical.toml has no inputs workload");
+        return None;
+    };
+    let pt = &study.vehicle.powertrain;
+    let inputs = inputs::read(file, pt.rotors, &study.vehicle.file.loads)
+        .map_err(|e| eprintln!("SKIP: electrical fleet bench: {e}"))
+        .ok()?;
+    let name = file.file_name()?.to_string_lossy().into_owned();
+    let eval = ElectricalEvaluator::new(&study, Workload::from_inputs(inputs, &name))
+        .map_err(|e| eprintln!("SKIP: electrical fleet bench: {e}"))
+        .ok()?;
+    Some((study, eval))
+}
+
+/// The whole electrical study (400 samples) on one thread, batched and one by one.
+fn electrical_samples(c: &mut Criterion) {
+    let Some((study, eval)) = electrical() else {
+        return;
+    };
+    let whole = Shard::new(1, 1).expect("valid shard");
+    let mut g = c.benchmark_group("fleet/electrical");
+    g.throughput(Throughput::Elements(study.samples));
+    let fly = |e: &dyn Evaluator| {
+        let mut sink = Discard(0);
+        fleet::run(&study, e, whole, 1, &mut sink, &|_| {}).expect("the study runs")
+    };
+    // The two paths give the same rows (run_batch's lanes are bit-identical to `run`).
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    fleet::run(&study, &eval, whole, 1, &mut a, &|_| {}).expect("runs");
+    fleet::run(&study, &OneByOne(&eval), whole, 1, &mut b, &|_| {}).expect("runs");
+    assert!(a == b, "batched and one-by-one rows differ");
+    g.bench_function("batched", |bch| bch.iter(|| fly(&eval)));
+    g.bench_function("one_by_one", |bch| bch.iter(|| fly(&OneByOne(&eval))));
+    g.finish();
 }
 
 criterion_group! {
@@ -76,6 +133,6 @@ criterion_group! {
         .sample_size(10)
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(8));
-    targets = start_up, samples_per_second, vehicle_steps_per_second
+    targets = samples_per_second, vehicle_steps_per_second, electrical_samples
 }
 criterion_main!(benches);

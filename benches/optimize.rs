@@ -111,11 +111,5 @@ fn scp(c: &mut Criterion) {
     g.finish();
 }
 
-/// Start-up: glibc keeps freed memory for reuse, as in the `sortie` binary
-/// (`sortie_planner::memory`); runs before the other targets.
-fn start_up(_: &mut Criterion) {
-    sortie_planner::memory::retain_freed_memory();
-}
-
-criterion_group!(benches, start_up, socp, scp);
+criterion_group!(benches, socp, scp);
 criterion_main!(benches);

@@ -4,8 +4,9 @@
 //! `cargo bench --bench planner`
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use sortie_planner::check::evaluate;
+use sortie_planner::check::{evaluate, evaluate_observed_in, CheckOptions, CheckWorkspace};
 use sortie_planner::mission::Mission;
+use sortie_planner::progress::NoProgress;
 use sortie_planner::trajectory::{allocate_times, min_snap};
 use sortie_planner::vehicle::FlightVehicle;
 
@@ -52,20 +53,25 @@ fn check_10_minutes(c: &mut Criterion) {
     let Ok(m) = Mission::from_file(m.file.clone(), &path) else {
         return;
     };
+    // As a repeated caller runs it (fleet workers, the optimizer): one workspace kept
+    // across the evaluations, each result handed back.
+    let mut ws = CheckWorkspace::new();
+    let opts = CheckOptions::default();
     c.bench_function("planner/check_10_min_mission_100_hz", |b| {
+        b.iter(|| {
+            let r = evaluate_observed_in(&mut ws, &m, &v, &opts, &NoProgress).expect("evaluates");
+            ws.recycle(std::hint::black_box(r));
+        })
+    });
+    // One evaluation on its own, as `sortie check` runs it (columns allocated afresh).
+    c.bench_function("planner/check_10_min_mission_100_hz_fresh", |b| {
         b.iter(|| evaluate(&m, &v).expect("evaluates"))
     });
-}
-
-/// Start-up: glibc keeps freed memory for reuse, as in the `sortie` binary
-/// (`sortie_planner::memory`); runs before the other targets.
-fn start_up(_: &mut Criterion) {
-    sortie_planner::memory::retain_freed_memory();
 }
 
 criterion_group! {
     name = benches;
     config = Criterion::default().without_plots().sample_size(10);
-    targets = start_up, trajectory, check_10_minutes
+    targets = trajectory, check_10_minutes
 }
 criterion_main!(benches);

@@ -292,7 +292,7 @@ fn electrical_workload(study: &Study, study_path: &Path) -> Result<Workload> {
             Workload::from_inputs(inputs, &crate::simulate::file_name(file))
         }
         Some(spec) => Workload::from_spec(spec, rotors)
-            .unwrap_or_else(|| Err("no built-in workload".into()))
+            .unwrap_or(Err(sortie_planner::fleet::WorkloadError::NotBuiltIn))
             .map_err(|e| anyhow!("{}: workload: {e}", study_path.display()))?,
         None => {
             return Err(anyhow!(

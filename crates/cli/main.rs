@@ -298,8 +298,6 @@ fn main() -> ExitCode {
         eprintln!("error: {e}");
         return ExitCode::from(2);
     }
-    // Fleet studies and repeated evaluations reuse freed columns (no result changes).
-    sortie_planner::memory::retain_freed_memory();
     let result = match cli.command {
         Command::Simulate {
             vehicle,

@@ -23,7 +23,6 @@ fn min_ms(runs: usize, mut f: impl FnMut()) -> f64 {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    sortie_planner::memory::retain_freed_memory();
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let path = root.join("missions/delivery.toml");
     let mut m = Mission::load(&path)?;

@@ -7,16 +7,17 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use sortie_planner::check::evaluate;
+use sortie_planner::check::{evaluate, evaluate_observed_in, CheckOptions, CheckWorkspace};
 use sortie_planner::mission::Mission;
+use sortie_planner::progress::NoProgress;
 use sortie_planner::vehicle::FlightVehicle;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    // Start-up as in the `sortie` binary and the benches; `SORTIE_FRESH_MEMORY=1` leaves
-    // glibc's defaults (every evaluation faults in fresh pages).
-    if std::env::var_os("SORTIE_FRESH_MEMORY").is_none() {
-        sortie_planner::memory::retain_freed_memory();
-    }
+    // The evaluations reuse one `CheckWorkspace`, as a repeated caller does;
+    // `SORTIE_FRESH_WORKSPACE=1` gives each its own (every evaluation allocates and faults
+    // in its columns afresh, as one `sortie check` does).
+    let fresh = std::env::var_os("SORTIE_FRESH_WORKSPACE").is_some();
+    let mut ws = CheckWorkspace::new();
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let path = root.join("missions/delivery.toml");
     let mut m = Mission::load(&path)?;
@@ -40,18 +41,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .max(1);
     let mut times = Vec::new();
     for _ in 0..runs {
+        if fresh {
+            ws = CheckWorkspace::new();
+        }
         let t0 = Instant::now();
-        let r = evaluate(&m, &v)?;
+        let r = evaluate_observed_in(&mut ws, &m, &v, &CheckOptions::default(), &NoProgress)?;
         times.push(t0.elapsed().as_secs_f64() * 1e3);
-        std::hint::black_box(r);
+        ws.recycle(std::hint::black_box(r));
     }
     times.sort_by(f64::total_cmp);
     println!(
-        "evaluate: min {:.2} ms, median {:.2} ms, max {:.2} ms ({} threads)",
+        "evaluate: min {:.2} ms, median {:.2} ms, max {:.2} ms ({} threads, {} workspace)",
         times[0],
         times[times.len() / 2],
         times[times.len() - 1],
-        rayon::current_num_threads()
+        rayon::current_num_threads(),
+        if fresh { "a fresh" } else { "one reused" }
     );
     Ok(())
 }

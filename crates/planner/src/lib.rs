@@ -15,7 +15,6 @@ pub mod fleet;
 mod lanes;
 pub mod linalg;
 pub mod m100;
-pub mod memory;
 pub mod mission;
 pub mod mixer;
 pub mod profile;

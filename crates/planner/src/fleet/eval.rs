@@ -3,12 +3,15 @@
 
 use std::borrow::Cow;
 
-use sortie_energy::{run, EndReason, Powertrain, RotorInputs, RunOptions};
+use sortie_energy::battery::BatteryParams;
+use sortie_energy::{
+    run, run_batch, EndReason, InputError, Job, Powertrain, RotorInputs, RunOptions, RunSummary,
+};
 use thiserror::Error;
 
 use super::study::{Compute, Evaluate, Param, SampleParams, Study, StudyError, WorkloadSpec};
 use crate::atmosphere::air_density_kg_m3;
-use sortie_energy::battery::BatteryParams;
+use crate::check::CheckWorkspace;
 
 /// What one sample yields: the result columns of `samples.csv`.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,6 +50,18 @@ pub struct EvalError {
     pub message: String,
 }
 
+/// A built-in workload that cannot be made.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum WorkloadError {
+    /// The workload's rotor inputs were refused by the electrical model.
+    #[error(transparent)]
+    Inputs(#[from] InputError),
+    /// The spec names a workload that is read from a file, not built in
+    /// ([`Workload::from_spec`] gives `None` for it; a caller that still needs one says so).
+    #[error("no built-in workload")]
+    NotBuiltIn,
+}
+
 /// The per-sample computation of a study. It must be a pure function of the sampled
 /// parameters (it is called from many threads, in any order).
 ///
@@ -55,6 +70,18 @@ pub struct EvalError {
 pub trait Evaluator: Sync {
     /// Evaluates one sample.
     fn evaluate(&self, params: &SampleParams) -> Result<SampleOutcome, EvalError>;
+
+    /// Evaluates a batch of samples (one result per sample, in order; each the value of
+    /// [`Self::evaluate`] for it), with the check buffers `ws` that the calling worker
+    /// keeps from one batch to the next. The default evaluates the samples one by one.
+    fn evaluate_batch(
+        &self,
+        params: &[SampleParams],
+        ws: &mut CheckWorkspace,
+    ) -> Vec<Result<SampleOutcome, EvalError>> {
+        let _ = ws;
+        params.iter().map(|p| self.evaluate(p)).collect()
+    }
 
     /// The declared parameters this evaluator samples but cannot apply (they are still
     /// written to the outputs, and listed in `summary.json` as not applied).
@@ -100,7 +127,7 @@ impl Workload {
         rpm: f64,
         torque_nm: f64,
         rotors: usize,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, WorkloadError> {
         let omega = rpm * std::f64::consts::PI / 30.0;
         let inputs = RotorInputs::new(
             dt_s,
@@ -108,8 +135,7 @@ impl Workload {
             vec![omega; rotors],
             vec![torque_nm; rotors],
             None,
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
         Ok(Self {
             inputs,
             lap_s: hover_s,
@@ -120,7 +146,7 @@ impl Workload {
 
     /// The hover workload of a study (`None` for an inputs workload, which the caller
     /// reads with its CSV reader and passes to [`Workload::from_inputs`]).
-    pub fn from_spec(spec: &WorkloadSpec, rotors: usize) -> Option<Result<Self, String>> {
+    pub fn from_spec(spec: &WorkloadSpec, rotors: usize) -> Option<Result<Self, WorkloadError>> {
         match spec {
             WorkloadSpec::Hover {
                 hover_s,
@@ -217,7 +243,7 @@ impl ElectricalEvaluator {
         &self.workload
     }
 
-    fn scaled_inputs(&self, k_omega: f64, k_torque: f64) -> Result<RotorInputs, String> {
+    fn scaled_inputs(&self, k_omega: f64, k_torque: f64) -> Result<RotorInputs, InputError> {
         let w = &self.workload.inputs;
         let n = w.len();
         let mut omega = Vec::with_capacity(n * w.rotors());
@@ -229,12 +255,12 @@ impl ElectricalEvaluator {
         let aux = w
             .i_aux(0)
             .map(|_| (0..n).filter_map(|k| w.i_aux(k)).collect());
-        RotorInputs::new(w.dt_s(), w.rotors(), omega, torque, aux).map_err(|e| e.to_string())
+        RotorInputs::new(w.dt_s(), w.rotors(), omega, torque, aux)
     }
-}
 
-impl Evaluator for ElectricalEvaluator {
-    fn evaluate(&self, p: &SampleParams) -> Result<SampleOutcome, EvalError> {
+    /// Sample `p`'s run: the aged powertrain with its loads, the options, and the rotor
+    /// inputs scaled to its payload and air density (`None`: the workload's own).
+    fn prepare(&self, p: &SampleParams) -> Result<Prepared, EvalError> {
         let err = |message: String| EvalError {
             sample: p.index,
             message,
@@ -244,9 +270,9 @@ impl Evaluator for ElectricalEvaluator {
         if let Some(i) = p.get(Param::IAuxA) {
             pt.i_aux_a = i;
         }
-        let mut opts = self.options;
+        let mut options = self.options;
         if let Some(s) = p.get(Param::SocInitial) {
-            opts.soc_initial = s;
+            options.soc_initial = s;
         }
         let rho = match (p.get(Param::AirDensityKgM3), p.get(Param::TemperatureC)) {
             (Some(r), _) => r,
@@ -256,14 +282,31 @@ impl Evaluator for ElectricalEvaluator {
         };
         let k_m = (self.mass_kg + p.get(Param::PayloadKg).unwrap_or(0.0)) / self.mass_kg;
         let k_rho = rho / self.reference_density_kg_m3;
-        let scaled;
-        let inputs = if k_m == 1.0 && k_rho == 1.0 {
-            &self.workload.inputs
+        let scaled = if k_m == 1.0 && k_rho == 1.0 {
+            None
         } else {
-            scaled = self.scaled_inputs((k_m / k_rho).sqrt(), k_m).map_err(err)?;
-            &scaled
+            Some(
+                self.scaled_inputs((k_m / k_rho).sqrt(), k_m)
+                    .map_err(|e| err(e.to_string()))?,
+            )
         };
-        let s = run(&pt, inputs, &opts, &mut ()).map_err(|e| err(e.to_string()))?;
+        Ok(Prepared {
+            powertrain: pt,
+            options,
+            scaled,
+        })
+    }
+
+    /// The outcome of sample `p`'s run `s` (or the error that refused it).
+    fn outcome(
+        &self,
+        p: &SampleParams,
+        s: Result<RunSummary, InputError>,
+    ) -> Result<SampleOutcome, EvalError> {
+        let s = s.map_err(|e| EvalError {
+            sample: p.index,
+            message: e.to_string(),
+        })?;
         let required_s = f64::from(self.laps) * self.workload.lap_s;
         let (feasible, failed) = match self.compute {
             Compute::Check if s.end_reason != EndReason::TimeLimit => (false, s.end_reason.name()),
@@ -284,6 +327,63 @@ impl Evaluator for ElectricalEvaluator {
             soc_end: s.soc_end,
             end_reason: Cow::Borrowed(s.end_reason.name()),
         })
+    }
+}
+
+/// One sample's run of an [`ElectricalEvaluator`], ready for the energy model.
+struct Prepared {
+    powertrain: Powertrain,
+    options: RunOptions,
+    /// The workload's inputs scaled to the sample (`None`: unscaled).
+    scaled: Option<RotorInputs>,
+}
+
+impl Prepared {
+    /// The run as a [`Job`] on `workload`'s inputs (or the scaled ones).
+    fn job<'a>(&'a self, workload: &'a Workload) -> Job<'a> {
+        Job {
+            powertrain: &self.powertrain,
+            inputs: self.scaled.as_ref().unwrap_or(&workload.inputs),
+            options: self.options,
+        }
+    }
+}
+
+impl Evaluator for ElectricalEvaluator {
+    fn evaluate(&self, p: &SampleParams) -> Result<SampleOutcome, EvalError> {
+        let run_one = self.prepare(p)?;
+        let job = run_one.job(&self.workload);
+        self.outcome(p, run(job.powertrain, job.inputs, &job.options, &mut ()))
+    }
+
+    /// The batch's runs four at a time in lockstep lanes ([`run_batch`]: each summary
+    /// the one [`run`] gives for that sample alone, bit for bit).
+    fn evaluate_batch(
+        &self,
+        params: &[SampleParams],
+        _: &mut CheckWorkspace,
+    ) -> Vec<Result<SampleOutcome, EvalError>> {
+        let prepared: Vec<Result<Prepared, EvalError>> =
+            params.iter().map(|p| self.prepare(p)).collect();
+        let jobs: Vec<Job<'_>> = prepared
+            .iter()
+            .filter_map(|r| r.as_ref().ok().map(|r| r.job(&self.workload)))
+            .collect();
+        let mut summaries = run_batch(&jobs).into_iter();
+        params
+            .iter()
+            .zip(prepared.iter())
+            .map(|(p, r)| match r {
+                Ok(_) => match summaries.next() {
+                    Some(s) => self.outcome(p, s),
+                    None => Err(EvalError {
+                        sample: p.index,
+                        message: "the batched run returned no summary".into(),
+                    }),
+                },
+                Err(e) => Err(e.clone()),
+            })
+            .collect()
     }
 
     fn not_applied(&self) -> Vec<(Param, String)> {

@@ -18,7 +18,7 @@ use sortie_energy::BatteryModel;
 use super::eval::{EvalError, Evaluator, SampleOutcome};
 use super::study::{Compute, Evaluate, Param, SampleParams, Study, StudyError};
 use crate::atmosphere::air_density_kg_m3;
-use crate::check::{self, CheckOptions, EffectiveLimits, Plan};
+use crate::check::{self, CheckOptions, CheckWorkspace, EffectiveLimits, Plan};
 use crate::flatness::Vec3;
 use crate::mission::{BatteryChoice, Mission};
 use crate::profile::mission::{optimize, OptimizeOptions};
@@ -215,8 +215,14 @@ fn one_pass(
     }
 }
 
-impl Evaluator for MissionEvaluator {
-    fn evaluate(&self, p: &SampleParams) -> Result<SampleOutcome, EvalError> {
+impl MissionEvaluator {
+    /// [`Evaluator::evaluate`] in the check buffers `ws` (the same outcome whatever they
+    /// held).
+    fn evaluate_in(
+        &self,
+        p: &SampleParams,
+        ws: &mut CheckWorkspace,
+    ) -> Result<SampleOutcome, EvalError> {
         let m = &self.missions[(p.index % self.missions.len() as u64) as usize];
         let (mission, vehicle) = self.apply(m, p)?;
         let endurance = self.compute == Compute::Endurance;
@@ -257,7 +263,8 @@ impl Evaluator for MissionEvaluator {
                 ),
             });
         }
-        let r = check::evaluate_states(
+        let r = check::evaluate_states_in(
+            ws,
             &mission,
             &vehicle,
             &CheckOptions { endurance },
@@ -290,7 +297,23 @@ impl Evaluator for MissionEvaluator {
             }
             None => one_pass(mission_name, &r, None),
         };
+        ws.recycle(r);
         Ok(out)
+    }
+}
+
+impl Evaluator for MissionEvaluator {
+    fn evaluate(&self, p: &SampleParams) -> Result<SampleOutcome, EvalError> {
+        self.evaluate_in(p, &mut CheckWorkspace::new())
+    }
+
+    /// The samples one by one in the worker's check buffers `ws`.
+    fn evaluate_batch(
+        &self,
+        params: &[SampleParams],
+        ws: &mut CheckWorkspace,
+    ) -> Vec<Result<SampleOutcome, EvalError>> {
+        params.iter().map(|p| self.evaluate_in(p, ws)).collect()
     }
 
     fn describe(&self) -> String {

@@ -13,8 +13,10 @@
 //!   I/O: the writers are the CLI's, `crates/cli/fleet_output.rs`).
 //!
 //! [`run`] evaluates a shard's samples in chunks of [`CHUNK`] on a rayon pool of the
-//! requested size and hands each chunk, in sample order, to a [`Sink`]; memory does not
-//! grow with the sample count beyond what the sink keeps.
+//! requested size, in batches of [`BATCH`] per task ([`Evaluator::evaluate_batch`]: the
+//! electrical evaluator runs them in lockstep lanes, the mission evaluator reuses the
+//! worker's [`CheckWorkspace`]), and hands each chunk, in sample order, to a [`Sink`];
+//! memory does not grow with the sample count beyond what the sink keeps.
 
 pub mod eval;
 pub mod missions;
@@ -26,9 +28,10 @@ pub mod summary;
 use rayon::prelude::*;
 use thiserror::Error;
 
+use crate::check::CheckWorkspace;
 use crate::progress::{Counter, Progress};
 
-pub use eval::{ElectricalEvaluator, EvalError, Evaluator, SampleOutcome, Workload};
+pub use eval::{ElectricalEvaluator, EvalError, Evaluator, SampleOutcome, Workload, WorkloadError};
 pub use missions::MissionEvaluator;
 pub use shard::Shard;
 pub use study::{Compute, Dist, Evaluate, Param, SampleParams, Study, StudyError};
@@ -36,6 +39,11 @@ pub use summary::{StudyHeader, Summary};
 
 /// Samples evaluated in parallel before their rows are written.
 pub const CHUNK: usize = 1024;
+
+/// Samples per task handed to [`Evaluator::evaluate_batch`]: four lockstep lanes of the
+/// electrical run times four (`sortie_energy::run_batch` keeps the lanes full while runs
+/// of different lengths end).
+pub const BATCH: usize = 16;
 
 /// What can go wrong while running or merging a study.
 #[derive(Debug, Error)]
@@ -149,18 +157,32 @@ pub fn run_observed<E: Evaluator + ?Sized>(
     while done < total {
         let end = (done + CHUNK as u64).min(total);
         let rows: Vec<SampleRow> = pool.install(|| {
-            (done..end)
+            let params: Vec<SampleParams> = (done..end)
                 .into_par_iter()
-                .map(|j| {
-                    let index = shard.index(j);
-                    let params = study.sample(index);
-                    let row = eval.evaluate(&params).map(|outcome| SampleRow {
-                        index,
+                .map(|j| study.sample(shard.index(j)))
+                .collect();
+            // Batches of BATCH samples, each worker with its own check buffers.
+            let outcomes: Vec<Vec<Result<SampleOutcome, EvalError>>> = params
+                .par_chunks(BATCH)
+                .map_init(CheckWorkspace::new, |ws, batch| {
+                    let out = eval.evaluate_batch(batch, ws);
+                    // One update per sample, as observers expect.
+                    for _ in batch {
+                        count.add(1);
+                    }
+                    out
+                })
+                .collect();
+            // The first failing sample's error, whatever the scheduling.
+            params
+                .into_iter()
+                .zip(outcomes.into_iter().flatten())
+                .map(|(params, outcome)| {
+                    outcome.map(|outcome| SampleRow {
+                        index: params.index,
                         params,
                         outcome,
-                    });
-                    count.add(1);
-                    row
+                    })
                 })
                 .collect::<Result<Vec<_>, EvalError>>()
         })?;
