@@ -3,12 +3,14 @@
 
 mod check;
 mod check_fed;
+mod check_workspace;
 mod data_apc;
 mod data_neurobem;
 mod envelope;
 mod flatness;
 mod flatness_mixer;
 mod fleet;
+mod fleet_batch;
 mod m100_preflight;
 mod m100_reader;
 mod m100_replay;
