@@ -13,9 +13,9 @@
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use sortie_planner::fleet::{
-    self, ElectricalEvaluator, EvalError, Evaluator, FleetError, MissionEvaluator, SampleOutcome,
-    SampleParams, SampleRow, Shard, Sink, Study, Workload,
+use sortie_fleet::{
+    self as fleet, ElectricalEvaluator, EvalError, Evaluator, FleetError, MissionEvaluator,
+    SampleOutcome, SampleParams, SampleRow, Shard, Sink, Study, Workload,
 };
 
 /// The `simulate` inputs reader of the CLI (the electrical study's workload file).

@@ -7,10 +7,10 @@
 //! `cargo bench --bench kernels`
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use sortie_planner::rotor::{
+use sortie_dynamics::rotor::{
     glauert_induced_velocity_warm_mps, glauert_induced_velocity_x4, RotorKernel, RotorModel,
 };
-use sortie_planner::trajectory::{allocate_times, min_snap};
+use sortie_trajectory::{allocate_times, min_snap};
 use std::hint::black_box;
 
 /// Rotor samples along a manoeuvre: thrust, axial and in-plane airspeed of four

@@ -4,15 +4,15 @@
 //! `cargo bench --bench optimize`
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use sortie_planner::flatness::GRAVITY_M_S2;
+use sortie_dynamics::flatness::GRAVITY_M_S2;
+use sortie_planner::along_path::{optimize, OptimizeOptions};
 use sortie_planner::mission::Mission;
-use sortie_planner::profile::along_path::{optimize, OptimizeOptions};
-use sortie_planner::profile::{
+use sortie_planner::vehicle::FlightVehicle;
+use sortie_profile::{
     min_charge_scp, straight_line, time_optimal_with, ChargeEval, ProfileError, ProfileParams,
     ScpOptions, SpeedProfile,
 };
-use sortie_planner::trajectory::{allocate_times, min_snap, PathGrid};
-use sortie_planner::vehicle::FlightVehicle;
+use sortie_trajectory::{allocate_times, min_snap, PathGrid};
 use std::path::PathBuf;
 
 /// The profile_timing example's 3-D path (five waypoints, turns and climbs).

@@ -7,8 +7,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use sortie_planner::check::{evaluate, evaluate_observed_in, CheckOptions, CheckWorkspace};
 use sortie_planner::mission::Mission;
 use sortie_planner::progress::NoProgress;
-use sortie_planner::trajectory::{allocate_times, min_snap};
 use sortie_planner::vehicle::FlightVehicle;
+use sortie_trajectory::{allocate_times, min_snap};
 
 /// A 50-waypoint 3-D survey-like path: a lawn-mower pattern with altitude changes.
 fn waypoints() -> Vec<[f64; 3]> {

@@ -136,14 +136,13 @@ fn fly_profile(
     endurance: bool,
     csv_path: &Path,
 ) -> Result<CheckResult> {
+    use sortie_planner::along_path::{profile_on_grid, MissionPath, DEFAULT_SMOOTHING_S};
     use sortie_planner::check::Plan;
-    use sortie_planner::profile::along_path::{profile_on_grid, MissionPath, DEFAULT_SMOOTHING_S};
     let (s_m, v_mps) = read_profile_csv(csv_path)?;
     let limits = EffectiveLimits::resolve(mission, vehicle);
     let plan = Plan::build(mission, limits.planning_accel_mps2)
         .map_err(|e| anyhow::anyhow!("{}: field `waypoints`: {e}", mission.path.display()))?;
-    let bad =
-        |e: sortie_planner::profile::ProfileError| anyhow::anyhow!("{}: {e}", csv_path.display());
+    let bad = |e: sortie_profile::ProfileError| anyhow::anyhow!("{}: {e}", csv_path.display());
     let path = MissionPath::matching(&plan, &s_m).map_err(bad)?;
     let prof = profile_on_grid(&path, &s_m, &v_mps).map_err(bad)?;
     let flight = path

@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{anyhow, Result};
-use sortie_planner::fleet::study::WorkloadSpec;
-use sortie_planner::fleet::{
+use sortie_fleet::study::WorkloadSpec;
+use sortie_fleet::{
     ElectricalEvaluator, Evaluate, Evaluator, MissionEvaluator, Shard, Study, StudyHeader, Summary,
     Workload,
 };
@@ -49,14 +49,8 @@ pub fn run_cmd(
     let mut writer = FleetWriter::create(out, header, shard)?;
     let bars = Bars::stderr();
     let start = std::time::Instant::now();
-    let stats = sortie_planner::fleet::run_observed(
-        &study,
-        eval.as_ref(),
-        shard,
-        threads,
-        &mut writer,
-        &bars,
-    )?;
+    let stats =
+        sortie_fleet::run_observed(&study, eval.as_ref(), shard, threads, &mut writer, &bars)?;
     let elapsed = start.elapsed().as_secs_f64();
     bars.finish();
     let (path, summary) = writer.finish()?;
@@ -156,7 +150,7 @@ pub fn slurm_cmd(study_path: &Path, out: &Path, args: &SlurmArgs) -> Result<Exit
     slurm::check_sbatch_path(&work, "--out")?;
     let sortie = std::env::current_exe()
         .map_err(|e| anyhow!("cannot find the sortie binary's own path: {e}"))?;
-    let data_dir = match std::env::var_os(sortie_planner::data::DATA_DIR_ENV) {
+    let data_dir = match std::env::var_os(sortie_logs::DATA_DIR_ENV) {
         Some(d) if !d.is_empty() => Some(absolute(Path::new(&d), "SORTIE_DATA_DIR")?),
         _ => None,
     };
@@ -292,7 +286,7 @@ fn electrical_workload(study: &Study, study_path: &Path) -> Result<Workload> {
             Workload::from_inputs(inputs, &crate::simulate::file_name(file))
         }
         Some(spec) => Workload::from_spec(spec, rotors)
-            .unwrap_or(Err(sortie_planner::fleet::WorkloadError::NotBuiltIn))
+            .unwrap_or(Err(sortie_fleet::WorkloadError::NotBuiltIn))
             .map_err(|e| anyhow!("{}: workload: {e}", study_path.display()))?,
         None => {
             return Err(anyhow!(

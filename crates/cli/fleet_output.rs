@@ -10,7 +10,7 @@
 //! subsample of at most
 //! [`SUBSAMPLE_MAX`] rows (for the rank correlations and the scatter plots) are kept.
 //!
-//! The planner yields the rows ([`sortie_planner::fleet::run`]); this module, in the CLI,
+//! The planner yields the rows ([`sortie_fleet::run`]); this module, in the CLI,
 //! owns every byte written (the planner does not depend on sortie-report).
 
 use std::borrow::Cow;
@@ -19,14 +19,12 @@ use std::fs::File;
 use std::io::{BufRead, BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use sortie_planner::fleet::study::{Param, SampleParams};
-use sortie_planner::fleet::summary::{
+use sortie_fleet::study::{Param, SampleParams};
+use sortie_fleet::summary::{
     binned_fraction, spearman, Influence, Percentiles, Proportion, ShardFile, RESULT_COLUMNS,
     SHARD_FORMAT, SUBSAMPLE_MAX,
 };
-use sortie_planner::fleet::{
-    FleetError, SampleOutcome, SampleRow, Shard, Sink, StudyHeader, Summary,
-};
+use sortie_fleet::{FleetError, SampleOutcome, SampleRow, Shard, Sink, StudyHeader, Summary};
 use sortie_report::{
     format_f64, write_json, CdfFigure, HistogramFigure, MarkerShape, OutputDir, ParquetColumn,
     ParquetType, ParquetWriter, ReportError, Rgb, Series, XyFigure, DEFAULT_ROW_GROUP_ROWS,
@@ -755,7 +753,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(PathBuf, Summary), OutputE
         });
     }
     let mut writer = FleetWriter::create(out, header.clone(), Shard::WHOLE)?;
-    let mut chunk = Vec::with_capacity(sortie_planner::fleet::CHUNK);
+    let mut chunk = Vec::with_capacity(sortie_fleet::CHUNK);
     for i in 0..header.samples {
         let r = &mut readers[(i % n) as usize];
         let row = r
@@ -771,7 +769,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(PathBuf, Summary), OutputE
             ));
         }
         chunk.push(row);
-        if chunk.len() == sortie_planner::fleet::CHUNK {
+        if chunk.len() == sortie_fleet::CHUNK {
             writer.push(&chunk)?;
             chunk.clear();
         }

@@ -294,7 +294,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     exit_cleanly_on_signals();
     // A SORTIE_DATA_DIR that names no folder is refused whatever the command.
-    if let Err(e) = sortie_planner::data::configured_data_dir() {
+    if let Err(e) = sortie_logs::configured_data_dir() {
         eprintln!("error: {e}");
         return ExitCode::from(2);
     }
@@ -376,8 +376,8 @@ fn main() -> ExitCode {
             mission: &mission,
             out: &out,
             objective: match objective {
-                ObjectiveArg::Charge => sortie_planner::profile::along_path::Objective::Charge,
-                ObjectiveArg::Time => sortie_planner::profile::along_path::Objective::Time,
+                ObjectiveArg::Charge => sortie_planner::along_path::Objective::Charge,
+                ObjectiveArg::Time => sortie_planner::along_path::Objective::Time,
             },
             deadline_s,
             grid,

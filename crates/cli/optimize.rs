@@ -6,12 +6,12 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
-use sortie_planner::check::{Violation, YAW_MIN_SPEED_MPS};
-use sortie_planner::mission::{Mission, YawMode};
-use sortie_planner::profile::along_path::{
+use sortie_planner::along_path::{
     optimize_observed, Candidate, MissionPath, Objective, OptimizeOptions, OptimizeResult,
     OptimizeStatus, SweepPoint, MAX_GRID_POINTS,
 };
+use sortie_planner::check::{Violation, YAW_MIN_SPEED_MPS};
+use sortie_planner::mission::{Mission, YawMode};
 use sortie_planner::vehicle::FlightVehicle;
 use sortie_report::{
     write_json, OutputDir, RefLine, Series, Table, TimeSeriesFigure, XyFigure, PALETTE,
@@ -288,7 +288,7 @@ fn trajectory_table(mission: &Mission, c: &Candidate, every: usize) -> Result<Ta
         "t_s",
         steps.iter().map(|&k| k as f64 * dt).collect::<Vec<f64>>(),
     )?;
-    type Get = fn(&sortie_planner::trajectory::State) -> f64;
+    type Get = fn(&sortie_trajectory::State) -> f64;
     let cols: [(&str, Get); 9] = [
         ("x_m", |s| s.p[0]),
         ("y_m", |s| s.p[1]),
@@ -309,12 +309,12 @@ fn trajectory_table(mission: &Mission, c: &Candidate, every: usize) -> Result<Ta
 
 /// Heading as `check` flies it: constant, or along the horizontal velocity (held below
 /// [`YAW_MIN_SPEED_MPS`]).
-fn yaw(mission: &Mission, st: &[sortie_planner::trajectory::State]) -> Vec<f64> {
+fn yaw(mission: &Mission, st: &[sortie_trajectory::State]) -> Vec<f64> {
     let psi0 = mission.file.yaw_deg.to_radians();
     match mission.file.yaw {
         YawMode::Constant => vec![psi0; st.len()],
         YawMode::AlongVelocity => {
-            let h = |s: &sortie_planner::trajectory::State| s.v[0].hypot(s.v[1]);
+            let h = |s: &sortie_trajectory::State| s.v[0].hypot(s.v[1]);
             let mut hold = st
                 .iter()
                 .find(|s| h(s) >= YAW_MIN_SPEED_MPS)

@@ -7,13 +7,13 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use serde::Serialize;
 use sortie_energy::{run, BatteryModel, Observer, RunOptions, RunSummary, StepRecord};
-use sortie_planner::data::apc::PropTable;
-use sortie_planner::data::neurobem::NeuroBemLog;
-use sortie_planner::replay::inputs_from_log;
+use sortie_logs::apc::PropTable;
+use sortie_logs::neurobem::NeuroBemLog;
 use sortie_planner::vehicle::{parse_toml, Vehicle};
 use sortie_report::{
     write_json, Legend, OutputDir, RefLine, Series, TimeSeriesFigure, XyFigure, PALETTE,
 };
+use sortie_validate::replay::inputs_from_log;
 
 use crate::simulate::file_name;
 
@@ -255,7 +255,7 @@ fn figures(
     title: &str,
     (c, t): (&Recorder, &Recorder),
     pt: &sortie_energy::Powertrain,
-    curve: &sortie_planner::data::apc::StaticCurve,
+    curve: &sortie_logs::apc::StaticCurve,
     rpm_range: (f64, f64),
 ) -> Result<()> {
     // Headroom above the current peaks: the legend sits there, over no curve (the SoC

@@ -9,16 +9,16 @@ use std::process::ExitCode;
 
 use anyhow::{anyhow, bail, Context, Result};
 use serde::Serialize;
-use sortie_planner::data::m100::M100Log;
-use sortie_planner::data::neurobem::NeuroBemLog;
-use sortie_planner::m100_replay::{replay as m100_replay, M100Model, ReplayMetrics};
-use sortie_planner::mixer::QuadXCorner;
-use sortie_planner::validate::rotor_speeds::{
+use sortie_dynamics::mixer::QuadXCorner;
+use sortie_logs::m100::M100Log;
+use sortie_logs::neurobem::NeuroBemLog;
+use sortie_planner::vehicle::FlightVehicle;
+use sortie_report::{write_json, OutputDir, RefLine, Series, TimeSeriesFigure, XyFigure, PALETTE};
+use sortie_validate::m100_replay::{replay as m100_replay, M100Model, ReplayMetrics};
+use sortie_validate::rotor_speeds::{
     fit, validate_log_split_with, FitOptions, FitReport, Split, ValidationError, ValidationMetrics,
     ValidationModel,
 };
-use sortie_planner::vehicle::FlightVehicle;
-use sortie_report::{write_json, OutputDir, RefLine, Series, TimeSeriesFigure, XyFigure, PALETTE};
 
 use crate::simulate::file_name;
 
@@ -333,7 +333,7 @@ fn m100(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode
     let title = file_name(log_path);
     let subject = format!("{title} ({})", fv.vehicle.file.name);
     let t: Vec<f64> = r.series.iter().map(|s| s.t_s).collect();
-    let get = |f: fn(&sortie_planner::m100_replay::ReplaySample) -> f64| {
+    let get = |f: fn(&sortie_validate::m100_replay::ReplaySample) -> f64| {
         r.series.iter().map(f).collect::<Vec<f64>>()
     };
     TimeSeriesFigure::new(

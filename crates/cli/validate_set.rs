@@ -3,21 +3,21 @@
 //! `OUT/flights.csv` (one row per file, unreadable ones with the reason),
 //! `OUT/summary.json` (median and p90 of |charge error|, RMSE medians, per kind and
 //! split), plots. `--fit` identifies mass, drag area and R₀ on the fixed training split
-//! (`sortie_planner::m100_replay::fit`) and reports datasheet and fitted side by side.
+//! (`sortie_validate::m100_replay::fit`) and reports datasheet and fitted side by side.
 
 use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
-use sortie_planner::data::m100::M100Log;
-use sortie_planner::m100_replay::fit::{fit, is_training, model_with, FitReport};
-use sortie_planner::m100_replay::set::{
-    evaluate_files_observed, list_logs, FlightKind, FlightOutcome, SetStats,
-};
-use sortie_planner::m100_replay::M100Model;
+use sortie_logs::m100::M100Log;
 use sortie_planner::vehicle::FlightVehicle;
 use sortie_report::{write_json, OutputDir, RefLine, Series, XyFigure, PALETTE};
+use sortie_validate::m100_replay::fit::{fit, is_training, model_with, FitReport};
+use sortie_validate::m100_replay::set::{
+    evaluate_files_observed, list_logs, FlightKind, FlightOutcome, SetStats,
+};
+use sortie_validate::m100_replay::M100Model;
 
 /// Statistics of one model over the groups of flights.
 #[derive(Serialize)]

@@ -24,7 +24,7 @@ pub fn default_data_dir() -> PathBuf {
 /// Tests anywhere else need no data folder: the shipped vehicles' APC tables are in
 /// `missions/vehicles/propellers/` ([`shipped_apc_table`]).
 pub fn recorded_data() -> Result<Option<PathBuf>, String> {
-    match sortie_planner::data::configured_data_dir() {
+    match sortie_logs::configured_data_dir() {
         Err(e) => Err(e.to_string()),
         Ok(Some(dir)) => Ok(Some(dir)),
         Ok(None) => {

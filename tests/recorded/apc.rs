@@ -4,9 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use approx::assert_relative_eq;
-use sortie_planner::data::apc::{
-    ApcFormat, PropTable, APC_RHO_KG_M3, HP_TO_W, INLBF_TO_NM, LBF_TO_N,
-};
+use sortie_logs::apc::{ApcFormat, PropTable, APC_RHO_KG_M3, HP_TO_W, INLBF_TO_NM, LBF_TO_N};
 
 crate::trials!(
     real_files_all_parse_and_si_matches_imperial,

@@ -9,11 +9,11 @@
 
 use std::path::{Path, PathBuf};
 
-use sortie_planner::data::m100::M100Log;
-use sortie_planner::m100_replay::fit::is_training;
-use sortie_planner::m100_replay::preflight::{extract_route, mission_from_route, preflight};
-use sortie_planner::m100_replay::set::{evaluate_files, list_logs, percentile, FlightKind};
-use sortie_planner::m100_replay::{load_flight_vehicle, replay, M100Model};
+use sortie_logs::m100::M100Log;
+use sortie_validate::m100_replay::fit::is_training;
+use sortie_validate::m100_replay::preflight::{extract_route, mission_from_route, preflight};
+use sortie_validate::m100_replay::set::{evaluate_files, list_logs, percentile, FlightKind};
+use sortie_validate::m100_replay::{load_flight_vehicle, replay, M100Model};
 
 use crate::common::root;
 
@@ -115,10 +115,10 @@ pub fn validate_set_on_the_plain_csv_flights_within_the_reached_bounds(data: &Pa
         };
         assert_eq!(o.kind, expect, "flight {}", o.flight);
     }
-    let held_out = |o: &&sortie_planner::m100_replay::set::FlightOutcome| {
+    let held_out = |o: &&sortie_validate::m100_replay::set::FlightOutcome| {
         o.kind == FlightKind::Cruise && !is_training(o.number.unwrap())
     };
-    let stats = |outs: &[sortie_planner::m100_replay::set::FlightOutcome]| {
+    let stats = |outs: &[sortie_validate::m100_replay::set::FlightOutcome]| {
         let r: Vec<_> = outs
             .iter()
             .filter(held_out)

@@ -40,7 +40,7 @@ fn main() -> ExitCode {
     let data = common::recorded_data();
     if let Ok(Some(dir)) = &data {
         // The binary under test sees the folder the tests read (the tool has no default).
-        std::env::set_var(sortie_planner::data::DATA_DIR_ENV, dir);
+        std::env::set_var(sortie_logs::DATA_DIR_ENV, dir);
     }
     let modules: [(&str, &[Test]); 4] = [
         ("apc", apc::TESTS),

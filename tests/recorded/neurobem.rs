@@ -5,11 +5,11 @@
 use std::path::Path;
 
 use approx::assert_relative_eq;
-use sortie_planner::data::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS};
-use sortie_planner::validate::rotor_speeds::{
+use sortie_logs::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS};
+use sortie_planner::vehicle::FlightVehicle;
+use sortie_validate::rotor_speeds::{
     metrics_rows, metrics_rows_with, validate_log_split_with, ValidationModel,
 };
-use sortie_planner::vehicle::FlightVehicle;
 
 crate::trials!(
     real_segments_load,

@@ -17,11 +17,11 @@ use rayon::prelude::*;
 use serde::Serialize;
 use thiserror::Error;
 
-use crate::atmosphere::isa_density_kg_m3;
 use crate::check::{self, CheckError, CheckOptions, CheckResult};
 use crate::mission::{BatteryChoice, EnvironmentConfig, Mission, MissionFile};
-use crate::trajectory::State;
 use crate::vehicle::FlightVehicle;
+use sortie_dynamics::atmosphere::isa_density_kg_m3;
+use sortie_trajectory::State;
 
 /// Duration of the repeated lap of a level-flight point [s].
 pub const LAP_S: f64 = 10.0;
@@ -515,7 +515,7 @@ pub fn evaluate(
             flag: "--altitude-m",
             reason: e.to_string(),
         })?,
-        None => crate::atmosphere::SEA_LEVEL_DENSITY_KG_M3,
+        None => sortie_dynamics::atmosphere::SEA_LEVEL_DENSITY_KG_M3,
     };
     if !(opts.speed_step_mps.is_finite() && opts.speed_step_mps > 0.0) {
         return Err(EnvelopeError::Flag {

@@ -8,9 +8,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sortie_energy::{BatteryModel, ParamError};
 
-use crate::atmosphere::{air_density_kg_m3, isa_density_kg_m3, SEA_LEVEL_DENSITY_KG_M3};
-use crate::flatness::{Environment, Vec3};
 use crate::vehicle::{check_limits, read_toml, LoadError};
+use sortie_dynamics::atmosphere::{air_density_kg_m3, isa_density_kg_m3, SEA_LEVEL_DENSITY_KG_M3};
+use sortie_dynamics::flatness::{Environment, Vec3};
 
 /// Default time step of a check [s] (100 Hz).
 pub const DEFAULT_DT_S: f64 = 0.01;
@@ -260,8 +260,8 @@ impl Mission {
         for i in 1..last {
             let a: Vec3 = std::array::from_fn(|k| wp[i][k] - wp[i - 1][k]);
             let b: Vec3 = std::array::from_fn(|k| wp[i + 1][k] - wp[i][k]);
-            let cos = crate::flatness::v3::dot(a, b)
-                / (crate::flatness::v3::norm(a) * crate::flatness::v3::norm(b));
+            let cos = sortie_dynamics::flatness::v3::dot(a, b)
+                / (sortie_dynamics::flatness::v3::norm(a) * sortie_dynamics::flatness::v3::norm(b));
             let turn = cos.clamp(-1.0, 1.0).acos();
             if turn > max_turn && !v.iter().any(|s| s.0 == i) {
                 v.push((i, 0.0));

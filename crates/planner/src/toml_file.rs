@@ -7,7 +7,7 @@ use serde::Deserialize;
 use sortie_energy::ParamError;
 use thiserror::Error;
 
-use crate::data::DataError;
+use sortie_logs::DataError;
 
 /// A file that could not be loaded: names the file and the line or field.
 #[derive(Debug, Error)]

@@ -10,17 +10,17 @@ use thiserror::Error;
 
 pub use crate::toml_file::{line_col, parse_toml, read_toml, LoadError};
 
-use crate::atmosphere::SEA_LEVEL_DENSITY_KG_M3;
-use crate::data::apc::PropTable;
-use crate::data::{configured_data_dir, DataDirError, DATA_DIR_ENV};
-use crate::flatness::{Airframe, DragModel, GRAVITY_M_S2};
-use crate::mixer::{
+use crate::speed_residual::SpeedResidual;
+use sortie_dynamics::atmosphere::SEA_LEVEL_DENSITY_KG_M3;
+use sortie_dynamics::flatness::{Airframe, DragModel, GRAVITY_M_S2};
+use sortie_dynamics::mixer::{
     AeroMoment, Mixer, MixerError, QuadXCorner, SpinDirection, NEUROBEM_ORDER, NEUROBEM_SPIN,
 };
-use crate::rotor::{
+use sortie_dynamics::rotor::{
     CalibrationReport, InflowThrust, RotorError, RotorModel, StaticPoint, PROFILE_POWER_K,
 };
-use crate::speed_residual::SpeedResidual;
+use sortie_logs::apc::PropTable;
+use sortie_logs::{configured_data_dir, DataDirError, DATA_DIR_ENV};
 
 /// `[propeller]`: the rotor's geometry and the APC table it is calibrated from.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -526,7 +526,7 @@ fn coefficient_model(r: &RotorConfig, diameter_m: f64) -> Result<RotorModel, Fie
     };
     m.validate().map_err(|e| {
         let name = match e {
-            crate::rotor::RotorError::InvalidParameter { name, .. } => name,
+            sortie_dynamics::rotor::RotorError::InvalidParameter { name, .. } => name,
             _ => "source",
         };
         FieldError(ParamError::new(format!("rotor.{name}"), e.to_string()))
@@ -777,7 +777,7 @@ fn not_found_message(name: &str, tried: &[PathBuf], data_dir_set: bool) -> Strin
 
 /// `name` as written in the file `file`: itself if absolute, else relative to the file's
 /// folder.
-pub(crate) fn relative_to(file: &Path, name: &str) -> PathBuf {
+pub fn relative_to(file: &Path, name: &str) -> PathBuf {
     let p = Path::new(name);
     if p.is_absolute() {
         p.to_path_buf()

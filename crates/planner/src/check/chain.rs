@@ -13,15 +13,15 @@ use super::electrical::FedRun;
 use super::states::{same_dynamics, write_series, SeriesCols, YawGen};
 use super::verdict::Samples;
 use super::{CheckError, CHUNK};
-use crate::flatness::{
+use crate::mission::Mission;
+use sortie_dynamics::flatness::{
     check_airframe_env, flat_core, v3, Airframe, Environment, FlatCore, FlatState, FlatnessError,
     Vec3,
 };
-use crate::lanes::{flat_core_x4, YawTrig, L};
-use crate::mission::Mission;
-use crate::mixer::Mixer;
-use crate::rotor::{RotorKernel, RotorModel};
-use crate::trajectory::State;
+use sortie_dynamics::lanes::{flat_core_x4, YawTrig, L};
+use sortie_dynamics::mixer::Mixer;
+use sortie_dynamics::rotor::{RotorKernel, RotorModel};
+use sortie_trajectory::State;
 
 /// The flatness, mixer and rotor chain for one sample.
 pub(super) struct Chain {
@@ -294,7 +294,7 @@ impl Chain {
     ) -> Result<RowCheck, CheckError> {
         #[cfg(target_arch = "x86_64")]
         {
-            if crate::simd::avx() {
+            if sortie_simd::avx() {
                 // SAFETY: the CPU has AVX, checked just above.
                 return unsafe { self.chunk_avx(states, yaw0, k0, dt, cols) };
             }

@@ -6,12 +6,12 @@ use serde::Serialize;
 use sortie_energy::{EndReason, RunSummary, Trace};
 
 use super::KINEMATIC_TOLERANCE;
-use crate::flatness::Vec3;
 use crate::mission::{
     Mission, DEFAULT_SOC_RESERVE, DEFAULT_V_CUTOFF_CELL_V, PLANNING_ACCEL_FRACTION,
 };
-use crate::trajectory::State;
 use crate::vehicle::FlightVehicle;
+use sortie_dynamics::flatness::Vec3;
+use sortie_trajectory::State;
 
 /// The limits a check applies, after mission overrides and vehicle defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

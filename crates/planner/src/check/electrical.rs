@@ -15,8 +15,8 @@ use super::constraints::EffectiveLimits;
 use super::{CheckError, CheckOptions, CHUNK};
 use crate::mission::Mission;
 use crate::progress::Counter;
-use crate::rotor::RotorModel;
 use crate::vehicle::FlightVehicle;
+use sortie_dynamics::rotor::RotorModel;
 
 /// The electrical model's vehicle (with the mission's auxiliary loads) and run options.
 pub(super) struct Setup {

@@ -5,7 +5,7 @@
 //! Per sample k (Δt = the mission's `dt_s`):
 //! 1. p, v, a, j, snap from the piecewise minimum-snap plan (Mellinger & Kumar 2011,
 //!    Richter–Bry–Roy closed form; segment times from [`allocate_times_per_segment`]
-//!    refined by [`fit_to_limits`](crate::trajectory::fit_to_limits)); rest at the start,
+//!    refined by [`fit_to_limits`](sortie_trajectory::fit_to_limits)); rest at the start,
 //!    at every stop and at the end;
 //! 2. yaw ψ, ψ̇, ψ̈ (constant, or along the horizontal velocity);
 //! 3. [`flat_to_state`]: thrust T, attitude R, body rates ω and torques τ, with the
@@ -51,11 +51,11 @@ mod workspace;
 use sortie_energy::{EndReason, InputError, ParamError, RotorInputs, RowCheck, RunSummary, Trace};
 use thiserror::Error;
 
-use crate::flatness::{v3, Airframe, GRAVITY_M_S2};
 use crate::mission::Mission;
 use crate::progress::{Counter, NoProgress, Progress};
-use crate::trajectory::{State, TrajectoryError};
 use crate::vehicle::{FlightVehicle, LoadError};
+use sortie_dynamics::flatness::{v3, Airframe, GRAVITY_M_S2};
+use sortie_trajectory::{State, TrajectoryError};
 
 pub use constraints::{ConstraintResult, EffectiveLimits, Endurance};
 pub use electrical::ENDURANCE_STAGE;

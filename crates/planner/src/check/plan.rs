@@ -5,13 +5,13 @@ use rayon::prelude::*;
 use sortie_energy::ParamError;
 
 use super::{CheckError, CHUNK, MAX_PLAN_DURATION_S, MAX_PLAN_SAMPLES};
-use crate::flatness::{v3, Vec3};
 use crate::mission::Mission;
-use crate::trajectory::{
+use crate::vehicle::LoadError;
+use sortie_dynamics::flatness::{v3, Vec3};
+use sortie_trajectory::{
     allocate_times_along_move, fit_to_limits_trajectory, FitOptions, State, Trajectory,
     TrajectoryError,
 };
-use crate::vehicle::LoadError;
 
 /// One piece of the flight plan.
 #[derive(Debug, Clone)]
@@ -258,7 +258,7 @@ impl Plan {
     pub fn states_into(&self, dt_s: f64, k0: usize, out: &mut [State]) {
         #[cfg(target_arch = "x86_64")]
         {
-            if crate::simd::avx() {
+            if sortie_simd::avx() {
                 // SAFETY: the CPU has AVX, checked just above.
                 return unsafe { self.states_into_avx(dt_s, k0, out) };
             }

@@ -3,9 +3,9 @@
 //! ([`write_series`]).
 
 use super::YAW_MIN_SPEED_MPS;
-use crate::flatness::{v3, Vec3};
 use crate::mission::{Mission, YawMode};
-use crate::trajectory::State;
+use sortie_dynamics::flatness::{v3, Vec3};
+use sortie_trajectory::State;
 
 /// Yaw ψ, ψ̇, ψ̈ sample by sample from any sample on (so that each task of the chain
 /// makes its own): constant, or along the horizontal velocity, holding the last

@@ -5,8 +5,8 @@ use serde::Serialize;
 use sortie_energy::{RunSummary, Trace};
 
 use super::constraints::{ConstraintResult, EffectiveLimits, Endurance};
-use crate::flatness::Vec3;
 use crate::vehicle::RotorCalibration;
+use sortie_dynamics::flatness::Vec3;
 
 /// The flight, per sample (one lap): what the flatness and rotor chain computed.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]

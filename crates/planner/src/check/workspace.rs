@@ -7,7 +7,7 @@ use sortie_energy::Trace;
 
 use super::electrical::{self, FedColumns};
 use super::verdict::{CheckResult, Samples};
-use crate::trajectory::State;
+use sortie_trajectory::State;
 
 /// Buffers one check after another reuses: the sampled states, the chain's columns, the
 /// electrical trace and the thrust ceiling. A default workspace is empty (the first check

@@ -6,8 +6,8 @@
 use std::path::{Path, PathBuf};
 
 use approx::assert_relative_eq;
+use sortie_dynamics::flatness::GRAVITY_M_S2;
 use sortie_planner::check::{evaluate, evaluate_with, CheckOptions};
-use sortie_planner::flatness::GRAVITY_M_S2;
 use sortie_planner::mission::Mission;
 use sortie_planner::vehicle::FlightVehicle;
 
@@ -151,7 +151,7 @@ fn tilt_is_bounded_by_the_acceleration_without_drag() {
     let v = vehicle("quad-4s2p.toml");
     // No drag: tan θ = a/g with a = |a| of the trajectory at every sample.
     let mut v = v;
-    v.airframe.drag = sortie_planner::flatness::DragModel::None;
+    v.airframe.drag = sortie_dynamics::flatness::DragModel::None;
     let dir = tempfile::tempdir().unwrap();
     let body = "waypoints = [[0.0, 0.0, 10.0], [50.0, 0.0, 10.0], [50.0, 30.0, 12.0]]\n";
     let r = evaluate(&mission(dir.path(), body), &v).unwrap();

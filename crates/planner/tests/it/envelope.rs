@@ -9,8 +9,8 @@ use std::path::PathBuf;
 use sortie_planner::check::{evaluate_states, CheckOptions};
 use sortie_planner::envelope::{evaluate, EnvelopeOptions, ENVELOPE_DT_S, LAP_S};
 use sortie_planner::mission::{BatteryChoice, Mission};
-use sortie_planner::trajectory::State;
 use sortie_planner::vehicle::FlightVehicle;
+use sortie_trajectory::State;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")

@@ -7,15 +7,15 @@
 use std::path::PathBuf;
 use std::sync::Mutex;
 
-use sortie_planner::check::evaluate;
-use sortie_planner::mission::Mission;
-use sortie_planner::rotor::{
+use sortie_dynamics::rotor::{
     glauert_induced_velocity_warm_mps, glauert_induced_velocity_x4, InflowThrust, RotorKernel,
     RotorModel,
 };
-use sortie_planner::simd::{avx, force_portable_path_for_tests};
-use sortie_planner::trajectory::{allocate_times, min_snap, State};
+use sortie_planner::check::evaluate;
+use sortie_planner::mission::Mission;
 use sortie_planner::vehicle::FlightVehicle;
+use sortie_simd::{avx, force_portable_path_for_tests};
+use sortie_trajectory::{allocate_times, min_snap, State};
 
 /// Serialises this module's tests: one of them forcing the portable build must not be
 /// switched back by another half-way (results would still agree, but a run could then

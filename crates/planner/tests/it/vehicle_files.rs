@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use sortie_planner::mixer::AeroMoment;
+use sortie_dynamics::mixer::AeroMoment;
 use sortie_planner::vehicle::{FlightVehicle, LoadError, Vehicle};
 
 fn vehicles() -> PathBuf {

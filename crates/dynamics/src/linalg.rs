@@ -1,0 +1,151 @@
+//! Small dense linear algebra on faer, shared by the mixer (its 4×4 allocation inverse)
+//! and the least-squares fits of `validate::rotor_speeds` and of the NeuroBEM study examples
+//! ([`lstsq`] is public for them).
+//!
+//! Every entry refuses an ill-conditioned problem (`None`) rather than return a
+//! solution dominated by round-off: the ratio of the smallest to the largest singular
+//! value of the (column-scaled) matrix must exceed a stated bound.
+
+use faer::linalg::solvers::DenseSolveCore;
+use faer::prelude::*;
+
+/// Smallest accepted σ_min/σ_max of a square matrix that is inverted or solved.
+const RCOND_SQUARE: f64 = 1e-12;
+/// Smallest accepted σ_min/σ_max of a column-scaled least-squares design matrix.
+const RCOND_LSTSQ: f64 = 1e-8;
+
+/// σ_min/σ_max of `m` (0 when `m` is zero or the SVD fails).
+fn rcond(m: MatRef<'_, f64>) -> f64 {
+    match m.singular_values() {
+        Ok(s) => {
+            let max = s.iter().copied().fold(0.0_f64, f64::max);
+            let min = s.iter().copied().fold(f64::INFINITY, f64::min);
+            if max > 0.0 && max.is_finite() {
+                min / max
+            } else {
+                0.0
+            }
+        }
+        Err(_) => 0.0,
+    }
+}
+
+/// The inverse of the `N × N` matrix `a` (LU with partial pivoting); `None` if `a` is
+/// not finite or numerically singular (σ_min/σ_max ≤ 1e-12).
+pub fn inverse<const N: usize>(a: &[[f64; N]; N]) -> Option<[[f64; N]; N]> {
+    if a.iter().flatten().any(|x| !x.is_finite()) {
+        return None;
+    }
+    let m = Mat::from_fn(N, N, |i, j| a[i][j]);
+    if rcond(m.as_ref()) <= RCOND_SQUARE {
+        return None;
+    }
+    let inv = m.partial_piv_lu().inverse();
+    let out: [[f64; N]; N] = std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)]));
+    out.iter().flatten().all(|x| x.is_finite()).then_some(out)
+}
+
+/// Solves the symmetric positive semi-definite system `a x = b` (normal equations of a
+/// small fit) after symmetric diagonal scaling; `None` if a diagonal entry is not
+/// positive or the scaled matrix is numerically singular (σ_min/σ_max ≤ 1e-12).
+pub fn solve_normal<const N: usize>(a: [[f64; N]; N], b: [f64; N]) -> Option<[f64; N]> {
+    let s: [f64; N] = std::array::from_fn(|i| a[i][i].abs().sqrt());
+    if s.iter().any(|x| !(x.is_finite() && *x > 0.0)) || b.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    let m = Mat::from_fn(N, N, |i, j| a[i][j] / (s[i] * s[j]));
+    if rcond(m.as_ref()) <= RCOND_SQUARE {
+        return None;
+    }
+    let r = Col::from_fn(N, |i| b[i] / s[i]);
+    let y = m.partial_piv_lu().solve(&r);
+    let x: [f64; N] = std::array::from_fn(|i| y[i] / s[i]);
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// Least squares `y ≈ X β` over `rows` of `(x, y)` by column-pivoted QR of the
+/// column-scaled design matrix (not the normal equations, which square its condition
+/// number). Returns β and the coefficient of determination R² about the mean of y;
+/// `None` with no more rows than columns, a zero or non-finite column, or a design
+/// matrix whose scaled σ_min/σ_max ≤ 1e-8.
+pub fn lstsq(rows: &[(Vec<f64>, f64)]) -> Option<(Vec<f64>, f64)> {
+    let p = rows.first()?.0.len();
+    let n = rows.len();
+    if n <= p || rows.iter().any(|(x, y)| x.len() != p || !y.is_finite()) {
+        return None;
+    }
+    let mut scale = vec![0.0_f64; p];
+    for (x, _) in rows {
+        for (s, v) in scale.iter_mut().zip(x) {
+            *s = s.max(v.abs());
+        }
+    }
+    if scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+        return None;
+    }
+    let x = Mat::from_fn(n, p, |i, j| rows[i].0[j] / scale[j]);
+    if rcond(x.as_ref()) <= RCOND_LSTSQ {
+        return None;
+    }
+    let y = Col::from_fn(n, |i| rows[i].1);
+    let b = x.col_piv_qr().solve_lstsq(&y);
+    let sol: Vec<f64> = (0..p).map(|j| b[j] / scale[j]).collect();
+    let my = rows.iter().map(|r| r.1).sum::<f64>() / n as f64;
+    let (mut sse, mut sst) = (0.0, 0.0);
+    for (xr, yr) in rows {
+        let pr: f64 = xr.iter().zip(&sol).map(|(a, b)| a * b).sum();
+        sse += (yr - pr) * (yr - pr);
+        sst += (yr - my) * (yr - my);
+    }
+    let r2 = if sst > 0.0 { 1.0 - sse / sst } else { 0.0 };
+    sol.iter().all(|v| v.is_finite()).then_some((sol, r2))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn inverse_of_a_known_matrix() {
+        // [[2, 1], [1, 1]]⁻¹ = [[1, −1], [−1, 2]].
+        let inv = inverse(&[[2.0, 1.0], [1.0, 1.0]]).unwrap();
+        let want = [[1.0, -1.0], [-1.0, 2.0]];
+        for i in 0..2 {
+            for j in 0..2 {
+                assert!((inv[i][j] - want[i][j]).abs() < 1e-14);
+            }
+        }
+        assert!(inverse(&[[1.0, 2.0], [2.0, 4.0]]).is_none());
+        assert!(inverse(&[[f64::NAN, 0.0], [0.0, 1.0]]).is_none());
+    }
+
+    #[test]
+    fn normal_equations_of_a_line() {
+        // Points on y = 3 + 2x at x = 0..4: XᵀX = [[5, 10], [10, 30]], Xᵀy = [35, 90].
+        let x = solve_normal([[5.0, 10.0], [10.0, 30.0]], [35.0, 90.0]).unwrap();
+        assert!((x[0] - 3.0).abs() < 1e-12 && (x[1] - 2.0).abs() < 1e-12);
+        assert!(solve_normal([[1.0, 1.0], [1.0, 1.0]], [1.0, 1.0]).is_none());
+    }
+
+    #[test]
+    fn lstsq_recovers_a_plane_and_refuses_collinear_columns() {
+        // y = 1.5 a − 0.25 b + 4 with a small deterministic residual of zero mean.
+        let rows: Vec<(Vec<f64>, f64)> = (0..50)
+            .map(|k| {
+                let (a, b) = ((k % 7) as f64, (k / 7) as f64 * 1e3);
+                let e = if k % 2 == 0 { 1e-3 } else { -1e-3 };
+                (vec![a, b, 1.0], 1.5 * a - 0.25 * b + 4.0 + e)
+            })
+            .collect();
+        let (b, r2) = lstsq(&rows).unwrap();
+        assert!((b[0] - 1.5).abs() < 1e-3, "{b:?}");
+        assert!((b[1] + 0.25).abs() < 1e-6, "{b:?}");
+        assert!((b[2] - 4.0).abs() < 1e-2, "{b:?}");
+        assert!(r2 > 0.999_999 && r2 <= 1.0);
+        let collinear: Vec<(Vec<f64>, f64)> = (0..10)
+            .map(|k| (vec![k as f64, 2.0 * k as f64], k as f64))
+            .collect();
+        assert!(lstsq(&collinear).is_none());
+        assert!(lstsq(&rows[..2]).is_none());
+    }
+}

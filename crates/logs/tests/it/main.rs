@@ -1,0 +1,5 @@
+//! Integration tests of `sortie-logs` through its public API, in one test binary.
+
+mod data_apc;
+mod data_neurobem;
+mod m100_reader;

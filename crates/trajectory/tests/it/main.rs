@@ -1,0 +1,3 @@
+//! Integration tests of `sortie-trajectory` through its public API, in one test binary.
+
+mod trajectory;

@@ -1,0 +1,14 @@
+//! Validation of the planner's physics against measured flights.
+//!
+//! - [`rotor_speeds`]: the flatness → mixer → rotor chain fed with the logged state of the
+//!   NeuroBEM flights (Bauersfeld et al., RSS 2021) and compared with the measured rotor
+//!   speeds; fitting of the rotor/airframe coefficients on a training split with
+//!   held-out errors.
+//! - [`sortie_planner::speed_residual`]: a learned rotor-speed residual (an MLP ensemble fitted
+//!   outside the project) added to that chain's predicted speeds by `sortie validate`;
+//!   a vehicle file names it, so it lives beside the vehicle, not here.
+#![warn(missing_docs)]
+
+pub mod m100_replay;
+pub mod replay;
+pub mod rotor_speeds;
