@@ -11,7 +11,7 @@ How to run (nothing here touches the repository or the data folder):
 
     python3 -m venv /tmp/nbvenv && /tmp/nbvenv/bin/pip install numpy scikit-learn
     export SORTIE_DATA_DIR=/work/shared/data
-    cargo run --release -p sortie-planner --example neurobem_export -- /tmp/nb/rows.csv
+    cargo run --release -p sortie-validate --features research --example neurobem_export -- /tmp/nb/rows.csv
     nice /tmp/nbvenv/bin/python studies/neurobem_nonlinear.py /tmp/nb/rows.csv [STAGE...]
 
 STAGE is any of `heldout`, `loso` (both: tune, fit, score; ~15 min on two loaded cores),

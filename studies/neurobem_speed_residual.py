@@ -16,7 +16,7 @@ Run (numpy and scikit-learn are not project dependencies; use a throw-away venv)
 
     python3 -m venv /tmp/nbvenv && /tmp/nbvenv/bin/pip install numpy==2.4.6 scikit-learn==1.9.1
     export SORTIE_DATA_DIR=/path/to/shared/data
-    cargo run --release -p sortie-planner --example neurobem_export -- /tmp/nb/rows.csv
+    cargo run --release -p sortie-validate --features research --example neurobem_export -- /tmp/nb/rows.csv
     /tmp/nbvenv/bin/python studies/neurobem_speed_residual.py /tmp/nb/rows.csv \
         missions/vehicles/neurobem-quad.speed-residual.json
     /tmp/nbvenv/bin/python studies/neurobem_speed_residual.py --loso /tmp/nb/rows.csv

@@ -1,5 +1,5 @@
 //! The APC reader on every real `PER3_*.dat` of `$SORTIE_DATA_DIR/apc_propellers/` (the
-//! two tables the vehicles use are shipped and tested in `crates/planner/tests/it/data_apc.rs`).
+//! two tables the vehicles use are shipped and tested in `crates/logs/tests/it/data_apc.rs`).
 
 use std::path::{Path, PathBuf};
 

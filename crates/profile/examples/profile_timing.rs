@@ -1,6 +1,6 @@
 //! Times one time-optimal SOCP on 500 grid points (issue #6 budget: < 25 ms).
 //!
-//! `cargo run -p sortie-planner --release --features research --example profile_timing`
+//! `cargo run -p sortie-profile --release --features research --example profile_timing`
 
 use sortie_dynamics::flatness::GRAVITY_M_S2;
 use sortie_profile::{time_optimal_with, EvaluationPoints, KinematicSocp, ProfileParams};

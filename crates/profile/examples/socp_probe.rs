@@ -1,7 +1,7 @@
 //! One time-optimal SOCP on the benchmark's 500-point path, for profiling
 //! (`valgrind --tool=callgrind`): prints the problem size, IPM iterations and time.
 //!
-//! `cargo run -p sortie-planner --release --features research --example socp_probe [N] [REPS]`
+//! `cargo run -p sortie-profile --release --features research --example socp_probe [N] [REPS]`
 //! (`SOCP_TOL`, `SOCP_EQUILIBRATE`: solver tolerance and equilibration passes;
 //! `PROFILE_VERBOSE`: Clarabel's log and timers)
 

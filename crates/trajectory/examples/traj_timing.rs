@@ -1,5 +1,5 @@
 //! Quick timing of minimum-snap generation (no criterion):
-//! `cargo run -p sortie-planner --release --features research --example traj_timing`.
+//! `cargo run -p sortie-trajectory --release --features research --example traj_timing`.
 
 use sortie_trajectory::{allocate_times, fit_to_limits, min_snap, FitOptions, PathGrid};
 use std::hint::black_box;

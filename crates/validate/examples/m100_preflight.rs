@@ -1,7 +1,7 @@
 //! Prints the route read off one Matrice 100 log and its pre-flight prediction.
 //!
 //! ```text
-//! cargo run --release -p sortie-planner --features research --example m100_preflight -- FLIGHT.csv[.gz]
+//! cargo run --release -p sortie-validate --features research --example m100_preflight -- FLIGHT.csv[.gz]
 //! ```
 
 use sortie_logs::data_dir;

@@ -2,8 +2,8 @@
 //! with the median and 90th percentile of |charge error|.
 //!
 //! ```text
-//! cargo run --release -p sortie-planner --features research --example m100_replay            # 21 plain CSVs
-//! cargo run --release -p sortie-planner --features research --example m100_replay -- --all   # every cruise flight (gz)
+//! cargo run --release -p sortie-validate --features research --example m100_replay            # 21 plain CSVs
+//! cargo run --release -p sortie-validate --features research --example m100_replay -- --all   # every cruise flight (gz)
 //! ```
 //! Options: `--no-wind` (air-relative velocity = ground velocity), `--payload KG`.
 

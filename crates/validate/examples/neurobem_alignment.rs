@@ -1,7 +1,7 @@
 //! What limits the NeuroBEM rotor-speed accuracy: time alignment of the measured rotor
 //! speeds against the logged accelerations, and smoothing of the logged accelerations.
 //!
-//! `cargo run --release -p sortie-planner --features research --example neurobem_alignment`
+//! `cargo run --release -p sortie-validate --features research --example neurobem_alignment`
 //!
 //! Uses the vehicle file `missions/vehicles/neurobem-quad.toml` as is and prints, per
 //! segment, the held-out-half `rotor_speed_rmse_rel` for lags of the measured speeds and

@@ -1,7 +1,7 @@
 //! Per-row export of the six stored NeuroBEM segments for the nonlinear-residual study
 //! (`studies/neurobem_nonlinear.py`, issue 4's rotor-speed bar).
 //!
-//! `cargo run --release -p sortie-planner --features research --example neurobem_export -- /tmp/nb/rows.csv`
+//! `cargo run --release -p sortie-validate --features research --example neurobem_export -- /tmp/nb/rows.csv`
 //! (or `NB_EXPORT=/tmp/nb/rows.csv`). Never point it into the repository or the data
 //! folder; the file is written to a temporary sibling and renamed into place.
 //!

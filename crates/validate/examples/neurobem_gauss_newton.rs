@@ -1,6 +1,6 @@
 //! Study: the NeuroBEM fit refined by Gauss–Newton on the rotor-speed residual.
 //!
-//! `cargo run --release -p sortie-planner --features research --example neurobem_gauss_newton [ITER]`
+//! `cargo run --release -p sortie-validate --features research --example neurobem_gauss_newton [ITER]`
 
 use std::path::{Path, PathBuf};
 

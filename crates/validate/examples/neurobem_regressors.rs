@@ -1,6 +1,6 @@
 //! Which physically-motivated regressors explain the NeuroBEM rotor-speed residual?
 //!
-//! `cargo run --release -p sortie-planner --features research --example neurobem_regressors`
+//! `cargo run --release -p sortie-validate --features research --example neurobem_regressors`
 //!
 //! Starts from the vehicle file's thrust law and geometry *without* its aerodynamic
 //! moment and, for sets of regressors, fits on the first half of every segment (pooled)

@@ -1,7 +1,7 @@
 //! Study of the NeuroBEM rotor-speed residual left by the vehicle file (issue 4): rotor–rotor
 //! wake interaction along the diagonals, and history (filtered) features.
 //!
-//! `cargo run --release -p sortie-planner --features research --example neurobem_wake`
+//! `cargo run --release -p sortie-validate --features research --example neurobem_wake`
 //!
 //! Starts from the vehicle file's predictions as they are (`validate_log` with
 //! `missions/vehicles/neurobem-quad.toml`: thrust law, geometry, the whole aerodynamic

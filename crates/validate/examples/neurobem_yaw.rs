@@ -1,6 +1,6 @@
 //! Study of the NeuroBEM yaw and collective error modes (issue 4, items 2–4).
 //!
-//! `cargo run --release -p sortie-planner --features research --example neurobem_yaw`
+//! `cargo run --release -p sortie-validate --features research --example neurobem_yaw`
 //!
 //! Starts from the vehicle file (thrust law, geometry, roll and pitch moments kept) and
 //! refits only the yaw row on the first half of every segment, pooled, for three yaw

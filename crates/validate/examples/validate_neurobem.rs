@@ -1,6 +1,6 @@
 //! Flatness + mixer + rotor model against the six stored NeuroBEM segments.
 //!
-//! `cargo run --release -p sortie-planner --features research --example validate_neurobem`
+//! `cargo run --release -p sortie-validate --features research --example validate_neurobem`
 //!
 //! Prints: the frame-convention check, regression evidence for the geometry, the
 //! APC-calibrated model (no fit) per segment, the fit on the first half of every segment
