@@ -120,9 +120,6 @@ impl KinematicSocp {
         let b0 = p.add_vars(np);
         let c0 = p.add_vars(np);
         let d0 = p.add_vars(ni);
-        let m = params.mass_kg;
-        let dd = params.drag_kg_per_m;
-        let mg = m * GRAVITY_M_S2;
 
         // Boundary conditions (the dynamics b_{k+1} − b_k = 2Δs_k a_k are substituted).
         p.add_eq(
@@ -188,65 +185,7 @@ impl KinematicSocp {
                 RowTag::at(ConstraintKind::TimeEpigraph, k),
             );
         }
-        // Point-wise limits (see `EvaluationPoints`). A limit implied by the others on
-        // every point is left out (exact: the feasible set does not change).
-        let global = ImpliedLimits::of(params);
-        let b_bound = implied_b_bound(path, params, &dsv);
-        for (k, &b_max) in b_bound.iter().enumerate() {
-            let rp = path.tangent[k];
-            let rpp = path.curvature_per_m[k];
-            let implied = global.or_at_point(params, rp, rpp, b_max);
-            let tan_tilt = params.tilt_max_rad.map(f64::tan).filter(|_| !implied.tilt);
-            let thrust_max = params.thrust_max_n.filter(|_| !implied.thrust);
-            let intervals = match params.evaluation {
-                EvaluationPoints::IntervalEnds => [k.checked_sub(1), (k < ni).then_some(k)],
-                EvaluationPoints::IntervalStarts => [Some(k.min(ni - 1)), None],
-            };
-            for j in intervals.into_iter().flatten() {
-                // ca·a_j + cb·b_k with a_j = (b_{j+1} − b_j)/(2Δs_j) substituted.
-                let ab = |ca: f64, cb: f64| -> [(usize, f64); 2] {
-                    let w = ca / (2.0 * dsv[j]);
-                    if k == j {
-                        [(b0 + j, cb - w), (b0 + j + 1, w)]
-                    } else {
-                        [(b0 + j, -w), (b0 + j + 1, w + cb)]
-                    }
-                };
-                if let Some(amax) = params.a_max_mps2 {
-                    // ‖r′a + r″b‖² = (ρa + αb)² + κ²b² with ρ = ‖r′‖, u = r′/ρ,
-                    // α = u·r″, κ = ‖r″ − αu‖: a 3-dim cone instead of a 4-dim one.
-                    let (rho, alpha, kappa) = tangential_normal(rp, rpp);
-                    let along = ab(rho, alpha);
-                    let normal = ab(0.0, kappa);
-                    p.add_soc(
-                        &[(&[], amax), (&along, 0.0), (&normal, 0.0)],
-                        RowTag::at(ConstraintKind::Acceleration, k),
-                    );
-                }
-                // Thrust vector t = m r′ a + (m r″ + D r′) b + m g e_z.
-                let tx = ab(m * rp[0], m * rpp[0] + dd * rp[0]);
-                let ty = ab(m * rp[1], m * rpp[1] + dd * rp[1]);
-                let tz = ab(m * rp[2], m * rpp[2] + dd * rp[2]);
-                match tan_tilt {
-                    Some(tt) => {
-                        let tzs = [(tz[0].0, tt * tz[0].1), (tz[1].0, tt * tz[1].1)];
-                        p.add_soc(
-                            &[(&tzs, tt * mg), (&tx, 0.0), (&ty, 0.0)],
-                            RowTag::at(ConstraintKind::Tilt, k),
-                        );
-                    }
-                    // Upward thrust is implied by an implied tilt limit.
-                    None if implied.tilt => {}
-                    None => p.add_nonneg((&tz, mg), RowTag::at(ConstraintKind::ThrustUpward, k)),
-                }
-                if let Some(tmax) = thrust_max {
-                    p.add_soc(
-                        &[(&[], tmax), (&tx, 0.0), (&ty, 0.0), (&tz, mg)],
-                        RowTag::at(ConstraintKind::Thrust, k),
-                    );
-                }
-            }
-        }
+        add_point_limits(&mut p, path, params, &dsv, b0);
         Ok(Self {
             problem: p,
             n_points: np,
@@ -323,6 +262,81 @@ impl KinematicSocp {
         }
         let prof = SpeedProfile::from_b(&self.s_m, &b)?;
         Ok((prof, sol))
+    }
+}
+
+/// The point-wise limits of the kinematic SOCP (acceleration, tilt or upward thrust,
+/// thrust; see `EvaluationPoints`), in the order the rows are tagged. A limit implied by
+/// the others on every point is left out (exact: the feasible set does not change).
+fn add_point_limits(
+    p: &mut SocpProblem,
+    path: &PathGrid,
+    params: &ProfileParams,
+    dsv: &[f64],
+    b0: usize,
+) {
+    // Point-wise limits (see `EvaluationPoints`). A limit implied by the others on
+    // every point is left out (exact: the feasible set does not change).
+    let ni = dsv.len();
+    let m = params.mass_kg;
+    let dd = params.drag_kg_per_m;
+    let mg = m * GRAVITY_M_S2;
+    let global = ImpliedLimits::of(params);
+    let b_bound = implied_b_bound(path, params, dsv);
+    for (k, &b_max) in b_bound.iter().enumerate() {
+        let rp = path.tangent[k];
+        let rpp = path.curvature_per_m[k];
+        let implied = global.or_at_point(params, rp, rpp, b_max);
+        let tan_tilt = params.tilt_max_rad.map(f64::tan).filter(|_| !implied.tilt);
+        let thrust_max = params.thrust_max_n.filter(|_| !implied.thrust);
+        let intervals = match params.evaluation {
+            EvaluationPoints::IntervalEnds => [k.checked_sub(1), (k < ni).then_some(k)],
+            EvaluationPoints::IntervalStarts => [Some(k.min(ni - 1)), None],
+        };
+        for j in intervals.into_iter().flatten() {
+            // ca·a_j + cb·b_k with a_j = (b_{j+1} − b_j)/(2Δs_j) substituted.
+            let ab = |ca: f64, cb: f64| -> [(usize, f64); 2] {
+                let w = ca / (2.0 * dsv[j]);
+                if k == j {
+                    [(b0 + j, cb - w), (b0 + j + 1, w)]
+                } else {
+                    [(b0 + j, -w), (b0 + j + 1, w + cb)]
+                }
+            };
+            if let Some(amax) = params.a_max_mps2 {
+                // ‖r′a + r″b‖² = (ρa + αb)² + κ²b² with ρ = ‖r′‖, u = r′/ρ,
+                // α = u·r″, κ = ‖r″ − αu‖: a 3-dim cone instead of a 4-dim one.
+                let (rho, alpha, kappa) = tangential_normal(rp, rpp);
+                let along = ab(rho, alpha);
+                let normal = ab(0.0, kappa);
+                p.add_soc(
+                    &[(&[], amax), (&along, 0.0), (&normal, 0.0)],
+                    RowTag::at(ConstraintKind::Acceleration, k),
+                );
+            }
+            // Thrust vector t = m r′ a + (m r″ + D r′) b + m g e_z.
+            let tx = ab(m * rp[0], m * rpp[0] + dd * rp[0]);
+            let ty = ab(m * rp[1], m * rpp[1] + dd * rp[1]);
+            let tz = ab(m * rp[2], m * rpp[2] + dd * rp[2]);
+            match tan_tilt {
+                Some(tt) => {
+                    let tzs = [(tz[0].0, tt * tz[0].1), (tz[1].0, tt * tz[1].1)];
+                    p.add_soc(
+                        &[(&tzs, tt * mg), (&tx, 0.0), (&ty, 0.0)],
+                        RowTag::at(ConstraintKind::Tilt, k),
+                    );
+                }
+                // Upward thrust is implied by an implied tilt limit.
+                None if implied.tilt => {}
+                None => p.add_nonneg((&tz, mg), RowTag::at(ConstraintKind::ThrustUpward, k)),
+            }
+            if let Some(tmax) = thrust_max {
+                p.add_soc(
+                    &[(&[], tmax), (&tx, 0.0), (&ty, 0.0), (&tz, mg)],
+                    RowTag::at(ConstraintKind::Thrust, k),
+                );
+            }
+        }
     }
 }
 

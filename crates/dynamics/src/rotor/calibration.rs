@@ -159,34 +159,7 @@ impl RotorModel {
             rows3.push([profile_regressor(omega) / p.power_w, l * a, l * l * a]);
             rhs3.push(1.0 - kappa0 * a);
         }
-        // Lawson's iteratively reweighted least squares → minimax relative error.
-        let mut weights = vec![1.0 / used.len() as f64; used.len()];
-        let mut sol3 = [0.0; 3];
-        for _ in 0..LAWSON_ITERATIONS {
-            let wrows: Vec<[f64; 3]> = rows3
-                .iter()
-                .zip(&weights)
-                .map(|(r, w)| r.map(|x| x * w.sqrt()))
-                .collect();
-            let wrhs: Vec<f64> = rhs3
-                .iter()
-                .zip(&weights)
-                .map(|(y, w)| y * w.sqrt())
-                .collect();
-            sol3 =
-                least_squares::<3>(&wrows, &wrhs).ok_or_else(|| RotorError::CalibrationFailed {
-                    reason: "singular (sigma_cd0, kappa1, kappa2) system".into(),
-                })?;
-            let mut total = 0.0;
-            for ((r, y), w) in rows3.iter().zip(&rhs3).zip(weights.iter_mut()) {
-                let e = (r[0] * sol3[0] + r[1] * sol3[1] + r[2] * sol3[2] - y).abs();
-                *w *= e.max(1e-12);
-                total += *w;
-            }
-            for w in weights.iter_mut() {
-                *w /= total;
-            }
-        }
+        let sol3 = lawson_minimax(&rows3, &rhs3)?;
         let model = RotorModel {
             diameter_m,
             thrust_coefficient: c_t,
@@ -205,35 +178,81 @@ impl RotorModel {
                 reason: format!("fitted model is not physical: {e}"),
             })?;
 
-        let mut per_point = Vec::with_capacity(used.len());
-        for p in &used {
-            let op = model.evaluate(p.thrust_n, 0.0, 0.0, rho_kg_m3)?;
-            per_point.push(PointError {
-                rpm: p.rpm,
-                thrust_n: p.thrust_n,
-                power_w: p.power_w,
-                model_rpm: op.rpm,
-                model_power_w: op.power_w,
-                rel_power_err: op.power_w / p.power_w - 1.0,
-            });
-        }
-        let errs: Vec<f64> = per_point.iter().map(|e| e.rel_power_err).collect();
-        let report = CalibrationReport {
-            thrust_range_n,
-            n_points: used.len(),
-            thrust_coefficient: c_t,
-            kappa0,
-            kappa1: model.kappa1,
-            kappa2: model.kappa2,
-            kappa_ref_thrust_n: t_ref,
-            sigma_cd0: model.sigma_cd0,
-            max_abs_rel_power_err: errs.iter().fold(0.0_f64, |m, e| m.max(e.abs())),
-            rms_rel_power_err: rms(&errs),
-            per_point,
-            momentum_only,
-        };
+        let report = calibration_report(&model, &used, rho_kg_m3, thrust_range_n, momentum_only)?;
         Ok((model, report))
     }
+}
+
+/// Lawson's iteratively reweighted least squares: the (σC_d0, κ₁, κ₂) that minimize the
+/// maximum relative error of `rows3 · x = rhs3` ([`LAWSON_ITERATIONS`] reweightings, each
+/// a closed-form 3×3 solve).
+fn lawson_minimax(rows3: &[[f64; 3]], rhs3: &[f64]) -> Result<[f64; 3], RotorError> {
+    let n = rows3.len();
+    let mut weights = vec![1.0 / n as f64; n];
+    let mut sol3 = [0.0; 3];
+    for _ in 0..LAWSON_ITERATIONS {
+        let wrows: Vec<[f64; 3]> = rows3
+            .iter()
+            .zip(&weights)
+            .map(|(r, w)| r.map(|x| x * w.sqrt()))
+            .collect();
+        let wrhs: Vec<f64> = rhs3
+            .iter()
+            .zip(&weights)
+            .map(|(y, w)| y * w.sqrt())
+            .collect();
+        sol3 = least_squares::<3>(&wrows, &wrhs).ok_or_else(|| RotorError::CalibrationFailed {
+            reason: "singular (sigma_cd0, kappa1, kappa2) system".into(),
+        })?;
+        let mut total = 0.0;
+        for ((r, y), w) in rows3.iter().zip(rhs3).zip(weights.iter_mut()) {
+            let e = (r[0] * sol3[0] + r[1] * sol3[1] + r[2] * sol3[2] - y).abs();
+            *w *= e.max(1e-12);
+            total += *w;
+        }
+        for w in weights.iter_mut() {
+            *w /= total;
+        }
+    }
+    Ok(sol3)
+}
+
+/// The errors of the calibrated `model` at each used point, and the fitted coefficients.
+fn calibration_report(
+    model: &RotorModel,
+    used: &[StaticPoint],
+    rho_kg_m3: f64,
+    thrust_range_n: [f64; 2],
+    momentum_only: TwoParameterFit,
+) -> Result<CalibrationReport, RotorError> {
+    let mut per_point = Vec::with_capacity(used.len());
+    for p in used {
+        let op = model.evaluate(p.thrust_n, 0.0, 0.0, rho_kg_m3)?;
+        per_point.push(PointError {
+            rpm: p.rpm,
+            thrust_n: p.thrust_n,
+            power_w: p.power_w,
+            model_rpm: op.rpm,
+            model_power_w: op.power_w,
+            rel_power_err: op.power_w / p.power_w - 1.0,
+        });
+    }
+    let errs: Vec<f64> = per_point.iter().map(|e| e.rel_power_err).collect();
+    let report = CalibrationReport {
+        thrust_range_n,
+        n_points: used.len(),
+        thrust_coefficient: model.thrust_coefficient,
+        kappa0: model.kappa0,
+        kappa1: model.kappa1,
+        kappa2: model.kappa2,
+        kappa_ref_thrust_n: model.kappa_ref_thrust_n,
+        sigma_cd0: model.sigma_cd0,
+        max_abs_rel_power_err: errs.iter().fold(0.0_f64, |m, e| m.max(e.abs())),
+        rms_rel_power_err: rms(&errs),
+        per_point,
+        momentum_only,
+    };
+    Ok(report)
 }
 
 /// The plain two-parameter momentum-theory fit (constant κ) of [`RotorModel::calibrate`].
