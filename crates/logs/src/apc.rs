@@ -456,6 +456,182 @@ struct RawBlock {
     rows: Vec<RawRow>,
 }
 
+/// The table from the blocks as read: the title's diameter and pitch, the layout, the
+/// fitted coefficient scales, SI rows; static thrust must increase with rpm.
+fn assemble(
+    file: &Path,
+    title_line: usize,
+    title: String,
+    blocks: &[RawBlock],
+    skipped: Vec<SkippedRow>,
+    ncols: Option<usize>,
+) -> Result<PropTable, DataError> {
+    let (diameter_in, pitch_in) = parse_title(&title).ok_or_else(|| {
+        DataError::at(
+            file,
+            title_line,
+            format!(
+                "expected a title like `5x3.7E-3` (diameter x pitch in inches), found `{title}`"
+            ),
+        )
+    })?;
+    let ncols = ncols.unwrap_or(8);
+    let format = if ncols == 8 {
+        ApcFormat::Legacy2015
+    } else {
+        ApcFormat::V2020
+    };
+
+    let (ct_scale, cp_scale, scales_fitted) = fit_scales(blocks, diameter_in * IN_TO_M);
+    let mut out_blocks = Vec::with_capacity(blocks.len());
+    for b in blocks {
+        let rows = b
+            .rows
+            .iter()
+            .map(|r| build_row(r, b.rpm, ct_scale, cp_scale))
+            .collect();
+        out_blocks.push(RpmBlock {
+            rpm: b.rpm,
+            line: b.line,
+            rows,
+        });
+    }
+    // Static thrust must increase with rpm, so that thrust can be an interpolation variable.
+    for w in out_blocks.windows(2) {
+        let (a, b) = (&w[0].rows[0], &w[1].rows[0]);
+        if b.thrust_n <= a.thrust_n {
+            return Err(DataError::at(
+                file,
+                b.line,
+                format!(
+                    "static thrust not increasing with rpm: {} N at {} rpm follows {} N \
+                     at {} rpm",
+                    b.thrust_n, w[1].rpm, a.thrust_n, w[0].rpm
+                ),
+            ));
+        }
+    }
+    Ok(PropTable {
+        source: file.to_path_buf(),
+        name: title,
+        diameter_in,
+        pitch_in,
+        format,
+        blocks: out_blocks,
+        skipped_rows: skipped,
+        ct_scale,
+        cp_scale,
+        scales_fitted,
+    })
+}
+
+/// The column count of a block's header line `s` (line `ln`): 8 (2015 layout), 14 or 15
+/// (v2020), the same in every block (`prev`).
+fn header_columns(
+    s: &str,
+    ln: usize,
+    prev: Option<usize>,
+    file: &Path,
+) -> Result<usize, DataError> {
+    if !is_header(s) {
+        return Err(DataError::at(
+            file,
+            ln,
+            format!(
+                "expected the column header line `V J Pe Ct Cp PWR ...` after `PROP RPM =`, \
+                 found `{s}`"
+            ),
+        ));
+    }
+    let n = s.split_whitespace().count();
+    if !matches!(n, 8 | 14 | 15) {
+        return Err(DataError::at(
+            file,
+            ln,
+            format!("expected a header of 8, 14 or 15 columns, found {n}"),
+        ));
+    }
+    if let Some(prev) = prev {
+        if prev != n {
+            return Err(DataError::at(
+                file,
+                ln,
+                format!("header has {n} columns, earlier blocks have {prev}"),
+            ));
+        }
+    }
+    Ok(n)
+}
+
+/// The numbers of data row `s` (line `ln`), which must have `want` columns.
+fn data_row(s: &str, ln: usize, want: usize, file: &Path) -> Result<RawRow, DataError> {
+    let mut f = [Num { v: 0.0, hw: 0.0 }; 15];
+    let mut n = 0;
+    for tok in s.split_whitespace() {
+        if n < 15 {
+            f[n] = match parse_num(tok) {
+                Some(x) => x,
+                None if n < want => {
+                    return Err(DataError::at(
+                        file,
+                        ln,
+                        format!(
+                            "column {} (`{}`): expected a number, found `{tok}`",
+                            n + 1,
+                            COLUMNS[n]
+                        ),
+                    ))
+                }
+                None => Num { v: 0.0, hw: 0.0 },
+            };
+        }
+        n += 1;
+    }
+    if n != want {
+        return Err(DataError::at(
+            file,
+            ln,
+            format!("expected {want} columns, found {n}"),
+        ));
+    }
+    Ok(RawRow { line: ln, n, f })
+}
+
+/// Appends `row` to the current block: the static row (V = 0) first, then increasing
+/// airspeed.
+fn push_row(block: Option<&mut RawBlock>, row: RawRow, file: &Path) -> Result<(), DataError> {
+    let ln = row.line;
+    let v = row.f[0].v;
+    let Some(b) = block else {
+        return Err(DataError::at(file, ln, "data row outside a block"));
+    };
+    match b.rows.last() {
+        None if v != 0.0 => {
+            return Err(DataError::at(
+                file,
+                ln,
+                format!(
+                    "expected the static row (V = 0) first in the block, \
+                     found V = {v}"
+                ),
+            ))
+        }
+        Some(prev) if v <= prev.f[0].v => {
+            return Err(DataError::at(
+                file,
+                ln,
+                format!(
+                    "airspeed not increasing: V = {v} mph follows {} (line {})",
+                    prev.f[0].v, prev.line
+                ),
+            ))
+        }
+        _ => {}
+    }
+    b.rows.push(row);
+    Ok(())
+}
+
 fn parse_num(tok: &str) -> Option<Num> {
     let v: f64 = tok.parse().ok()?;
     if !v.is_finite() {
@@ -593,31 +769,7 @@ impl PropTable {
             match st {
                 St::Preamble => {}
                 St::Header => {
-                    if !is_header(s) {
-                        return Err(err(
-                            ln,
-                            format!(
-                                "expected the column header line `V J Pe Ct Cp PWR ...` after \
-                                 `PROP RPM =`, found `{s}`"
-                            ),
-                        ));
-                    }
-                    let n = s.split_whitespace().count();
-                    if !matches!(n, 8 | 14 | 15) {
-                        return Err(err(
-                            ln,
-                            format!("expected a header of 8, 14 or 15 columns, found {n}"),
-                        ));
-                    }
-                    if let Some(prev) = ncols {
-                        if prev != n {
-                            return Err(err(
-                                ln,
-                                format!("header has {n} columns, earlier blocks have {prev}"),
-                            ));
-                        }
-                    }
-                    ncols = Some(n);
+                    ncols = Some(header_columns(s, ln, ncols, file)?);
                     st = St::Units;
                 }
                 St::Units => {
@@ -637,57 +789,8 @@ impl PropTable {
                         });
                         continue;
                     }
-                    let want = ncols.unwrap_or(8);
-                    let mut f = [Num { v: 0.0, hw: 0.0 }; 15];
-                    let mut n = 0;
-                    for tok in s.split_whitespace() {
-                        if n < 15 {
-                            f[n] = match parse_num(tok) {
-                                Some(x) => x,
-                                None if n < want => {
-                                    return Err(err(
-                                        ln,
-                                        format!(
-                                            "column {} (`{}`): expected a number, found `{tok}`",
-                                            n + 1,
-                                            COLUMNS[n]
-                                        ),
-                                    ))
-                                }
-                                None => Num { v: 0.0, hw: 0.0 },
-                            };
-                        }
-                        n += 1;
-                    }
-                    if n != want {
-                        return Err(err(ln, format!("expected {want} columns, found {n}")));
-                    }
-                    let Some(b) = blocks.last_mut() else {
-                        return Err(err(ln, "data row outside a block".into()));
-                    };
-                    let v = f[0].v;
-                    match b.rows.last() {
-                        None if v != 0.0 => {
-                            return Err(err(
-                                ln,
-                                format!(
-                                    "expected the static row (V = 0) first in the block, \
-                                     found V = {v}"
-                                ),
-                            ))
-                        }
-                        Some(prev) if v <= prev.f[0].v => {
-                            return Err(err(
-                                ln,
-                                format!(
-                                    "airspeed not increasing: V = {v} mph follows {} (line {})",
-                                    prev.f[0].v, prev.line
-                                ),
-                            ))
-                        }
-                        _ => {}
-                    }
-                    b.rows.push(RawRow { line: ln, n, f });
+                    let row = data_row(s, ln, ncols.unwrap_or(8), file)?;
+                    push_row(blocks.last_mut(), row, file)?;
                 }
             }
         }
@@ -707,61 +810,7 @@ impl PropTable {
                 "no `PROP RPM =` blocks found: not an APC performance file",
             ));
         }
-        let (diameter_in, pitch_in) = parse_title(&title).ok_or_else(|| {
-            err(
-                title_line,
-                format!(
-                    "expected a title like `5x3.7E-3` (diameter x pitch in inches), found `{title}`"
-                ),
-            )
-        })?;
-        let ncols = ncols.unwrap_or(8);
-        let format = if ncols == 8 {
-            ApcFormat::Legacy2015
-        } else {
-            ApcFormat::V2020
-        };
-
-        let (ct_scale, cp_scale, scales_fitted) = fit_scales(&blocks, diameter_in * IN_TO_M);
-        let mut out_blocks = Vec::with_capacity(blocks.len());
-        for b in &blocks {
-            let rows = b
-                .rows
-                .iter()
-                .map(|r| build_row(r, b.rpm, ct_scale, cp_scale))
-                .collect();
-            out_blocks.push(RpmBlock {
-                rpm: b.rpm,
-                line: b.line,
-                rows,
-            });
-        }
-        // Static thrust must increase with rpm, so that thrust can be an interpolation variable.
-        for w in out_blocks.windows(2) {
-            let (a, b) = (&w[0].rows[0], &w[1].rows[0]);
-            if b.thrust_n <= a.thrust_n {
-                return Err(err(
-                    b.line,
-                    format!(
-                        "static thrust not increasing with rpm: {} N at {} rpm follows {} N \
-                         at {} rpm",
-                        b.thrust_n, w[1].rpm, a.thrust_n, w[0].rpm
-                    ),
-                ));
-            }
-        }
-        Ok(PropTable {
-            source: file.to_path_buf(),
-            name: title,
-            diameter_in,
-            pitch_in,
-            format,
-            blocks: out_blocks,
-            skipped_rows: skipped,
-            ct_scale,
-            cp_scale,
-            scales_fitted,
-        })
+        assemble(file, title_line, title, &blocks, skipped, ncols)
     }
 
     /// Diameter, m.
