@@ -9,7 +9,7 @@ use crate::esc::Branch;
 use crate::ocv::{estrin8, horner, unit, Kernel};
 use crate::powertrain::{Powertrain, StepLoads, MAX_ROTORS};
 
-mod lanes;
+mod lockstep;
 mod observer;
 mod options;
 mod pack;
@@ -74,7 +74,7 @@ pub struct Job<'a> {
 ///
 /// Quadrotor jobs whose pack is the constant baseline, or Thévenin with a grid OCV
 /// table or a polynomial of degree ≤ 7 (the shipped vehicles), are run four at a time
-/// on each thread in lockstep SIMD lanes (see `run/lanes.rs`; AVX when the CPU has
+/// on each thread in lockstep SIMD lanes (see `run/lockstep.rs`; AVX when the CPU has
 /// it, SSE2 otherwise), which gives more vehicle-steps per second per core than one
 /// run alone. Every summary is bit-for-bit the one [`run`] gives for that job alone;
 /// other jobs (other rotor counts, other OCV forms, refused options) simply call
@@ -82,19 +82,22 @@ pub struct Job<'a> {
 pub fn run_batch(jobs: &[Job<'_>]) -> Vec<Result<RunSummary, InputError>> {
     // Jobs per lane group: enough to keep the lanes full while runs of different
     // lengths end, small enough to spread a batch over the threads.
-    const GROUP: usize = 4 * lanes::L;
-    let mut classes: Vec<Vec<usize>> = vec![Vec::new(); lanes::Class::ALL.len()];
-    let mut units: Vec<(Option<lanes::Class>, Vec<usize>)> = Vec::new();
+    const GROUP: usize = 4 * lockstep::L;
+    let mut classes: Vec<Vec<usize>> = vec![Vec::new(); lockstep::Class::ALL.len()];
+    let mut units: Vec<(Option<lockstep::Class>, Vec<usize>)> = Vec::new();
     for (i, j) in jobs.iter().enumerate() {
-        match lanes::Class::of(j) {
+        match lockstep::Class::of(j) {
             Some(c) => {
-                let g = lanes::Class::ALL.iter().position(|&x| x == c).unwrap_or(0);
+                let g = lockstep::Class::ALL
+                    .iter()
+                    .position(|&x| x == c)
+                    .unwrap_or(0);
                 classes[g].push(i);
             }
             None => units.push((None, vec![i])),
         }
     }
-    for (c, idx) in lanes::Class::ALL.iter().zip(&classes) {
+    for (c, idx) in lockstep::Class::ALL.iter().zip(&classes) {
         for chunk in idx.chunks(GROUP) {
             // A lone run gains nothing from the lanes.
             let c = (chunk.len() > 1).then_some(*c);
@@ -104,7 +107,7 @@ pub fn run_batch(jobs: &[Job<'_>]) -> Vec<Result<RunSummary, InputError>> {
     let done: Vec<Vec<(usize, Result<RunSummary, InputError>)>> = units
         .par_iter()
         .map(|(c, idx)| match c {
-            Some(c) => lanes::run_group(*c, jobs, idx)
+            Some(c) => lockstep::run_group(*c, jobs, idx)
                 .into_iter()
                 .map(|(i, s)| (i, Ok(s)))
                 .collect(),

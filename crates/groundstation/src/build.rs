@@ -6,7 +6,7 @@ use std::path::Path;
 
 use crate::commands::{self, Class};
 use crate::geodesy::{horizontal_m, local_m};
-use crate::mission::{Mission, RawItem};
+use crate::items::{ItemList, RawItem};
 use crate::{
     Geodetic, IgnoredItem, ItemRef, PlanError, PointKind, ReadOptions, Route, RouteEnd, RoutePoint,
 };
@@ -44,10 +44,10 @@ struct Target {
 
 pub(crate) fn build(
     path: &Path,
-    mission: Mission,
+    mission: ItemList,
     opts: &ReadOptions,
 ) -> Result<(Route, Slots), PlanError> {
-    let Mission {
+    let ItemList {
         home,
         items,
         default_speed_mps,

@@ -17,8 +17,8 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use crate::build::Slots;
+use crate::items::{ItemList, RawItem};
 use crate::json::Json;
-use crate::mission::{Mission, RawItem};
 use crate::{commands, Geodetic, ItemRef, PlanError};
 
 /// MAV_TYPEs QGroundControl counts as multirotors (`QGCMAVLink::vehicleClass`): quadrotor,
@@ -68,7 +68,7 @@ fn got(v: Option<&Json>) -> String {
     v.map_or_else(|| "nothing (the key is missing)".into(), Json::kind)
 }
 
-pub(crate) fn read(path: &Path, text: &str) -> Result<(Mission, Doc), PlanError> {
+pub(crate) fn read(path: &Path, text: &str) -> Result<(ItemList, Doc), PlanError> {
     let root: Json = serde_json::from_str(text).map_err(|e| PlanError::Json {
         path: path.to_path_buf(),
         line: e.line(),
@@ -186,7 +186,7 @@ pub(crate) fn read(path: &Path, text: &str) -> Result<(Mission, Doc), PlanError>
         top_of_id,
     };
     Ok((
-        Mission {
+        ItemList {
             home,
             items,
             default_speed_mps,

@@ -11,7 +11,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use crate::build::Slots;
-use crate::mission::{Mission, RawItem};
+use crate::items::{ItemList, RawItem};
 use crate::{commands, Geodetic, ItemRef, PlanError};
 
 const FIELDS: usize = 12;
@@ -41,7 +41,7 @@ fn field_err(path: &Path, line: usize, expected: impl Into<String>) -> PlanError
     }
 }
 
-pub(crate) fn read(path: &Path, text: &str) -> Result<(Mission, Doc), PlanError> {
+pub(crate) fn read(path: &Path, text: &str) -> Result<(ItemList, Doc), PlanError> {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let newline = if text.contains("\r\n") { "\r\n" } else { "\n" };
     let mut lines = text
@@ -172,7 +172,7 @@ pub(crate) fn read(path: &Path, text: &str) -> Result<(Mission, Doc), PlanError>
         )
     })?;
     Ok((
-        Mission {
+        ItemList {
             home,
             items,
             default_speed_mps: None,

@@ -33,8 +33,8 @@
 use sortie_simd::{Lanes, F4};
 use thiserror::Error;
 
+mod eval;
 mod path;
-mod sample;
 mod snap;
 mod timing;
 

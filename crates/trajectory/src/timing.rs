@@ -1,7 +1,7 @@
 //! Time allocation: trapezoidal rest-to-rest timing, per-segment and per-move allocation,
 //! and the fit of segment times to the speed and acceleration limits.
 
-use super::sample::FALLING;
+use super::eval::FALLING;
 use super::*;
 
 /// Initial time allocation with a uniform speed limit: see

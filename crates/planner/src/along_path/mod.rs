@@ -21,7 +21,7 @@
 //!    chain rule through s(t), evaluated numerically; rounding error ≲ 1e-3 m/s⁴ on
 //!    km-sized missions).
 //!
-//! [`optimize`] then runs the full nonlinear simulation ([`evaluate_states`]: flatness,
+//! [`optimize`] then runs the full nonlinear simulation ([`crate::check::evaluate_states`]: flatness,
 //! rotor model, the paper's electrical model eq. 1–15) as the SCP's "true charge"
 //! ([`min_charge_scp`]), with the baselines on the same path: the best constant cruise
 //! speed (a sweep), the time-optimal profile and the mission's own allocation.
@@ -29,8 +29,8 @@
 use rayon::prelude::*;
 
 use crate::check::{
-    evaluate_states, evaluate_with, CheckError, CheckOptions, CheckResult, EffectiveLimits, Plan,
-    PlanPiece,
+    evaluate_states_in, evaluate_with, CheckError, CheckOptions, CheckResult, CheckWorkspace,
+    EffectiveLimits, Plan, PlanPiece,
 };
 use crate::mission::Mission;
 use crate::progress::{Counter, NoProgress, Progress};

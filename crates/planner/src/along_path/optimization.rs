@@ -221,11 +221,19 @@ fn min_charge(
     scp_opts: &ScpOptions,
     progress: &dyn Progress,
 ) -> Result<(ScpResult, Candidate), OptimizeError> {
-    let last: std::cell::RefCell<Option<Candidate>> = std::cell::RefCell::new(None);
+    use std::cell::RefCell;
+    let last: RefCell<Option<Candidate>> = RefCell::new(None);
+    // One candidate's columns at a time: the previous candidate's are handed back to
+    // the workspace before the next is simulated into it.
+    let ws = RefCell::new(CheckWorkspace::new());
     let scp_count = Counter::new(progress, SCP_STAGE, scp_opts.max_iterations as u64);
     let model = |p: &SpeedProfile| -> Result<ChargeEval, ProfileError> {
         scp_count.add(1);
-        let c = sim.run(p).map_err(|e| match e {
+        let mut ws = ws.borrow_mut();
+        if let Some(old) = last.borrow_mut().take() {
+            ws.recycle(old.result);
+        }
+        let c = sim.run_in(&mut ws, p).map_err(|e| match e {
             OptimizeError::Profile(p) => p,
             other => ProfileError::InvalidParams(other.to_string()),
         })?;
@@ -239,7 +247,12 @@ fn min_charge(
     // candidate).
     let c = match last.into_inner() {
         Some(c) if c.profile == r.profile => c,
-        _ => sim.run(&r.profile)?,
+        Some(c) => {
+            let mut ws = ws.into_inner();
+            ws.recycle(c.result);
+            sim.run_in(&mut ws, &r.profile)?
+        }
+        None => sim.run(&r.profile)?,
     };
     Ok((r, c))
 }

@@ -60,10 +60,22 @@ impl<'a> Simulator<'a> {
         }
     }
 
-    /// Flies `prof` and simulates it ([`evaluate_states`]).
+    /// Flies `prof` and simulates it ([`crate::check::evaluate_states`]).
     pub fn run(&self, prof: &SpeedProfile) -> Result<Candidate, OptimizeError> {
+        self.run_in(&mut CheckWorkspace::new(), prof)
+    }
+
+    /// [`Self::run`] in the buffers of `ws` (the same candidate whatever `ws` held): a
+    /// caller that evaluates many candidates hands each one it is done with back to `ws`
+    /// ([`CheckWorkspace::recycle`]) instead of allocating the next one's columns.
+    pub fn run_in(
+        &self,
+        ws: &mut CheckWorkspace,
+        prof: &SpeedProfile,
+    ) -> Result<Candidate, OptimizeError> {
         let flight = self.path.fly(prof, self.mission.dt_s, self.smoothing_s)?;
-        let result = evaluate_states(
+        let result = evaluate_states_in(
+            ws,
             self.mission,
             self.vehicle,
             &CheckOptions::default(),

@@ -49,7 +49,7 @@ impl RawItem {
 
 /// A file's mission, ready for the route builder.
 #[derive(Debug, Clone)]
-pub(crate) struct Mission {
+pub(crate) struct ItemList {
     pub home: Geodetic,
     pub items: Vec<RawItem>,
     pub default_speed_mps: Option<f64>,
