@@ -17,6 +17,7 @@ use sortie_planner::safe_return::{analyse, ReturnOptions};
 use sortie_planner::vehicle::{FlightVehicle, RotorCalibration};
 use sortie_report::{write_json, OutputDir, PathFigure, Table};
 
+use crate::interval_report::{self, IntervalOut};
 use crate::mission_input::{self, PlanFlags};
 use crate::progress::Bars;
 use crate::return_report::{self, ReturnSummary};
@@ -53,6 +54,9 @@ struct Summary<'a> {
     path_geojson: Option<&'static str>,
     point_of_no_return: Option<ReturnSummary>,
     plan: Option<PlanSummary<'a>>,
+    /// The charge, end SoC and lowest voltage with the vehicle's calibrated uncertainty,
+    /// or why it is unknown.
+    prediction_interval: &'a IntervalOut,
 }
 
 /// Command-line arguments of `sortie check`.
@@ -63,6 +67,7 @@ pub struct Args<'a> {
     pub out: &'a Path,
     pub profile: Option<&'a Path>,
     pub every: usize,
+    pub confidence: Option<f64>,
 }
 
 pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
@@ -74,6 +79,7 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
     let home = input.home();
     let (mission, vehicle) = (&input.mission, &input.vehicle);
     let endurance = a.endurance;
+    interval_report::refuse_early(a.confidence, vehicle, endurance)?;
     let bars = Bars::stderr();
     let opts = CheckOptions {
         endurance,
@@ -98,6 +104,10 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
         )?)
     };
 
+    let interval = interval_report::compute(mission, vehicle, &r, a.confidence)?;
+    // The verdict: the point prediction's constraints and, for a calibrated vehicle, the
+    // reserve and the cut-off at the confidence.
+    let feasible = r.feasible && interval.feasible();
     timeseries(&r, a.every)?.write_csv(dir.join("timeseries.csv"))?;
     if let Some(ret) = &returns {
         return_report::table(ret, home)?.write_csv(dir.join("returns.csv"))?;
@@ -132,7 +142,7 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
             mission_file: a.mission.display().to_string(),
             vehicle: &vehicle.vehicle.file.name,
             vehicle_file: mission.vehicle_path.display().to_string(),
-            feasible: r.feasible,
+            feasible,
             endurance_mode: endurance,
             flight_time_s,
             mission_time_s: r.mission_time_s,
@@ -158,6 +168,7 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
                 .as_ref()
                 .map(|ret| return_report::summary(ret, &vehicle.autopilot, home)),
             plan: input.plan.as_ref().map(plan_summary),
+            prediction_interval: &interval,
         },
     )?;
     let title = format!("{} ({})", mission.name(), vehicle.vehicle.file.name);
@@ -184,7 +195,8 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
         .and_then(|_| last_safe.map(|p| p.step));
     path_plots(dir.path(), &title, &r, pnr)?;
     let path = dir.commit()?;
-    print_verdict(mission, vehicle, &r, flight_time_s, soc_end);
+    print_verdict(mission, vehicle, &r, feasible, flight_time_s, soc_end);
+    interval.print();
     if let Some(ret) = &returns {
         return_report::print(ret, home);
     }
@@ -199,7 +211,7 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
         ),
     }
     outln!("results in {}", path.display());
-    Ok(if r.feasible {
+    Ok(if feasible {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
@@ -492,11 +504,12 @@ fn print_verdict(
     mission: &Mission,
     vehicle: &FlightVehicle,
     r: &CheckResult,
+    feasible: bool,
     flight_time_s: f64,
     soc_end: f64,
 ) {
     let s = &r.summary;
-    let verdict = if r.feasible { "FEASIBLE" } else { "INFEASIBLE" };
+    let verdict = if feasible { "FEASIBLE" } else { "INFEASIBLE" };
     outln!(
         "{verdict}: {} on {} ({:.3} kg, ρ = {:.3} kg/m³)",
         mission.name(),

@@ -23,6 +23,7 @@ mod envelope;
 mod fleet;
 mod inputs;
 mod inspect;
+mod interval_report;
 mod map_outputs;
 mod mission_input;
 mod optimize;
@@ -234,6 +235,12 @@ enum Command {
         /// Write every N-th row of the timeseries.csv (and always the last); 1 = all.
         #[arg(long, value_name = "N", default_value_t = 1)]
         timeseries_every: usize,
+        /// Feasible only if the reserve and the cut-off hold with probability P, from the
+        /// vehicle's held-out prediction errors (`[calibration]`, written by `sortie
+        /// calibrate`); default 0.9 for a calibrated vehicle. A vehicle without
+        /// calibration has no interval: the flag is then refused.
+        #[arg(long, value_name = "P")]
+        confidence: Option<f64>,
     },
     /// Flight envelope in calm air: hover, maximum-endurance and maximum-range speeds,
     /// charge per km against speed (payload 0 and the vehicle's limit) and the limit
@@ -380,6 +387,7 @@ fn main() -> ExitCode {
             endurance,
             profile,
             timeseries_every,
+            confidence,
         } => check::run_cmd(check::Args {
             mission: &mission,
             flags: &plan,
@@ -387,6 +395,7 @@ fn main() -> ExitCode {
             out: &out,
             profile: profile.as_deref(),
             every: timeseries_every,
+            confidence,
         }),
         Command::Envelope {
             vehicle,

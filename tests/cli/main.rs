@@ -8,6 +8,7 @@ mod common;
 mod byte_identity;
 mod check;
 mod collapse;
+mod confidence;
 mod deploy_k8s;
 mod envelope;
 mod exit_codes;

@@ -43,6 +43,7 @@
 mod chain;
 mod constraints;
 mod electrical;
+mod interval;
 mod plan;
 mod states;
 mod verdict;
@@ -61,6 +62,9 @@ use sortie_trajectory::{State, TrajectoryError};
 
 pub use constraints::{ConstraintResult, EffectiveLimits, Endurance};
 pub use electrical::ENDURANCE_STAGE;
+pub use interval::{
+    prediction_interval, IntervalEnd, IntervalUnknown, PredictionInterval, DEFAULT_CONFIDENCE,
+};
 pub use plan::{Plan, PlanPiece, StepHint, SUBDIVIDE_MIN_M, SUBDIVIDE_S};
 pub use verdict::{CheckResult, HoverPoint, Margin, Samples, Violation};
 pub use workspace::CheckWorkspace;

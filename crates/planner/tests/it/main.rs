@@ -10,6 +10,7 @@ mod envelope;
 mod kernel_paths;
 mod m100_replay;
 mod mission_files;
+mod prediction_interval;
 mod safe_return;
 mod speed_residual;
 mod vehicle_files;
