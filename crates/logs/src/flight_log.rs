@@ -2,22 +2,39 @@
 //! the figures computed from it (battery charge and energy by the trapezoidal rule).
 //!
 //! Frames and units: time in seconds from the log's start ([`FlightLog::start_us`]);
-//! position in a local East-North-Up frame \[m\] about the autopilot's origin; attitude as
-//! a unit quaternion (w, x, y, z), body FLU → world ENU (the convention of
-//! [`crate::m100`] and `sortie_dynamics::flatness`); voltages in V, currents in A.
+//! position and velocity in a local East-North-Up frame \[m, m/s\] about the autopilot's
+//! origin; attitude as a unit quaternion (w, x, y, z), body FLU → world ENU (the
+//! convention of [`crate::m100`] and `sortie_dynamics::flatness`); body rates in FLU
+//! \[rad/s\]; voltages in V, currents in A, pressures in Pa. Readers of autopilots that
+//! log NED/FRD (PX4, ArduPilot) convert; every series a log does not have is `None` (or
+//! empty), never invented.
 
 /// The log format a file was recognised as (from its content, not its name).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LogFormat {
     /// PX4 ULog (`.ulg`), recognised by its 7-byte magic `ULog\x01\x12\x35`.
     Px4Ulog,
+    /// ArduPilot DataFlash binary log (`.bin`): messages `A3 95 <type>`, the first an
+    /// `FMT` (type 128).
+    ArdupilotBin,
+    /// ArduPilot DataFlash text log (`.log`): the same messages as CSV lines, `FMT, 128, …`.
+    ArdupilotLog,
+    /// DJI Matrice 100 flight CSV (Rodrigues et al. 2021; [`crate::m100`]).
+    M100Csv,
+    /// NeuroBEM flight CSV (Bauersfeld et al. 2021; [`crate::neurobem`]).
+    NeurobemCsv,
 }
 
 impl LogFormat {
-    /// The name `summary.json` reports (`px4_ulog`).
+    /// The name `summary.json` reports: `px4_ulog`, `ardupilot_bin`, `ardupilot_log`,
+    /// `m100_csv`, `neurobem_csv`.
     pub fn name(self) -> &'static str {
         match self {
             LogFormat::Px4Ulog => "px4_ulog",
+            LogFormat::ArdupilotBin => "ardupilot_bin",
+            LogFormat::ArdupilotLog => "ardupilot_log",
+            LogFormat::M100Csv => "m100_csv",
+            LogFormat::NeurobemCsv => "neurobem_csv",
         }
     }
 }
@@ -50,6 +67,149 @@ pub struct FlightLog {
     pub landed: Vec<Transition>,
     /// Gaps the logger recorded (it could not keep up with the data).
     pub dropouts: Dropouts,
+    /// Where [`Self::armed`] and [`Self::landed`] come from.
+    pub segment_source: SegmentSource,
+    /// Velocity in ENU \[m/s\], when logged.
+    pub velocity: Option<VelocitySeries>,
+    /// Body rates (angular velocity in the body FLU frame), when logged.
+    pub body_rates: Option<BodyRateSeries>,
+    /// Measured rotor speeds, one series per motor or ESC; empty when not logged.
+    pub rotor_speeds: Vec<RotorSpeedSeries>,
+    /// The commands sent to the motors (PWM or normalized), when logged.
+    pub motor_outputs: Option<MotorOutputSeries>,
+    /// Barometer and airspeed readings, when logged.
+    pub air_data: Option<AirDataSeries>,
+}
+
+impl FlightLog {
+    /// The geodetic point the local ENU frame is anchored at, when the log gives it
+    /// (the [`PositionSeries::origin`] of [`Self::position`]).
+    pub fn origin(&self) -> Option<GeodeticOrigin> {
+        self.position.as_ref().and_then(|p| p.origin)
+    }
+
+    /// An empty log of `format` (no samples, no topics): the start every reader fills.
+    pub fn empty(format: LogFormat) -> Self {
+        FlightLog {
+            format,
+            start_us: 0,
+            duration_s: 0.0,
+            duration_topic: String::new(),
+            topics: Vec::new(),
+            batteries: Vec::new(),
+            position: None,
+            attitude: None,
+            armed: Vec::new(),
+            landed: Vec::new(),
+            dropouts: Dropouts::default(),
+            segment_source: SegmentSource::None,
+            velocity: None,
+            body_rates: None,
+            rotor_speeds: Vec::new(),
+            motor_outputs: None,
+            air_data: None,
+        }
+    }
+}
+
+/// Where a log's armed and landed states come from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SegmentSource {
+    /// The autopilot's own states (PX4 `actuator_armed`/`vehicle_land_detected`, ArduPilot
+    /// `ARM` messages and `EV` events).
+    Logged,
+    /// Motors on while the battery current exceeds this threshold \[A\] (no landed state).
+    CurrentThreshold {
+        /// The threshold \[A\].
+        current_a: f64,
+    },
+    /// Motors on while the mean rotor speed exceeds this threshold \[rad/s\] (no landed
+    /// state).
+    RotorSpeedThreshold {
+        /// The threshold \[rad/s\].
+        omega_rad_s: f64,
+    },
+    /// No state logged and none derived.
+    None,
+}
+
+impl SegmentSource {
+    /// The name `summary.json` reports: `logged`, `current_threshold`,
+    /// `rotor_speed_threshold`, `none`.
+    pub fn name(self) -> &'static str {
+        match self {
+            SegmentSource::Logged => "logged",
+            SegmentSource::CurrentThreshold { .. } => "current_threshold",
+            SegmentSource::RotorSpeedThreshold { .. } => "rotor_speed_threshold",
+            SegmentSource::None => "none",
+        }
+    }
+}
+
+/// Velocity in East-North-Up \[m/s\] (PX4 and ArduPilot log North-East-Down; converted).
+#[derive(Clone, Debug, PartialEq)]
+pub struct VelocitySeries {
+    /// Sample times \[s\] from the log's start.
+    pub t_s: Vec<f64>,
+    /// (east, north, up) \[m/s\].
+    pub enu_m_s: Vec<[f64; 3]>,
+}
+
+/// Angular velocity of the body in its own FLU frame \[rad/s\] (PX4 and ArduPilot log
+/// FRD: x kept, y and z negated).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BodyRateSeries {
+    /// Sample times \[s\] from the log's start.
+    pub t_s: Vec<f64>,
+    /// (roll about forward, pitch about left, yaw about up) \[rad/s\].
+    pub flu_rad_s: Vec<[f64; 3]>,
+}
+
+/// One motor's measured speed (an ESC's RPM telemetry, or a rotor-speed column).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RotorSpeedSeries {
+    /// Motor or ESC index as the log numbers it (from 0).
+    pub instance: u8,
+    /// Sample times \[s\] from the log's start.
+    pub t_s: Vec<f64>,
+    /// Rotor speed \[rad/s\] (RPM · 2π/60).
+    pub omega_rad_s: Vec<f64>,
+}
+
+/// What a motor-output value means.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MotorOutputUnit {
+    /// PWM pulse width \[µs\] (ArduPilot `RCOU`, PX4 `actuator_outputs`).
+    PwmUs,
+}
+
+/// The outputs the autopilot sent, per channel, as logged (not all channels need drive
+/// motors: the log does not say which do; channels that stay 0 throughout are left out).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MotorOutputSeries {
+    /// The unit of [`Self::values`].
+    pub unit: MotorOutputUnit,
+    /// Channel numbers as the log numbers them (ArduPilot `C1` → 1), one per column.
+    pub channels: Vec<u16>,
+    /// Sample times \[s\] from the log's start.
+    pub t_s: Vec<f64>,
+    /// One row per sample, one value per channel of [`Self::channels`].
+    pub values: Vec<Vec<f64>>,
+}
+
+/// Barometer (and airspeed sensor) readings; each column `None` when not logged.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AirDataSeries {
+    /// Sample times \[s\] from the log's start.
+    pub t_s: Vec<f64>,
+    /// Static pressure \[Pa\].
+    pub pressure_pa: Option<Vec<f64>>,
+    /// Air (or sensor) temperature \[°C\].
+    pub temperature_c: Option<Vec<f64>>,
+    /// Barometric altitude \[m\] (relative to the autopilot's ground reference).
+    pub baro_alt_m: Option<Vec<f64>>,
+    /// Airspeed \[m/s\], where a sensor gives it at these samples.
+    pub airspeed_m_s: Option<Vec<f64>>,
 }
 
 /// One logged topic: how many instances (multi-ids) and samples it has.
@@ -176,6 +336,32 @@ pub struct Dropouts {
     pub count: usize,
     /// Their total length \[ms\].
     pub total_ms: u64,
+}
+
+/// The first state and every change of "motors on" (`on(k)` at sample `k`), for logs
+/// without an armed state: motors on is judged from a measured quantity.
+pub(crate) fn threshold_transitions(t_s: &[f64], on: impl Fn(usize) -> bool) -> Vec<Transition> {
+    let mut out: Vec<Transition> = Vec::new();
+    for (k, &t) in t_s.iter().enumerate() {
+        let state = on(k);
+        if out.last().is_none_or(|l| l.state != state) {
+            out.push(Transition { t_s: t, state });
+        }
+    }
+    out
+}
+
+/// The attitude of ZYX Euler angles \[rad\] (roll φ, pitch θ, yaw ψ; body FRD → world
+/// NED, the convention ArduPilot's `ATT` logs in degrees): q = q_z(ψ) ⊗ q_y(θ) ⊗ q_x(φ).
+pub fn quat_from_euler_frd_ned(roll: f64, pitch: f64, yaw: f64) -> [f64; 4] {
+    let half = |a: f64| ((0.5 * a).cos(), (0.5 * a).sin());
+    let (cr, sr) = half(roll);
+    let (cp, sp) = half(pitch);
+    let (cy, sy) = half(yaw);
+    quat_mul(
+        quat_mul([cy, 0.0, 0.0, sy], [cp, 0.0, sp, 0.0]),
+        [cr, sr, 0.0, 0.0],
+    )
 }
 
 /// Hamilton product a ⊗ b of quaternions (w, x, y, z).

@@ -42,11 +42,20 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use super::DataError;
+use crate::flight_log::{
+    threshold_transitions, AirDataSeries, AttitudeSeries, BatterySeries, BodyRateSeries, FlightLog,
+    GeodeticOrigin, LogFormat, PositionSeries, SegmentSource, TopicInfo, VelocitySeries,
+};
 use sortie_dynamics::flatness::Vec3;
 
 /// Documented zero offset of the current sensor [A] (ground-idle reading with no load,
 /// ≈ −0.15 A, data set SOURCE.md, ground tests 211–213).
 pub const CURRENT_OFFSET_A: f64 = -0.15;
+
+/// Battery current above which the motors are taken to be running [A] when a recording
+/// is read as a [`crate::flight_log::FlightLog`] (the ground idle is below 2 A, hover
+/// ≈ 20 A; the replay's `motors_on_a` default is the same 5 A).
+pub const MOTORS_ON_A: f64 = 5.0;
 
 /// Default longest interval between two samples that the resampler interpolates
 /// across [s]: ≈ 5× the usual 0.2 s sample spacing.
@@ -498,5 +507,69 @@ impl M100Log {
                 .push(lerp(self.current_a[i0], self.current_a[i1], w));
         }
         Some(s)
+    }
+}
+
+impl M100Log {
+    /// The recording as the autopilot-neutral [`FlightLog`]: one battery (instance 0, the
+    /// offset-corrected current), ENU position about the first row with that row as the
+    /// geodetic origin, attitude, world velocity, body rates, the anemometer's airspeed;
+    /// motors on while the current exceeds [`MOTORS_ON_A`] (no landed state: the file has
+    /// none). Time 0 is the first row.
+    pub fn to_flight_log(&self) -> FlightLog {
+        let t0 = self.t_s.first().copied().unwrap_or(0.0);
+        let t: Vec<f64> = self.t_s.iter().map(|t| t - t0).collect();
+        let n = t.len();
+        let [lon, lat, alt] = self.origin_lon_lat_alt;
+        let topic = |name: &str| TopicInfo {
+            name: name.to_string(),
+            instances: 1,
+            samples: n,
+        };
+        FlightLog {
+            start_us: 0,
+            duration_s: t.last().copied().unwrap_or(0.0),
+            duration_topic: "rows".into(),
+            topics: vec![topic("rows")],
+            batteries: vec![BatterySeries {
+                instance: 0,
+                t_s: t.clone(),
+                voltage_v: self.voltage_v.clone(),
+                current_a: self.current_a.iter().map(|&i| Some(i)).collect(),
+            }],
+            position: Some(PositionSeries {
+                t_s: t.clone(),
+                enu_m: self.pos_enu_m.clone(),
+                origin: Some(GeodeticOrigin {
+                    lat_deg: lat,
+                    lon_deg: lon,
+                    alt_m: alt,
+                }),
+            }),
+            attitude: Some(AttitudeSeries {
+                t_s: t.clone(),
+                quat_wxyz: self.quat_wxyz.clone(),
+            }),
+            armed: threshold_transitions(&t, |k| self.current_a[k] > MOTORS_ON_A),
+            segment_source: SegmentSource::CurrentThreshold {
+                current_a: MOTORS_ON_A,
+            },
+            velocity: Some(VelocitySeries {
+                t_s: t.clone(),
+                enu_m_s: self.vel_world_m_s.clone(),
+            }),
+            body_rates: Some(BodyRateSeries {
+                t_s: t.clone(),
+                flu_rad_s: self.body_rates_rad_s.clone(),
+            }),
+            air_data: Some(AirDataSeries {
+                t_s: t,
+                pressure_pa: None,
+                temperature_c: None,
+                baro_alt_m: None,
+                airspeed_m_s: Some(self.wind_speed_m_s.clone()),
+            }),
+            ..FlightLog::empty(LogFormat::M100Csv)
+        }
     }
 }

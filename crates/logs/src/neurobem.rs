@@ -20,6 +20,15 @@
 use std::path::{Path, PathBuf};
 
 use super::error::{read_text, DataError};
+use crate::flight_log::{
+    threshold_transitions, AttitudeSeries, BatterySeries, BodyRateSeries, FlightLog, LogFormat,
+    PositionSeries, RotorSpeedSeries, SegmentSource, TopicInfo, VelocitySeries,
+};
+use sortie_dynamics::flatness::{rotation_from_quaternion, v3};
+
+/// Mean rotor speed above which the motors are taken to be running \[rad/s\] when a log
+/// is read as a [`FlightLog`] (the stored segments fly throughout: ≥ 408 rad/s).
+pub const MOTORS_ON_RAD_S: f64 = 100.0;
 
 /// The six NeuroBEM segments stored in `$SORTIE_DATA_DIR/neurobem_segments/`: the log id
 /// and the flight's name in the data set's SOURCE.md.
@@ -399,4 +408,73 @@ fn check_time(t: &[f64], file: &Path) -> Result<f64, DataError> {
         }
     }
     Ok(dt)
+}
+
+impl NeuroBemLog {
+    /// The log as the autopilot-neutral [`FlightLog`]: the battery voltage (instance 0;
+    /// the current is not logged), position in the motion-capture world frame as logged
+    /// (no geodetic origin), attitude (normalized), world velocity `R(q)·v_body`, body
+    /// rates, the four rotor speeds (instances 0–3 = `mot 1..4`); motors on while their
+    /// mean speed exceeds [`MOTORS_ON_RAD_S`]. Time 0 is the first row.
+    pub fn to_flight_log(&self) -> FlightLog {
+        let t0 = self.t.first().copied().unwrap_or(0.0);
+        let t: Vec<f64> = self.t.iter().map(|t| t - t0).collect();
+        let n = t.len();
+        let quat: Vec<[f64; 4]> = (0..n)
+            .map(|i| {
+                let q = self.quat_wxyz(i);
+                let m = q.iter().map(|c| c * c).sum::<f64>().sqrt();
+                q.map(|c| c / m)
+            })
+            .collect();
+        let vel: Vec<[f64; 3]> = (0..n)
+            .map(|i| v3::mat_vec(&rotation_from_quaternion(quat[i]), self.vel_body[i]))
+            .collect();
+        let mean_speed = |k: usize| self.mot_rad_s[k].iter().sum::<f64>() / 4.0;
+        FlightLog {
+            start_us: 0,
+            duration_s: self.duration_s(),
+            duration_topic: "rows".into(),
+            topics: vec![TopicInfo {
+                name: "rows".into(),
+                instances: 1,
+                samples: n,
+            }],
+            batteries: vec![BatterySeries {
+                instance: 0,
+                t_s: t.clone(),
+                voltage_v: self.vbat_v.clone(),
+                current_a: vec![None; n],
+            }],
+            position: Some(PositionSeries {
+                t_s: t.clone(),
+                enu_m: self.pos.clone(),
+                origin: None,
+            }),
+            attitude: Some(AttitudeSeries {
+                t_s: t.clone(),
+                quat_wxyz: quat,
+            }),
+            armed: threshold_transitions(&t, |k| mean_speed(k) > MOTORS_ON_RAD_S),
+            segment_source: SegmentSource::RotorSpeedThreshold {
+                omega_rad_s: MOTORS_ON_RAD_S,
+            },
+            velocity: Some(VelocitySeries {
+                t_s: t.clone(),
+                enu_m_s: vel,
+            }),
+            body_rates: Some(BodyRateSeries {
+                t_s: t.clone(),
+                flu_rad_s: self.ang_vel.clone(),
+            }),
+            rotor_speeds: (0..4)
+                .map(|m| RotorSpeedSeries {
+                    instance: m as u8,
+                    t_s: t.clone(),
+                    omega_rad_s: self.mot_rad_s.iter().map(|w| w[m]).collect(),
+                })
+                .collect(),
+            ..FlightLog::empty(LogFormat::NeurobemCsv)
+        }
+    }
 }

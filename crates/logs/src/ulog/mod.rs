@@ -6,7 +6,14 @@
 //!   measured → `None`; a sample without a finite voltage is left out);
 //! - `vehicle_local_position` (instance 0): `x, y, z` NED \[m\] → ENU, the origin from
 //!   `ref_lat`, `ref_lon` \[deg\], `ref_alt` \[m\] where `xy_global` says it is valid;
+//! - `vehicle_local_position` (instance 0): `vx, vy, vz` NED \[m/s\] → ENU velocity;
 //! - `vehicle_attitude` (instance 0): `q[0..3]`, FRD → NED → FLU → ENU;
+//! - `vehicle_angular_velocity` (instance 0): `xyz[0..2]` FRD \[rad/s\] → FLU body rates;
+//! - `esc_status` (instance 0): `esc[k].esc_rpm` for the `esc_count` ESCs → rotor speeds;
+//! - `actuator_outputs` (instance 0): `output[k]` \[µs PWM\] for the `noutputs` channels
+//!   (channels that stay 0 left out);
+//! - `vehicle_air_data` (instance 0): `baro_pressure_pa` \[Pa\], `baro_temp_celcius`
+//!   \[°C\], `baro_alt_meter` \[m\];
 //! - `actuator_armed.armed` (or, without it, `vehicle_status.arming_state` = 2);
 //! - `vehicle_land_detected.landed`;
 //! - the logger's dropout records.
@@ -24,8 +31,9 @@ use px4_ulog::stream_parser::model::{DropoutMessage, FlattenedFieldType};
 use px4_ulog::stream_parser::{DataMessage, LogParser};
 
 use crate::flight_log::{
-    frd_ned_to_flu_enu, AttitudeSeries, BatterySeries, Dropouts, FlightLog, GeodeticOrigin,
-    LogFormat, PositionSeries, TopicInfo, Transition,
+    frd_ned_to_flu_enu, AirDataSeries, AttitudeSeries, BatterySeries, BodyRateSeries, Dropouts,
+    FlightLog, GeodeticOrigin, LogFormat, MotorOutputSeries, MotorOutputUnit, PositionSeries,
+    RotorSpeedSeries, SegmentSource, TopicInfo, Transition, VelocitySeries,
 };
 use crate::DataError;
 
@@ -98,6 +106,14 @@ struct Raw {
     position: (Vec<u64>, Vec<[f64; 3]>),
     origin: Option<GeodeticOrigin>,
     attitude: (Vec<u64>, Vec<[f64; 4]>),
+    velocity: (Vec<u64>, Vec<[f64; 3]>),
+    rates: (Vec<u64>, Vec<[f64; 3]>),
+    /// ESC index → (stamps, rad/s).
+    esc: BTreeMap<u8, (Vec<u64>, Vec<f64>)>,
+    /// Stamps and the outputs of every channel.
+    outputs: (Vec<u64>, Vec<Vec<f64>>),
+    /// Stamps, pressure [Pa], temperature [°C], altitude [m].
+    air: (Vec<u64>, Vec<[f64; 3]>),
     armed: Vec<(u64, bool)>,
     arming_state: Vec<(u64, bool)>,
     landed: Vec<(u64, bool)>,
@@ -173,6 +189,13 @@ impl Raw {
                     self.position.0.push(t);
                     self.position.1.push([y, x, -z]);
                 }
+                let v = (field(m, "vx"), field(m, "vy"), field(m, "vz"));
+                if let (Some(vx), Some(vy), Some(vz)) = v {
+                    if vx.is_finite() && vy.is_finite() && vz.is_finite() {
+                        self.velocity.0.push(t);
+                        self.velocity.1.push([vy, vx, -vz]);
+                    }
+                }
                 let valid = field(m, "xy_global").is_some_and(|v| v != 0.0);
                 if let (true, Some(lat), Some(lon)) =
                     (valid, field(m, "ref_lat"), field(m, "ref_lon"))
@@ -193,6 +216,43 @@ impl Raw {
                 if let Some(q) = q.and_then(|q| frd_ned_to_flu_enu([q[0], q[1], q[2], q[3]])) {
                     self.attitude.0.push(t);
                     self.attitude.1.push(q);
+                }
+            }
+            ("vehicle_angular_velocity", 0) => {
+                let w: Option<Vec<f64>> = (0..3).map(|k| field(m, &format!("xyz[{k}]"))).collect();
+                if let Some(w) = w.filter(|w| w.iter().all(|c| c.is_finite())) {
+                    self.rates.0.push(t);
+                    self.rates.1.push([w[0], -w[1], -w[2]]); // FRD → FLU
+                }
+            }
+            ("esc_status", 0) => {
+                let n = field(m, "esc_count").map_or(0, |n| n.clamp(0.0, 8.0) as u8);
+                for k in 0..n {
+                    if let Some(rpm) =
+                        field(m, &format!("esc[{k}].esc_rpm")).filter(|r| r.is_finite())
+                    {
+                        let e = self.esc.entry(k).or_default();
+                        e.0.push(t);
+                        e.1.push(rpm * RPM_TO_RAD_S);
+                    }
+                }
+            }
+            ("actuator_outputs", 0) => {
+                let n = field(m, "noutputs").map_or(0, |n| n.clamp(0.0, 16.0) as usize);
+                let row: Option<Vec<f64>> =
+                    (0..n).map(|k| field(m, &format!("output[{k}]"))).collect();
+                if let Some(row) = row.filter(|r| r.iter().all(|c| c.is_finite())) {
+                    self.outputs.0.push(t);
+                    self.outputs.1.push(row);
+                }
+            }
+            ("vehicle_air_data", 0) => {
+                let p = field(m, "baro_pressure_pa").unwrap_or(f64::NAN);
+                let temp = field(m, "baro_temp_celcius").unwrap_or(f64::NAN);
+                let alt = field(m, "baro_alt_meter").unwrap_or(f64::NAN);
+                if p.is_finite() && p > 0.0 {
+                    self.air.0.push(t);
+                    self.air.1.push([p, temp, alt]);
                 }
             }
             ("actuator_armed", 0) => {
@@ -275,8 +335,41 @@ impl Raw {
         } else {
             self.armed
         };
+        let armed = transitions(&armed, &secs);
+        let landed = transitions(&self.landed, &secs);
+        let stamps = |t: &[u64]| -> Vec<f64> { t.iter().map(|&t| secs(t)).collect() };
+        let velocity = (!self.velocity.0.is_empty()).then(|| VelocitySeries {
+            t_s: stamps(&self.velocity.0),
+            enu_m_s: self.velocity.1,
+        });
+        let body_rates = (!self.rates.0.is_empty()).then(|| BodyRateSeries {
+            t_s: stamps(&self.rates.0),
+            flu_rad_s: self.rates.1,
+        });
+        let rotor_speeds = self
+            .esc
+            .into_iter()
+            .map(|(instance, (t, w))| RotorSpeedSeries {
+                instance,
+                t_s: stamps(&t),
+                omega_rad_s: w,
+            })
+            .collect();
+        let motor_outputs = motor_outputs(&stamps(&self.outputs.0), &self.outputs.1);
+        let air_data = (!self.air.0.is_empty()).then(|| {
+            let col = |k: usize| -> Option<Vec<f64>> {
+                let c: Vec<f64> = self.air.1.iter().map(|r| r[k]).collect();
+                c.iter().all(|v| v.is_finite()).then_some(c)
+            };
+            AirDataSeries {
+                t_s: stamps(&self.air.0),
+                pressure_pa: col(0),
+                temperature_c: col(1),
+                baro_alt_m: col(2),
+                airspeed_m_s: None,
+            }
+        });
         FlightLog {
-            format: LogFormat::Px4Ulog,
             start_us,
             duration_s: end_us.saturating_sub(start_us) as f64 * 1e-6,
             duration_topic,
@@ -284,15 +377,50 @@ impl Raw {
             batteries,
             position,
             attitude,
-            armed: transitions(&armed, &secs),
-            landed: transitions(&self.landed, &secs),
+            segment_source: if armed.is_empty() && landed.is_empty() {
+                SegmentSource::None
+            } else {
+                SegmentSource::Logged
+            },
+            armed,
+            landed,
             dropouts,
+            velocity,
+            body_rates,
+            rotor_speeds,
+            motor_outputs,
+            air_data,
+            ..FlightLog::empty(LogFormat::Px4Ulog)
         }
     }
 }
 
+/// rev/min → rad/s.
+pub(crate) const RPM_TO_RAD_S: f64 = std::f64::consts::PI / 30.0;
+
+/// PWM outputs per channel (numbered from 1), the channels that stay 0 left out; rows of
+/// unequal length (a channel count that changed) keep the channels all rows have.
+pub(crate) fn motor_outputs(t_s: &[f64], rows: &[Vec<f64>]) -> Option<MotorOutputSeries> {
+    let n = rows.iter().map(Vec::len).min()?;
+    let used: Vec<usize> = (0..n)
+        .filter(|&c| rows.iter().any(|r| r[c] != 0.0))
+        .collect();
+    if used.is_empty() {
+        return None;
+    }
+    Some(MotorOutputSeries {
+        unit: MotorOutputUnit::PwmUs,
+        channels: used.iter().map(|&c| c as u16 + 1).collect(),
+        t_s: t_s.to_vec(),
+        values: rows
+            .iter()
+            .map(|r| used.iter().map(|&c| r[c]).collect())
+            .collect(),
+    })
+}
+
 /// The first state and every change of a boolean series.
-fn transitions(states: &[(u64, bool)], secs: &impl Fn(u64) -> f64) -> Vec<Transition> {
+pub(crate) fn transitions(states: &[(u64, bool)], secs: &impl Fn(u64) -> f64) -> Vec<Transition> {
     let mut out: Vec<Transition> = Vec::new();
     for &(t, state) in states {
         if out.last().is_none_or(|l| l.state != state) {

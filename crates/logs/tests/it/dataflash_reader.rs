@@ -1,0 +1,339 @@
+//! The ArduPilot DataFlash reader on real logs: a Copter `.bin` and its text export must
+//! give the figures pymavlink's `DFReader` gives (computed once with pymavlink 2.4.50 and
+//! written here, see `tests/fixtures/SOURCE.md`), agree with each other, and agree with
+//! the firmware's own charge integrator (`CURR.CurrTot`); an ArduCopter 3.1 text excerpt
+//! with the old centi-unit `CURR` fields; every truncation, flip and insertion refused
+//! with the file named, never a panic.
+
+use std::path::{Path, PathBuf};
+
+use proptest::prelude::*;
+use sortie_logs::dataflash;
+use sortie_logs::flight_log::{FlightLog, LogFormat, SegmentSource};
+
+fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+fn read(name: &str) -> FlightLog {
+    sortie_logs::read_flight_log(&fixture(name)).unwrap()
+}
+
+/// pymavlink's figures of `ardupilot_copter.bin` (and of its text export).
+mod pymavlink {
+    pub const CURR_SAMPLES: usize = 503;
+    pub const CHARGE_AH: f64 = 0.200_602_474_841;
+    pub const ENERGY_WH: f64 = 2.603_133_231_303;
+    pub const V_MIN_V: f64 = 12.826_028_824;
+    pub const V_MAX_V: f64 = 13.455_493_927;
+    pub const I_MAX_A: f64 = 18.139_366_150;
+    pub const IMU_SAMPLES: usize = 1258;
+    pub const IMU_FIRST_US: u64 = 402_644_506;
+    pub const IMU_DURATION_S: f64 = 50.857_772;
+    /// `EV` 18 (land complete), 11 (disarmed), 10 (armed); `PARM` is first, at 73.573621 s.
+    pub const LAND_US: u64 = 453_504_406;
+    pub const DISARM_US: u64 = 453_507_629;
+    pub const ARM_US: u64 = 510_692_515;
+    pub const FIRST_STAMP_US: u64 = 73_573_621;
+    /// `ORGN` type 0.
+    pub const ORIGIN: (f64, f64, f64) = (52.038_437_5, 5.145_611_7, -5.15);
+    /// The first `ATT`: roll, pitch, yaw [deg] at its stamp [µs].
+    pub const ATT0: (u64, f64, f64, f64) = (402_617_284, -1.26, -2.74, 255.84);
+    /// The first `BARO`: pressure [Pa], temperature [°C], altitude [m].
+    pub const BARO0: (f64, f64, f64) = (100_200.781_25, 27.74, 7.797_065_258_026_123);
+    /// `CURR.CurrTot` [mAh], first and last sample: the firmware's own integral.
+    pub const CURR_TOT_MAH: (f64, f64) = (1_259.850_219_726_562_5, 1_460.300_659_179_687_5);
+}
+
+fn secs(t_us: u64) -> f64 {
+    (t_us as f64 - pymavlink::IMU_FIRST_US as f64) * 1e-6
+}
+
+fn check_copter(log: &FlightLog) {
+    use pymavlink as p;
+    assert_eq!(log.duration_topic, "IMU");
+    assert_eq!(log.start_us, p::IMU_FIRST_US);
+    assert!((log.duration_s - p::IMU_DURATION_S).abs() < 1e-9);
+    let count = |n: &str| log.topics.iter().find(|t| t.name == n).map(|t| t.samples);
+    assert_eq!(count("CURR"), Some(p::CURR_SAMPLES));
+    assert_eq!(count("IMU"), Some(p::IMU_SAMPLES));
+    assert_eq!(count("POS"), Some(504));
+    assert_eq!(log.batteries.len(), 1);
+    let b = &log.batteries[0];
+    assert_eq!((b.instance, b.t_s.len()), (0, p::CURR_SAMPLES));
+    assert!(b.current_measured()); // BATT_MONITOR = 4: voltage and current
+    assert!(rel(b.charge_ah().unwrap(), p::CHARGE_AH) < 1e-10);
+    assert!(rel(b.energy_wh().unwrap(), p::ENERGY_WH) < 1e-10);
+    assert!((b.v_min_v().unwrap() - p::V_MIN_V).abs() < 1e-8);
+    assert!((b.v_max_v().unwrap() - p::V_MAX_V).abs() < 1e-8);
+    assert!((b.i_max_a().unwrap() - p::I_MAX_A).abs() < 1e-8);
+    // The firmware's integrator over the same 50.8 s: within 0.1 %.
+    let tot_ah = (p::CURR_TOT_MAH.1 - p::CURR_TOT_MAH.0) * 1e-3;
+    assert!(rel(b.charge_ah().unwrap(), tot_ah) < 1e-3, "{tot_ah}");
+    // Segments: the log starts in the air, armed (the first events are changes).
+    assert_eq!(log.segment_source, SegmentSource::Logged);
+    let states = |v: &[sortie_logs::flight_log::Transition]| -> Vec<(f64, bool)> {
+        v.iter().map(|t| (t.t_s, t.state)).collect()
+    };
+    let close = |a: &[(f64, bool)], b: &[(f64, bool)]| {
+        a.len() == b.len()
+            && a.iter()
+                .zip(b)
+                .all(|(x, y)| (x.0 - y.0).abs() < 1e-9 && x.1 == y.1)
+    };
+    let armed = states(&log.armed);
+    let want = [
+        (secs(p::FIRST_STAMP_US), true),
+        (secs(p::DISARM_US), false),
+        (secs(p::ARM_US), true),
+    ];
+    assert!(close(&armed, &want), "{armed:?}");
+    let landed = states(&log.landed);
+    let want = [(secs(p::FIRST_STAMP_US), false), (secs(p::LAND_US), true)];
+    assert!(close(&landed, &want), "{landed:?}");
+    // Position about the EKF origin.
+    let o = log.origin().unwrap();
+    assert_eq!((o.lat_deg, o.lon_deg, o.alt_m), p::ORIGIN);
+    let pos = log.position.as_ref().unwrap();
+    assert_eq!(pos.t_s.len(), 504);
+    // Every sample within 200 m of the origin (a short flight).
+    assert!(pos
+        .enu_m
+        .iter()
+        .all(|e| e.iter().all(|c| c.is_finite()) && e[0].hypot(e[1]) < 200.0));
+    // Attitude: the first ATT's yaw 255.84° from North → heading from East 90 − 255.84.
+    let att = log.attitude.as_ref().unwrap();
+    assert!((att.t_s[0] - secs(p::ATT0.0)).abs() < 1e-9);
+    let q = att.quat_wxyz[0];
+    let yaw_enu = (2.0 * (q[0] * q[3] + q[1] * q[2]))
+        .atan2(1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]))
+        .to_degrees();
+    let want = (90.0 - p::ATT0.3).rem_euclid(360.0);
+    assert!(
+        (yaw_enu.rem_euclid(360.0) - want).abs() < 1e-9,
+        "{yaw_enu} {want}"
+    );
+    // Air data, body rates, velocity, outputs.
+    let air = log.air_data.as_ref().unwrap();
+    assert_eq!(air.t_s.len(), 504);
+    let baro = (
+        air.pressure_pa.as_ref().unwrap()[0],
+        air.temperature_c.as_ref().unwrap()[0],
+        air.baro_alt_m.as_ref().unwrap()[0],
+    );
+    assert!((baro.0 - p::BARO0.0).abs() < 1e-9 && (baro.1 - p::BARO0.1).abs() < 1e-9);
+    assert!((baro.2 - p::BARO0.2).abs() < 1e-9);
+    assert_eq!(log.body_rates.as_ref().unwrap().t_s.len(), p::IMU_SAMPLES);
+    assert_eq!(log.velocity.as_ref().unwrap().t_s.len(), 504); // NKF1
+    let out = log.motor_outputs.as_ref().unwrap();
+    assert_eq!(out.t_s.len(), 504);
+    assert_eq!(out.channels, [1, 2, 3, 4]); // a quad; C5…C14 stay 0
+    assert!(out
+        .values
+        .iter()
+        .flatten()
+        .all(|&v| (900.0..=2100.0).contains(&v)));
+    assert!(log.rotor_speeds.is_empty()); // no ESC telemetry in this log
+}
+
+#[test]
+fn copter_bin_gives_pymavlinks_figures() {
+    let log = read("ardupilot_copter.bin");
+    assert_eq!(log.format, LogFormat::ArdupilotBin);
+    assert_eq!(log.format.name(), "ardupilot_bin");
+    check_copter(&log);
+}
+
+#[test]
+fn copter_text_export_gives_the_same_figures_as_the_bin() {
+    let log = read("ardupilot_copter.log");
+    assert_eq!(log.format.name(), "ardupilot_log");
+    check_copter(&log);
+    let bin = read("ardupilot_copter.bin");
+    assert_eq!(log.batteries, bin.batteries);
+    assert_eq!(log.armed, bin.armed);
+    assert_eq!(log.position, bin.position);
+}
+
+/// ArduCopter 3.1.1 logged `CURR.Volt` and `Curr` as integers in hundredths (`h`), no
+/// `FMTU`: 1532 → 15.32 V, 53 → 0.53 A; time `TimeMS`; the `EV` 10 (armed) before any
+/// stamp is placed at the first stamp.
+#[test]
+fn old_copter_text_reads_centi_units() {
+    let log = read("ardupilot_copter31_excerpt.log");
+    assert_eq!(log.format, LogFormat::ArdupilotLog);
+    let b = &log.batteries[0];
+    assert_eq!(b.voltage_v, [15.32, 15.31]);
+    assert_eq!(b.current_a, [Some(0.53), Some(1.20)]);
+    // Stamps relative to the first IMU (95.892 s): 95.891 and 96.890 s.
+    assert!((b.t_s[0] + 0.001).abs() < 1e-12 && (b.t_s[1] - 0.998).abs() < 1e-12);
+    // Trapezoid by hand: ½ (0.53 + 1.20) A · 0.999 s; ½ (0.53·15.32 + 1.20·15.31) W · 0.999 s.
+    let q = 0.5 * (0.53 + 1.20) * 0.999 / 3600.0;
+    let e = 0.5 * (0.53 * 15.32 + 1.20 * 15.31) * 0.999 / 3600.0;
+    assert!(rel(b.charge_ah().unwrap(), q) < 1e-12);
+    assert!(rel(b.energy_wh().unwrap(), e) < 1e-12);
+    assert_eq!(log.armed.len(), 1);
+    assert!(log.armed[0].state);
+    // GPS time is `T` [ms], not the GPS time of week `TimeMS`.
+    let pos = log.position.as_ref().unwrap();
+    assert!(
+        (pos.t_s[0] - (95.901 - 95.892)).abs() < 1e-12,
+        "{:?}",
+        pos.t_s
+    );
+    let o = log.origin().unwrap(); // no ORGN: the first fix
+    assert_eq!(
+        (o.lat_deg, o.lon_deg, o.alt_m),
+        (14.110_576_6, 100.619_190_6, -2.50)
+    );
+    let out = log.motor_outputs.as_ref().unwrap();
+    assert_eq!(out.channels, [1, 2, 3, 4]);
+    assert_eq!(out.values[0], [1122.0; 4]);
+}
+
+#[test]
+fn a_voltage_only_monitor_has_no_current() {
+    let text = std::fs::read_to_string(fixture("ardupilot_copter31_excerpt.log")).unwrap();
+    let text = text.replace("PARM, BATT_MONITOR, 4", "PARM, BATT_MONITOR, 3");
+    let log = dataflash::parse_text(&text, Path::new("v.log")).unwrap();
+    assert!(!log.batteries[0].current_measured());
+    assert_eq!(log.batteries[0].charge_ah(), None);
+}
+
+#[test]
+fn broken_text_lines_are_named() {
+    let text = std::fs::read_to_string(fixture("ardupilot_copter31_excerpt.log")).unwrap();
+    let at = |needle: &str| text.lines().position(|l| l.starts_with(needle)).unwrap() + 1;
+    let cases = [
+        (
+            text.replace("CURR, 96890, 0, 0, 1531,", "CURR, 96890, 0, 0, x1531,"),
+            at("CURR, 96890"),
+            "expected a number",
+        ),
+        (
+            text.replace("EV, 10", "EV, 10, 11"),
+            at("EV, 10"),
+            "has 2 fields",
+        ),
+        (
+            text.replace("EV, 10", "XYZ, 10"),
+            at("EV, 10"),
+            "not a declared message",
+        ),
+        (
+            text.replace("FMT, 13, 4, EV, B, Id", "FMT, 13, 5, EV, B, Id"),
+            at("FMT, 13, 4, EV"),
+            "length 5 does not match",
+        ),
+    ];
+    for (broken, line, what) in cases {
+        let e = dataflash::parse_text(&broken, Path::new("old.log")).unwrap_err();
+        assert_eq!(e.line, Some(line), "{e}");
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with(&format!("old.log:{line}: ")) && msg.contains(what),
+            "{msg}"
+        );
+    }
+}
+
+#[test]
+fn truncated_bin_names_the_offset_of_the_cut_message() {
+    let bytes = std::fs::read(fixture("ardupilot_copter.bin")).unwrap();
+    // The first message is FMT (89 bytes), the second starts at 89: cut inside it.
+    for cut in [1usize, 2, 50, 88, 90, 120] {
+        let e = dataflash::parse_bin(&bytes[..cut], Path::new("c.bin"));
+        match cut {
+            1 | 2 => assert!(e.is_err()), // not even a header
+            _ => {
+                let e = e.unwrap_err();
+                let start = if cut < 89 { 0 } else { 89 };
+                assert_eq!(e.offset, Some(start), "cut {cut}: {e}");
+                assert!(e.to_string().contains("truncated"), "{e}");
+            }
+        }
+    }
+    // A flipped header byte of the second message.
+    let mut b = bytes.clone();
+    b[89] ^= 0xFF;
+    let e = dataflash::parse_bin(&b, Path::new("c.bin")).unwrap_err();
+    assert_eq!(e.offset, Some(89));
+    assert!(e.to_string().starts_with("c.bin: byte 89: corrupt"), "{e}");
+}
+
+/// Mutations: flip bytes, insert bytes, then optionally cut the file.
+fn mutate(
+    orig: &[u8],
+    flips: &[(usize, u8)],
+    inserts: &[(usize, u8)],
+    cut: Option<usize>,
+) -> Vec<u8> {
+    let mut m = orig.to_vec();
+    for &(pos, mask) in flips {
+        let k = pos % m.len();
+        m[k] ^= mask;
+    }
+    for &(pos, byte) in inserts {
+        let k = pos % (m.len() + 1);
+        m.insert(k, byte);
+    }
+    if let Some(c) = cut {
+        m.truncate(c % (m.len() + 1));
+    }
+    m
+}
+
+/// Reads `bytes` as `name` through `read_flight_log` (the format sniffed as a user's file
+/// would be): either a log, or an error naming the file (and a line or offset inside it).
+pub fn reads_or_names_the_file(bytes: &[u8], name: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join(name);
+    std::fs::write(&path, bytes).unwrap();
+    match sortie_logs::read_flight_log(&path) {
+        Ok(log) => {
+            for b in &log.batteries {
+                assert!(b.voltage_v.iter().all(|v| v.is_finite()));
+                assert!(b.charge_ah().is_none_or(|q| q.is_finite() && q >= 0.0));
+            }
+        }
+        Err(e) => {
+            let msg = e.to_string();
+            assert!(msg.starts_with(&path.display().to_string()), "{msg}");
+            if let Some(o) = e.offset {
+                assert!(o as usize <= bytes.len(), "{msg}");
+            }
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    #[test]
+    fn mutated_bin_never_panics(
+        flips in prop::collection::vec((any::<usize>(), 1u8..=255), 0..6),
+        inserts in prop::collection::vec((any::<usize>(), any::<u8>()), 0..3),
+        cut in prop::option::of(any::<usize>()),
+    ) {
+        let orig = std::fs::read(fixture("ardupilot_copter.bin")).unwrap();
+        reads_or_names_the_file(&mutate(&orig, &flips, &inserts, cut), "m.bin");
+    }
+
+    #[test]
+    fn mutated_text_never_panics(
+        flips in prop::collection::vec((any::<usize>(), 1u8..=255), 0..6),
+        inserts in prop::collection::vec((any::<usize>(), any::<u8>()), 0..3),
+        cut in prop::option::of(any::<usize>()),
+    ) {
+        for name in ["ardupilot_copter31_excerpt.log", "ardupilot_copter.log"] {
+            let orig = std::fs::read(fixture(name)).unwrap();
+            reads_or_names_the_file(&mutate(&orig, &flips, &inserts, cut), name);
+        }
+    }
+}
