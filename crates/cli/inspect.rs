@@ -1,13 +1,16 @@
 //! `sortie inspect`: what a flight log holds before it is used — format, duration,
-//! topics, dropouts, per battery the consumed charge and energy, the flight segments —
-//! in `summary.json`, with a voltage/current figure when the log has a battery topic.
+//! topics (ULog topics, DataFlash messages, or a CSV's rows), dropouts, per battery the
+//! consumed charge and energy, the flight segments, which other series it has — in
+//! `summary.json`, with a voltage/current figure when the log has a battery. Every format
+//! `sortie_logs::read_flight_log` recognises: PX4 ULog, ArduPilot DataFlash `.bin`/`.log`,
+//! Matrice 100 and NeuroBEM CSV.
 
 use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use serde::Serialize;
-use sortie_logs::flight_log::{BatterySeries, FlightLog, Transition};
+use sortie_logs::flight_log::{BatterySeries, FlightLog, SegmentSource, Transition};
 use sortie_report::{write_json, OutputDir, RefLine, Rgb, Series, TimeSeriesFigure, PALETTE};
 
 use crate::plots::title;
@@ -17,7 +20,7 @@ use crate::simulate::file_name;
 struct Summary<'a> {
     command: &'static str,
     file: String,
-    /// `px4_ulog`.
+    /// `px4_ulog`, `ardupilot_bin`, `ardupilot_log`, `m100_csv`, `neurobem_csv`.
     format: &'static str,
     /// First to last sample of `duration_topic` [s].
     duration_s: f64,
@@ -30,6 +33,29 @@ struct Summary<'a> {
     segments: Segments,
     position: Option<Position>,
     attitude_samples: usize,
+    /// Samples of each other series (0: not logged).
+    velocity_samples: usize,
+    body_rate_samples: usize,
+    air_data_samples: usize,
+    /// Per motor or ESC with speed telemetry: its samples and top speed.
+    rotor_speeds: Vec<RotorSpeed>,
+    motor_outputs: Option<MotorOutputs>,
+}
+
+#[derive(Serialize)]
+struct RotorSpeed {
+    instance: u8,
+    samples: usize,
+    omega_max_rad_s: Option<f64>,
+}
+
+#[derive(Serialize)]
+struct MotorOutputs {
+    /// `pwm_us`.
+    unit: &'static str,
+    /// The channels that are ever non-zero, numbered as the log numbers them.
+    channels: Vec<u16>,
+    samples: usize,
 }
 
 #[derive(Serialize)]
@@ -63,6 +89,12 @@ struct Battery {
 
 #[derive(Serialize)]
 struct Segments {
+    /// `logged` (the autopilot's armed and land-detector states), `current_threshold`
+    /// or `rotor_speed_threshold` (motors on judged from a measurement: events
+    /// `motors_on`/`motors_off`, no landed state), `none`.
+    source: &'static str,
+    /// The threshold of a `*_threshold` source [A or rad/s].
+    threshold: Option<f64>,
     /// Armed at the first armed-state sample (null: no armed state logged).
     armed_at_start: Option<bool>,
     /// Landed at the first land-detector sample (null: not logged).
@@ -117,10 +149,21 @@ fn segments(log: &FlightLog) -> Segments {
             })
             .collect()
     };
-    let mut events = changes(&log.armed, "armed", "disarmed");
+    let (on, off, threshold) = match log.segment_source {
+        SegmentSource::CurrentThreshold { current_a } => {
+            ("motors_on", "motors_off", Some(current_a))
+        }
+        SegmentSource::RotorSpeedThreshold { omega_rad_s } => {
+            ("motors_on", "motors_off", Some(omega_rad_s))
+        }
+        SegmentSource::Logged | SegmentSource::None => ("armed", "disarmed", None),
+    };
+    let mut events = changes(&log.armed, on, off);
     events.extend(changes(&log.landed, "landing", "takeoff"));
     events.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     Segments {
+        source: log.segment_source.name(),
+        threshold,
         armed_at_start: log.armed.first().map(|t| t.state),
         landed_at_start: log.landed.first().map(|t| t.state),
         events,
@@ -162,6 +205,25 @@ pub fn run_cmd(log_path: &Path, out: &Path) -> Result<ExitCode> {
             }),
         }),
         attitude_samples: log.attitude.as_ref().map_or(0, |a| a.t_s.len()),
+        velocity_samples: log.velocity.as_ref().map_or(0, |v| v.t_s.len()),
+        body_rate_samples: log.body_rates.as_ref().map_or(0, |w| w.t_s.len()),
+        air_data_samples: log.air_data.as_ref().map_or(0, |a| a.t_s.len()),
+        rotor_speeds: log
+            .rotor_speeds
+            .iter()
+            .map(|r| RotorSpeed {
+                instance: r.instance,
+                samples: r.t_s.len(),
+                omega_max_rad_s: r.omega_rad_s.iter().copied().reduce(f64::max),
+            })
+            .collect(),
+        motor_outputs: log.motor_outputs.as_ref().map(|m| MotorOutputs {
+            unit: match m.unit {
+                sortie_logs::flight_log::MotorOutputUnit::PwmUs => "pwm_us",
+            },
+            channels: m.channels.clone(),
+            samples: m.t_s.len(),
+        }),
     };
     write_json(dir.join("summary.json"), &summary)?;
     if !log.batteries.is_empty() {
@@ -254,7 +316,7 @@ fn print_summary(path: &Path, s: &Summary<'_>) {
         s.dropouts.total_ms
     );
     if s.batteries.is_empty() {
-        outln!("no battery topic (battery_status): no battery figures, batteries = []");
+        outln!("no battery topic (battery_status, BAT, CURR): no battery figures, batteries = []");
     }
     for b in &s.batteries {
         let current = if b.current_measured {
@@ -278,12 +340,14 @@ fn print_summary(path: &Path, s: &Summary<'_>) {
         );
     }
     let mut seg = Vec::new();
+    let measured = s.segments.threshold.is_some();
     if let Some(a) = s.segments.armed_at_start {
         seg.push(
-            if a {
-                "armed at start"
-            } else {
-                "disarmed at start"
+            match (a, measured) {
+                (true, false) => "armed at start",
+                (false, false) => "disarmed at start",
+                (true, true) => "motors on at start",
+                (false, true) => "motors off at start",
             }
             .to_string(),
         );
@@ -301,9 +365,41 @@ fn print_summary(path: &Path, s: &Summary<'_>) {
     for e in &s.segments.events {
         seg.push(format!("{} {:.3} s", e.event, e.t_s));
     }
+    let from = match (s.segments.source, s.segments.threshold) {
+        ("current_threshold", Some(a)) => format!(" (motors on: current above {a} A)"),
+        ("rotor_speed_threshold", Some(w)) => {
+            format!(" (motors on: mean rotor speed above {w} rad/s)")
+        }
+        _ => String::new(),
+    };
     if seg.is_empty() {
         outln!("segments: no armed or land-detector state logged");
     } else {
-        outln!("segments: {}", seg.join(", "));
+        outln!("segments{from}: {}", seg.join(", "));
+    }
+    let mut series = Vec::new();
+    for (name, n) in [
+        ("position", s.position.as_ref().map_or(0, |p| p.samples)),
+        ("attitude", s.attitude_samples),
+        ("velocity", s.velocity_samples),
+        ("body rates", s.body_rate_samples),
+        ("air data", s.air_data_samples),
+    ] {
+        if n > 0 {
+            series.push(format!("{name} {n}"));
+        }
+    }
+    if !s.rotor_speeds.is_empty() {
+        series.push(format!("rotor speeds ×{}", s.rotor_speeds.len()));
+    }
+    if let Some(m) = &s.motor_outputs {
+        series.push(format!(
+            "motor outputs ({} channels, {})",
+            m.channels.len(),
+            m.unit
+        ));
+    }
+    if !series.is_empty() {
+        outln!("series: {}", series.join(", "));
     }
 }

@@ -139,3 +139,79 @@ fn refuses_a_file_that_is_not_a_ulog_and_a_truncated_or_corrupt_one() {
     let o = inspect(&bad, &out);
     assert_input_error(&o, &format!("corrupt.ulg: byte {at}: corrupt record"), &out);
 }
+
+fn logs_fixture(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("crates/logs/tests/fixtures")
+        .join(name)
+}
+
+/// Every other format through the binary: its name in `summary.json`, the battery figures
+/// (pymavlink's for the Copter log, see `crates/logs/tests/it/dataflash_reader.rs`), where
+/// the segments come from, and a battery figure.
+#[test]
+fn inspects_dataflash_m100_and_neurobem_logs() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (name, format, source) in [
+        ("ardupilot_copter.bin", "ardupilot_bin", "logged"),
+        ("ardupilot_copter.log", "ardupilot_log", "logged"),
+        ("m100_small.csv", "m100_csv", "current_threshold"),
+        (
+            "neurobem_small.csv",
+            "neurobem_csv",
+            "rotor_speed_threshold",
+        ),
+    ] {
+        let out = tmp.path().join(name);
+        let o = inspect(&logs_fixture(name), &out);
+        assert_eq!(o.status.code(), Some(0), "{name}: {}", stderr(&o));
+        let s = read_json(&out.join("summary.json"));
+        assert_eq!(s["format"], format);
+        assert_eq!(s["segments"]["source"], source);
+        assert!(out.join("battery.png").is_file(), "{name}");
+        if format.starts_with("ardupilot") {
+            let q = s["batteries"][0]["charge_ah"].as_f64().unwrap();
+            assert!((q - 0.200_602_474_841).abs() < 1e-11, "{q}");
+            let events: Vec<&str> = s["segments"]["events"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|e| e["event"].as_str().unwrap())
+                .collect();
+            assert_eq!(events, ["landing", "disarmed", "armed"]);
+            assert_eq!(
+                s["motor_outputs"]["channels"],
+                serde_json::json!([1, 2, 3, 4])
+            );
+        }
+    }
+}
+
+#[test]
+fn refuses_a_truncated_dataflash_bin_and_a_broken_text_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("insp");
+    let bytes = std::fs::read(logs_fixture("ardupilot_copter.bin")).unwrap();
+    let cut = tmp.path().join("cut.bin");
+    std::fs::write(&cut, &bytes[..89 + 40]).unwrap();
+    let o = inspect(&cut, &out);
+    assert_input_error(&o, "cut.bin: byte 89: truncated", &out);
+    let text = std::fs::read_to_string(logs_fixture("ardupilot_copter31_excerpt.log")).unwrap();
+    let bad = tmp.path().join("bad.log");
+    std::fs::write(
+        &bad,
+        text.replace("CURR, 95891, 0, 0, 1532", "CURR, 95891, 0, 0, 15x2"),
+    )
+    .unwrap();
+    let line = text
+        .lines()
+        .position(|l| l.starts_with("CURR, 95891"))
+        .unwrap()
+        + 1;
+    let o = inspect(&bad, &out);
+    assert_input_error(
+        &o,
+        &format!("bad.log:{line}: `CURR` column 4 (`Volt`)"),
+        &out,
+    );
+}

@@ -14,6 +14,7 @@ crate::trials!(
     small_log_has_two_measured_batteries_and_its_segments,
     sitl_log_voltage_without_current_and_origin,
     inspect_end_to_end_on_the_three_logs,
+    velocity_rates_escs_outputs_and_air_data,
 );
 
 fn log(data: &Path, name: &str) -> (PathBuf, FlightLog) {
@@ -177,4 +178,63 @@ pub fn inspect_end_to_end_on_the_three_logs(data: &Path) {
     assert_eq!(s["batteries"][0]["samples"], 157);
     assert!(out.join("battery.png").is_file());
     assert!(text.contains("current not measured"), "{text}");
+}
+
+/// The series added for issue #18 against pyulog 1.x (counts of the samples with a non-zero
+/// stamp, first values, the channels that are ever non-zero, the largest ESC speed).
+pub fn velocity_rates_escs_outputs_and_air_data(data: &Path) {
+    let (_, l) = log(data, "sample.ulg");
+    let v = l.velocity.as_ref().unwrap();
+    assert_eq!(v.t_s.len(), 678);
+    // NED (0, 0, 0.10560964) → ENU (0, 0, −0.10560964).
+    assert!(close(-v.enu_m_s[0][2], 0.10560964, 1e-7) && v.enu_m_s[0][0] == 0.0);
+    let out = l.motor_outputs.as_ref().unwrap();
+    assert_eq!(
+        (out.t_s.len(), out.channels.as_slice()),
+        (1311, &[1, 2, 3, 4][..])
+    );
+    assert_eq!(out.values[0], [900.0; 4]);
+    assert!(l.body_rates.is_none() && l.air_data.is_none() && l.rotor_speeds.is_empty());
+
+    let (_, l) = log(data, "sample_log_small.ulg");
+    let w = l.body_rates.as_ref().unwrap();
+    assert_eq!(w.t_s.len(), 1812);
+    // FRD (0.0013696939, 4.4979122e-05, −0.07620743) → FLU.
+    let want = [0.0013696939, -4.4979122e-05, 0.07620743];
+    assert!(w.flu_rad_s[0]
+        .iter()
+        .zip(want)
+        .all(|(a, b)| close(*a, b, 1e-7)));
+    let air = l.air_data.as_ref().unwrap();
+    assert_eq!(air.t_s.len(), 120);
+    assert!(close(air.pressure_pa.as_ref().unwrap()[0], 100294.49, 1e-7));
+    assert!(close(air.temperature_c.as_ref().unwrap()[0], 36.37, 1e-6));
+    assert!(close(air.baro_alt_m.as_ref().unwrap()[0], 86.150185, 1e-7));
+    let v = l.velocity.as_ref().unwrap();
+    assert_eq!(v.t_s.len(), 636);
+    let want = [0.0174345, 0.0031821, 0.21418922]; // (vy, vx, −vz)
+    assert!(v.enu_m_s[0]
+        .iter()
+        .zip(want)
+        .all(|(a, b)| close(*a, b, 1e-6)));
+    let out = l.motor_outputs.as_ref().unwrap();
+    assert_eq!(out.channels, (1..=8).collect::<Vec<u16>>());
+    assert_eq!(out.values[0][..4], [1596.0, 1491.0, 950.0, 1508.0]);
+
+    let (_, l) = log(data, "sample_px4_events.ulg");
+    assert_eq!(l.rotor_speeds.len(), 6); // esc_count = 6
+    let max_rpm: Vec<f64> = l
+        .rotor_speeds
+        .iter()
+        .map(|r| r.omega_rad_s.iter().copied().fold(0.0, f64::max) * 30.0 / std::f64::consts::PI)
+        .collect();
+    let want = [3294.0, 3324.0, 3300.0, 3324.0, 0.0, 0.0];
+    assert!(
+        max_rpm.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-9),
+        "{max_rpm:?}"
+    );
+    assert_eq!(l.rotor_speeds[0].t_s.len(), 126);
+    assert_eq!(l.air_data.as_ref().unwrap().t_s.len(), 623);
+    assert_eq!(l.body_rates.as_ref().unwrap().t_s.len(), 1558);
+    assert_eq!(l.motor_outputs.as_ref().unwrap().channels.len(), 16);
 }

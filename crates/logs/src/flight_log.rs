@@ -338,14 +338,29 @@ pub struct Dropouts {
     pub total_ms: u64,
 }
 
+/// Shortest state [s] a measured threshold crossing must hold to count as a change (the
+/// current of a Matrice 100 crosses 5 A several times within a second at spin-up and
+/// landing).
+pub const MIN_THRESHOLD_STATE_S: f64 = 1.0;
+
 /// The first state and every change of "motors on" (`on(k)` at sample `k`), for logs
-/// without an armed state: motors on is judged from a measured quantity.
+/// without an armed state: motors on is judged from a measured quantity, and a state that
+/// lasts less than [`MIN_THRESHOLD_STATE_S`] (before the next crossing) is ignored.
 pub(crate) fn threshold_transitions(t_s: &[f64], on: impl Fn(usize) -> bool) -> Vec<Transition> {
-    let mut out: Vec<Transition> = Vec::new();
+    let mut raw: Vec<Transition> = Vec::new();
     for (k, &t) in t_s.iter().enumerate() {
         let state = on(k);
-        if out.last().is_none_or(|l| l.state != state) {
-            out.push(Transition { t_s: t, state });
+        if raw.last().is_none_or(|l| l.state != state) {
+            raw.push(Transition { t_s: t, state });
+        }
+    }
+    let mut out: Vec<Transition> = Vec::new();
+    for (k, tr) in raw.iter().enumerate() {
+        let lasts = raw
+            .get(k + 1)
+            .is_none_or(|n| n.t_s - tr.t_s >= MIN_THRESHOLD_STATE_S);
+        if (k == 0 || lasts) && out.last().is_none_or(|l| l.state != tr.state) {
+            out.push(*tr);
         }
     }
     out
@@ -425,6 +440,36 @@ mod tests {
         assert!(!b.current_measured());
         assert_eq!(b.i_max_a(), None);
         assert_eq!(b.v_min_v(), Some(10.0));
+    }
+
+    #[test]
+    fn threshold_states_shorter_than_a_second_are_ignored() {
+        let t = [0.0, 1.0, 1.1, 1.5, 3.0, 3.2, 5.0];
+        let on = [false, true, false, true, true, false, false];
+        let tr = threshold_transitions(&t, |k| on[k]);
+        let got: Vec<(f64, bool)> = tr.iter().map(|t| (t.t_s, t.state)).collect();
+        // 1.0 on lasts 0.1 s, 1.1 off 0.4 s: ignored; on from 1.5 until off at 3.2.
+        assert_eq!(got, [(0.0, false), (1.5, true), (3.2, false)]);
+    }
+
+    #[test]
+    fn euler_yaw_east_is_the_enu_identity() {
+        // Level, nose east in NED (yaw 90°): FLU → ENU identity.
+        let q = frd_ned_to_flu_enu(quat_from_euler_frd_ned(0.0, 0.0, 90f64.to_radians()));
+        for (a, b) in q.unwrap().iter().zip([1.0, 0.0, 0.0, 0.0]) {
+            assert!((a - b).abs() < 1e-15);
+        }
+        // Roll +30° (FRD: right wing down): the left wing rises, its axis gains sin 30° up.
+        let q = frd_ned_to_flu_enu(quat_from_euler_frd_ned(
+            30f64.to_radians(),
+            0.0,
+            90f64.to_radians(),
+        ))
+        .unwrap();
+        let [w, x, y, z] = q;
+        // Third row of R(q) times the body left axis (0, 1, 0): the up component.
+        let up_of_left = 2.0 * (y * z + w * x);
+        assert!((up_of_left - 0.5).abs() < 1e-12, "{up_of_left}");
     }
 
     #[test]
