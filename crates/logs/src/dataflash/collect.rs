@@ -63,11 +63,13 @@ impl Record<'_> {
 /// One battery instance: stamps [µs], voltage [V], current [A] (`None`: no current column).
 type RawBattery = (Vec<u64>, Vec<f64>, Vec<Option<f64>>);
 
+/// One message name's instances seen, samples, first and last stamp [µs].
+type Count = (BTreeSet<i64>, usize, Option<u64>, Option<u64>);
+
 /// Everything collected, in raw stamps [µs].
 #[derive(Default)]
 pub(crate) struct Collector {
-    /// Per message name: instances seen, samples, first and last stamp.
-    counts: BTreeMap<String, (BTreeSet<i64>, usize, Option<u64>, Option<u64>)>,
+    counts: BTreeMap<String, Count>,
     /// The first and the latest stamp of any message (for messages without a time field).
     first_us: Option<u64>,
     last_us: Option<u64>,
