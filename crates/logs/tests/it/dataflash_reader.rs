@@ -337,3 +337,142 @@ proptest! {
         }
     }
 }
+
+/// A hand-built binary log in the layout of current firmware: `FMT`s, a `MULT` that
+/// defines its own id, `FMTU` multipliers on integer fields, two `BAT` instances, `ESC`
+/// telemetry (`e`: RPM × 100), `ARM` messages.
+struct BinBuilder(Vec<u8>);
+
+impl BinBuilder {
+    fn msg(&mut self, type_id: u8, payload: &[u8]) {
+        self.0.extend_from_slice(&[0xA3, 0x95, type_id]);
+        self.0.extend_from_slice(payload);
+    }
+
+    fn fmt(&mut self, type_id: u8, name: &str, format: &str, columns: &str) {
+        let size: usize = format
+            .bytes()
+            .map(|c| match c {
+                b'b' | b'B' => 1,
+                b'h' | b'H' => 2,
+                b'i' | b'e' | b'f' => 4,
+                b'Q' | b'd' => 8,
+                b'N' => 16,
+                _ => panic!("builder: {c}"),
+            })
+            .sum();
+        let mut p = vec![type_id, (3 + size) as u8];
+        let pad = |s: &str, n: usize| {
+            let mut v = s.as_bytes().to_vec();
+            v.resize(n, 0);
+            v
+        };
+        p.extend(pad(name, 4));
+        p.extend(pad(format, 16));
+        p.extend(pad(columns, 64));
+        self.msg(128, &p);
+    }
+}
+
+fn us(t_s: f64) -> [u8; 8] {
+    ((t_s * 1e6) as u64).to_le_bytes()
+}
+
+fn current_firmware_log() -> Vec<u8> {
+    let mut b = BinBuilder(Vec::new());
+    // The FMT of FMT (its `n`, `Z` columns: 4 and 64 bytes).
+    let mut p = vec![128u8, 89];
+    for (s, n) in [
+        ("FMT", 4),
+        ("BBnNZ", 16),
+        ("Type,Length,Name,Format,Columns", 64),
+    ] {
+        let mut v = s.as_bytes().to_vec();
+        v.resize(n, 0);
+        p.extend(v);
+    }
+    b.msg(128, &p);
+    b.fmt(129, "MULT", "Qbd", "TimeUS,Id,Mult");
+    b.fmt(130, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds");
+    b.fmt(131, "BAT", "QBhh", "TimeUS,Inst,Volt,Curr");
+    b.fmt(132, "ESC", "QBe", "TimeUS,Instance,RPM");
+    b.fmt(133, "ARM", "QB", "TimeUS,ArmState");
+    // MULT id 'X' = 1e-3 (not one of ArduPilot's fixed ids).
+    let mut m = vec![0u8; 8];
+    m.push(b'X');
+    m.extend(1e-3f64.to_le_bytes());
+    b.msg(129, &m);
+    let fmtu = |ty: u8, ids: &str| {
+        let mut p = vec![0u8; 8];
+        p.push(ty);
+        let mut u = b"s#vA".to_vec();
+        u.resize(16, 0);
+        p.extend(u);
+        let mut v = ids.as_bytes().to_vec();
+        v.resize(16, 0);
+        p.extend(v);
+        p
+    };
+    b.msg(130, &fmtu(131, "F-XX")); // BAT: millivolts, milliamps
+    let arm = |t: f64, s: u8| {
+        let mut p = us(t).to_vec();
+        p.push(s);
+        p
+    };
+    b.msg(133, &arm(0.5, 1));
+    for (t, inst, mv, ma) in [
+        (1.0, 0u8, 15_320i16, 10_000i16),
+        (1.0, 1, 12_000, 2_000),
+        (2.0, 0, 15_300, 10_000),
+        (2.0, 1, 11_990, 2_000),
+    ] {
+        let mut p = us(t).to_vec();
+        p.push(inst);
+        p.extend(mv.to_le_bytes());
+        p.extend(ma.to_le_bytes());
+        b.msg(131, &p);
+    }
+    for (t, inst, rpm_x100) in [(1.5, 0u8, 300_000i32), (1.5, 1, 310_000)] {
+        let mut p = us(t).to_vec();
+        p.push(inst);
+        p.extend(rpm_x100.to_le_bytes());
+        b.msg(132, &p);
+    }
+    b.msg(133, &arm(2.5, 0));
+    b.0
+}
+
+#[test]
+fn current_firmware_layout_instances_multipliers_escs_and_arm() {
+    let log = dataflash::parse_bin(&current_firmware_log(), Path::new("new.bin")).unwrap();
+    // No IMU: the duration is that of BAT (the message with most samples), 1 → 2 s.
+    assert_eq!(
+        (log.duration_topic.as_str(), log.start_us),
+        ("BAT", 1_000_000)
+    );
+    let bat = log.topics.iter().find(|t| t.name == "BAT").unwrap();
+    assert_eq!((bat.instances, bat.samples), (2, 4));
+    assert_eq!(log.batteries.len(), 2);
+    let (b0, b1) = (&log.batteries[0], &log.batteries[1]);
+    // FMTU `X` through MULT: 15320 mV → 15.32 V, 10000 mA → 10 A.
+    assert_eq!(b0.voltage_v, [15.32, 15.3]);
+    assert_eq!(b0.current_a, [Some(10.0), Some(10.0)]);
+    assert!(rel(b0.charge_ah().unwrap(), 10.0 / 3600.0) < 1e-12);
+    assert_eq!(
+        (b1.instance, b1.voltage_v.as_slice()),
+        (1, &[12.0, 11.99][..])
+    );
+    assert!(rel(b1.charge_ah().unwrap(), 2.0 / 3600.0) < 1e-12);
+    // ESC `e`: 300000 / 100 = 3000 RPM = 100π rad/s.
+    assert_eq!(log.rotor_speeds.len(), 2);
+    let w = log.rotor_speeds[0].omega_rad_s[0];
+    assert!((w - 100.0 * std::f64::consts::PI).abs() < 1e-9, "{w}");
+    // ARM at 0.5 s (the log's first stamp: no state before it) and disarm at 2.5 s.
+    let armed: Vec<(f64, bool)> = log.armed.iter().map(|t| (t.t_s, t.state)).collect();
+    assert_eq!(armed, [(-0.5, true), (1.5, false)]);
+    // Cut inside the last message: named at its offset.
+    let bytes = current_firmware_log();
+    let last = bytes.len() - 12; // ARM: 3 + 8 + 1
+    let e = dataflash::parse_bin(&bytes[..bytes.len() - 1], Path::new("new.bin")).unwrap_err();
+    assert_eq!(e.offset, Some(last as u64), "{e}");
+}
