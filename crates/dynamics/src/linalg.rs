@@ -63,6 +63,34 @@ pub fn solve_normal<const N: usize>(a: [[f64; N]; N], b: [f64; N]) -> Option<[f6
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
+/// The inverse of the symmetric positive definite `n × n` matrix `a` (rows of length n;
+/// e.g. the normal matrix JᵀJ of a small nonlinear fit, whose inverse is the parameter
+/// covariance up to the residual variance), after symmetric diagonal scaling; `None` if
+/// `a` is not square, a diagonal entry is not positive, or the scaled matrix is
+/// numerically singular (σ_min/σ_max ≤ 1e-12: the parameters are not identifiable).
+pub fn inverse_symmetric(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
+    let n = a.len();
+    if n == 0
+        || a.iter()
+            .any(|r| r.len() != n || r.iter().any(|x| !x.is_finite()))
+    {
+        return None;
+    }
+    let s: Vec<f64> = (0..n).map(|i| a[i][i].sqrt()).collect();
+    if s.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+        return None;
+    }
+    let m = Mat::from_fn(n, n, |i, j| a[i][j] / (s[i] * s[j]));
+    if rcond(m.as_ref()) <= RCOND_SQUARE {
+        return None;
+    }
+    let inv = m.partial_piv_lu().inverse();
+    let out: Vec<Vec<f64>> = (0..n)
+        .map(|i| (0..n).map(|j| inv[(i, j)] / (s[i] * s[j])).collect())
+        .collect();
+    out.iter().flatten().all(|x| x.is_finite()).then_some(out)
+}
+
 /// Least squares `y ≈ X β` over `rows` of `(x, y)` by column-pivoted QR of the
 /// column-scaled design matrix (not the normal equations, which square its condition
 /// number). Returns β and the coefficient of determination R² about the mean of y;
@@ -117,6 +145,22 @@ mod tests {
         }
         assert!(inverse(&[[1.0, 2.0], [2.0, 4.0]]).is_none());
         assert!(inverse(&[[f64::NAN, 0.0], [0.0, 1.0]]).is_none());
+    }
+
+    #[test]
+    fn symmetric_inverse_of_a_known_matrix() {
+        // [[4, 2], [2, 3]]⁻¹ = [[3, −2], [−2, 4]] / 8, with a scale of 1e6 on the second
+        // parameter (the scaling must not change the answer).
+        let a = vec![vec![4.0, 2.0e3], vec![2.0e3, 3.0e6]];
+        let inv = inverse_symmetric(&a).unwrap();
+        let want = [[3.0 / 8.0, -2.0e-3 / 8.0], [-2.0e-3 / 8.0, 4.0e-6 / 8.0]];
+        for i in 0..2 {
+            for j in 0..2 {
+                assert!((inv[i][j] - want[i][j]).abs() <= 1e-12 * want[i][j].abs());
+            }
+        }
+        assert!(inverse_symmetric(&[vec![1.0, 1.0], vec![1.0, 1.0]]).is_none());
+        assert!(inverse_symmetric(&[vec![1.0, 0.0]]).is_none());
     }
 
     #[test]

@@ -4,11 +4,16 @@
 //!   NeuroBEM flights (Bauersfeld et al., RSS 2021) and compared with the measured rotor
 //!   speeds; fitting of the rotor/airframe coefficients on a training split with
 //!   held-out errors.
+//! - [`pack_voltage`]: the measured rotor speeds (or the chain's) through the rotor
+//!   model, motor, ESC and Thévenin pack against the NeuroBEM flights' measured battery
+//!   voltage, and the identification of the pack's R0, RC branches and capacity from
+//!   those logs ([`pack_voltage::fit_pack_voltage`], for `sortie calibrate`).
 //! - [`sortie_planner::speed_residual`]: a learned rotor-speed residual (an MLP ensemble fitted
 //!   outside the project) added to that chain's predicted speeds by `sortie validate`;
 //!   a vehicle file names it, so it lives beside the vehicle, not here.
 #![warn(missing_docs)]
 
 pub mod m100_replay;
+pub mod pack_voltage;
 pub mod replay;
 pub mod rotor_speeds;

@@ -54,20 +54,20 @@ pub struct RotorValidation {
 
 /// The required wrench of one log row and the rotors' body-frame air velocity inputs.
 #[derive(Debug, Clone, Copy)]
-pub(super) struct RowInput {
-    pub(super) thrust_n: f64,
-    pub(super) torque_nm: Vec3,
-    pub(super) vel_body_m_s: Vec3,
-    pub(super) rates_rad_s: Vec3,
+pub(crate) struct RowInput {
+    pub(crate) thrust_n: f64,
+    pub(crate) torque_nm: Vec3,
+    pub(crate) vel_body_m_s: Vec3,
+    pub(crate) rates_rad_s: Vec3,
     /// The world up axis in the body frame (row 2 of R).
-    pub(super) up_body: Vec3,
+    pub(crate) up_body: Vec3,
 }
 
 pub(super) fn row_rotation(log: &NeuroBemLog, i: usize) -> Mat3 {
     rotation_from_quaternion(log.quat_wxyz(i))
 }
 
-pub(super) fn row_input(
+pub(crate) fn row_input(
     log: &NeuroBemLog,
     model: &ValidationModel,
     i: usize,
@@ -218,7 +218,7 @@ impl Sums {
 }
 
 /// (V_⊥, V_∥) of each rotor: the body-frame air velocity at the hub, `v + ω × r_i`.
-pub(super) fn rotor_airspeeds(model: &ValidationModel, input: &RowInput) -> [[f64; 2]; 4] {
+pub(crate) fn rotor_airspeeds(model: &ValidationModel, input: &RowInput) -> [[f64; 2]; 4] {
     let rotors = model.mixer.rotors();
     std::array::from_fn(|k| {
         let p = rotors[k].position_m;
@@ -230,6 +230,14 @@ pub(super) fn rotor_airspeeds(model: &ValidationModel, input: &RowInput) -> [[f6
     })
 }
 
+/// The mixer's rotor thrusts (N) for one row, a negative one clamped to 0; returns
+/// (thrusts, clamped count).
+pub(crate) fn rotor_thrusts(model: &ValidationModel, input: &RowInput) -> ([f64; 4], usize) {
+    let thrusts = model.mixer.allocate(input.thrust_n, input.torque_nm);
+    let clamped = thrusts.iter().filter(|t| **t < 0.0).count();
+    (thrusts.map(|t| if t < 0.0 { 0.0 } else { t }), clamped)
+}
+
 /// Predicted rotor speeds for one row; returns (speeds, clamped count).
 pub(super) fn predict_row(
     model: &ValidationModel,
@@ -237,18 +245,11 @@ pub(super) fn predict_row(
     air: &[[f64; 2]; 4],
     row: usize,
 ) -> Result<([f64; 4], usize), ValidationError> {
-    let thrusts = model.mixer.allocate(input.thrust_n, input.torque_nm);
+    let (thrusts, clamped) = rotor_thrusts(model, input);
     let mut omega = [0.0; 4];
-    let mut clamped = 0;
     for k in 0..4 {
-        let t = if thrusts[k] < 0.0 {
-            clamped += 1;
-            0.0
-        } else {
-            thrusts[k]
-        };
         omega[k] = model
-            .rotor_omega_rad_s(t, air[k][0], air[k][1])
+            .rotor_omega_rad_s(thrusts[k], air[k][0], air[k][1])
             .map_err(|source| ValidationError::Rotor { row, source })?;
     }
     Ok((omega, clamped))

@@ -81,6 +81,9 @@ pub use evidence::{frame_check, geometry_evidence, FrameCheck, GeometryEvidence,
 pub use fitting::{fit, FitOptions, FitReport, LogFitErrors, MomentTerms, Split};
 pub use model::{apc_ct_per_j, ValidationModel};
 
+// The chain's per-row steps, for the pack-voltage validation (`crate::pack_voltage`).
+pub(crate) use chain::{rotor_airspeeds, rotor_thrusts, row_input};
+
 // The validation's modules share one namespace: each says `use super::*`.
 use chain::*;
 use evidence::*;
