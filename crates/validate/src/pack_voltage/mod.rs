@@ -24,12 +24,14 @@
 //! The segments are pieces of flights: no rest before them, and the pack has already
 //! been loaded for the seconds before the first row. [`InitialStateRule`]: over the first
 //! `window_s` seconds of the log, the mean measured voltage V̄ and the mean current Ī the
-//! chain draws at V̄; the RC branches are taken in steady state at Ī
-//! ([`Polarization::Steady`]: V_S = −R_S·Ī, V_L = −R_L·Ī) or at rest
-//! ([`Polarization::AtRest`]); then SoC₀ is where the OCV equals
-//! `V̄ + R_0·Ī − V_S − V_L` (bisection on the monotone OCV; clamped to [0, 1] and flagged).
-//! The rule uses only the log's first window, and the same rule starts every log of a
-//! fit, training and held out alike: no initial state is fitted.
+//! chain draws at V̄; the RC branches as [`Polarization`] says — by default charged at Ī
+//! since the recording started (t = 0 of the log's clock, t₀ at the first row:
+//! V_x = −R_x·Ī·(1 − e^{−t₀/τ_x}); with τ_S ≈ 1 s and τ_L = 74 s that is the short branch
+//! in steady state and the long one barely started), or in steady state, or at rest;
+//! then SoC₀ is where the OCV equals `V̄ + R_0·Ī − V_S − V_L` (bisection on the monotone
+//! OCV; clamped to [0, 1] and flagged). The rule uses only the log's first window, and
+//! the same rule starts every log of a fit, training and held out alike: no initial
+//! state is fitted.
 //!
 //! # Metrics (exact definitions)
 //! Over rows j of a range, measured V̂_j and predicted V_j:

@@ -16,6 +16,9 @@ pub enum Polarization {
     AtRest,
     /// Charged at Ī since the recording started (t = 0 of the log's time column, t₀ at
     /// the first row): V_x = −R_x·Ī·(1 − e^{−t₀/τ_x}) for each branch, τ_x = R_x·C_x.
+    /// The default: the state follows from the pack's own time constants and the time
+    /// the recording has run, with no choice left.
+    #[default]
     SinceRecordingStart,
 }
 
