@@ -23,6 +23,10 @@ use sortie_validate::rotor_speeds::{
 
 use crate::simulate::file_name;
 
+#[path = "validate_voltage.rs"]
+mod voltage;
+use voltage::{PackVoltageSummary, VoltageRuns, WithVoltage};
+
 /// What kind of log a file holds.
 enum Format {
     NeuroBem,
@@ -106,13 +110,17 @@ struct NeuroBemSummary {
     /// RMSE of the collective thrust at the measured speeds against m·acc z (plus drag),
     /// divided by its mean.
     thrust_rmse_rel: f64,
-    /// The vehicle file's model, as is (with its learned speed residual, if it has one).
-    metrics: ValidationMetrics,
+    /// RMSE of the predicted terminal voltage (current from the measured rotor speeds,
+    /// the vehicle file's pack) against the logged `vbat`, divided by its mean.
+    voltage_rmse_rel: f64,
+    /// The vehicle file's model, as is (with its learned speed residual, if it has one),
+    /// with the voltage keys of `pack_voltage.measured_speeds` beside the rotor ones.
+    metrics: WithVoltage,
     /// The same on the first half of the rows (the shipped NeuroBEM coefficients were
     /// fitted on the first halves of the stored segments) …
-    vehicle_first_half: ValidationMetrics,
+    vehicle_first_half: WithVoltage,
     /// … and on the second half (held out from that fit).
-    vehicle_second_half: ValidationMetrics,
+    vehicle_second_half: WithVoltage,
     /// The learned rotor-speed residual file (`[validation] speed_residual`), if any.
     speed_residual: Option<String>,
     /// With a residual: the physical chain alone (without it), whole log and halves.
@@ -121,6 +129,9 @@ struct NeuroBemSummary {
     /// torque ratio and a linear aerodynamic moment fitted on the first half of the log,
     /// and evaluated on the held-out second half.
     fitted_on_first_half: FitReport,
+    /// The measured battery voltage against the vehicle file's pack: current from the
+    /// measured and from the chain's rotor speeds, and the pack fitted on the first half.
+    pack_voltage: PackVoltageSummary,
 }
 
 #[derive(Serialize)]
@@ -140,11 +151,17 @@ fn neurobem(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<Exit
     let subject = format!("{title} ({})", fv.vehicle.file.name);
     write_rotor_speed_scatter(&dir, &subject, &runs.vehicle)?;
     write_rotor_speed_time(&dir, &subject, &runs, residual.is_some())?;
-    let mismatch = neurobem_mismatch(&runs.vehicle.metrics);
-    let s = NeuroBemSummary::new(log_path, &fv, runs, &mismatch);
+    let model = ValidationModel::from_vehicle(&fv, 1.225)
+        .map_err(|e| anyhow!("{}: {e}", vehicle_path.display()))?;
+    let volts = VoltageRuns::compute(&log, log_path, &fv, &model, runs.cut)?;
+    volts.write_plot(&dir, &subject, runs.cut)?;
+    let mut mismatch = neurobem_mismatch(&runs.vehicle.metrics);
+    mismatch.extend(volts.mismatch(&fv));
+    let s = NeuroBemSummary::new(log_path, &fv, runs, &volts, &mismatch);
     write_json(dir.join("summary.json"), &s)?;
     let path = dir.commit()?;
     print_neurobem(&title, &s, residual);
+    volts.print();
     outln!("results in {}", path.display());
     Ok(verdict(&mismatch))
 }
@@ -315,9 +332,11 @@ impl NeuroBemSummary {
         log_path: &Path,
         fv: &FlightVehicle,
         runs: NeuroBemRuns,
+        volts: &VoltageRuns,
         mismatch: &[String],
     ) -> NeuroBemSummary {
         let v = runs.vehicle;
+        let [all, first, second] = &volts.measured_metrics;
         NeuroBemSummary {
             command: "validate",
             format: "neurobem",
@@ -328,9 +347,10 @@ impl NeuroBemSummary {
             rows: v.metrics.rows,
             rotor_speed_rmse_rel: v.metrics.rotor_speed_rmse_rel,
             thrust_rmse_rel: v.metrics.thrust_rmse_rel,
-            metrics: v.metrics,
-            vehicle_first_half: runs.halves.0,
-            vehicle_second_half: runs.halves.1,
+            voltage_rmse_rel: all.voltage_rmse_rel,
+            metrics: WithVoltage::new(v.metrics, all),
+            vehicle_first_half: WithVoltage::new(runs.halves.0, first),
+            vehicle_second_half: WithVoltage::new(runs.halves.1, second),
             speed_residual: fv
                 .speed_residual
                 .as_deref()
@@ -341,6 +361,7 @@ impl NeuroBemSummary {
                 second_half,
             }),
             fitted_on_first_half: runs.fitted,
+            pack_voltage: volts.summary(),
         }
     }
 }
@@ -355,11 +376,11 @@ fn print_neurobem(title: &str, s: &NeuroBemSummary, residual: Option<&SpeedResid
     );
     outln!(
         "  vehicle model by half:   first {:.2} %, second {:.2} % (rotor_speed_rmse_rel)",
-        100.0 * s.vehicle_first_half.rotor_speed_rmse_rel,
-        100.0 * s.vehicle_second_half.rotor_speed_rmse_rel
+        100.0 * s.vehicle_first_half.rotor.rotor_speed_rmse_rel,
+        100.0 * s.vehicle_second_half.rotor.rotor_speed_rmse_rel
     );
     if let Some(r) = residual {
-        let out_rows = s.metrics.residual_rows_outside_training_range;
+        let out_rows = s.metrics.rotor.residual_rows_outside_training_range;
         outln!(
             "  learned residual:        {} ({} networks); {out_rows} of {} rows ({:.1} %) outside its training range",
             file_name(&r.source),
