@@ -1,4 +1,5 @@
 //! Integration tests of `sortie-validate` through its public API, in one test binary.
 
 mod m100_preflight;
+mod pack_voltage;
 mod validate_neurobem;
