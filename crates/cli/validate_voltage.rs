@@ -72,6 +72,8 @@ pub(super) struct VoltageHalves {
     initial: InitialState,
     /// Rows whose ESC duty exceeded `duty_max`.
     saturated_rows: usize,
+    /// First row where the model's pack is empty (None: it never is).
+    depleted_at_row: Option<usize>,
     metrics: VoltageMetrics,
     first_half: VoltageMetrics,
     second_half: VoltageMetrics,
@@ -172,6 +174,7 @@ impl VoltageRuns {
         let halves = |p: &VoltagePrediction, m: &[VoltageMetrics; 3]| VoltageHalves {
             initial: p.initial,
             saturated_rows: p.saturated_rows,
+            depleted_at_row: p.depleted_at_row,
             metrics: m[0],
             first_half: m[1],
             second_half: m[2],
@@ -191,13 +194,20 @@ impl VoltageRuns {
         let v = self.measured.initial.window_voltage_v;
         let per_cell = v / f64::from(cells);
         let (lo, hi) = CELL_VOLTAGE_RANGE_V;
-        if (lo..=hi).contains(&per_cell) {
-            return Vec::new();
+        let mut out = Vec::new();
+        if !(lo..=hi).contains(&per_cell) {
+            out.push(format!(
+                "measured battery voltage {v:.2} V at the start is {per_cell:.2} V per cell for \
+                 the vehicle's {cells} cells in series (expected {lo}–{hi} V: wrong cell count?)"
+            ));
         }
-        vec![format!(
-            "measured battery voltage {v:.2} V at the start is {per_cell:.2} V per cell for the \
-             vehicle's {cells} cells in series (expected {lo}–{hi} V: wrong cell count?)"
-        )]
+        if let Some(row) = self.measured.depleted_at_row {
+            out.push(format!(
+                "the model's pack is empty at t = {:.2} s (row {row}) while the flight went on",
+                self.measured.t_s[row]
+            ));
+        }
+        out
     }
 
     /// The held-out second half under the pack fitted on the first, if the fit ran.

@@ -35,6 +35,7 @@ mod apc;
 mod cli;
 mod m100;
 mod neurobem;
+mod neurobem_voltage;
 mod plans;
 mod ulog;
 
@@ -45,11 +46,12 @@ fn main() -> ExitCode {
         // The binary under test sees the folder the tests read (the tool has no default).
         std::env::set_var(sortie_logs::DATA_DIR_ENV, dir);
     }
-    let modules: [(&str, &[Test]); 6] = [
+    let modules: [(&str, &[Test]); 7] = [
         ("apc", apc::TESTS),
         ("cli", cli::TESTS),
         ("m100", m100::TESTS),
         ("neurobem", neurobem::TESTS),
+        ("neurobem_voltage", neurobem_voltage::TESTS),
         ("plans", plans::TESTS),
         ("ulog", ulog::TESTS),
     ];

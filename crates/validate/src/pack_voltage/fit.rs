@@ -81,7 +81,7 @@ pub struct PackFitOptions {
 
 impl Default for PackFitOptions {
     /// First halves for training, measured speeds, [`FreeParameters::default`], the default initial
-    /// rule, 60 iterations, ρ = 1.225 kg/m³ (as `sortie validate`).
+    /// rule, 200 iterations, ρ = 1.225 kg/m³ (as `sortie validate`).
     fn default() -> Self {
         Self {
             split: Split::FirstFraction {
@@ -90,7 +90,7 @@ impl Default for PackFitOptions {
             current: CurrentSource::MeasuredSpeeds,
             free: FreeParameters::default(),
             initial: InitialStateRule::default(),
-            max_iterations: 60,
+            max_iterations: 200,
             rho_kg_m3: 1.225,
         }
     }

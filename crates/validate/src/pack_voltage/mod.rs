@@ -101,7 +101,7 @@ pub enum PackVoltageError {
         /// What is wrong.
         message: String,
     },
-    /// The pack could not deliver the current (V_B ≤ 0 or not finite) or emptied (SoC < 0).
+    /// The pack could not deliver the current (V_B ≤ 0 or not finite).
     #[error("{}: row {row}: the predicted pack {what}", file.display())]
     PackFailed {
         /// The log.

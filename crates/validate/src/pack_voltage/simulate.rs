@@ -100,6 +100,10 @@ pub struct VoltagePrediction {
     pub soc: Vec<f64>,
     /// Rows whose ESC duty exceeded `duty_max` (the vehicle could not fly that row).
     pub saturated_rows: usize,
+    /// The first row at which the predicted SoC is below 0 (the model's pack is empty
+    /// before the log ends; the OCV is held at OCV(0) from there and the comparison goes
+    /// on over the whole log, as the measured flight did).
+    pub depleted_at_row: Option<usize>,
 }
 
 /// The state of `pt`'s pack at the first row of `load` by `rule` (module docs).
@@ -174,8 +178,9 @@ pub fn initial_state(
 
 /// Steps `pt`'s Thévenin pack over every row of `load` ([`Powertrain::step`]) from the
 /// state [`initial_state`] gives, and records the predicted terminal voltage and current
-/// of each row. A pack that collapses (V_B ≤ 0 or not finite) or empties (SoC < 0) is an
-/// error naming the row.
+/// of each row. A pack that collapses (V_B ≤ 0 or not finite) is an error naming the row;
+/// one that empties (SoC < 0) goes on and says where
+/// ([`VoltagePrediction::depleted_at_row`]).
 pub fn predict_voltage(
     pt: &Powertrain,
     load: &PackLoad,
@@ -188,6 +193,7 @@ pub fn predict_voltage(
     let mut i_pred = Vec::with_capacity(n);
     let mut soc = Vec::with_capacity(n);
     let mut saturated_rows = 0;
+    let mut depleted_at_row = None;
     for k in 0..n {
         let fail = |what: String| PackVoltageError::PackFailed {
             file: load.source.clone(),
@@ -200,8 +206,8 @@ pub fn predict_voltage(
                 st.v_b
             )));
         }
-        if st.soc < 0.0 {
-            return Err(fail(format!("emptied: SoC = {:.4}", st.soc)));
+        if st.soc < 0.0 && depleted_at_row.is_none() {
+            depleted_at_row = Some(k);
         }
         v_pred.push(st.v_b);
         soc.push(st.soc);
@@ -229,6 +235,7 @@ pub fn predict_voltage(
         i_pred_a: i_pred,
         soc,
         saturated_rows,
+        depleted_at_row,
     })
 }
 
