@@ -39,10 +39,13 @@ const FIRST_HALVES: [(&str, f64); 6] = [
 /// Study (b): trained on one segment of each flight family (Figure-8_1, Race track_2,
 /// Melon_1), the other three held out — the fastest among them, beyond every training
 /// current — and the swap. Held-out voltage_rmse_rel as measured, rounded up.
-const THREE_SEGMENTS: [(&[usize], [(usize, f64); 3]); 2] = [
+const THREE_SEGMENTS: [Study; 2] = [
     (&[0, 2, 4], [(1, 0.0045), (3, 0.0015), (5, 0.0155)]), // 0.38, 0.10, 1.51 %
     (&[1, 3, 5], [(0, 0.0025), (2, 0.0070), (4, 0.0045)]), // 0.19, 0.61, 0.37 %
 ];
+
+/// Training segments, and each held-out segment with its bound.
+type Study = (&'static [usize], [(usize, f64); 3]);
 
 fn vehicle() -> FlightVehicle {
     FlightVehicle::load(&root().join("missions/vehicles/neurobem-quad.toml")).expect("vehicle")
