@@ -71,9 +71,11 @@ fn constant_current_step_follows_the_rc_exponentials() {
         worst < 1e-9,
         "largest deviation from the closed form: {worst} V"
     );
-    // The step's instant drop is R₀·I, the rest of the 60 s sag the branches and OCV.
+    // The step's instant drop is R₀·I; the branches and the OCV add under 1 % of it in
+    // the first 10 ms, and the rest of the 60 s sag.
     let drop = pred.v_pred_v[k_step] - pred.v_pred_v[k_step + 1];
-    assert!((drop - p.r0_ohm * i_a).abs() < 1e-3 * p.r0_ohm * i_a + 1e-9 * v0);
+    let rest = drop - p.r0_ohm * i_a;
+    assert!(rest > 0.0 && rest < 0.01 * p.r0_ohm * i_a, "{drop} V");
     // Metrics: measured held at v0, so the RMSE is the sag's RMS (an independent sum).
     let m = pred.metrics(0..n).unwrap();
     let rms = (pred.v_pred_v.iter().map(|v| (v - v0).powi(2)).sum::<f64>() / n as f64).sqrt();
