@@ -11,10 +11,15 @@ use thiserror::Error;
 pub use crate::toml_file::{line_col, parse_toml, read_toml, LoadError};
 
 mod autopilot;
+mod calibration;
 pub use autopilot::{
     Autopilot, AutopilotConfig, AutopilotFromFile, DEFAULT_CLIMB_SPEED_MPS,
     DEFAULT_CRUISE_SPEED_MPS, DEFAULT_DESCENT_SPEED_MPS, DEFAULT_RETURN_ALTITUDE_M,
     DEFAULT_RETURN_SPEED_MPS,
+};
+pub use calibration::{
+    empirical_quantile, interval, Calibration, CalibrationConfig, CalibrationMethod,
+    ChargeInterval, ErrorSet, MIN_CALIBRATION_ERRORS,
 };
 
 use crate::speed_residual::SpeedResidual;
@@ -261,6 +266,9 @@ pub struct VehicleFile {
     /// plan's unspeeded legs (`[autopilot]`, every key optional: [`Autopilot`]).
     #[serde(default)]
     pub autopilot: AutopilotConfig,
+    /// Held-out prediction errors of consumed charge (`[calibration]`, optional:
+    /// [`Calibration`]); written by `sortie calibrate`.
+    pub calibration: Option<CalibrationConfig>,
 }
 
 /// `[validation]`: used by `sortie validate` only.
@@ -281,6 +289,9 @@ pub struct Vehicle {
     pub file: VehicleFile,
     /// The validated electrical model.
     pub powertrain: Powertrain,
+    /// The held-out charge errors of `[calibration]`, validated; `None`: the file has
+    /// none, so the vehicle's prediction interval is unknown.
+    pub calibration: Option<Calibration>,
 }
 
 impl Vehicle {
@@ -323,10 +334,17 @@ impl Vehicle {
             &file.loads,
         )
         .map_err(err)?;
+        let calibration = file
+            .calibration
+            .as_ref()
+            .map(Calibration::from_config)
+            .transpose()
+            .map_err(err)?;
         Ok(Self {
             path: path.to_path_buf(),
             file,
             powertrain,
+            calibration,
         })
     }
 }

@@ -2,6 +2,7 @@
 //! Fixtures are in `tests/fixtures/`.
 
 mod autopilot_keys;
+mod calibration_keys;
 mod check;
 mod check_fed;
 mod check_workspace;
