@@ -405,6 +405,11 @@ struct M100Summary {
     rest_voltage_v: f64,
     soc_initial: f64,
     soc_clamped: bool,
+    /// The model's pack emptied before the log ended; the replay went on with the SoC
+    /// held at 0 (`sortie_validate::m100_replay` module docs).
+    model_depleted: bool,
+    /// When [s since the recording started].
+    model_depleted_at_s: Option<f64>,
     saturated_steps: usize,
     clamped_rotor_steps: usize,
 }
@@ -414,26 +419,49 @@ fn m100(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode
     let fv = FlightVehicle::load(vehicle_path)?;
     let model = M100Model::from_flight_vehicle(&fv)?;
     let log = M100Log::read(log_path)?;
-    let r = m100_replay(&log, &model).map_err(|e| anyhow!("{}: {e}", log_path.display()))?;
+    let r = m100_replay(&log, &model).map_err(|e| {
+        // Most replay errors name the log already.
+        let msg = e.to_string();
+        if msg.contains(&log_path.display().to_string()) {
+            anyhow!(msg)
+        } else {
+            anyhow!("{}: {msg}", log_path.display())
+        }
+    })?;
     let title = file_name(log_path);
     let subject = format!("{title} ({})", fv.vehicle.file.name);
     let t: Vec<f64> = r.series.iter().map(|s| s.t_s).collect();
     let get = |f: fn(&sortie_validate::m100_replay::ReplaySample) -> f64| {
         r.series.iter().map(f).collect::<Vec<f64>>()
     };
-    TimeSeriesFigure::new(
+    if let Some(t0) = r.model_depleted_at_s {
+        eprintln!(
+            "warning: {}: the model's pack is empty at t = {t0:.1} s (SoC₀ = {:.3} from the rest \
+             voltage {:.2} V) but the logged flight goes on; the replay continues to the end of \
+             the log with the model's SoC held at 0 (summary.json: model_depleted)",
+            log_path.display(),
+            r.soc_initial,
+            r.rest_voltage_v
+        );
+    }
+    // The depletion, marked on both plots.
+    let mark = |fig: TimeSeriesFigure| match r.model_depleted_at_s {
+        Some(t0) => fig.reference_line(RefLine::vertical(t0, "model pack empty (SoC 0)")),
+        None => fig,
+    };
+    mark(TimeSeriesFigure::new(
         format!("Battery current, predicted and measured — {subject}"),
         "time [s]",
         "battery current [A]",
-    )
+    ))
     .series(Series::line("measured", t.clone(), get(|s| s.i_meas_a)).color(PALETTE[0]))
     .series(Series::line("predicted", t.clone(), get(|s| s.i_pred_a)).color(PALETTE[3]))
     .write(dir.path(), "current")?;
-    TimeSeriesFigure::new(
+    mark(TimeSeriesFigure::new(
         format!("Battery voltage, predicted and measured — {subject}"),
         "time [s]",
         "battery voltage [V]",
-    )
+    ))
     .series(Series::line("measured", t.clone(), get(|s| s.v_meas_v)).color(PALETTE[0]))
     .series(Series::line("predicted", t, get(|s| s.v_pred_v)).color(PALETTE[3]))
     .write(dir.path(), "voltage")?;
@@ -477,6 +505,8 @@ fn m100(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode
         rest_voltage_v: r.rest_voltage_v,
         soc_initial: r.soc_initial,
         soc_clamped: r.soc_clamped,
+        model_depleted: r.model_depleted,
+        model_depleted_at_s: r.model_depleted_at_s,
         saturated_steps: r.saturated_steps,
         clamped_rotor_steps: r.clamped_rotor_steps,
     };

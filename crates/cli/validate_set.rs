@@ -93,10 +93,11 @@ fn model_cells(o: &FlightOutcome) -> Vec<String> {
         opt(r.map(|r| r.current_rmse_rel)),
         opt(r.map(|r| r.voltage_rmse_v)),
         opt(r.map(|r| r.voltage_rmse_rel)),
+        opt(r.and_then(|r| r.model_depleted_at_s)),
     ]
 }
 
-const MODEL_COLUMNS: [&str; 11] = [
+const MODEL_COLUMNS: [&str; 12] = [
     "replay_charge_meas_ah",
     "replay_charge_pred_ah",
     "replay_charge_error_rel",
@@ -108,6 +109,7 @@ const MODEL_COLUMNS: [&str; 11] = [
     "current_rmse_rel",
     "voltage_rmse_v",
     "voltage_rmse_rel",
+    "replay_model_depleted_at_s",
 ];
 
 fn write_table(

@@ -24,6 +24,7 @@ crate::trials!(
     body_velocity_rotated_to_world_matches_the_position_track,
     replay_of_cruise_flights_gives_finite_metrics_within_the_reached_bound,
     gaps_are_not_compared,
+    flight_60_replays_to_the_end_with_the_depletion_flagged,
 );
 
 /// The datasheet-only Matrice 100 vehicle file.
@@ -330,4 +331,45 @@ pub fn gaps_are_not_compared(data: &Path) {
         }
     }
     assert!(r.metrics.charge_error_rel.is_finite());
+}
+
+/// Flight 60 starts in the air at a loaded voltage that gives the datasheet pack
+/// SoC₀ ≈ 0.08: the model's pack empties after ≈ 74 s of a 130 s flight. The replay goes
+/// on to the end of the log with the depletion flagged; its measured charge is the
+/// whole window's (against the trapezoid over the log's own rows, an independent sum).
+pub fn flight_60_replays_to_the_end_with_the_depletion_flagged(data: &Path) {
+    let fv = load_flight_vehicle(&m100_vehicle(), data).unwrap_or_else(|e| panic!("{e}"));
+    let model = M100Model::from_flight_vehicle(&fv).unwrap();
+    let log = M100Log::read(data.join("m100_delivery_energy/flights_gz/60.csv.gz")).unwrap();
+    let r = replay(&log, &model).unwrap_or_else(|e| panic!("{e}"));
+    assert!(r.model_depleted);
+    let t0 = r.model_depleted_at_s.unwrap();
+    assert!(t0 > 60.0 && t0 < 90.0, "{t0}");
+    // The comparison runs past the depletion to the end of the motors-on window.
+    let last = r.series.last().unwrap().t_s;
+    assert!(
+        last > t0 + 40.0 && (last - r.window_s.1).abs() < 0.2,
+        "{last} {:?}",
+        r.window_s
+    );
+    let route = extract_route(&log, &model).unwrap();
+    let m = r.metrics;
+    assert!(
+        (m.charge_meas_ah / route.charge_meas_ah - 1.0).abs() < 0.03,
+        "{} against {}",
+        m.charge_meas_ah,
+        route.charge_meas_ah
+    );
+    // Past the depletion the model sits at its empty-pack voltage: finite, positive,
+    // below the measured one, never below OCV(0) − R0·I − the RC drops' order.
+    let ocv0 = fv.vehicle.powertrain.battery.ocv.eval(0.0);
+    for s in r.series.iter().filter(|s| s.t_s > t0) {
+        assert!(s.v_pred_v.is_finite() && s.i_pred_a.is_finite() && s.i_pred_a > 0.0);
+        assert!(s.v_pred_v < ocv0 + 0.5 && s.v_pred_v > 0.8 * ocv0, "{s:?}");
+    }
+    assert!(m.current_rmse_a.is_finite() && m.voltage_rmse_v.is_finite());
+    // A flight that does not empty the pack is not flagged.
+    let log88 = M100Log::read(data.join("m100_delivery_energy/flights_csv/88.csv")).unwrap();
+    let r88 = replay(&log88, &model).unwrap();
+    assert!(!r88.model_depleted && r88.model_depleted_at_s.is_none());
 }

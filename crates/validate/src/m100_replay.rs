@@ -46,6 +46,18 @@
 //! Inside the window, grid points in a gap are still simulated (the battery state must
 //! carry across) with the rotor inputs **held** at the last covered value; they are
 //! never compared. All metrics use the covered grid points of the window only.
+//!
+//! # When the model's pack empties
+//! A flight can start with a rest voltage that puts SoC₀ near 0 (flight 60: SoC₀ ≈ 0.08
+//! on the datasheet vehicle) while the real pack carried on. The replay then does not
+//! stop: it flags the depletion ([`M100Replay::model_depleted`], the first grid time in
+//! [`M100Replay::model_depleted_at_s`]) and continues with the model's SoC **held at 0**
+//! and so the OCV at its SoC-0 value OCV(0) (the Thévenin branches keep evolving). The
+//! predicted current keeps following the logged flight (the rotor inputs do not depend
+//! on the battery), so the charge and current comparisons stay meaningful over the whole
+//! window; the predicted voltage past that time is the model's empty-pack voltage, lower
+//! than the real one, which the voltage RMSE shows. The SoC never goes negative, and
+//! nothing is extrapolated below the OCV table.
 
 use serde::Serialize;
 use sortie_energy::{BatteryModel, BatteryState, Powertrain};
@@ -293,6 +305,11 @@ pub struct M100Replay {
     pub saturated_steps: usize,
     /// Air density used [kg/m³].
     pub rho_kg_m3: f64,
+    /// The model's SoC reached 0 inside the window (module docs: it is then held at 0
+    /// and the replay goes on to the end of the log).
+    pub model_depleted: bool,
+    /// Time since the recording started at which the model's SoC reached 0 [s].
+    pub model_depleted_at_s: Option<f64>,
     /// Metrics.
     pub metrics: ReplayMetrics,
     /// The compared grid points, by time.
@@ -433,6 +450,7 @@ pub fn replay(log: &M100Log, model: &M100Model) -> Result<M100Replay, M100Error>
     let mut held = points[first].1;
     let (mut clamped_rotor_steps, mut saturated_steps) = (0usize, 0usize);
     let mut gap_steps = 0usize;
+    let mut depleted_at: Option<f64> = None;
     for k in k_start..=k_end {
         let covered = idx <= last && points[idx].0 == k;
         if covered {
@@ -469,10 +487,9 @@ pub fn replay(log: &M100Log, model: &M100Model) -> Result<M100Replay, M100Error>
             gap_steps += 1;
         }
         if st.soc <= 0.0 {
-            return Err(fail(format!(
-                "the predicted SoC reached 0 at t = {:.2} s (SoC₀ = {soc0:.3})",
-                k as f64 * dt
-            )));
+            // Module docs: SoC held at 0, OCV at OCV(0), the replay goes on.
+            st.soc = 0.0;
+            depleted_at.get_or_insert(k as f64 * dt);
         }
     }
     let metrics = metrics(&series, dt).ok_or_else(|| {
@@ -490,6 +507,8 @@ pub fn replay(log: &M100Log, model: &M100Model) -> Result<M100Replay, M100Error>
         clamped_rotor_steps,
         saturated_steps,
         rho_kg_m3: rho,
+        model_depleted: depleted_at.is_some(),
+        model_depleted_at_s: depleted_at,
         metrics,
         series,
     })

@@ -75,6 +75,8 @@ pub struct ReplayRow {
     pub soc_clamped: bool,
     /// Time inside gaps, not compared [s].
     pub gap_s: f64,
+    /// When the model's pack emptied (the replay went on with SoC held at 0) [s].
+    pub model_depleted_at_s: Option<f64>,
 }
 
 impl From<&M100Replay> for ReplayRow {
@@ -93,6 +95,7 @@ impl From<&M100Replay> for ReplayRow {
             soc_initial: r.soc_initial,
             soc_clamped: r.soc_clamped,
             gap_s: r.gap_s,
+            model_depleted_at_s: r.model_depleted_at_s,
         }
     }
 }
