@@ -64,8 +64,10 @@ fn subdivide(wp: &[[f64; 3]], speeds: &[f64]) -> (Vec<[f64; 3]>, Vec<f64>, Vec<u
 /// Cruise time of the longest sub-segment [`subdivide`] makes [s].
 pub const SUBDIVIDE_S: f64 = 2.0;
 
-/// Shortest sub-segment [`subdivide`] makes [m].
-pub const SUBDIVIDE_MIN_M: f64 = 10.0;
+/// Shortest sub-segment [`subdivide`] makes [m]: low enough that a slow leg (a climb or
+/// descent at an autopilot's 1.5–2.5 m/s) is cut into pieces of 2 s too — with 10 m, a
+/// 40 m climb at 2.5 m/s was four 4 s pieces and nearly stopped half-way.
+pub const SUBDIVIDE_MIN_M: f64 = 2.0;
 
 /// One piece of a [`Plan`] (see [`Plan::pieces`]).
 #[derive(Debug, Clone, Copy)]

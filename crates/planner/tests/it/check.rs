@@ -316,3 +316,42 @@ fn long_straight_leg_is_flown_at_cruise_speed_without_stops() {
         }
     }
 }
+
+/// A slow vertical leg, as an autopilot climbs and descends (1.5–2.5 m/s over tens of
+/// metres), is flown near its speed too: within 30 % of the trapezoid time and, between
+/// the ramps, above 60 % of the commanded speed. (With pieces of at least 10 m, a 40 m
+/// climb at 2.5 m/s was four pieces, nearly stopped at 20 m and took 1.8× the trapezoid.)
+#[test]
+fn slow_vertical_legs_are_flown_near_their_speed() {
+    use sortie_planner::check::Plan;
+    let dir = tempfile::tempdir().unwrap();
+    let a = 3.8;
+    for (from, to, v) in [(0.0, 40.0, 2.5), (40.0, 0.0, 1.5), (5.0, 35.0, 2.0)] {
+        let m = mission(
+            dir.path(),
+            &format!(
+                "waypoints = [[0.0, 0.0, {from}], [0.0, 0.0, {to}]]\ncruise_speed_mps = {v}\n\
+                 accel_mps2 = {a}\n"
+            ),
+        );
+        let plan = Plan::build(&m, a).unwrap();
+        let d = (to - from as f64).abs();
+        let trapezoid = d / v + v / a;
+        let t = plan.duration_s();
+        assert!(
+            t >= trapezoid && t <= 1.3 * trapezoid,
+            "{from} → {to} m at {v} m/s: planned {t:.2} s, trapezoid {trapezoid:.2} s"
+        );
+        let ramp = 2.0 * v / a + 1.0;
+        let mut tk = ramp;
+        while tk < t - ramp {
+            let s = plan.eval(tk);
+            let speed = s.v.iter().map(|c| c * c).sum::<f64>().sqrt();
+            assert!(
+                speed > 0.6 * v && speed < 1.05 * v,
+                "{from} → {to} m at {v} m/s: speed {speed:.2} m/s at t = {tk:.2} s"
+            );
+            tk += 0.05;
+        }
+    }
+}
