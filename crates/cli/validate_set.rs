@@ -276,10 +276,11 @@ fn print_groups(name: &str, g: &Groups) {
         ("cruise, held out", &g.cruise_held_out),
     ] {
         outln!(
-            "  {name:<9} {label:<17} n={:<3} |dQ| replay median {} p90 {} · pre-flight median {} p90 {} · V RMSE median {}",
+            "  {name:<9} {label:<17} n={:<3} |dQ| replay median {} p90 {} (own climb mass {}) · pre-flight median {} p90 {} · V RMSE median {}",
             s.flights,
             pct(s.replay_abs_charge_error.median),
             pct(s.replay_abs_charge_error.p90),
+            pct(s.replay_own_mass_abs_charge_error.median),
             pct(s.preflight_abs_charge_error.median),
             pct(s.preflight_abs_charge_error.p90),
             pct(s.voltage_rmse_rel.median),

@@ -74,6 +74,7 @@ use sortie_logs::DataError;
 use sortie_planner::vehicle::{FlightVehicle, LoadError, Vehicle};
 
 pub mod fit;
+pub mod own_mass;
 pub mod preflight;
 pub mod set;
 

@@ -117,6 +117,9 @@ pub struct FlightOutcome {
     pub replay: Result<ReplayRow, FlightError>,
     /// Pre-flight figures, or why there are none.
     pub preflight: Result<Preflight, FlightError>,
+    /// The replay with the payload estimated from the flight's own climb
+    /// ([`super::own_mass`]), and that payload [kg]; not a prediction from the route.
+    pub replay_own_mass: Result<(f64, ReplayRow), FlightError>,
 }
 
 /// Why one flight has no replay or no pre-flight figure: the replay's error, shared
@@ -210,6 +213,12 @@ pub fn evaluate_log(
     let replay = replay(log, model)
         .map(|r| ReplayRow::from(&r))
         .map_err(FlightError::from);
+    let replay_own_mass = match &replay {
+        Ok(_) => super::own_mass::payload_from_climb(log, model)
+            .map(|o| (o.payload_kg, ReplayRow::from(&o.replay)))
+            .map_err(FlightError::from),
+        Err(e) => Err(e.clone()),
+    };
     let on = log.current_a.iter().any(|&i| i > model.motors_on_a);
     let route = extract_route(log, model).map_err(FlightError::from);
     let climbs = log
@@ -238,6 +247,7 @@ pub fn evaluate_log(
         route: route.ok(),
         replay,
         preflight,
+        replay_own_mass,
     }
 }
 
@@ -255,6 +265,7 @@ pub fn evaluate_file(path: &Path, model: &M100Model, fv: &FlightVehicle) -> Flig
                 kind: FlightKind::Unreadable,
                 route: None,
                 replay: Err(e.clone()),
+                replay_own_mass: Err(e.clone()),
                 preflight: Err(e),
             }
         }
@@ -333,6 +344,9 @@ pub struct SetStats {
     pub replay_abs_charge_error: Spread,
     /// |pre-flight charge error| (relative).
     pub preflight_abs_charge_error: Spread,
+    /// |replay charge error| with each flight's payload from its own climb (relative;
+    /// [`super::own_mass`]: partly fitted to the flight).
+    pub replay_own_mass_abs_charge_error: Spread,
     /// Replay current RMSE [A].
     pub current_rmse_a: Spread,
     /// Replay current RMSE / mean measured current.
@@ -349,6 +363,7 @@ impl SetStats {
         let mut flights = 0;
         let (mut dq, mut pq, mut ia, mut ir, mut va, mut vr) =
             (vec![], vec![], vec![], vec![], vec![], vec![]);
+        let mut oq = vec![];
         for o in outcomes {
             flights += 1;
             if let Ok(r) = &o.replay {
@@ -361,11 +376,15 @@ impl SetStats {
             if let Ok(p) = &o.preflight {
                 pq.push(p.charge_error_rel.abs());
             }
+            if let Ok((_, r)) = &o.replay_own_mass {
+                oq.push(r.charge_error_rel.abs());
+            }
         }
         Self {
             flights,
             replay_abs_charge_error: Spread::of(&dq),
             preflight_abs_charge_error: Spread::of(&pq),
+            replay_own_mass_abs_charge_error: Spread::of(&oq),
             current_rmse_a: Spread::of(&ia),
             current_rmse_rel: Spread::of(&ir),
             voltage_rmse_v: Spread::of(&va),
@@ -392,6 +411,7 @@ mod tests {
             kind: FlightKind::Unreadable,
             route: None,
             replay: Err(e.clone()),
+            replay_own_mass: Err(e.clone()),
             preflight: Err(e),
         };
         assert_eq!(both.error().as_deref(), Some("not a quadrotor (6 rotors)"));
