@@ -18,6 +18,7 @@ macro_rules! outln {
     }};
 }
 
+mod calibrate;
 mod check;
 mod envelope;
 mod fleet;
@@ -196,9 +197,37 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Identify what the datasheet does not give (mass when told it is unknown, the
+    /// motor's no-load current, the drag area, R0) from your own flight logs, with a
+    /// k-fold estimate of the pre-flight prediction error: DIR/vehicle.toml (loads as it
+    /// is, with a [calibration] table) and DIR/summary.json. Matrice 100 CSV logs today.
+    Calibrate {
+        /// Logs or folders of logs (.csv, .csv.gz).
+        #[arg(required = true)]
+        logs: Vec<PathBuf>,
+        /// The vehicle file to start from, e.g. missions/vehicles/m100.toml.
+        #[arg(long)]
+        vehicle: PathBuf,
+        /// Results folder (written atomically).
+        #[arg(long)]
+        out: PathBuf,
+        /// Which flights train: `all` (default), `mod:M:R` (numbers ≡ R mod M) or a
+        /// list `3,6,10-20`.
+        #[arg(long)]
+        train: Option<String>,
+        /// The vehicle file's mass_kg is the real mass (the default): keep it.
+        #[arg(long, conflicts_with = "mass_unknown")]
+        mass_known: bool,
+        /// The mass is unknown: identify mass_kg too.
+        #[arg(long)]
+        mass_unknown: bool,
+        /// Folds of the held-out error estimate.
+        #[arg(long, default_value_t = 5)]
+        folds: usize,
+    },
     /// Replay and pre-flight prediction of every Matrice 100 log in a folder (in
-    /// parallel): flights.csv, summary.json and plots; `--fit` identifies mass, drag
-    /// area and R0 on the training split (flight number ≡ 0 mod 3).
+    /// parallel): flights.csv, summary.json and plots, and the coverage of the vehicle's
+    /// `[calibration]` interval (the identification is `sortie calibrate`).
     ValidateSet {
         /// Folder of Matrice 100 logs (.csv or .csv.gz).
         dir: PathBuf,
@@ -208,8 +237,8 @@ enum Command {
         /// Results folder (written atomically).
         #[arg(long)]
         out: PathBuf,
-        /// Fit mass, drag area and R0 on the training flights; report both.
-        #[arg(long)]
+        /// Replaced by `sortie calibrate` (refused with the command to run).
+        #[arg(long, hide = true)]
         fit: bool,
     },
     /// Pre-flight feasibility: fly a mission file through trajectory, flatness, rotors
@@ -367,6 +396,22 @@ fn main() -> ExitCode {
         }),
         Command::Validate { log, vehicle, out } => validate::run_cmd(&log, &vehicle, &out),
         Command::Inspect { log, out } => inspect::run_cmd(&log, &out),
+        Command::Calibrate {
+            logs,
+            vehicle,
+            out,
+            train,
+            mass_known: _,
+            mass_unknown,
+            folds,
+        } => calibrate::run_cmd(calibrate::Args {
+            logs: &logs,
+            vehicle: &vehicle,
+            out: &out,
+            train: train.as_deref(),
+            mass_unknown,
+            folds,
+        }),
         Command::ValidateSet {
             dir,
             vehicle,

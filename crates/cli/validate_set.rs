@@ -1,23 +1,76 @@
-//! `sortie validate-set DIR --vehicle FILE --out OUT [--fit]`: replay and pre-flight
-//! prediction of every Matrice 100 log (`.csv`, `.csv.gz`) in a folder, in parallel;
+//! `sortie validate-set DIR --vehicle FILE --out OUT`: replay and pre-flight prediction
+//! of every Matrice 100 log (`.csv`, `.csv.gz`) in a folder, in parallel;
 //! `OUT/flights.csv` (one row per file, unreadable ones with the reason),
-//! `OUT/summary.json` (median and p90 of |charge error|, RMSE medians, per kind and
-//! split), plots. `--fit` identifies mass, drag area and R₀ on the fixed training split
-//! (`sortie_validate::m100_replay::fit`) and reports datasheet and fitted side by side.
+//! `OUT/summary.json` (median and p90 of |charge error|, RMSE medians, the coverage of the
+//! vehicle's 90 % pre-flight interval, per kind and split), plots. The identification
+//! that `--fit` ran is `sortie calibrate` now (`calibrate.rs`); `--fit` says so and
+//! exits 2.
 
 use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
-use sortie_logs::m100::M100Log;
-use sortie_planner::vehicle::FlightVehicle;
+use sortie_planner::vehicle::{Calibration, FlightVehicle};
 use sortie_report::{write_json, OutputDir, RefLine, Series, XyFigure, PALETTE};
-use sortie_validate::m100_replay::fit::{fit, is_training, model_with, FitReport};
+use sortie_validate::m100_replay::fit::is_training;
 use sortie_validate::m100_replay::set::{
     evaluate_files_observed, list_logs, FlightKind, FlightOutcome, SetStats,
 };
 use sortie_validate::m100_replay::M100Model;
+
+/// Confidence of the pre-flight interval whose coverage is reported.
+const COVERAGE_CONFIDENCE: f64 = 0.9;
+
+/// The fraction of a group's flights whose measured charge lies inside the 90 %
+/// pre-flight interval of the vehicle's `[calibration]` (null, with the reason, for a
+/// vehicle without one).
+#[derive(Serialize)]
+struct Coverage {
+    confidence: f64,
+    /// Flights with a pre-flight prediction.
+    flights: usize,
+    /// Inside the interval / `flights`.
+    value: Option<f64>,
+    /// Why `value` is null.
+    reason: Option<String>,
+}
+
+fn coverage<'a>(
+    calibration: Option<&Calibration>,
+    outcomes: impl Iterator<Item = &'a FlightOutcome>,
+) -> Coverage {
+    let pf: Vec<_> = outcomes.filter_map(|o| o.preflight.as_ref().ok()).collect();
+    let Some(c) = calibration else {
+        return Coverage {
+            confidence: COVERAGE_CONFIDENCE,
+            flights: pf.len(),
+            value: None,
+            reason: Some(
+                "the vehicle file has no [calibration]: its prediction interval is unknown (sortie calibrate writes one)"
+                    .into(),
+            ),
+        };
+    };
+    let inside = pf
+        .iter()
+        .filter(|p| {
+            c.preflight_interval(p.charge_pred_ah, COVERAGE_CONFIDENCE)
+                .is_some_and(|i| {
+                    i.lower_ah.is_some_and(|lo| p.charge_meas_ah >= lo)
+                        && p.charge_meas_ah <= i.upper_ah
+                })
+        })
+        .count();
+    Coverage {
+        confidence: COVERAGE_CONFIDENCE,
+        flights: pf.len(),
+        value: (!pf.is_empty()).then(|| inside as f64 / pf.len() as f64),
+        reason: pf
+            .is_empty()
+            .then(|| "no flight with a pre-flight prediction".into()),
+    }
+}
 
 /// Statistics of one model over the groups of flights.
 #[derive(Serialize)]
@@ -26,9 +79,18 @@ struct Groups {
     cruise_training: SetStats,
     cruise_held_out: SetStats,
     hover: SetStats,
+    /// Per split, the coverage of the 90 % pre-flight interval.
+    preflight_interval_coverage: SplitCoverage,
 }
 
-fn groups(o: &[FlightOutcome]) -> Groups {
+#[derive(Serialize)]
+struct SplitCoverage {
+    cruise: Coverage,
+    cruise_training: Coverage,
+    cruise_held_out: Coverage,
+}
+
+fn groups(o: &[FlightOutcome], calibration: Option<&Calibration>) -> Groups {
     let cruise = || o.iter().filter(|f| f.kind == FlightKind::Cruise);
     let train = |f: &&FlightOutcome| f.number.is_some_and(is_training);
     Groups {
@@ -36,6 +98,11 @@ fn groups(o: &[FlightOutcome]) -> Groups {
         cruise_training: SetStats::of(cruise().filter(train)),
         cruise_held_out: SetStats::of(cruise().filter(|f| !train(f))),
         hover: SetStats::of(o.iter().filter(|f| f.kind == FlightKind::Hover)),
+        preflight_interval_coverage: SplitCoverage {
+            cruise: coverage(calibration, cruise()),
+            cruise_training: coverage(calibration, cruise().filter(train)),
+            cruise_held_out: coverage(calibration, cruise().filter(|f| !train(f))),
+        },
     }
 }
 
@@ -44,12 +111,6 @@ struct Problem {
     flight: String,
     kind: &'static str,
     reason: String,
-}
-
-#[derive(Serialize)]
-struct Fitted {
-    fit: FitReport,
-    stats: Groups,
 }
 
 #[derive(Serialize)]
@@ -66,7 +127,6 @@ struct Summary {
     not_evaluated: Vec<Problem>,
     /// The vehicle file as given (datasheet values for m100.toml).
     vehicle_file: Groups,
-    fitted: Option<Fitted>,
 }
 
 fn f(v: f64) -> String {
@@ -112,11 +172,7 @@ const MODEL_COLUMNS: [&str; 12] = [
     "replay_model_depleted_at_s",
 ];
 
-fn write_table(
-    path: &Path,
-    base: &[FlightOutcome],
-    fitted: Option<&[FlightOutcome]>,
-) -> Result<()> {
+fn write_table(path: &Path, base: &[FlightOutcome]) -> Result<()> {
     let mut w = csv::Writer::from_path(path).with_context(|| format!("{}", path.display()))?;
     let mut header: Vec<String> = [
         "flight",
@@ -133,12 +189,9 @@ fn write_table(
     .map(|s| s.to_string())
     .collect();
     header.extend(MODEL_COLUMNS.iter().map(|s| s.to_string()));
-    if fitted.is_some() {
-        header.extend(MODEL_COLUMNS.iter().map(|s| format!("fitted_{s}")));
-    }
     header.push("error".into());
     w.write_record(&header)?;
-    for (i, o) in base.iter().enumerate() {
+    for o in base {
         let rt = o.route.as_ref();
         let mut row = vec![
             o.flight.clone(),
@@ -156,14 +209,7 @@ fn write_table(
             opt(o.replay.as_ref().ok().map(|r| r.soc_initial)),
         ];
         row.extend(model_cells(o));
-        let mut err = o.error();
-        if let Some(fo) = fitted.map(|x| &x[i]) {
-            row.extend(model_cells(fo));
-            if err.is_none() {
-                err = fo.error().map(|e| format!("fitted: {e}"));
-            }
-        }
-        row.push(err.unwrap_or_default().replace(['\n', '\r'], " "));
+        row.push(o.error().unwrap_or_default().replace(['\n', '\r'], " "));
         w.write_record(&row)?;
     }
     w.flush()?;
@@ -185,16 +231,8 @@ fn points(
 /// The x value of a flight in an error plot.
 type XOf = fn(&FlightOutcome) -> Option<f64>;
 
-fn plots(
-    dir: &Path,
-    vehicle: &str,
-    base: &[FlightOutcome],
-    fitted: Option<&[FlightOutcome]>,
-) -> Result<()> {
-    let mut sets: Vec<(&str, &[FlightOutcome])> = vec![("vehicle file", base)];
-    if let Some(f) = fitted {
-        sets.push(("fitted", f));
-    }
+fn plots(dir: &Path, vehicle: &str, base: &[FlightOutcome]) -> Result<()> {
+    let sets: Vec<(&str, &[FlightOutcome])> = vec![("vehicle file", base)];
     let rq = |f: &FlightOutcome| {
         f.replay
             .as_ref()
@@ -289,6 +327,14 @@ fn print_groups(name: &str, g: &Groups) {
 }
 
 pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<ExitCode> {
+    if do_fit {
+        bail!(
+            "validate-set --fit is now `sortie calibrate {} --vehicle {} --train mod:3:0 --mass-unknown --out DIR` \
+             (it writes the calibrated vehicle file); then `sortie validate-set` with that file evaluates it",
+            dir.display(),
+            vehicle.display()
+        );
+    }
     // First: refuse an --out sortie did not write before reading the logs.
     let outdir =
         OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -304,42 +350,9 @@ pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<E
     }
     let bars = crate::progress::Bars::stderr();
     let base = evaluate_files_observed(&paths, &model, &fv, &bars, "files");
-    let fitted = if do_fit {
-        let train: Vec<&FlightOutcome> = base
-            .iter()
-            .filter(|o| o.kind == FlightKind::Cruise && o.number.is_some_and(is_training))
-            .collect();
-        if train.is_empty() {
-            bail!(
-                "{}: --fit: no cruise flight of the training split (number ≡ 0 mod 3) in the folder",
-                dir.display()
-            );
-        }
-        let logs: Vec<M100Log> = train
-            .iter()
-            .map(|o| M100Log::read(&o.path))
-            .collect::<Result<_, _>>()?;
-        let numbers = train.iter().filter_map(|o| o.number).collect();
-        let report = fit(&fv, &model, &logs, numbers)?;
-        let (fv2, m2) = model_with(&report.fitted, &fv, &model)?;
-        let outcomes = evaluate_files_observed(&paths, &m2, &fv2, &bars, "files (fitted vehicle)");
-        Some((report, outcomes))
-    } else {
-        None
-    };
-
     bars.finish();
-    write_table(
-        &outdir.join("flights.csv"),
-        &base,
-        fitted.as_ref().map(|f| f.1.as_slice()),
-    )?;
-    plots(
-        outdir.path(),
-        &fv.vehicle.file.name,
-        &base,
-        fitted.as_ref().map(|f| f.1.as_slice()),
-    )?;
+    write_table(&outdir.join("flights.csv"), &base)?;
+    plots(outdir.path(), &fv.vehicle.file.name, &base)?;
     let mut kinds = std::collections::BTreeMap::new();
     for o in &base {
         *kinds.entry(o.kind.name()).or_insert(0) += 1;
@@ -366,11 +379,7 @@ pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<E
         kinds,
         split: "training = cruise flights whose number is ≡ 0 (mod 3); held out = the rest",
         not_evaluated,
-        vehicle_file: groups(&base),
-        fitted: fitted.as_ref().map(|(r, o)| Fitted {
-            fit: r.clone(),
-            stats: groups(o),
-        }),
+        vehicle_file: groups(&base, fv.vehicle.calibration.as_ref()),
     };
     write_json(outdir.join("summary.json"), &summary)?;
     let path = outdir.commit()?;
@@ -388,16 +397,20 @@ pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<E
         outln!("  not evaluated: {} ({}): {}", p.flight, p.kind, p.reason);
     }
     print_groups("file", &summary.vehicle_file);
-    if let Some(fd) = &summary.fitted {
-        let p = fd.fit.fitted;
-        outln!(
-            "  fitted on {} training flights: mass_kg {:.3}, cd_area_m2 {:.4}, r0_ohm (cell) {:.5}",
-            fd.fit.training_flights.len(),
-            p.mass_kg,
-            p.cd_area_m2,
-            p.r0_cell_ohm
-        );
-        print_groups("fitted", &fd.stats);
+    let c = &summary.vehicle_file.preflight_interval_coverage;
+    for (label, x) in [
+        ("training", &c.cruise_training),
+        ("held out", &c.cruise_held_out),
+    ] {
+        match (x.value, &x.reason) {
+            (Some(v), _) => outln!(
+                "  90 % pre-flight interval covers {:.1} % of the {} {label} cruise flights",
+                100.0 * v,
+                x.flights
+            ),
+            (None, Some(r)) => outln!("  90 % pre-flight interval, {label}: unknown ({r})"),
+            (None, None) => {}
+        }
     }
     outln!("results in {}", path.display());
     if summary.evaluated == 0 {

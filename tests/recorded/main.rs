@@ -32,6 +32,7 @@ macro_rules! trials {
 pub(crate) use trials;
 
 mod apc;
+mod calibrate;
 mod cli;
 mod m100;
 mod neurobem;
@@ -45,8 +46,9 @@ fn main() -> ExitCode {
         // The binary under test sees the folder the tests read (the tool has no default).
         std::env::set_var(sortie_logs::DATA_DIR_ENV, dir);
     }
-    let modules: [(&str, &[Test]); 6] = [
+    let modules: [(&str, &[Test]); 7] = [
         ("apc", apc::TESTS),
+        ("calibrate", calibrate::TESTS),
         ("cli", cli::TESTS),
         ("m100", m100::TESTS),
         ("neurobem", neurobem::TESTS),

@@ -9,6 +9,7 @@
 //!   a vehicle file names it, so it lives beside the vehicle, not here.
 #![warn(missing_docs)]
 
+pub mod calibrate;
 pub mod m100_replay;
 pub mod replay;
 pub mod rotor_speeds;

@@ -1,0 +1,407 @@
+//! `sortie calibrate LOG_OR_DIR… --vehicle V --out DIR`: identifies what a datasheet does
+//! not give from the user's own flights (`sortie_validate::calibrate`) and writes
+//! `DIR/vehicle.toml` — the given vehicle file with each identified value replaced and
+//! commented (fit, standard error, flights), its file paths made absolute, and a
+//! `[calibration]` table of the k-fold held-out pre-flight errors — and `DIR/summary.json`.
+//! Progress goes to stderr, a line per stage (and a bar on a terminal).
+//!
+//! Logs today: Matrice 100 CSV (`.csv`, `.csv.gz`); a folder gives its logs. Training
+//! flights: all given, or `--train` (`all`, `mod:M:R` = numbers ≡ R mod M, or a list of
+//! numbers and ranges `3,6,10-20`).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+use sortie_logs::m100::M100Log;
+use sortie_planner::progress::Progress;
+use sortie_planner::vehicle::{CalibrationMethod, FlightVehicle, Vehicle};
+use sortie_report::{write_json, OutputDir};
+use sortie_validate::calibrate::{
+    calibrate, CalibrateOptions, CalibrationRun, Param, TrainingFlight, TrainingLog,
+};
+use sortie_validate::m100_replay::set::{flight_name, list_logs, percentile};
+use sortie_validate::m100_replay::M100Model;
+use toml_edit::{value, Array, DocumentMut, Item, Table, Value};
+
+/// What `calibrate` was given.
+#[derive(Clone, Copy)]
+pub struct Args<'a> {
+    pub logs: &'a [PathBuf],
+    pub vehicle: &'a Path,
+    pub out: &'a Path,
+    pub train: Option<&'a str>,
+    pub mass_unknown: bool,
+    pub folds: usize,
+}
+
+/// Which flight numbers train (`--train`).
+#[derive(Debug, Clone, PartialEq)]
+enum TrainSpec {
+    All,
+    Mod { m: u32, r: u32 },
+    List(Vec<(u32, u32)>),
+}
+
+impl TrainSpec {
+    fn parse(s: &str) -> Result<Self> {
+        let bad = || {
+            anyhow::anyhow!(
+                "--train {s:?}: expected `all`, `mod:M:R` (numbers ≡ R mod M) or a list like `3,6,10-20`"
+            )
+        };
+        if s == "all" {
+            return Ok(Self::All);
+        }
+        if let Some(rest) = s.strip_prefix("mod:") {
+            let (m, r) = rest.split_once(':').ok_or_else(bad)?;
+            let (m, r): (u32, u32) = (m.parse().map_err(|_| bad())?, r.parse().map_err(|_| bad())?);
+            if m == 0 || r >= m {
+                return Err(bad());
+            }
+            return Ok(Self::Mod { m, r });
+        }
+        let mut v = Vec::new();
+        for part in s.split(',') {
+            let (a, b) = part.split_once('-').unwrap_or((part, part));
+            let (a, b): (u32, u32) = (
+                a.trim().parse().map_err(|_| bad())?,
+                b.trim().parse().map_err(|_| bad())?,
+            );
+            if a > b {
+                return Err(bad());
+            }
+            v.push((a, b));
+        }
+        Ok(Self::List(v))
+    }
+
+    fn takes(&self, number: Option<u32>) -> bool {
+        match (self, number) {
+            (Self::All, _) => true,
+            (Self::Mod { m, r }, Some(n)) => n % m == *r,
+            (Self::List(v), Some(n)) => v.iter().any(|(a, b)| (*a..=*b).contains(&n)),
+            (_, None) => false,
+        }
+    }
+}
+
+/// Prints each new stage on stderr and forwards the counts to the bars.
+struct StageLines<'a> {
+    bars: &'a crate::progress::Bars,
+    last: std::sync::Mutex<String>,
+}
+
+impl Progress for StageLines<'_> {
+    fn update(&self, stage: &str, done: u64, total: u64) {
+        if let Ok(mut last) = self.last.lock() {
+            if *last != stage {
+                eprintln!("calibrate: {stage} ({total} replays of the training set) …");
+                *last = stage.to_string();
+            }
+        }
+        self.bars.update(stage, done, total);
+    }
+}
+
+#[derive(Serialize)]
+struct Summary<'a> {
+    command: &'static str,
+    vehicle: String,
+    vehicle_written: String,
+    logs: Vec<String>,
+    train: String,
+    mass_known: bool,
+    /// Flights given but not used, and why.
+    skipped: Vec<(String, String)>,
+    options: CalibrateOptions,
+    run: &'a CalibrationRun,
+    held_out_preflight_abs_error_median: Option<f64>,
+    held_out_replay_abs_error_median: Option<f64>,
+}
+
+/// The log files named on the command line (folders expanded, sorted by flight number).
+fn expand(logs: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut v = Vec::new();
+    for p in logs {
+        if p.is_dir() {
+            v.extend(list_logs(p)?);
+        } else if p.is_file() {
+            v.push(p.clone());
+        } else {
+            bail!("{}: no such log or folder", p.display());
+        }
+    }
+    if v.is_empty() {
+        bail!("no .csv or .csv.gz logs in the given paths");
+    }
+    Ok(v)
+}
+
+pub fn run_cmd(a: Args) -> Result<ExitCode> {
+    let outdir =
+        OutputDir::create(a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let spec = TrainSpec::parse(a.train.unwrap_or("all"))?;
+    let fv = FlightVehicle::load(a.vehicle)?;
+    let template = M100Model::from_flight_vehicle(&fv)?;
+    let paths = expand(a.logs)?;
+    let mut flights = Vec::new();
+    let mut skipped = Vec::new();
+    for p in &paths {
+        let name = flight_name(p);
+        if !spec.takes(name.parse().ok()) {
+            continue;
+        }
+        let log = M100Log::read(p)?;
+        // Only flights with a route train: the error estimate needs the pre-flight.
+        match sortie_validate::m100_replay::preflight::extract_route(&log, &template) {
+            Ok(r) if !r.corners_m.is_empty() => flights.push(TrainingFlight {
+                name,
+                log: TrainingLog::M100(Box::new(log)),
+            }),
+            Ok(_) => skipped.push((
+                name,
+                "no corner at cruise altitude (not a cruise flight)".into(),
+            )),
+            Err(e) => skipped.push((name, e.to_string())),
+        }
+    }
+    for (n, why) in &skipped {
+        eprintln!("calibrate: flight {n} skipped: {why}");
+    }
+    let opts = CalibrateOptions {
+        mass_known: !a.mass_unknown,
+        folds: a.folds,
+        ..CalibrateOptions::default()
+    };
+    eprintln!(
+        "calibrate: {} training flights, identifying {} with {}-fold error estimate",
+        flights.len(),
+        opts.params()
+            .iter()
+            .map(|p| p.key())
+            .collect::<Vec<_>>()
+            .join(", "),
+        opts.folds
+    );
+    let bars = crate::progress::Bars::stderr();
+    let progress = StageLines {
+        bars: &bars,
+        last: std::sync::Mutex::new(String::new()),
+    };
+    let run = calibrate(&fv, &template, &flights, &opts, &progress)?;
+    bars.finish();
+    let text = vehicle_toml(&fv, &run, a, &paths)?;
+    std::fs::write(outdir.join("vehicle.toml"), &text)?;
+    // The file must load as it is.
+    let written = outdir.join("vehicle.toml");
+    FlightVehicle::from_vehicle(Vehicle::load(&written)?).with_context(|| {
+        format!(
+            "{}: the written vehicle file does not load",
+            written.display()
+        )
+    })?;
+    let abs = |v: Vec<f64>| v.iter().map(|x| x.abs()).collect::<Vec<f64>>();
+    let summary = Summary {
+        command: "calibrate",
+        vehicle: a.vehicle.display().to_string(),
+        vehicle_written: "vehicle.toml".into(),
+        logs: a.logs.iter().map(|p| p.display().to_string()).collect(),
+        train: a.train.unwrap_or("all").into(),
+        mass_known: opts.mass_known,
+        skipped,
+        options: opts,
+        run: &run,
+        held_out_preflight_abs_error_median: percentile(&abs(run.preflight_errors()), 0.5),
+        held_out_replay_abs_error_median: percentile(&abs(run.replay_errors()), 0.5),
+    };
+    write_json(outdir.join("summary.json"), &summary)?;
+    let path = outdir.commit()?;
+    for u in &run.fit.uncertainty {
+        outln!(
+            "  {:<26} {:.6} ± {}{}",
+            u.key,
+            u.value,
+            u.std_error.map_or("–".into(), |s| format!("{s:.6}")),
+            if u.at_bound {
+                " (at its search bound)"
+            } else {
+                ""
+            }
+        );
+    }
+    let pct = |v: Option<f64>| v.map_or("–".into(), |x| format!("{:.1} %", 100.0 * x));
+    outln!(
+        "{} flights, {}: held-out median |ΔQ| pre-flight {}, replay {}",
+        flights.len(),
+        run.method,
+        pct(summary.held_out_preflight_abs_error_median),
+        pct(summary.held_out_replay_abs_error_median)
+    );
+    outln!("results in {}", path.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The calibrated vehicle file: `fv`'s file with the identified values replaced and
+/// commented, its paths absolute, and the `[calibration]` table.
+fn vehicle_toml(
+    fv: &FlightVehicle,
+    run: &CalibrationRun,
+    a: Args,
+    paths: &[PathBuf],
+) -> Result<String> {
+    let src = std::fs::read_to_string(a.vehicle)
+        .with_context(|| format!("{}: cannot read", a.vehicle.display()))?;
+    let mut doc: DocumentMut = src
+        .parse()
+        .with_context(|| format!("{}: not TOML", a.vehicle.display()))?;
+    let fit = &run.fit;
+    let flights = fit.flights.len();
+    let name = format!("{}-calibrated", fv.vehicle.file.name);
+    doc["name"] = value(name);
+    for u in &fit.uncertainty {
+        let before = fit.initial.get(u.param);
+        let se = u
+            .std_error
+            .map_or("not determined".into(), |s| format!("± {}", sig(s)));
+        let note = format!(
+            " # CALIBRATED: {} {se} (1σ, linearised), {} on {flights} flights{}; given {}",
+            sig(u.value),
+            match u.param {
+                Param::R0CellOhm => "voltage RMSE fit",
+                _ => "replay charge fit",
+            },
+            if u.at_bound {
+                ", AT ITS SEARCH BOUND"
+            } else {
+                ""
+            },
+            sig(before)
+        );
+        let mut v = Value::from(round_sig(u.value));
+        v.decor_mut().set_suffix(note);
+        let item = Item::Value(v);
+        match u.param {
+            Param::MassKg => doc["mass_kg"] = item,
+            Param::MotorI0A => doc["motor"]["i0_a"] = item,
+            Param::CdAreaM2 => doc["airframe"]["drag"]["cd_area_m2"] = item,
+            Param::R0CellOhm => doc["battery"]["r0_ohm"] = item,
+        }
+    }
+    // Paths relative to the given file would not resolve from DIR.
+    let absolute = |p: &Path| -> Result<String> {
+        Ok(std::fs::canonicalize(p)
+            .with_context(|| format!("{}: cannot resolve", p.display()))?
+            .display()
+            .to_string())
+    };
+    if let Some(t) = &fv.calibration.apc_table {
+        doc["propeller"]["apc_table"] = value(absolute(t)?);
+    }
+    if let Some(r) = &fv.vehicle.file.validation.speed_residual {
+        let full = sortie_planner::vehicle::relative_to(a.vehicle, r);
+        doc["validation"]["speed_residual"] = value(absolute(&full)?);
+    }
+    doc.remove("calibration");
+    let mut t = Table::new();
+    let errors = run.preflight_errors();
+    t["method"] = value(run.method.to_string());
+    t["flights"] = value(flights as i64);
+    t["source"] = value(format!(
+        "sortie calibrate: {} {}-fold held-out errors of {} training flights ({}) from {}",
+        errors.len(),
+        match run.method {
+            CalibrationMethod::KFold { k } => k,
+            CalibrationMethod::LeaveOneFlightOut => flights,
+        },
+        flights,
+        a.train.unwrap_or("all"),
+        paths
+            .iter()
+            .filter_map(|p| p.parent())
+            .map(|p| p.display().to_string())
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    t["preflight_charge_error_rel"] = Item::Value(Value::Array(wrapped(&errors)));
+    let replay = run.replay_errors();
+    if replay.len() >= sortie_planner::vehicle::MIN_CALIBRATION_ERRORS {
+        t["replay_charge_error_rel"] = Item::Value(Value::Array(wrapped(&replay)));
+    }
+    t.decor_mut().set_prefix(
+        "\n# Held-out relative errors of consumed charge, (measured − predicted) / predicted,\n\
+         # one per training flight, each from a fit that did not see it (written by\n\
+         # `sortie calibrate`; `check` reads its prediction interval from them).\n",
+    );
+    doc.insert("calibration", Item::Table(t));
+    let header = format!(
+        "# CALIBRATED by `sortie calibrate` from {} ({flights} training flights, train = {}, mass {}):\n\
+         #   sortie calibrate {} --vehicle {}{}{} --folds {}\n\
+         # Values marked CALIBRATED below were identified; every other value and comment is\n\
+         # the given file's. Fold fits and per-flight errors: summary.json beside this file.\n",
+        a.vehicle.display(),
+        a.train.unwrap_or("all"),
+        if a.mass_unknown { "identified" } else { "known (kept)" },
+        a.logs
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(" "),
+        a.vehicle.display(),
+        a.train.map_or(String::new(), |t| format!(" --train {t}")),
+        if a.mass_unknown { " --mass-unknown" } else { "" },
+        a.folds
+    );
+    Ok(format!("{header}{doc}"))
+}
+
+/// `x` to four significant digits, as text.
+fn sig(x: f64) -> String {
+    format!("{}", round_sig(x))
+}
+
+/// `x` rounded to four significant digits.
+fn round_sig(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let e = 3 - x.abs().log10().floor() as i32;
+    let f = 10f64.powi(e);
+    (x * f).round() / f
+}
+
+/// An array of `v` rounded to five decimals, eight values a line.
+fn wrapped(v: &[f64]) -> Array {
+    let mut a = Array::new();
+    for (i, x) in v.iter().enumerate() {
+        let mut val = Value::from((x * 1e5).round() / 1e5);
+        val.decor_mut()
+            .set_prefix(if i % 8 == 0 { "\n  " } else { " " });
+        a.push_formatted(val);
+    }
+    a.set_trailing("\n");
+    a.set_trailing_comma(true);
+    a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn train_specs_parse_and_select() {
+        let m = TrainSpec::parse("mod:3:0").unwrap();
+        assert!(m.takes(Some(3)) && !m.takes(Some(4)) && !m.takes(None));
+        let l = TrainSpec::parse("3,6,10-12").unwrap();
+        assert!(l.takes(Some(11)) && l.takes(Some(6)) && !l.takes(Some(7)));
+        assert!(TrainSpec::parse("all").unwrap().takes(None));
+        for bad in ["mod:3:3", "mod:0:0", "5-2", "x", "mod:3"] {
+            assert!(TrainSpec::parse(bad).is_err(), "{bad}");
+        }
+        assert_eq!(round_sig(0.0102449), 0.01024);
+        assert_eq!(round_sig(3.96549), 3.965);
+    }
+}

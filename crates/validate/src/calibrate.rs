@@ -1,0 +1,690 @@
+//! `sortie calibrate`: the vehicle parameters no datasheet gives, identified from a
+//! user's own flight logs, with a k-fold estimate of the calibrated vehicle's pre-flight
+//! prediction error (issue #18, item 4).
+//!
+//! # What is identified ([`Param`])
+//! - `mass_kg`, the all-up mass without payload — only when the mass is unknown
+//!   ([`CalibrateOptions::mass_known`] false);
+//! - `motor.i0_a`, the motor's no-load current — only when the mass is known: the one
+//!   term of the electrical model (eq. 10–11) that adds power independent of thrust, so
+//!   it lumps every loss the rotor, motor and ESC models miss (the propulsive-power
+//!   term). Mass and no-load current trade off in hover, and on the Matrice 100 flights
+//!   forward flight does not tell them apart (their correlation from the Jacobian is
+//!   −0.9997 when both are free; each standard error is then ±2.6 kg and ±6 A), so one
+//!   of the two is identified and the other enters the Jacobian only, to report the
+//!   correlation ([`CalibrateOptions::probe`], [`Fit::correlation`]);
+//! - `airframe.drag.cd_area_m2`, the quadratic body drag area;
+//! - `battery.r0_ohm`, the pack's series resistance (per cell), from the voltage steps.
+//!
+//! # How ([`identify`])
+//! Coordinate descent with golden-section line searches over fixed ranges
+//! ([`Param::range`]; [`CalibrateOptions::rounds`] rounds of
+//! [`CalibrateOptions::golden_iterations`] each) on the replay of the training flights
+//! ([`crate::m100_replay::replay`]): mass, no-load current and drag area minimise
+//! Σ (replay charge error)², R₀ minimises Σ (voltage RMSE / mean voltage)². A flight whose
+//! replay fails counts 1 in either sum. The uncertainty is the linearised least-squares
+//! one at the optimum: one-sided differences give the Jacobian J of the per-flight
+//! residuals, σ² = Σr²/(n − p), Cov = σ²(JᵀJ)⁻¹ ([`Uncertainty`]); the residuals are
+//! treated as independent, so it is a lower bound on the real spread.
+//!
+//! # The error estimate ([`calibrate`])
+//! k-fold cross-validation over the flights ([`CalibrateOptions::folds`], default 5:
+//! flight i of the sorted list in fold i mod k): the fit is repeated on each k − 1 folds,
+//! from the same starting values, and the held-out fold's flights are predicted by the
+//! pre-flight check from their route alone ([`crate::m100_replay::preflight`]) and
+//! replayed. Why k-fold and not leave-one-flight-out: one fit replays every training
+//! flight a few hundred times (≈ 1 min for 67 flights on two cores), so 67 refits would
+//! take an hour; with k = 5 each fit still sees 80 % of the flights. The held-out
+//! relative errors (measured − predicted) / predicted, one per flight, become the
+//! vehicle file's `[calibration]` table.
+//!
+//! # Formats
+//! Today the Matrice 100 CSV logs ([`TrainingLog::M100`]); other formats join
+//! [`TrainingLog`] through `sortie_logs::FlightLog` once their replay exists.
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::m100_replay::fit::golden;
+use crate::m100_replay::preflight::preflight;
+use crate::m100_replay::{replay, M100Error, M100Model};
+use sortie_dynamics::flatness::DragModel;
+use sortie_logs::m100::M100Log;
+use sortie_planner::progress::Progress;
+use sortie_planner::vehicle::{CalibrationMethod, FlightVehicle, Vehicle};
+
+/// One training flight's log, by format.
+#[derive(Debug, Clone)]
+pub enum TrainingLog {
+    /// A Matrice 100 delivery-data-set CSV log.
+    M100(Box<M100Log>),
+}
+
+/// A training flight: its name and its log.
+#[derive(Debug, Clone)]
+pub struct TrainingFlight {
+    /// The flight's name (file name without its ending).
+    pub name: String,
+    /// The log.
+    pub log: TrainingLog,
+}
+
+impl TrainingFlight {
+    fn m100(&self) -> &M100Log {
+        match &self.log {
+            TrainingLog::M100(l) => l,
+        }
+    }
+}
+
+/// A vehicle-file value the calibration can identify.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Param {
+    /// `mass_kg` [kg].
+    MassKg,
+    /// `motor.i0_a` [A].
+    MotorI0A,
+    /// `airframe.drag.cd_area_m2` [m²].
+    CdAreaM2,
+    /// `battery.r0_ohm` per cell [Ω].
+    R0CellOhm,
+}
+
+/// What a [`Param`] is fitted to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Objective {
+    Charge,
+    Voltage,
+}
+
+impl Param {
+    /// The dotted key in the vehicle file.
+    pub fn key(self) -> &'static str {
+        match self {
+            Param::MassKg => "mass_kg",
+            Param::MotorI0A => "motor.i0_a",
+            Param::CdAreaM2 => "airframe.drag.cd_area_m2",
+            Param::R0CellOhm => "battery.r0_ohm",
+        }
+    }
+
+    /// The search interval of the line search.
+    pub fn range(self) -> [f64; 2] {
+        match self {
+            Param::MassKg => [1.0, 8.0],
+            Param::MotorI0A => [0.0, 5.0],
+            Param::CdAreaM2 => [0.0, 0.5],
+            Param::R0CellOhm => [0.0005, 0.03],
+        }
+    }
+
+    fn objective(self) -> Objective {
+        match self {
+            Param::R0CellOhm => Objective::Voltage,
+            _ => Objective::Charge,
+        }
+    }
+
+    /// The step of the one-sided difference of the uncertainty (1 % of the range).
+    fn step(self) -> f64 {
+        let [a, b] = self.range();
+        0.01 * (b - a)
+    }
+}
+
+/// The values a calibration may change, as in the vehicle file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct VehicleValues {
+    /// `mass_kg` [kg].
+    pub mass_kg: f64,
+    /// `motor.i0_a` [A].
+    pub i0_a: f64,
+    /// `airframe.drag.cd_area_m2` [m²].
+    pub cd_area_m2: f64,
+    /// `battery.r0_ohm` (per cell, the file's level) [Ω].
+    pub r0_cell_ohm: f64,
+}
+
+impl VehicleValues {
+    /// The values of `fv`'s file.
+    pub fn of(fv: &FlightVehicle) -> Self {
+        let f = &fv.vehicle.file;
+        Self {
+            mass_kg: f.mass_kg,
+            i0_a: f.motor.i0_a,
+            cd_area_m2: match fv.airframe.drag {
+                DragModel::Quadratic { cd_area_m2 } => cd_area_m2,
+                _ => 0.0,
+            },
+            r0_cell_ohm: f.battery.r0_ohm,
+        }
+    }
+
+    /// The value of `p`.
+    pub fn get(&self, p: Param) -> f64 {
+        match p {
+            Param::MassKg => self.mass_kg,
+            Param::MotorI0A => self.i0_a,
+            Param::CdAreaM2 => self.cd_area_m2,
+            Param::R0CellOhm => self.r0_cell_ohm,
+        }
+    }
+
+    /// These values with `p` set to `x`.
+    pub fn with(mut self, p: Param, x: f64) -> Self {
+        match p {
+            Param::MassKg => self.mass_kg = x,
+            Param::MotorI0A => self.i0_a = x,
+            Param::CdAreaM2 => self.cd_area_m2 = x,
+            Param::R0CellOhm => self.r0_cell_ohm = x,
+        }
+        self
+    }
+
+    /// `fv` with these values written into its file and the vehicle rebuilt (validated,
+    /// rotor recalibrated at the new mass).
+    pub fn apply(&self, fv: &FlightVehicle) -> Result<FlightVehicle, M100Error> {
+        let mut file = fv.vehicle.file.clone();
+        file.mass_kg = self.mass_kg;
+        file.motor.i0_a = self.i0_a;
+        file.battery.r0_ohm = self.r0_cell_ohm;
+        if let Some(a) = file.airframe.as_mut() {
+            a.drag = DragModel::Quadratic {
+                cd_area_m2: self.cd_area_m2,
+            };
+        }
+        let v = Vehicle::from_file(file, &fv.vehicle.path)?;
+        Ok(FlightVehicle::from_vehicle(v)?)
+    }
+
+    /// The replay model of these values, with `template`'s replay settings.
+    fn model(
+        &self,
+        fv: &FlightVehicle,
+        template: &M100Model,
+    ) -> Result<(FlightVehicle, M100Model), M100Error> {
+        let fv = self.apply(fv)?;
+        let mut m = M100Model::from_flight_vehicle(&fv)?;
+        m.payload_kg = template.payload_kg;
+        m.wind = template.wind;
+        m.dt_s = template.dt_s;
+        m.max_gap_s = template.max_gap_s;
+        m.motors_on_a = template.motors_on_a;
+        Ok((fv, m))
+    }
+}
+
+/// Settings of a calibration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CalibrateOptions {
+    /// The vehicle file's `mass_kg` is the real mass: it is kept, not identified.
+    pub mass_known: bool,
+    /// Folds of the error estimate (≥ 2).
+    pub folds: usize,
+    /// Rounds of the coordinate descent.
+    pub rounds: usize,
+    /// Golden-section iterations per line search (interval × 0.618 each).
+    pub golden_iterations: usize,
+}
+
+impl Default for CalibrateOptions {
+    /// Mass unknown, 5 folds, 3 rounds of 14 iterations.
+    fn default() -> Self {
+        Self {
+            mass_known: false,
+            folds: 5,
+            rounds: 3,
+            golden_iterations: 14,
+        }
+    }
+}
+
+impl CalibrateOptions {
+    /// The parameters identified: mass (when unknown) or else the no-load current, the
+    /// drag area, R₀.
+    pub fn params(&self) -> Vec<Param> {
+        let power = if self.mass_known {
+            Param::MotorI0A
+        } else {
+            Param::MassKg
+        };
+        vec![power, Param::CdAreaM2, Param::R0CellOhm]
+    }
+
+    /// The one of mass and no-load current that is not identified: it enters the
+    /// Jacobian only, for [`Fit::correlation`].
+    pub fn probe(&self) -> Param {
+        if self.mass_known {
+            Param::MassKg
+        } else {
+            Param::MotorI0A
+        }
+    }
+}
+
+/// The training cost of one set of values.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Cost {
+    /// Σ (replay charge error)² (failed replays count 1).
+    pub charge: f64,
+    /// Σ (voltage RMSE / mean voltage)² (failed replays count 1).
+    pub voltage: f64,
+    /// Replays that failed.
+    pub failed: usize,
+    /// Median |replay charge error| of the flights that replayed.
+    pub median_abs_charge_error: Option<f64>,
+    #[serde(skip)]
+    charge_residuals: Vec<f64>,
+    #[serde(skip)]
+    voltage_residuals: Vec<f64>,
+}
+
+/// The cost of `values` on `flights` (replays in parallel, summed in flight order).
+fn cost(
+    values: &VehicleValues,
+    fv: &FlightVehicle,
+    template: &M100Model,
+    flights: &[&TrainingFlight],
+) -> Result<Cost, M100Error> {
+    let model = values.model(fv, template)?.1;
+    let per: Vec<Option<(f64, f64)>> = flights
+        .par_iter()
+        .map(|f| {
+            replay(f.m100(), &model)
+                .ok()
+                .map(|r| (r.metrics.charge_error_rel, r.metrics.voltage_rmse_rel))
+        })
+        .collect();
+    let charge_residuals: Vec<f64> = per.iter().map(|p| p.map_or(1.0, |x| x.0)).collect();
+    let voltage_residuals: Vec<f64> = per.iter().map(|p| p.map_or(1.0, |x| x.1)).collect();
+    let ok: Vec<f64> = per.iter().flatten().map(|x| x.0.abs()).collect();
+    Ok(Cost {
+        charge: charge_residuals.iter().map(|r| r * r).sum(),
+        voltage: voltage_residuals.iter().map(|r| r * r).sum(),
+        failed: per.iter().filter(|p| p.is_none()).count(),
+        median_abs_charge_error: crate::m100_replay::set::percentile(&ok, 0.5),
+        charge_residuals,
+        voltage_residuals,
+    })
+}
+
+/// How well one identified value is determined.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Uncertainty {
+    /// The parameter.
+    pub param: Param,
+    /// Its vehicle-file key.
+    pub key: &'static str,
+    /// The identified value.
+    pub value: f64,
+    /// Its linearised standard error (module docs); `None` if JᵀJ is singular.
+    pub std_error: Option<f64>,
+    /// The value sits at an end of its search range.
+    pub at_bound: bool,
+}
+
+/// The result of [`identify`].
+#[derive(Debug, Clone, Serialize)]
+pub struct Fit {
+    /// The flights it was fitted on.
+    pub flights: Vec<String>,
+    /// What was identified.
+    pub params: Vec<Param>,
+    /// The starting values (the given vehicle file).
+    pub initial: VehicleValues,
+    /// The identified values.
+    pub fitted: VehicleValues,
+    /// Training cost before.
+    pub cost_initial: Cost,
+    /// Training cost after.
+    pub cost_fitted: Cost,
+    /// Each identified value with its standard error.
+    pub uncertainty: Vec<Uncertainty>,
+    /// The order of [`Fit::correlation`]'s rows: the charge-fitted parameters and the
+    /// probe ([`CalibrateOptions::probe`]); R₀ is left out (fitted to the voltage alone).
+    pub correlation_params: Vec<Param>,
+    /// Correlation matrix of the linearised fit with the probe freed as well: how well
+    /// the data tell the parameters apart.
+    pub correlation: Vec<Vec<Option<f64>>>,
+    /// Replays of the whole training set run.
+    pub evaluations: usize,
+}
+
+/// Reports the evaluations done so far as `stage` to a [`Progress`].
+struct Tick<'a> {
+    progress: &'a dyn Progress,
+    stage: &'a str,
+    done: u64,
+    total: u64,
+}
+
+impl Tick<'_> {
+    fn tick(&mut self) {
+        self.done = (self.done + 1).min(self.total);
+        self.progress.update(self.stage, self.done, self.total);
+    }
+}
+
+/// Fits `opts.params()` on `flights` (module docs), starting from `fv`'s values.
+pub fn identify(
+    fv: &FlightVehicle,
+    template: &M100Model,
+    flights: &[&TrainingFlight],
+    opts: &CalibrateOptions,
+    progress: &dyn Progress,
+    stage: &str,
+) -> Result<Fit, M100Error> {
+    let params = opts.params();
+    let per_search = opts.golden_iterations as u64 + 2;
+    let mut tick = Tick {
+        progress,
+        stage,
+        done: 0,
+        total: 3 + opts.rounds as u64 * params.len() as u64 * per_search + params.len() as u64,
+    };
+    let initial = VehicleValues::of(fv);
+    let cost_initial = cost(&initial, fv, template, flights)?;
+    tick.tick();
+    let mut v = initial;
+    let mut evaluations = 1;
+    for _ in 0..opts.rounds {
+        for &p in &params {
+            let [a, b] = p.range();
+            let x = golden(a, b, opts.golden_iterations, |x| {
+                evaluations += 1;
+                tick.tick();
+                let c = cost(&v.with(p, x), fv, template, flights)?;
+                Ok(match p.objective() {
+                    Objective::Charge => c.charge,
+                    Objective::Voltage => c.voltage,
+                })
+            })?;
+            v = v.with(p, x);
+        }
+    }
+    let cost_fitted = cost(&v, fv, template, flights)?;
+    tick.tick();
+    // Jacobians of the residuals by one-sided differences (inward at the upper bound).
+    let mut jac: Vec<(Param, Vec<f64>)> = Vec::new();
+    for &p in params.iter().chain([opts.probe()].iter()) {
+        let [_, b] = p.range();
+        let h = if v.get(p) + p.step() > b {
+            -p.step()
+        } else {
+            p.step()
+        };
+        let c = cost(&v.with(p, v.get(p) + h), fv, template, flights)?;
+        evaluations += 1;
+        tick.tick();
+        let (r1, r0) = match p.objective() {
+            Objective::Charge => (&c.charge_residuals, &cost_fitted.charge_residuals),
+            Objective::Voltage => (&c.voltage_residuals, &cost_fitted.voltage_residuals),
+        };
+        jac.push((p, r1.iter().zip(r0).map(|(a, b)| (a - b) / h).collect()));
+    }
+    let (probe, fitted_jac) = jac.split_last().expect("the probe's column");
+    let (unc, _) = uncertainty(&v, fitted_jac, &cost_fitted);
+    let mut with_probe: Vec<(Param, Vec<f64>)> = fitted_jac
+        .iter()
+        .filter(|(p, _)| p.objective() == Objective::Charge)
+        .cloned()
+        .collect();
+    with_probe.push(probe.clone());
+    let (_, correlation) = uncertainty(&v, &with_probe, &cost_fitted);
+    Ok(Fit {
+        flights: flights.iter().map(|f| f.name.clone()).collect(),
+        params,
+        initial,
+        fitted: v,
+        cost_initial,
+        cost_fitted,
+        uncertainty: unc,
+        correlation_params: with_probe.iter().map(|(p, _)| *p).collect(),
+        correlation,
+        evaluations: evaluations + 1,
+    })
+}
+
+/// Standard errors and the charge parameters' correlation from the Jacobians (module
+/// docs).
+fn uncertainty(
+    v: &VehicleValues,
+    jac: &[(Param, Vec<f64>)],
+    fitted: &Cost,
+) -> (Vec<Uncertainty>, Vec<Vec<Option<f64>>>) {
+    let charge: Vec<&(Param, Vec<f64>)> = jac
+        .iter()
+        .filter(|(p, _)| p.objective() == Objective::Charge)
+        .collect();
+    let n = fitted.charge_residuals.len() as f64;
+    let cov = covariance(
+        &charge.iter().map(|(_, j)| j.as_slice()).collect::<Vec<_>>(),
+        fitted.charge / (n - charge.len() as f64).max(1.0),
+    );
+    let mut out = Vec::new();
+    for (k, (p, j)) in jac.iter().enumerate() {
+        let se = match p.objective() {
+            Objective::Charge => {
+                let i = charge.iter().position(|(q, _)| q == p).unwrap_or(k);
+                cov.as_ref().map(|c| c[i][i].max(0.0).sqrt())
+            }
+            Objective::Voltage => {
+                let jj: f64 = j.iter().map(|x| x * x).sum();
+                let s2 = fitted.voltage / (n - 1.0).max(1.0);
+                (jj > 0.0).then(|| (s2 / jj).sqrt())
+            }
+        };
+        let [a, b] = p.range();
+        let x = v.get(*p);
+        out.push(Uncertainty {
+            param: *p,
+            key: p.key(),
+            value: x,
+            std_error: se,
+            at_bound: x - a < 1e-3 * (b - a) || b - x < 1e-3 * (b - a),
+        });
+    }
+    let corr = (0..charge.len())
+        .map(|i| {
+            (0..charge.len())
+                .map(|j| {
+                    let c = cov.as_ref()?;
+                    let d = (c[i][i] * c[j][j]).sqrt();
+                    (d > 0.0).then(|| c[i][j] / d)
+                })
+                .collect()
+        })
+        .collect();
+    (out, corr)
+}
+
+/// σ²(JᵀJ)⁻¹ for the Jacobian columns `cols` (Gauss–Jordan with partial pivoting);
+/// `None` if JᵀJ is singular.
+fn covariance(cols: &[&[f64]], sigma2: f64) -> Option<Vec<Vec<f64>>> {
+    let p = cols.len();
+    let mut a: Vec<Vec<f64>> = (0..p)
+        .map(|i| {
+            let mut row: Vec<f64> = (0..p)
+                .map(|j| cols[i].iter().zip(cols[j]).map(|(x, y)| x * y).sum())
+                .collect();
+            row.extend((0..p).map(|j| f64::from(u8::from(i == j))));
+            row
+        })
+        .collect();
+    let scale = (0..p).map(|i| a[i][i].abs()).fold(0.0, f64::max);
+    for c in 0..p {
+        let piv = (c..p).max_by(|&x, &y| a[x][c].abs().total_cmp(&a[y][c].abs()))?;
+        if !(a[piv][c].abs() > 1e-12 * scale) {
+            return None;
+        }
+        a.swap(c, piv);
+        let d = a[c][c];
+        a[c].iter_mut().for_each(|x| *x /= d);
+        for r in 0..p {
+            if r != c {
+                let f = a[r][c];
+                let pivot_row = a[c].clone();
+                a[r].iter_mut()
+                    .zip(&pivot_row)
+                    .for_each(|(x, y)| *x -= f * y);
+            }
+        }
+    }
+    Some(
+        a.into_iter()
+            .map(|row| row[p..].iter().map(|x| x * sigma2).collect())
+            .collect(),
+    )
+}
+
+/// One flight's held-out errors, (measured − predicted) / predicted.
+#[derive(Debug, Clone, Serialize)]
+pub struct HeldOut {
+    /// The flight.
+    pub flight: String,
+    /// Its fold (0-based).
+    pub fold: usize,
+    /// The pre-flight prediction's relative error, or why there is none.
+    pub preflight_error_rel: Result<f64, String>,
+    /// The replay's relative error, or why there is none.
+    pub replay_error_rel: Result<f64, String>,
+}
+
+/// One fold's fit.
+#[derive(Debug, Clone, Serialize)]
+pub struct FoldFit {
+    /// The fold (0-based).
+    pub fold: usize,
+    /// The flights held out.
+    pub held_out: Vec<String>,
+    /// The values fitted without them.
+    pub fitted: VehicleValues,
+}
+
+/// The result of [`calibrate`].
+#[derive(Debug, Clone, Serialize)]
+pub struct CalibrationRun {
+    /// The fit on every flight: the values written to the vehicle file.
+    pub fit: Fit,
+    /// How the errors were made.
+    pub method: CalibrationMethod,
+    /// The fold fits.
+    pub folds: Vec<FoldFit>,
+    /// Per flight, its held-out errors.
+    pub held_out: Vec<HeldOut>,
+}
+
+impl CalibrationRun {
+    /// The held-out pre-flight errors that exist, in flight order.
+    pub fn preflight_errors(&self) -> Vec<f64> {
+        self.held_out
+            .iter()
+            .filter_map(|h| h.preflight_error_rel.as_ref().ok().copied())
+            .collect()
+    }
+
+    /// The held-out replay errors that exist, in flight order.
+    pub fn replay_errors(&self) -> Vec<f64> {
+        self.held_out
+            .iter()
+            .filter_map(|h| h.replay_error_rel.as_ref().ok().copied())
+            .collect()
+    }
+}
+
+/// Identifies the vehicle on all `flights` and estimates its held-out errors by
+/// k-fold cross-validation (module docs). Progress goes to `progress`, one stage per fit
+/// and one for the held-out predictions.
+pub fn calibrate(
+    fv: &FlightVehicle,
+    template: &M100Model,
+    flights: &[TrainingFlight],
+    opts: &CalibrateOptions,
+    progress: &dyn Progress,
+) -> Result<CalibrationRun, M100Error> {
+    let k = opts.folds;
+    if k < 2 || flights.len() < k {
+        return Err(M100Error::Model(format!(
+            "calibrate: {} flights cannot be split into {k} folds (need at least 2 folds and one flight per fold)",
+            flights.len()
+        )));
+    }
+    let all: Vec<&TrainingFlight> = flights.iter().collect();
+    let fit = identify(fv, template, &all, opts, progress, "fit on all flights")?;
+    let mut folds = Vec::with_capacity(k);
+    let mut held_out: Vec<HeldOut> = Vec::with_capacity(flights.len());
+    for fold in 0..k {
+        let train: Vec<&TrainingFlight> = flights
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| i % k != fold)
+            .map(|(_, f)| f)
+            .collect();
+        let stage = format!("fold {}/{k}", fold + 1);
+        let f = identify(fv, template, &train, opts, progress, &stage)?;
+        let (fv_f, model_f) = f.fitted.model(fv, template)?;
+        let test: Vec<(usize, &TrainingFlight)> = flights
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| i % k == fold)
+            .collect();
+        let rows: Vec<(usize, HeldOut)> = test
+            .par_iter()
+            .map(|(i, t)| (*i, held_out_errors(t, fold, &model_f, &fv_f)))
+            .collect();
+        folds.push(FoldFit {
+            fold,
+            held_out: rows.iter().map(|(_, h)| h.flight.clone()).collect(),
+            fitted: f.fitted,
+        });
+        held_out.extend(rows.into_iter().map(|(_, h)| h));
+    }
+    // Flight order (the folds interleave).
+    let order: Vec<&str> = flights.iter().map(|f| f.name.as_str()).collect();
+    held_out.sort_by_key(|h| order.iter().position(|n| *n == h.flight));
+    Ok(CalibrationRun {
+        fit,
+        method: CalibrationMethod::KFold { k },
+        folds,
+        held_out,
+    })
+}
+
+/// The pre-flight and replay errors of `t` under a fold's vehicle.
+fn held_out_errors(
+    t: &TrainingFlight,
+    fold: usize,
+    model: &M100Model,
+    fv: &FlightVehicle,
+) -> HeldOut {
+    let log = t.m100();
+    let rel = |pred: f64, meas: f64| (meas - pred) / pred;
+    HeldOut {
+        flight: t.name.clone(),
+        fold,
+        preflight_error_rel: preflight(log, model, fv)
+            .map(|(p, _)| rel(p.charge_pred_ah, p.charge_meas_ah))
+            .map_err(|e| e.to_string()),
+        replay_error_rel: replay(log, model)
+            .map(|r| rel(r.metrics.charge_pred_ah, r.metrics.charge_meas_ah))
+            .map_err(|e| e.to_string()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn covariance_of_a_hand_computed_jacobian() {
+        // J = [[1, 0], [1, 1], [0, 1]]: JᵀJ = [[2, 1], [1, 2]], inverse [[2, −1], [−1, 2]]/3.
+        let c1 = [1.0, 1.0, 0.0];
+        let c2 = [0.0, 1.0, 1.0];
+        let c = covariance(&[&c1, &c2], 3.0).unwrap();
+        assert!((c[0][0] - 2.0).abs() < 1e-12 && (c[0][1] + 1.0).abs() < 1e-12);
+        assert!((c[1][1] - 2.0).abs() < 1e-12);
+        // Collinear columns: singular.
+        assert!(covariance(&[&c1, &c1], 1.0).is_none());
+    }
+}
