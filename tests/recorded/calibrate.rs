@@ -76,7 +76,7 @@ pub fn calibrate_writes_a_vehicle_that_loads_and_flies_a_shipped_mission(data: &
     assert_eq!(fit["correlation_params"][0], "mass_kg");
     assert_eq!(fit["correlation_params"][2], "motor_i0_a");
     let r = fit["correlation"][0][2].as_f64().unwrap();
-    assert!(r < -0.9 && r >= -1.0 - 1e-9, "{r}");
+    assert!((-1.0 - 1e-9..-0.9).contains(&r), "{r}");
     let mass = fv.vehicle.file.mass_kg;
     assert!(mass > 3.0 && mass < 4.5, "{mass}");
 

@@ -515,7 +515,8 @@ fn covariance(cols: &[&[f64]], sigma2: f64) -> Option<Vec<Vec<f64>>> {
     let scale = (0..p).map(|i| a[i][i].abs()).fold(0.0, f64::max);
     for c in 0..p {
         let piv = (c..p).max_by(|&x, &y| a[x][c].abs().total_cmp(&a[y][c].abs()))?;
-        if !(a[piv][c].abs() > 1e-12 * scale) {
+        let pivot = a[piv][c].abs();
+        if pivot.is_nan() || pivot <= 1e-12 * scale {
             return None;
         }
         a.swap(c, piv);

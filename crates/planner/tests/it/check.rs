@@ -335,7 +335,7 @@ fn slow_vertical_legs_are_flown_near_their_speed() {
             ),
         );
         let plan = Plan::build(&m, a).unwrap();
-        let d = (to - from as f64).abs();
+        let d = f64::abs(to - from);
         let trapezoid = d / v + v / a;
         let t = plan.duration_s();
         assert!(
