@@ -221,7 +221,8 @@ enum Command {
         /// The mass is unknown: identify mass_kg too.
         #[arg(long)]
         mass_unknown: bool,
-        /// Folds of the held-out error estimate.
+        /// Folds of the held-out error estimate (the number of training flights:
+        /// leave-one-flight-out).
         #[arg(long, default_value_t = 5)]
         folds: usize,
     },

@@ -25,6 +25,7 @@ crate::trials!(
     replay_of_cruise_flights_gives_finite_metrics_within_the_reached_bound,
     gaps_are_not_compared,
     flight_60_replays_to_the_end_with_the_depletion_flagged,
+    own_climb_payload_matches_the_climb_and_lies_in_the_data_sets_range,
 );
 
 /// The datasheet-only Matrice 100 vehicle file.
@@ -372,4 +373,40 @@ pub fn flight_60_replays_to_the_end_with_the_depletion_flagged(data: &Path) {
     let log88 = M100Log::read(data.join("m100_delivery_energy/flights_csv/88.csv")).unwrap();
     let r88 = replay(&log88, &model).unwrap();
     assert!(!r88.model_depleted && r88.model_depleted_at_s.is_none());
+}
+
+/// Flight 88 (8 m/s, 100 m) climbs from ≈ 20 s to 95 m at ≈ 3 m/s: the climb window runs
+/// from lift-off to 80 % of the top (capped at 30 s); the payload found makes the climb's
+/// predicted charge match the measured one, and with the fitted vehicle it lies within
+/// the data set's design payloads 0–0.5 kg give or take the fit's scatter.
+pub fn own_climb_payload_matches_the_climb_and_lies_in_the_data_sets_range(data: &Path) {
+    use sortie_validate::m100_replay::own_mass::{climb_window, payload_from_climb};
+    let fitted = root().join("missions/vehicles/m100-fitted.toml");
+    let fv = load_flight_vehicle(&fitted, data).unwrap_or_else(|e| panic!("{e}"));
+    let model = M100Model::from_flight_vehicle(&fv).unwrap();
+    let log = M100Log::read(data.join("m100_delivery_energy/flights_csv/88.csv")).unwrap();
+    let (t0, t1) = climb_window(&log).unwrap();
+    assert!(
+        t0 > 15.0 && t0 < 25.0 && t1 - t0 > 15.0 && t1 - t0 <= 30.0,
+        "{t0} {t1}"
+    );
+    let o = payload_from_climb(&log, &model).unwrap();
+    assert!(!o.payload_clamped);
+    assert!(
+        o.payload_kg > -0.3 && o.payload_kg < 0.8,
+        "{}",
+        o.payload_kg
+    );
+    let (mut p, mut m) = (0.0, 0.0);
+    for s in o
+        .replay
+        .series
+        .iter()
+        .filter(|s| s.t_s >= t0 && s.t_s <= t1)
+    {
+        p += s.i_pred_a;
+        m += s.i_meas_a;
+    }
+    assert!((p / m - 1.0).abs() < 2e-3, "climb charge ratio {}", p / m);
+    assert!(o.replay.metrics.charge_error_rel.is_finite());
 }

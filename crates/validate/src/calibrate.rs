@@ -34,7 +34,8 @@
 //! pre-flight check from their route alone ([`crate::m100_replay::preflight`]) and
 //! replayed. Why k-fold and not leave-one-flight-out: one fit replays every training
 //! flight a few hundred times (≈ 1 min for 67 flights on two cores), so 67 refits would
-//! take an hour; with k = 5 each fit still sees 80 % of the flights. The held-out
+//! take an hour; with k = 5 each fit still sees 80 % of the flights (`--folds` equal to
+//! the number of flights is leave-one-flight-out, and says so). The held-out
 //! relative errors (measured − predicted) / predicted, one per flight, become the
 //! vehicle file's `[calibration]` table.
 //!
@@ -646,7 +647,12 @@ pub fn calibrate(
     held_out.sort_by_key(|h| order.iter().position(|n| *n == h.flight));
     Ok(CalibrationRun {
         fit,
-        method: CalibrationMethod::KFold { k },
+        // One flight per fold is leave-one-flight-out.
+        method: if k == flights.len() {
+            CalibrationMethod::LeaveOneFlightOut
+        } else {
+            CalibrationMethod::KFold { k }
+        },
         folds,
         held_out,
     })
