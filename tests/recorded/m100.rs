@@ -24,6 +24,8 @@ crate::trials!(
     body_velocity_rotated_to_world_matches_the_position_track,
     replay_of_cruise_flights_gives_finite_metrics_within_the_reached_bound,
     gaps_are_not_compared,
+    flight_60_replays_to_the_end_with_the_depletion_flagged,
+    own_climb_payload_matches_the_climb_and_lies_in_the_data_sets_range,
 );
 
 /// The datasheet-only Matrice 100 vehicle file.
@@ -330,4 +332,81 @@ pub fn gaps_are_not_compared(data: &Path) {
         }
     }
     assert!(r.metrics.charge_error_rel.is_finite());
+}
+
+/// Flight 60 starts in the air at a loaded voltage that gives the datasheet pack
+/// SoC₀ ≈ 0.08: the model's pack empties after ≈ 74 s of a 130 s flight. The replay goes
+/// on to the end of the log with the depletion flagged; its measured charge is the
+/// whole window's (against the trapezoid over the log's own rows, an independent sum).
+pub fn flight_60_replays_to_the_end_with_the_depletion_flagged(data: &Path) {
+    let fv = load_flight_vehicle(&m100_vehicle(), data).unwrap_or_else(|e| panic!("{e}"));
+    let model = M100Model::from_flight_vehicle(&fv).unwrap();
+    let log = M100Log::read(data.join("m100_delivery_energy/flights_gz/60.csv.gz")).unwrap();
+    let r = replay(&log, &model).unwrap_or_else(|e| panic!("{e}"));
+    assert!(r.model_depleted);
+    let t0 = r.model_depleted_at_s.unwrap();
+    assert!(t0 > 60.0 && t0 < 90.0, "{t0}");
+    // The comparison runs past the depletion to the end of the motors-on window.
+    let last = r.series.last().unwrap().t_s;
+    assert!(
+        last > t0 + 40.0 && (last - r.window_s.1).abs() < 0.2,
+        "{last} {:?}",
+        r.window_s
+    );
+    let route = extract_route(&log, &model).unwrap();
+    let m = r.metrics;
+    assert!(
+        (m.charge_meas_ah / route.charge_meas_ah - 1.0).abs() < 0.03,
+        "{} against {}",
+        m.charge_meas_ah,
+        route.charge_meas_ah
+    );
+    // Past the depletion the model sits at its empty-pack voltage: finite, positive,
+    // below the measured one, never below OCV(0) − R0·I − the RC drops' order.
+    let ocv0 = fv.vehicle.powertrain.battery.ocv.eval(0.0);
+    for s in r.series.iter().filter(|s| s.t_s > t0) {
+        assert!(s.v_pred_v.is_finite() && s.i_pred_a.is_finite() && s.i_pred_a > 0.0);
+        assert!(s.v_pred_v < ocv0 + 0.5 && s.v_pred_v > 0.8 * ocv0, "{s:?}");
+    }
+    assert!(m.current_rmse_a.is_finite() && m.voltage_rmse_v.is_finite());
+    // A flight that does not empty the pack is not flagged.
+    let log88 = M100Log::read(data.join("m100_delivery_energy/flights_csv/88.csv")).unwrap();
+    let r88 = replay(&log88, &model).unwrap();
+    assert!(!r88.model_depleted && r88.model_depleted_at_s.is_none());
+}
+
+/// Flight 88 (8 m/s, 100 m) climbs from ≈ 20 s to 95 m at ≈ 3 m/s: the climb window runs
+/// from lift-off to 80 % of the top (capped at 30 s); the payload found makes the climb's
+/// predicted charge match the measured one, and with the fitted vehicle it lies within
+/// the data set's design payloads 0–0.5 kg give or take the fit's scatter.
+pub fn own_climb_payload_matches_the_climb_and_lies_in_the_data_sets_range(data: &Path) {
+    use sortie_validate::m100_replay::own_mass::{climb_window, payload_from_climb};
+    let fitted = root().join("missions/vehicles/m100-fitted.toml");
+    let fv = load_flight_vehicle(&fitted, data).unwrap_or_else(|e| panic!("{e}"));
+    let model = M100Model::from_flight_vehicle(&fv).unwrap();
+    let log = M100Log::read(data.join("m100_delivery_energy/flights_csv/88.csv")).unwrap();
+    let (t0, t1) = climb_window(&log).unwrap();
+    assert!(
+        t0 > 15.0 && t0 < 25.0 && t1 - t0 > 15.0 && t1 - t0 <= 30.0,
+        "{t0} {t1}"
+    );
+    let o = payload_from_climb(&log, &model).unwrap();
+    assert!(!o.payload_clamped);
+    assert!(
+        o.payload_kg > -0.3 && o.payload_kg < 0.8,
+        "{}",
+        o.payload_kg
+    );
+    let (mut p, mut m) = (0.0, 0.0);
+    for s in o
+        .replay
+        .series
+        .iter()
+        .filter(|s| s.t_s >= t0 && s.t_s <= t1)
+    {
+        p += s.i_pred_a;
+        m += s.i_meas_a;
+    }
+    assert!((p / m - 1.0).abs() < 2e-3, "climb charge ratio {}", p / m);
+    assert!(o.replay.metrics.charge_error_rel.is_finite());
 }

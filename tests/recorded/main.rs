@@ -32,6 +32,7 @@ macro_rules! trials {
 pub(crate) use trials;
 
 mod apc;
+mod calibrate;
 mod cli;
 mod m100;
 mod neurobem;
@@ -48,6 +49,7 @@ fn main() -> ExitCode {
     }
     let modules: [(&str, &[Test]); 7] = [
         ("apc", apc::TESTS),
+        ("calibrate", calibrate::TESTS),
         ("cli", cli::TESTS),
         ("m100", m100::TESTS),
         ("neurobem", neurobem::TESTS),
