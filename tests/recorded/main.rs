@@ -47,7 +47,7 @@ fn main() -> ExitCode {
         // The binary under test sees the folder the tests read (the tool has no default).
         std::env::set_var(sortie_logs::DATA_DIR_ENV, dir);
     }
-    let modules: [(&str, &[Test]); 7] = [
+    let modules: [(&str, &[Test]); 8] = [
         ("apc", apc::TESTS),
         ("calibrate", calibrate::TESTS),
         ("cli", cli::TESTS),
