@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 
 use super::collect::{Collector, Record};
-use super::format::{self, Format, FMT_LENGTH, FMT_TYPE};
+use super::format::{self, FmtError, Format, FMT_LENGTH, FMT_TYPE};
 
 /// The two bytes every binary message begins with.
 pub const HEADER: [u8; 2] = [0xA3, 0x95];
@@ -13,14 +13,46 @@ pub const HEADER: [u8; 2] = [0xA3, 0x95];
 /// Why the framing stopped, and at which byte.
 #[derive(Debug)]
 pub(crate) struct FrameError {
+    /// Byte offset of the message at fault.
     pub offset: u64,
-    pub why: String,
+    /// What is wrong with it.
+    pub why: Why,
 }
 
-fn err(offset: usize, why: String) -> FrameError {
+/// What is wrong with the message at a [`FrameError`]'s offset.
+#[derive(Debug, thiserror::Error)]
+pub(crate) enum Why {
+    /// The file ends within a message's three header bytes.
+    #[error(
+        "truncated: the file ends inside the header of the message that starts here \
+         (file length {file_length} bytes)"
+    )]
+    HeaderTruncated { file_length: usize },
+    /// The two bytes are not `A3 95`.
+    #[error("corrupt: expected a message header A3 95, found {:02X} {:02X}", .0[0], .0[1])]
+    Header([u8; 2]),
+    /// A type id no `FMT` declared before.
+    #[error("corrupt: message type {0} has no FMT before it")]
+    Undeclared(u8),
+    /// The file ends within the message's declared length.
+    #[error(
+        "truncated: the file ends inside this `{name}` message ({length} bytes; file \
+         length {file_length} bytes)"
+    )]
+    Truncated {
+        name: String,
+        length: usize,
+        file_length: usize,
+    },
+    /// An `FMT` whose layout is refused.
+    #[error("corrupt: {0}")]
+    Fmt(#[from] FmtError),
+}
+
+fn err(offset: usize, why: impl Into<Why>) -> FrameError {
     FrameError {
         offset: offset as u64,
-        why,
+        why: why.into(),
     }
 }
 
@@ -41,46 +73,27 @@ pub(crate) fn decode(bytes: &[u8], out: &mut Collector) -> Result<(), FrameError
     let mut at = 0;
     while at < bytes.len() {
         let Some(head) = bytes.get(at..at + 3) else {
-            return Err(err(
-                at,
-                format!(
-                    "truncated: the file ends inside the header of the message that starts \
-                     here (file length {} bytes)",
-                    bytes.len()
-                ),
-            ));
+            let file_length = bytes.len();
+            return Err(err(at, Why::HeaderTruncated { file_length }));
         };
         if head[..2] != HEADER {
-            return Err(err(
-                at,
-                format!(
-                    "corrupt: expected a message header A3 95, found {:02X} {:02X}",
-                    head[0], head[1]
-                ),
-            ));
+            return Err(err(at, Why::Header([head[0], head[1]])));
         }
         let type_id = head[2];
         let Some(f) = formats[usize::from(type_id)].as_ref() else {
-            return Err(err(
-                at,
-                format!("corrupt: message type {type_id} has no FMT before it"),
-            ));
+            return Err(err(at, Why::Undeclared(type_id)));
         };
         let Some(msg) = bytes.get(at..at + f.length) else {
-            return Err(err(
-                at,
-                format!(
-                    "truncated: the file ends inside this `{}` message ({} bytes; file \
-                     length {} bytes)",
-                    f.name,
-                    f.length,
-                    bytes.len()
-                ),
-            ));
+            let why = Why::Truncated {
+                name: f.name.clone(),
+                length: f.length,
+                file_length: bytes.len(),
+            };
+            return Err(err(at, why));
         };
         let payload = &msg[3..];
         out.push(f, Record::Bin(payload));
-        match meta_message(f, payload).map_err(|why| err(at, format!("corrupt: {why}")))? {
+        match meta_message(f, payload).map_err(|e| err(at, e))? {
             Meta::Format(new) => {
                 let slot = usize::from(new.type_id);
                 formats[slot] = Some(new);
@@ -111,7 +124,8 @@ enum Meta {
     None,
 }
 
-fn meta_message(f: &Format, payload: &[u8]) -> Result<Meta, String> {
+/// What message `f` says about layouts; an `FMT` that declares no usable one is an error.
+fn meta_message(f: &Format, payload: &[u8]) -> Result<Meta, FmtError> {
     let num = |name: &str| {
         let k = f.col(name)?;
         format::decode(f.chars[k], payload.get(f.offsets[k]..)?)
@@ -126,7 +140,7 @@ fn meta_message(f: &Format, payload: &[u8]) -> Result<Meta, String> {
                 &format::text(&payload[22..86]),
             )?;
             if new.type_id == FMT_TYPE && new.length != FMT_LENGTH {
-                return Err(format!("FMT redefines FMT with length {}", new.length));
+                return Err(FmtError::RedefinesFmt(new.length));
             }
             Meta::Format(new)
         }

@@ -106,6 +106,51 @@ pub(crate) fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(&b[..end]).trim().to_string()
 }
 
+/// Why an `FMT` (binary message or text line) does not declare a usable layout.
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub(crate) enum FmtError {
+    /// The name is empty or not letters, digits and `_`.
+    #[error("FMT of type {type_id}: name `{name}` is not a message name (letters and digits)")]
+    Name { type_id: u8, name: String },
+    /// A format character outside ArduPilot's table.
+    #[error(
+        "FMT of `{name}`: unknown format character `{}` (expected one of \
+         bBhHiIqQfdnNZcCeELMa)",
+        .character.escape_default()
+    )]
+    Character { name: String, character: char },
+    /// The declared message length is not the header plus the fields' sizes.
+    #[error(
+        "FMT of `{name}`: length {length} does not match its format `{format}` \
+         (3 header bytes + {payload})"
+    )]
+    Length {
+        name: String,
+        length: usize,
+        format: String,
+        payload: usize,
+    },
+    /// More column names than format characters.
+    #[error("FMT of `{name}`: {columns} columns for {characters} format characters")]
+    Columns {
+        name: String,
+        columns: usize,
+        characters: usize,
+    },
+    /// An `FMT` that redefines `FMT` itself with another length.
+    #[error("FMT redefines FMT with length {0} (expected {FMT_LENGTH})")]
+    RedefinesFmt(usize),
+    /// A text `FMT` line with fewer than its five fields.
+    #[error("FMT line with {0} fields: expected `FMT, type, length, name, format, columns`")]
+    LineFields(usize),
+    /// A text `FMT` line whose type is not a number 0–255.
+    #[error("FMT type `{0}`: expected a number 0–255")]
+    LineType(String),
+    /// A text `FMT` line whose length is not a number.
+    #[error("FMT length `{0}`: expected a number of bytes")]
+    LineLength(String),
+}
+
 impl Format {
     /// A layout from the fields of an `FMT`; the error says what is wrong with it.
     pub fn new(
@@ -114,12 +159,13 @@ impl Format {
         name: &str,
         chars: &str,
         columns: &str,
-    ) -> Result<Format, String> {
+    ) -> Result<Format, FmtError> {
         let name = name.trim();
         if name.is_empty() || !name.bytes().all(|c| c.is_ascii_alphanumeric() || c == b'_') {
-            return Err(format!(
-                "FMT of type {type_id}: name `{name}` is not a message name (letters and digits)"
-            ));
+            return Err(FmtError::Name {
+                type_id,
+                name: name.to_string(),
+            });
         }
         let chars: Vec<u8> = chars.trim().bytes().collect();
         let columns: Vec<String> = columns
@@ -130,29 +176,27 @@ impl Format {
         let mut offsets = Vec::with_capacity(chars.len());
         let mut at = 0;
         for &c in &chars {
-            let size = char_size(c).ok_or_else(|| {
-                format!(
-                    "FMT of `{name}`: unknown format character `{}` (expected one of \
-                     bBhHiIqQfdnNZcCeELMa)",
-                    char::from(c).escape_default()
-                )
+            let size = char_size(c).ok_or_else(|| FmtError::Character {
+                name: name.to_string(),
+                character: char::from(c),
             })?;
             offsets.push(at);
             at += size;
         }
         if 3 + at != length {
-            return Err(format!(
-                "FMT of `{name}`: length {length} does not match its format `{}` \
-                 (3 header bytes + {at})",
-                String::from_utf8_lossy(&chars)
-            ));
+            return Err(FmtError::Length {
+                name: name.to_string(),
+                length,
+                format: String::from_utf8_lossy(&chars).into_owned(),
+                payload: at,
+            });
         }
         if columns.len() > chars.len() {
-            return Err(format!(
-                "FMT of `{name}`: {} columns for {} format characters",
-                columns.len(),
-                chars.len()
-            ));
+            return Err(FmtError::Columns {
+                name: name.to_string(),
+                columns: columns.len(),
+                characters: chars.len(),
+            });
         }
         // Fewer names than characters (ArduCopter 3.1's own `FMT` names 4 of its 5):
         // the last fields are unnamed.
@@ -246,9 +290,38 @@ mod tests {
     fn fmt_of_fmt_has_its_fixed_length() {
         let f = Format::new(128, 89, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns").unwrap();
         assert_eq!(f.offsets, [0, 1, 2, 6, 22]);
-        assert!(Format::new(128, 88, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns").is_err());
-        assert!(Format::new(1, 4, "X", "k", "A").is_err());
-        assert!(Format::new(1, 4, "X", "B", "A,B").is_err());
+        let short = Format::new(128, 88, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns");
+        assert_eq!(
+            short.unwrap_err().to_string(),
+            "FMT of `FMT`: length 88 does not match its format `BBnNZ` (3 header bytes + 86)"
+        );
+        let unknown = Format::new(1, 4, "X", "k", "A").unwrap_err();
+        assert_eq!(
+            unknown,
+            FmtError::Character {
+                name: "X".into(),
+                character: 'k'
+            }
+        );
+        let control = Format::new(1, 4, "X", "B\u{1}", "A")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            control.contains("character `\\u{1}` (expected one of"),
+            "{control}"
+        );
+        assert_eq!(
+            Format::new(1, 4, "X", "B", "A,B").unwrap_err(),
+            FmtError::Columns {
+                name: "X".into(),
+                columns: 2,
+                characters: 1
+            }
+        );
+        assert!(matches!(
+            Format::new(7, 4, "B-T", "B", "A"),
+            Err(FmtError::Name { type_id: 7, .. })
+        ));
         let old = Format::new(128, 89, "FMT", "BBnNZ", "Type,Length,Name,Format").unwrap();
         assert_eq!(old.columns.len(), 5);
     }

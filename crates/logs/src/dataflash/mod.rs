@@ -64,13 +64,14 @@ pub fn parse_bin(bytes: &[u8], source: &Path) -> Result<FlightLog, DataError> {
         ));
     }
     let mut c = collect::Collector::default();
-    binary::decode(bytes, &mut c).map_err(|e| DataError::at_offset(source, e.offset, e.why))?;
+    binary::decode(bytes, &mut c)
+        .map_err(|e| DataError::at_offset(source, e.offset, e.why.to_string()))?;
     Ok(c.finish(LogFormat::ArdupilotBin))
 }
 
 /// Parses a DataFlash text log; `source` names it in errors.
 pub fn parse_text(text: &str, source: &Path) -> Result<FlightLog, DataError> {
     let mut c = collect::Collector::default();
-    text::decode(text, &mut c).map_err(|e| DataError::at(source, e.line, e.why))?;
+    text::decode(text, &mut c).map_err(|e| DataError::at(source, e.line, e.why.to_string()))?;
     Ok(c.finish(LogFormat::ArdupilotLog))
 }

@@ -10,13 +10,45 @@
 use std::collections::BTreeMap;
 
 use super::collect::{Collector, Record, TextField};
-use super::format::{self, Format, FMT_LENGTH, FMT_TYPE};
+use super::format::{self, FmtError, Format, FMT_LENGTH, FMT_TYPE};
 
 /// Why a line was refused: its 1-based number and what was wrong.
 #[derive(Debug)]
 pub(crate) struct LineError {
+    /// 1-based line number.
     pub line: usize,
-    pub why: String,
+    /// What is wrong with the line.
+    pub why: Why,
+}
+
+/// What is wrong with the line of a [`LineError`].
+#[derive(Debug, thiserror::Error)]
+pub(crate) enum Why {
+    /// A message name no `FMT` line declared before.
+    #[error("`{0}` is not a declared message (no FMT line before it names it)")]
+    Undeclared(String),
+    /// Not as many fields as the message's `FMT` has columns.
+    #[error("`{name}` has {found} fields, its FMT declares {declared} ({columns})")]
+    FieldCount {
+        name: String,
+        found: usize,
+        declared: usize,
+        columns: String,
+    },
+    /// A numeric column that does not hold a number.
+    #[error("`{name}` column {column} (`{column_name}`): expected a number, found `{found}`")]
+    NotANumber {
+        name: String,
+        column: usize,
+        column_name: String,
+        found: String,
+    },
+    /// An `FMT` line whose layout is refused.
+    #[error(transparent)]
+    Fmt(#[from] FmtError),
+    /// No `FMT` line anywhere.
+    #[error("no FMT line: not a DataFlash text log")]
+    NoFmt,
 }
 
 /// Whether `text` looks like a DataFlash text log: one of its first 64 lines is an
@@ -46,7 +78,7 @@ pub(crate) fn decode(text: &str, out: &mut Collector) -> Result<(), LineError> {
     let mut values: Vec<TextField<'_>> = Vec::new();
     for (k, raw) in text.lines().enumerate() {
         let line = k + 1;
-        let fail = |why: String| LineError { line, why };
+        let fail = |why: Why| LineError { line, why };
         let l = raw.trim_start_matches('\u{feff}').trim();
         if l.is_empty() {
             continue;
@@ -55,7 +87,7 @@ pub(crate) fn decode(text: &str, out: &mut Collector) -> Result<(), LineError> {
         let name = fields[0];
         if name == "FMT" {
             started = true;
-            let new = fmt_line(&fields).map_err(fail)?;
+            let new = fmt_line(&fields).map_err(|e| fail(e.into()))?;
             names_by_type.insert(new.type_id, new.name.clone());
             let vals = [
                 TextField::Num(f64::from(new.type_id)),
@@ -72,9 +104,7 @@ pub(crate) fn decode(text: &str, out: &mut Collector) -> Result<(), LineError> {
             continue; // the banner before the first FMT
         }
         let Some(f) = formats.get(name) else {
-            return Err(fail(format!(
-                "`{name}` is not a declared message (no FMT line before it names it)"
-            )));
+            return Err(fail(Why::Undeclared(name.to_string())));
         };
         let n = f.columns.len();
         let mut rest: Vec<&str> = fields[1..].to_vec();
@@ -88,11 +118,12 @@ pub(crate) fn decode(text: &str, out: &mut Collector) -> Result<(), LineError> {
             rest.push(l[tail_at..].trim());
         }
         if rest.len() != n && !(n == 0 && rest == [""]) {
-            return Err(fail(format!(
-                "`{name}` has {} fields, its FMT declares {n} ({})",
-                rest.len(),
-                f.columns.join(",").trim_end_matches(',')
-            )));
+            return Err(fail(Why::FieldCount {
+                name: name.to_string(),
+                found: rest.len(),
+                declared: n,
+                columns: f.columns.join(",").trim_end_matches(',').to_string(),
+            }));
         }
         values.clear();
         for (c, v) in rest.iter().enumerate().take(n) {
@@ -105,11 +136,12 @@ pub(crate) fn decode(text: &str, out: &mut Collector) -> Result<(), LineError> {
                     // A flight mode may be printed by name.
                     Err(_) if ch == b'M' => TextField::Text(v),
                     Err(_) => {
-                        return Err(fail(format!(
-                            "`{name}` column {} (`{}`): expected a number, found `{v}`",
-                            c + 1,
-                            f.columns[c]
-                        )))
+                        return Err(fail(Why::NotANumber {
+                            name: name.to_string(),
+                            column: c + 1,
+                            column_name: f.columns[c].clone(),
+                            found: v.to_string(),
+                        }))
                     }
                 }
             });
@@ -143,26 +175,23 @@ pub(crate) fn decode(text: &str, out: &mut Collector) -> Result<(), LineError> {
     if !started {
         return Err(LineError {
             line: 1,
-            why: "no FMT line: not a DataFlash text log".into(),
+            why: Why::NoFmt,
         });
     }
     Ok(())
 }
 
 /// `FMT, type, length, name, format, columns…` → its layout.
-fn fmt_line(fields: &[&str]) -> Result<Format, String> {
+fn fmt_line(fields: &[&str]) -> Result<Format, FmtError> {
     if fields.len() < 5 {
-        return Err(format!(
-            "FMT line with {} fields: expected `FMT, type, length, name, format, columns`",
-            fields.len()
-        ));
+        return Err(FmtError::LineFields(fields.len()));
     }
     let type_id = fields[1]
         .parse::<u8>()
-        .map_err(|_| format!("FMT type `{}`: expected a number 0–255", fields[1]))?;
+        .map_err(|_| FmtError::LineType(fields[1].to_string()))?;
     let length = fields[2]
         .parse::<usize>()
-        .map_err(|_| format!("FMT length `{}`: expected a number of bytes", fields[2]))?;
+        .map_err(|_| FmtError::LineLength(fields[2].to_string()))?;
     Format::new(
         type_id,
         length,

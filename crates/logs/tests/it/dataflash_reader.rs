@@ -231,6 +231,16 @@ fn broken_text_lines_are_named() {
             at("FMT, 13, 4, EV"),
             "length 5 does not match",
         ),
+        (
+            text.replace("FMT, 13, 4, EV, B, Id", "FMT, 13x, 4, EV, B, Id"),
+            at("FMT, 13, 4, EV"),
+            "FMT type `13x`: expected a number 0–255",
+        ),
+        (
+            text.replace("FMT, 13, 4, EV, B, Id", "FMT, 13, 4, EV"),
+            at("FMT, 13, 4, EV"),
+            "FMT line with 4 fields",
+        ),
     ];
     for (broken, line, what) in cases {
         let e = dataflash::parse_text(&broken, Path::new("old.log")).unwrap_err();
@@ -265,6 +275,22 @@ fn truncated_bin_names_the_offset_of_the_cut_message() {
     let e = dataflash::parse_bin(&b, Path::new("c.bin")).unwrap_err();
     assert_eq!(e.offset, Some(89));
     assert!(e.to_string().starts_with("c.bin: byte 89: corrupt"), "{e}");
+}
+
+#[test]
+fn an_fmt_that_does_not_add_up_is_named_at_its_offset() {
+    let bytes = std::fs::read(fixture("ardupilot_copter.bin")).unwrap();
+    // The second message (byte 89) is the FMT of PARM: type 0x81, length 31 = 3 + `QNf`.
+    assert_eq!(&bytes[89..96], b"\xA3\x95\x80\x81\x1FPA");
+    let mut b = bytes.clone();
+    b[93] = 32;
+    let e = dataflash::parse_bin(&b, Path::new("c.bin")).unwrap_err();
+    assert_eq!(e.offset, Some(89));
+    assert_eq!(
+        e.to_string(),
+        "c.bin: byte 89: corrupt: FMT of `PARM`: length 32 does not match its format `QNf` \
+         (3 header bytes + 28)"
+    );
 }
 
 /// Mutations: flip bytes, insert bytes, then optionally cut the file.
