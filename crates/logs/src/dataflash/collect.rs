@@ -252,109 +252,32 @@ impl Collector {
 
     /// The [`FlightLog`]; `format` says which reader it came from.
     pub fn finish(self, format: LogFormat) -> FlightLog {
-        let reference = self
-            .counts
-            .iter()
-            .filter(|(n, c)| *n == DURATION_MESSAGE && c.2.is_some())
-            .chain(
-                self.counts
-                    .iter()
-                    .filter(|(_, c)| c.2.is_some())
-                    .max_by_key(|(n, c)| (c.1, std::cmp::Reverse((*n).clone()))),
-            )
-            .next();
-        let (duration_topic, start_us, end_us) = match reference {
-            Some((n, c)) => (n.clone(), c.2.unwrap_or(0), c.3.unwrap_or(0)),
-            None => (String::new(), 0, 0),
-        };
-        let secs = |t: u64| (t as i128 - start_us as i128) as f64 * 1e-6;
-        let stamps = |t: &[u64]| -> Vec<f64> { t.iter().map(|&t| secs(t)).collect() };
-        let topics = self
-            .counts
-            .iter()
-            .map(|(n, c)| TopicInfo {
-                name: n.clone(),
-                instances: c.0.len(),
-                samples: c.1,
-            })
-            .collect();
-        let params = &self.params;
-        let batteries = self
-            .battery
-            .into_iter()
-            .map(|(instance, (t, v, i))| {
-                let monitor = match instance {
-                    0 => "BATT_MONITOR".to_string(),
-                    k => format!("BATT{}_MONITOR", k + 1),
-                };
-                let voltage_only = params.get(&monitor) == Some(&MONITOR_VOLTAGE_ONLY);
-                BatterySeries {
-                    instance,
-                    t_s: stamps(&t),
-                    voltage_v: v,
-                    current_a: if voltage_only { vec![None; i.len()] } else { i },
-                }
-            })
-            .collect();
+        let (duration_topic, start_us, end_us) = self.duration_reference();
+        let clock = Clock { start_us };
+        let topics = self.topics();
+        let batteries = batteries(self.battery, &self.params, clock);
         let geo = if self.pos.0.is_empty() {
             self.gps
         } else {
             self.pos
         };
-        let origin = self.origin.or_else(|| {
-            geo.1
-                .first()
-                .and_then(|&[lon, lat, alt]| valid_origin(lat, lon, alt))
-        });
-        let position = origin
-            .filter(|_| !geo.0.is_empty())
-            .map(|o| PositionSeries {
-                t_s: stamps(&geo.0),
-                enu_m: geo
-                    .1
-                    .iter()
-                    .map(|&p| enu_from_geodetic([o.lon_deg, o.lat_deg, o.alt_m], p))
-                    .collect(),
-                origin: Some(o),
-            });
+        let position = position(geo, self.origin, clock);
         let vel = if self.ekf_vel.0.is_empty() {
             self.gps_vel
         } else {
             self.ekf_vel
         };
-        let air_data = (!self.air.0.is_empty()).then(|| {
-            let col = |k: usize| -> Option<Vec<f64>> {
-                let c: Vec<f64> = self.air.1.iter().map(|r| r[k]).collect();
-                c.iter().all(|v| v.is_finite()).then_some(c)
-            };
-            AirDataSeries {
-                t_s: stamps(&self.air.0),
-                pressure_pa: col(0),
-                temperature_c: col(1),
-                baro_alt_m: col(2),
-                airspeed_m_s: None,
-            }
-        });
-        // ARM messages and EV events are written at each change: the state before the
-        // first one is its opposite, from the log's first stamp.
         let log_start = self.first_us.unwrap_or(start_us);
-        let changes = |v: &[(u64, bool)]| -> Vec<Transition> {
-            let mut all: Vec<(u64, bool)> = v
-                .iter()
-                .map(|&(t, s)| (if t == 0 { log_start } else { t }, s))
-                .collect();
-            match all.first() {
-                Some(&(t, first)) if t > log_start => all.insert(0, (log_start, !first)),
-                _ => {}
-            }
-            transitions(&all, &secs)
-        };
-        let armed = changes(if self.arm_msgs.is_empty() {
-            &self.arm_events
-        } else {
-            &self.arm_msgs
-        });
-        let landed = changes(&self.land_events);
+        let armed = changes(
+            if self.arm_msgs.is_empty() {
+                &self.arm_events
+            } else {
+                &self.arm_msgs
+            },
+            log_start,
+            clock,
+        );
+        let landed = changes(&self.land_events, log_start, clock);
         FlightLog {
             start_us,
             duration_s: end_us.saturating_sub(start_us) as f64 * 1e-6,
@@ -363,7 +286,7 @@ impl Collector {
             batteries,
             position,
             attitude: (!self.attitude.0.is_empty()).then(|| AttitudeSeries {
-                t_s: stamps(&self.attitude.0),
+                t_s: clock.stamps(&self.attitude.0),
                 quat_wxyz: self.attitude.1,
             }),
             segment_source: if armed.is_empty() && landed.is_empty() {
@@ -374,11 +297,11 @@ impl Collector {
             armed,
             landed,
             velocity: (!vel.0.is_empty()).then(|| VelocitySeries {
-                t_s: stamps(&vel.0),
+                t_s: clock.stamps(&vel.0),
                 enu_m_s: vel.1,
             }),
             body_rates: (!self.rates.0.is_empty()).then(|| BodyRateSeries {
-                t_s: stamps(&self.rates.0),
+                t_s: clock.stamps(&self.rates.0),
                 flu_rad_s: self.rates.1,
             }),
             rotor_speeds: self
@@ -386,15 +309,138 @@ impl Collector {
                 .into_iter()
                 .map(|(instance, (t, w))| RotorSpeedSeries {
                     instance,
-                    t_s: stamps(&t),
+                    t_s: clock.stamps(&t),
                     omega_rad_s: w,
                 })
                 .collect(),
-            motor_outputs: motor_outputs(&stamps(&self.outputs.0), &self.outputs.1),
-            air_data,
+            motor_outputs: motor_outputs(&clock.stamps(&self.outputs.0), &self.outputs.1),
+            air_data: air_data(&self.air, clock),
             ..FlightLog::empty(format)
         }
     }
+
+    /// The message the duration is taken from ([`DURATION_MESSAGE`] if stamped, else the
+    /// one with most samples, ties to the first name), its first and last stamp \[µs\].
+    fn duration_reference(&self) -> (String, u64, u64) {
+        let stamped = || self.counts.iter().filter(|(_, c)| c.2.is_some());
+        let reference = stamped()
+            .find(|(n, _)| *n == DURATION_MESSAGE)
+            .or_else(|| stamped().max_by_key(|(n, c)| (c.1, std::cmp::Reverse((*n).clone()))));
+        match reference {
+            Some((n, c)) => (n.clone(), c.2.unwrap_or(0), c.3.unwrap_or(0)),
+            None => (String::new(), 0, 0),
+        }
+    }
+
+    /// Every message name with its instances and samples.
+    fn topics(&self) -> Vec<TopicInfo> {
+        self.counts
+            .iter()
+            .map(|(n, c)| TopicInfo {
+                name: n.clone(),
+                instances: c.0.len(),
+                samples: c.1,
+            })
+            .collect()
+    }
+}
+
+/// Raw stamps \[µs\] → seconds from the duration reference's first stamp.
+#[derive(Clone, Copy)]
+struct Clock {
+    start_us: u64,
+}
+
+impl Clock {
+    /// `t` \[µs\] as seconds from the start (negative before it).
+    fn secs(self, t: u64) -> f64 {
+        (t as i128 - self.start_us as i128) as f64 * 1e-6
+    }
+
+    /// Every stamp of `t` as seconds from the start.
+    fn stamps(self, t: &[u64]) -> Vec<f64> {
+        t.iter().map(|&t| self.secs(t)).collect()
+    }
+}
+
+/// The battery instances; one whose `BATT_MONITOR` (`BATTn_MONITOR`) parameter says
+/// voltage only has no current.
+fn batteries(
+    battery: BTreeMap<u8, RawBattery>,
+    params: &BTreeMap<String, f64>,
+    clock: Clock,
+) -> Vec<BatterySeries> {
+    battery
+        .into_iter()
+        .map(|(instance, (t, v, i))| {
+            let monitor = match instance {
+                0 => "BATT_MONITOR".to_string(),
+                k => format!("BATT{}_MONITOR", k + 1),
+            };
+            let voltage_only = params.get(&monitor) == Some(&MONITOR_VOLTAGE_ONLY);
+            BatterySeries {
+                instance,
+                t_s: clock.stamps(&t),
+                voltage_v: v,
+                current_a: if voltage_only { vec![None; i.len()] } else { i },
+            }
+        })
+        .collect()
+}
+
+/// Geodetic (lon, lat, alt) samples → ENU about `origin` (else the first valid sample).
+fn position(
+    geo: (Vec<u64>, Vec<[f64; 3]>),
+    origin: Option<GeodeticOrigin>,
+    clock: Clock,
+) -> Option<PositionSeries> {
+    let origin = origin.or_else(|| {
+        geo.1
+            .first()
+            .and_then(|&[lon, lat, alt]| valid_origin(lat, lon, alt))
+    })?;
+    (!geo.0.is_empty()).then(|| PositionSeries {
+        t_s: clock.stamps(&geo.0),
+        enu_m: geo
+            .1
+            .iter()
+            .map(|&p| enu_from_geodetic([origin.lon_deg, origin.lat_deg, origin.alt_m], p))
+            .collect(),
+        origin: Some(origin),
+    })
+}
+
+/// `BARO` (pressure, temperature, altitude) rows → air data; a column with any missing
+/// value is left out.
+fn air_data(air: &(Vec<u64>, Vec<[f64; 3]>), clock: Clock) -> Option<AirDataSeries> {
+    (!air.0.is_empty()).then(|| {
+        let col = |k: usize| -> Option<Vec<f64>> {
+            let c: Vec<f64> = air.1.iter().map(|r| r[k]).collect();
+            c.iter().all(|v| v.is_finite()).then_some(c)
+        };
+        AirDataSeries {
+            t_s: clock.stamps(&air.0),
+            pressure_pa: col(0),
+            temperature_c: col(1),
+            baro_alt_m: col(2),
+            airspeed_m_s: None,
+        }
+    })
+}
+
+/// A state's changes (`ARM` messages, `EV` events: written at each change) → its
+/// transitions; the state before the first change is its opposite, from `log_start`
+/// \[µs\]; a change stamped 0 (an event before any stamp) is placed at `log_start`.
+fn changes(v: &[(u64, bool)], log_start: u64, clock: Clock) -> Vec<Transition> {
+    let mut all: Vec<(u64, bool)> = v
+        .iter()
+        .map(|&(t, s)| (if t == 0 { log_start } else { t }, s))
+        .collect();
+    match all.first() {
+        Some(&(t, first)) if t > log_start => all.insert(0, (log_start, !first)),
+        _ => {}
+    }
+    transitions(&all, &|t| clock.secs(t))
 }
 
 /// `ESC1` … `ESC8` (ArduPilot before 4.0 logged one message per ESC).
