@@ -17,7 +17,7 @@ pub enum IntervalOut {
     Known {
         known: bool,
         #[serde(flatten)]
-        interval: PredictionInterval,
+        interval: Box<PredictionInterval>,
     },
     /// It is not (or the check is an endurance run): the reason.
     Unknown { known: bool, reason: String },
@@ -56,7 +56,7 @@ pub fn compute(
     Ok(match prediction_interval(mission, vehicle, r, p)? {
         Ok(interval) => IntervalOut::Known {
             known: true,
-            interval,
+            interval: Box::new(interval),
         },
         Err(u) => IntervalOut::Unknown {
             known: false,
@@ -84,10 +84,10 @@ impl IntervalOut {
             }
             IntervalOut::Known { interval, .. } => interval,
         };
-        let pct = 100.0 * i.confidence;
+        let pct = percent(i.confidence);
         outln!(
-            "  interval {pct:.0} % prediction: charge {:.3}–{:.3} Ah, SoC end {:.3}–{:.3}, \
-             V_B min {:.3}–{:.3} V ({} held-out flights, {})",
+            "  interval {pct} % prediction: charge {:.3}–{:.3} Ah, SoC end {:.3}–{:.3}, \
+             V_B min {:.3}–{:.3} V ({} held-out flights, {}){}{}",
             i.lower.charge_ah,
             i.upper.charge_ah,
             i.upper.soc_end,
@@ -95,30 +95,55 @@ impl IntervalOut {
             i.upper.v_b_min_v,
             i.lower.v_b_min_v,
             i.errors,
-            i.method
+            i.method,
+            depleted_note(&i.upper),
+            if i.lower.below_fixed_loads {
+                " (the low end is what the auxiliary and no-load currents alone draw)"
+            } else {
+                ""
+            }
         );
         let at = &i.at_confidence;
+        let supported = percent(i.supported_confidence);
         let verdict = match (i.reserve_holds, i.cutoff_holds) {
             (true, true) => "the reserve and the cut-off hold",
             (false, true) => "the reserve FAILS",
             (true, false) => "the cut-off FAILS",
             (false, false) => "the reserve and the cut-off FAIL",
         };
+        let saturated = if at.saturated_steps > 0 {
+            " — the ESCs SATURATE"
+        } else {
+            ""
+        };
         outln!(
-            "           at {pct:.0} % confidence (charge ≤ {:.3} Ah): SoC end {:.3}, V_B min {:.3} V \
-             — {verdict}{}",
-            at.charge_ah,
+            "           at {supported} % confidence (charge ≤ {:.3} Ah): SoC end {:.3}, V_B min {:.3} V \
+             — {verdict}{saturated}{}",
+            at.target_charge_ah,
             at.soc_end,
             at.v_b_min_v,
             depleted_note(at)
         );
         if i.clamped {
             outln!(
-                "           (too few calibration flights for {pct:.0} %: the interval is the \
-                 errors' extremes and covers less than {pct:.0} %)"
+                "           (too few calibration flights for {pct} %: the bounds are the \
+                 errors' extremes; {} errors support at most {supported} % one-sided)",
+                i.errors
             );
         }
     }
+}
+
+/// `p` in percent, with as many decimals as it needs (0.9 → "90", 0.999 → "99.9").
+fn percent(p: f64) -> String {
+    let v = 100.0 * p;
+    for d in 0..4 {
+        let s = format!("{v:.d$}");
+        if (s.parse::<f64>().unwrap_or(v) - v).abs() < 1e-9 {
+            return s;
+        }
+    }
+    format!("{v:.4}")
 }
 
 fn depleted_note(e: &IntervalEnd) -> &'static str {

@@ -9,8 +9,14 @@
 //! torque scaled by one factor `s`, found so that the run draws exactly that charge: a
 //! mission that needs more charge than predicted draws it as more current, which sags
 //! the terminal voltage further (eq. 2–4) — the voltage bound is the model's, not a
-//! linear guess. The factor is found by the fixed-point iteration s ← s · Q / Q(s),
-//! which converges because the charge grows nearly in proportion to the torque.
+//! linear guess. The factor is bracketed and found by false position (the charge grows
+//! monotonically, nearly in proportion, with the torque). The auxiliary and no-load
+//! currents do not scale: an end below what they alone draw is flagged, as is one the
+//! pack does not hold.
+//!
+//! The re-runs start from the vehicle's initial state of charge: `prediction_interval`
+//! is for a check flown from it (not a resumed one, e.g. a return home of
+//! [`crate::safe_return`]).
 //!
 //! A vehicle without `[calibration]` has no interval ([`IntervalUnknown`]): nothing is
 //! invented.
@@ -29,23 +35,34 @@ pub const DEFAULT_CONFIDENCE: f64 = 0.9;
 
 /// Relative tolerance on the charge an interval run draws.
 const CHARGE_RTOL: f64 = 1e-6;
-/// Most fixed-point steps of the torque factor (it converges in 3–5).
-const MAX_SCALE_STEPS: usize = 30;
+/// Most runs of each phase of the torque factor's search (bracketing, then false
+/// position, which converges in a handful).
+const MAX_SCALE_STEPS: usize = 60;
 
 /// One end of an interval: the charge and what the electrical model gives at it.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct IntervalEnd {
-    /// Consumed charge [Ah] (the quantile's; a depleted run drew less).
+    /// The charge the errors' quantile asks for, Q̂ (1 + q) [Ah].
+    pub target_charge_ah: f64,
+    /// The charge the run drew [Ah]: the target, except when the pack empties first
+    /// (`depleted`) or the target is below what the fixed loads alone draw
+    /// (`below_fixed_loads`).
     pub charge_ah: f64,
-    /// The factor on every rotor torque that makes the run draw `charge_ah`.
+    /// The factor on every rotor torque of the run.
     pub load_factor: f64,
-    /// State of charge at the end of the flight.
+    /// State of charge at the end of the run.
     pub soc_end: f64,
     /// Lowest terminal voltage V_B [V].
     pub v_b_min_v: f64,
-    /// The pack emptied (or its voltage collapsed) before the flight's end: the run
-    /// cannot draw `charge_ah`, which the battery does not hold.
+    /// Steps whose demanded duty the ESCs could not give.
+    pub saturated_steps: u64,
+    /// The pack emptied (or its voltage collapsed) before the flight's end: the battery
+    /// does not hold the target charge.
     pub depleted: bool,
+    /// Even with no rotor torque the auxiliary and no-load currents draw more than the
+    /// target: the error quantile is below what this vehicle can err on this mission,
+    /// and the end is the zero-torque run's.
+    pub below_fixed_loads: bool,
 }
 
 /// The prediction interval of a check and its verdict at the confidence.
@@ -73,12 +90,15 @@ pub struct PredictionInterval {
     /// A quantile asked for lies beyond the errors' extremes: too few flights for this
     /// confidence, the interval is narrower than P says.
     pub clamped: bool,
+    /// The confidence the one-sided bound really has: P, or n/(n + 1) for n errors when
+    /// P asks beyond the largest (the largest quantile definition 6 reaches).
+    pub supported_confidence: f64,
     /// At `at_confidence` the SoC stays at or above the reserve.
     pub reserve_holds: bool,
     /// At `at_confidence` V_B stays at or above the cut-off.
     pub cutoff_holds: bool,
-    /// Both hold and the pack does not empty: the mission is feasible at P (the point
-    /// verdict's other constraints still apply).
+    /// Both hold, the pack does not empty and the ESCs do not saturate: the mission is
+    /// feasible at P (the point verdict's other constraints still apply).
     pub feasible: bool,
 }
 
@@ -113,6 +133,16 @@ pub fn prediction_interval(
                 .to_owned(),
         }));
     }
+    if result.summary.end_reason != EndReason::InputsExhausted {
+        return Ok(Err(IntervalUnknown {
+            reason: format!(
+                "the point prediction already empties the pack at t = {:.1} s ({}): the \
+                 mission is infeasible whatever the error",
+                result.summary.flight_time_s,
+                result.summary.end_reason.name()
+            ),
+        }));
+    }
     let q = result.summary.charge_ah;
     let (Some(two), Some(one)) = (
         cal.preflight_interval(q, confidence),
@@ -123,13 +153,24 @@ pub fn prediction_interval(
              (the check drew {q} Ah)"
         )));
     };
+    let Some(lower_ah) = two.lower_ah else {
+        return Err(CheckError::NotApplicable(
+            "a two-sided interval without its lower end".to_owned(),
+        ));
+    };
     let runs = ScaledRuns::new(mission, vehicle, result)?;
-    let lower = runs.end(two.lower_ah.unwrap_or(q))?;
+    let lower = runs.end(lower_ah)?;
     let upper = runs.end(two.upper_ah)?;
     let at_confidence = runs.end(one.upper_ah)?;
     let limits: &EffectiveLimits = &result.limits;
     let reserve_holds = !at_confidence.depleted && at_confidence.soc_end >= limits.soc_reserve;
     let cutoff_holds = !at_confidence.depleted && at_confidence.v_b_min_v >= limits.v_cutoff_v;
+    let n = cal.preflight_charge_error_rel.len() as f64;
+    let supported_confidence = if one.clamped {
+        confidence.min(n / (n + 1.0))
+    } else {
+        confidence
+    };
     Ok(Ok(PredictionInterval {
         confidence,
         method: cal.method.to_string(),
@@ -141,9 +182,10 @@ pub fn prediction_interval(
         upper,
         at_confidence,
         clamped: two.clamped || one.clamped,
+        supported_confidence,
         reserve_holds,
         cutoff_holds,
-        feasible: reserve_holds && cutoff_holds,
+        feasible: reserve_holds && cutoff_holds && at_confidence.saturated_steps == 0,
     }))
 }
 
@@ -181,29 +223,85 @@ impl ScaledRuns {
         Ok(run(&self.setup.pt, &inputs, &opts, &mut ())?)
     }
 
-    /// The run that draws `charge_ah`, or the one that empties the pack trying.
-    fn end(&self, charge_ah: f64) -> Result<IntervalEnd, CheckError> {
-        let mut factor = if self.predicted_ah > 0.0 {
-            charge_ah / self.predicted_ah
+    /// The run that draws `target` [Ah]: the torque factor bracketed (0 draws only the
+    /// fixed loads; doubled until the charge passes the target or the pack empties),
+    /// then found by false position (Illinois), which keeps the bracket and converges
+    /// superlinearly on this nearly linear charge(factor).
+    fn end(&self, target: f64) -> Result<IntervalEnd, CheckError> {
+        let end = |factor: f64, s: &RunSummary, below: bool| IntervalEnd {
+            target_charge_ah: target,
+            charge_ah: s.charge_ah,
+            load_factor: factor,
+            soc_end: s.soc_end,
+            v_b_min_v: s.v_b_min_v,
+            saturated_steps: s.saturated_steps,
+            depleted: s.end_reason != EndReason::InputsExhausted,
+            below_fixed_loads: below,
+        };
+        let tol = CHARGE_RTOL * target.max(1e-9);
+        let zero = self.run(0.0)?;
+        if zero.end_reason == EndReason::InputsExhausted && zero.charge_ah >= target - tol {
+            return Ok(end(0.0, &zero, true));
+        }
+        // f(x) = charge(x) − target; a run that empties the pack counts as above.
+        let excess = |s: &RunSummary| {
+            if s.end_reason != EndReason::InputsExhausted {
+                f64::INFINITY
+            } else {
+                s.charge_ah - target
+            }
+        };
+        let (mut lo, mut f_lo) = (0.0, excess(&zero));
+        let mut hi = if self.predicted_ah > 0.0 {
+            (target / self.predicted_ah).max(1e-3)
         } else {
             1.0
         };
+        let mut s_hi = self.run(hi)?;
+        let mut f_hi = excess(&s_hi);
         let mut steps = 0;
-        loop {
-            let s = self.run(factor)?;
+        while f_hi < 0.0 {
+            (lo, f_lo) = (hi, f_hi);
+            hi *= 2.0;
+            s_hi = self.run(hi)?;
+            f_hi = excess(&s_hi);
             steps += 1;
-            let depleted = !matches!(s.end_reason, EndReason::InputsExhausted);
-            let done = (s.charge_ah - charge_ah).abs() <= CHARGE_RTOL * charge_ah.max(1e-9);
-            if depleted || done || s.charge_ah <= 0.0 || steps == MAX_SCALE_STEPS {
-                return Ok(IntervalEnd {
-                    charge_ah,
-                    load_factor: factor,
-                    soc_end: s.soc_end,
-                    v_b_min_v: s.v_b_min_v,
-                    depleted,
-                });
+            if steps == MAX_SCALE_STEPS {
+                return Ok(end(hi, &s_hi, false));
             }
-            factor *= charge_ah / s.charge_ah;
         }
+        if f_hi.abs() <= tol {
+            return Ok(end(hi, &s_hi, false));
+        }
+        let mut side = 0i8;
+        for _ in 0..MAX_SCALE_STEPS {
+            // False position while both ends are finite, bisection across a depletion.
+            let x = if f_hi.is_finite() {
+                (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
+            } else {
+                0.5 * (lo + hi)
+            };
+            let s = self.run(x)?;
+            let f = excess(&s);
+            if f.abs() <= tol {
+                return Ok(end(x, &s, false));
+            }
+            if f < 0.0 {
+                (lo, f_lo) = (x, f);
+                if side == -1 {
+                    f_hi *= 0.5;
+                }
+                side = -1;
+            } else {
+                (hi, f_hi, s_hi) = (x, f, s);
+                if side == 1 {
+                    f_lo *= 0.5;
+                }
+                side = 1;
+            }
+        }
+        // Not converged to the tolerance: the bracket's upper run, whose charge is
+        // reported as drawn (the target stays beside it).
+        Ok(end(hi, &s_hi, false))
     }
 }

@@ -88,10 +88,13 @@ fn the_ends_are_the_quantiles_and_draw_that_charge() {
     // Hyndman–Fan 6 on 20 values: h = 21 p → p = 0.1: x(2.1), p = 0.9: x(18.9).
     assert!((lo - (-0.089)).abs() < 1e-12, "{lo}");
     assert!((hi - 0.079).abs() < 1e-12, "{hi}");
-    assert!((i.lower.charge_ah - q * (1.0 + lo)).abs() < 1e-12 * q);
-    assert!((i.upper.charge_ah - q * (1.0 + hi)).abs() < 1e-12 * q);
-    assert!((i.at_confidence.charge_ah - q * (1.0 + one)).abs() < 1e-12 * q);
+    assert!((i.lower.target_charge_ah - q * (1.0 + lo)).abs() < 1e-12 * q);
+    assert!((i.upper.target_charge_ah - q * (1.0 + hi)).abs() < 1e-12 * q);
+    assert!((i.at_confidence.target_charge_ah - q * (1.0 + one)).abs() < 1e-12 * q);
     for end in [i.lower, i.upper, i.at_confidence] {
+        // The run drew the target.
+        assert!((end.charge_ah - end.target_charge_ah).abs() <= 1e-6 * end.target_charge_ah);
+        assert!(!end.below_fixed_loads && end.saturated_steps == 0);
         // The run drew the end's charge: its SoC is the Coulomb count of it (eq. 1).
         let soc_count = soc0 - end.charge_ah / cap_ah;
         assert!(
@@ -106,6 +109,7 @@ fn the_ends_are_the_quantiles_and_draw_that_charge() {
     assert!(i.upper.soc_end < i.lower.soc_end);
     assert!(i.upper.v_b_min_v < v_min_point && v_min_point < i.lower.v_b_min_v);
     assert!(!i.clamped && i.feasible);
+    assert_eq!(i.supported_confidence, 0.8);
 }
 
 #[test]
@@ -138,4 +142,53 @@ fn an_uncalibrated_vehicle_has_no_interval() {
     let r = evaluate(&m, &v).unwrap();
     let u = prediction_interval(&m, &v, &r, 0.9).unwrap().unwrap_err();
     assert!(u.reason.contains("[calibration]"), "{}", u.reason);
+}
+
+#[test]
+fn an_end_below_the_fixed_loads_is_flagged_not_invented() {
+    // An 8 A flight controller draws ≈ 0.67 Ah over a 5-minute hover whatever the rotors
+    // do; a −95 % error asks for less than that.
+    let dir = tempfile::tempdir().unwrap();
+    let hover = "waypoints = [[0, 0, 2]]\nhover_s = 300.0\ni_fcs_a = 8.0\n";
+    let errors = [-0.95, -0.9, -0.5, 0.0, 0.05, 0.1];
+    let (m, v) = calibrated(dir.path(), &errors, hover);
+    let r = evaluate(&m, &v).unwrap();
+    let i = prediction_interval(&m, &v, &r, 0.5).unwrap().unwrap();
+    let fixed_ah = 8.0 * 300.0 / 3600.0;
+    assert!(i.lower.target_charge_ah < fixed_ah, "{i:?}");
+    assert!(i.lower.below_fixed_loads && i.lower.load_factor == 0.0);
+    // The zero-torque run: at least the fixed loads' charge, and its SoC is its count.
+    assert!(i.lower.charge_ah >= fixed_ah, "{}", i.lower.charge_ah);
+    let cap_ah = v.vehicle.powertrain.battery.params.capacity_as / 3600.0;
+    assert!((i.lower.soc_end - (1.0 - i.lower.charge_ah / cap_ah)).abs() < 1e-5);
+    assert!(!i.upper.below_fixed_loads);
+    assert!((i.upper.charge_ah - i.upper.target_charge_ah).abs() <= 1e-6 * i.upper.charge_ah);
+}
+
+#[test]
+fn a_point_prediction_that_empties_the_pack_has_no_interval() {
+    let dir = tempfile::tempdir().unwrap();
+    let (m, v) = calibrated(
+        dir.path(),
+        &[-0.1, -0.05, 0.0, 0.05, 0.1],
+        "waypoints = [[0, 0, 2]]\nhover_s = 3000.0\n",
+    );
+    let r = evaluate(&m, &v).unwrap();
+    assert!(!r.feasible);
+    let u = prediction_interval(&m, &v, &r, 0.9).unwrap().unwrap_err();
+    assert!(
+        u.reason.contains("already empties the pack"),
+        "{}",
+        u.reason
+    );
+}
+
+#[test]
+fn too_few_errors_say_the_confidence_they_support() {
+    // Five errors: definition 6 reaches at most the 5/6 quantile.
+    let (i, ..) = interval(&[0.0, 0.01, 0.02, 0.03, 0.04], SURVEY, 0.9);
+    assert!(i.clamped);
+    assert!((i.supported_confidence - 5.0 / 6.0).abs() < 1e-12);
+    let q = i.predicted_charge_ah;
+    assert!((i.at_confidence.target_charge_ah - 1.04 * q).abs() < 1e-12 * q);
 }
