@@ -373,7 +373,18 @@ fn main() -> ExitCode {
         eprintln!("error: {e}");
         return ExitCode::from(2);
     }
-    let result = match cli.command {
+    match run(cli.command) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// Runs one command: its exit code, or the input error that `main` reports with exit 2.
+fn run(command: Command) -> anyhow::Result<ExitCode> {
+    match command {
         Command::Simulate {
             vehicle,
             inputs,
@@ -511,12 +522,5 @@ fn main() -> ExitCode {
             ..
         } => fleet::run_cmd(&study, &out, shard.as_deref(), threads),
         Command::FleetMerge { dirs, out } => fleet::merge_cmd(&dirs, &out),
-    };
-    match result {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::from(2)
-        }
     }
 }
