@@ -5,7 +5,8 @@
 //! `[calibration]` table of the k-fold held-out pre-flight errors — and `DIR/summary.json`.
 //! Progress goes to stderr, a line per stage (and a bar on a terminal).
 //!
-//! Logs today: Matrice 100 CSV (`.csv`, `.csv.gz`); a folder gives its logs. Training
+//! Logs: Matrice 100 CSV (`.csv`, `.csv.gz`) or NeuroBEM CSV (the pack only:
+//! [`crate::calibrate_neurobem`]), recognised from the content; a folder gives its logs. Training
 //! flights: all given, or `--train` (`all`, `mod:M:R` = numbers ≡ R mod M, or a list of
 //! numbers and ranges `3,6,10-20`).
 
@@ -121,31 +122,104 @@ struct Summary<'a> {
     held_out_replay_abs_error_median: Option<f64>,
 }
 
-/// The log files named on the command line (folders expanded, sorted by flight number).
-fn expand(logs: &[PathBuf]) -> Result<Vec<PathBuf>> {
-    let mut v = Vec::new();
+/// What kind of log a file holds (recognised from its first bytes, as `validate` does).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum LogFormat {
+    M100,
+    NeuroBem,
+}
+
+impl LogFormat {
+    fn label(self) -> &'static str {
+        match self {
+            Self::M100 => "Matrice 100",
+            Self::NeuroBem => "NeuroBEM",
+        }
+    }
+}
+
+/// The format of `path`, None when its first line is neither format's header.
+fn sniff(path: &Path) -> Result<Option<LogFormat>> {
+    use std::io::Read;
+    let mut head = [0u8; 4096];
+    let n = std::fs::File::open(path)
+        .and_then(|mut f| f.read(&mut head))
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let head = &head[..n];
+    if head.starts_with(&[0x1f, 0x8b]) {
+        return Ok(Some(LogFormat::M100)); // the M100 set is the one shipped gzipped
+    }
+    let text = String::from_utf8_lossy(head);
+    let first = text.lines().next().unwrap_or("");
+    Ok(if first.contains("mot 1") {
+        Some(LogFormat::NeuroBem)
+    } else if first.contains("battery_current") {
+        Some(LogFormat::M100)
+    } else {
+        None
+    })
+}
+
+/// The log files named on the command line (folders expanded, sorted by flight number)
+/// and their one format. A named file must be a log; a folder's other `.csv` files (a
+/// catalogue beside the logs) are left out. Logs of both formats are refused.
+fn expand(logs: &[PathBuf]) -> Result<(Vec<PathBuf>, LogFormat)> {
+    let mut v: Vec<(PathBuf, LogFormat)> = Vec::new();
     for p in logs {
         if p.is_dir() {
-            v.extend(list_logs(p)?);
+            for f in list_logs(p)? {
+                match sniff(&f)? {
+                    Some(k) => v.push((f, k)),
+                    None => eprintln!("calibrate: {}: not a log, left out", f.display()),
+                }
+            }
         } else if p.is_file() {
-            v.push(p.clone());
+            let k = sniff(p)?.with_context(|| {
+                format!(
+                    "{}:1: unrecognised log header: expected a NeuroBEM log (columns `t`, …, \
+                     `mot 1`..`mot 4`) or a Matrice 100 log (columns `time`, \
+                     `battery_voltage`, `battery_current`, …)",
+                    p.display()
+                )
+            })?;
+            v.push((p.clone(), k));
         } else {
             bail!("{}: no such log or folder", p.display());
         }
     }
-    if v.is_empty() {
+    let Some(&(_, first)) = v.first() else {
         bail!("no .csv or .csv.gz logs in the given paths");
+    };
+    if v.iter().any(|(_, k)| *k != first) {
+        let of = |k: LogFormat| {
+            v.iter()
+                .filter(|(_, x)| *x == k)
+                .map(|(p, _)| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        bail!(
+            "mixed log formats: {} logs ({}) and {} logs ({}); calibrate from logs of one \
+             format (one vehicle) at a time",
+            LogFormat::M100.label(),
+            of(LogFormat::M100),
+            LogFormat::NeuroBem.label(),
+            of(LogFormat::NeuroBem)
+        );
     }
-    Ok(v)
+    Ok((v.into_iter().map(|(p, _)| p).collect(), first))
 }
 
 pub fn run_cmd(a: Args) -> Result<ExitCode> {
+    let (paths, format) = expand(a.logs)?;
+    if format == LogFormat::NeuroBem {
+        return crate::calibrate_neurobem::run_cmd(a, &paths);
+    }
     let outdir =
         OutputDir::create(a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let spec = TrainSpec::parse(a.train.unwrap_or("all"))?;
     let fv = FlightVehicle::load(a.vehicle)?;
     let template = M100Model::from_flight_vehicle(&fv)?;
-    let paths = expand(a.logs)?;
     let mut flights = Vec::new();
     let mut skipped = Vec::new();
     for p in &paths {
@@ -289,20 +363,7 @@ fn vehicle_toml(
             Param::R0CellOhm => doc["battery"]["r0_ohm"] = item,
         }
     }
-    // Paths relative to the given file would not resolve from DIR.
-    let absolute = |p: &Path| -> Result<String> {
-        Ok(std::fs::canonicalize(p)
-            .with_context(|| format!("{}: cannot resolve", p.display()))?
-            .display()
-            .to_string())
-    };
-    if let Some(t) = &fv.calibration.apc_table {
-        doc["propeller"]["apc_table"] = value(absolute(t)?);
-    }
-    if let Some(r) = &fv.vehicle.file.validation.speed_residual {
-        let full = sortie_planner::vehicle::relative_to(a.vehicle, r);
-        doc["validation"]["speed_residual"] = value(absolute(&full)?);
-    }
+    absolute_paths(&mut doc, fv, a.vehicle)?;
     doc.remove("calibration");
     let mut t = Table::new();
     let errors = run.preflight_errors();
@@ -358,13 +419,36 @@ fn vehicle_toml(
     Ok(format!("{header}{doc}"))
 }
 
+/// `doc`'s file paths made absolute: relative to the given file they would not resolve
+/// from DIR.
+pub(crate) fn absolute_paths(
+    doc: &mut DocumentMut,
+    fv: &FlightVehicle,
+    given: &Path,
+) -> Result<()> {
+    let absolute = |p: &Path| -> Result<String> {
+        Ok(std::fs::canonicalize(p)
+            .with_context(|| format!("{}: cannot resolve", p.display()))?
+            .display()
+            .to_string())
+    };
+    if let Some(t) = &fv.calibration.apc_table {
+        doc["propeller"]["apc_table"] = value(absolute(t)?);
+    }
+    if let Some(r) = &fv.vehicle.file.validation.speed_residual {
+        let full = sortie_planner::vehicle::relative_to(given, r);
+        doc["validation"]["speed_residual"] = value(absolute(&full)?);
+    }
+    Ok(())
+}
+
 /// `x` to four significant digits, as text.
-fn sig(x: f64) -> String {
+pub(crate) fn sig(x: f64) -> String {
     format!("{}", round_sig(x))
 }
 
 /// `x` rounded to four significant digits.
-fn round_sig(x: f64) -> f64 {
+pub(crate) fn round_sig(x: f64) -> f64 {
     if x == 0.0 || !x.is_finite() {
         return x;
     }

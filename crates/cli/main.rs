@@ -19,6 +19,7 @@ macro_rules! outln {
 }
 
 mod calibrate;
+mod calibrate_neurobem;
 mod check;
 mod envelope;
 mod fleet;
@@ -201,7 +202,8 @@ enum Command {
     /// Identify what the datasheet does not give (mass when told it is unknown, the
     /// motor's no-load current, the drag area, R0) from your own flight logs, with a
     /// k-fold estimate of the pre-flight prediction error: DIR/vehicle.toml (loads as it
-    /// is, with a [calibration] table) and DIR/summary.json. Matrice 100 CSV logs today.
+    /// is, with a [calibration] table) and DIR/summary.json. Matrice 100 CSV logs, or
+    /// NeuroBEM logs (the battery's R0, RS, CS, capacity from the measured voltage).
     Calibrate {
         /// Logs or folders of logs (.csv, .csv.gz).
         #[arg(required = true)]

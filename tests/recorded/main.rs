@@ -33,6 +33,7 @@ pub(crate) use trials;
 
 mod apc;
 mod calibrate;
+mod calibrate_neurobem;
 mod cli;
 mod m100;
 mod neurobem;
@@ -47,9 +48,10 @@ fn main() -> ExitCode {
         // The binary under test sees the folder the tests read (the tool has no default).
         std::env::set_var(sortie_logs::DATA_DIR_ENV, dir);
     }
-    let modules: [(&str, &[Test]); 8] = [
+    let modules: [(&str, &[Test]); 9] = [
         ("apc", apc::TESTS),
         ("calibrate", calibrate::TESTS),
+        ("calibrate_neurobem", calibrate_neurobem::TESTS),
         ("cli", cli::TESTS),
         ("m100", m100::TESTS),
         ("neurobem", neurobem::TESTS),
