@@ -1,7 +1,8 @@
 //! `sortie validate`: a logged flight through the model, compared with what was measured.
 //! The log's format is recognised from its first bytes: a NeuroBEM log (rotor speeds
 //! measured: flatness + rotor model against them) or a Matrice 100 delivery log (battery
-//! current and voltage measured: the whole chain against them).
+//! current and voltage measured: the whole chain against them), or a PX4 ULog / ArduPilot
+//! DataFlash log (the same chain through the neutral flight log: [`validate_log`]).
 
 use std::io::Read;
 use std::path::Path;
@@ -23,6 +24,8 @@ use sortie_validate::rotor_speeds::{
 
 use crate::simulate::file_name;
 
+#[path = "validate_log.rs"]
+mod validate_log;
 #[path = "validate_voltage.rs"]
 mod voltage;
 use voltage::{PackVoltageSummary, VoltageRuns, WithVoltage};
@@ -31,6 +34,8 @@ use voltage::{PackVoltageSummary, VoltageRuns, WithVoltage};
 enum Format {
     NeuroBem,
     M100,
+    /// PX4 ULog or ArduPilot DataFlash (binary or text).
+    Autopilot,
 }
 
 fn sniff(path: &Path) -> Result<Format> {
@@ -39,6 +44,12 @@ fn sniff(path: &Path) -> Result<Format> {
         .and_then(|mut f| f.read(&mut head))
         .with_context(|| format!("{}: cannot read", path.display()))?;
     let head = &head[..n];
+    if sortie_logs::ulog::is_ulog(head)
+        || sortie_logs::dataflash::is_bin(head)
+        || sortie_logs::dataflash::is_text(head)
+    {
+        return Ok(Format::Autopilot);
+    }
     if head.starts_with(&[0x1f, 0x8b]) {
         return Ok(Format::M100); // the M100 set is the one shipped gzipped
     }
@@ -51,7 +62,8 @@ fn sniff(path: &Path) -> Result<Format> {
     } else {
         bail!(
             "{}:1: unrecognised log header: expected a NeuroBEM log (columns `t`, …, `mot 1`..`mot 4`) \
-             or a Matrice 100 log (columns `time`, `battery_voltage`, `battery_current`, …)",
+             or a Matrice 100 log (columns `time`, `battery_voltage`, `battery_current`, …), \
+             a PX4 ULog or an ArduPilot DataFlash log",
             path.display()
         )
     }
@@ -63,6 +75,7 @@ pub fn run_cmd(log: &Path, vehicle: &Path, out: &Path) -> Result<ExitCode> {
     match sniff(log)? {
         Format::NeuroBem => neurobem(log, vehicle, dir),
         Format::M100 => m100(log, vehicle, dir),
+        Format::Autopilot => validate_log::run(log, vehicle, dir),
     }
 }
 
@@ -72,7 +85,7 @@ const ROTOR_SPEED_MISMATCH_REL: f64 = 0.25;
 
 /// Matrice 100: a mean measured current outside [1/F, F] × the model's mean current means
 /// the log is not of this vehicle (the datasheet `m100.toml` under-predicts by ≈ 1.7×).
-const CURRENT_MISMATCH_FACTOR: f64 = 2.0;
+pub(crate) const CURRENT_MISMATCH_FACTOR: f64 = 2.0;
 
 /// Matrice 100: more saturated steps than this fraction of the compared ones means the
 /// vehicle cannot fly what was logged.
@@ -80,7 +93,7 @@ const SATURATED_MISMATCH_FRACTION: f64 = 0.1;
 
 /// Prints the reasons the log does not match the vehicle loudly on stderr and returns
 /// the exit code: 0 when there are none, 1 otherwise.
-fn verdict(mismatch: &[String]) -> ExitCode {
+pub(crate) fn verdict(mismatch: &[String]) -> ExitCode {
     if mismatch.is_empty() {
         return ExitCode::SUCCESS;
     }

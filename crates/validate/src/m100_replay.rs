@@ -380,17 +380,101 @@ pub(crate) fn soc_from_ocv(pt: &Powertrain, v: f64) -> (f64, bool) {
     (0.5 * (lo + hi), false)
 }
 
+/// What the replay needs from a log, whatever its format (an [`M100Log`] or a neutral
+/// `FlightLog`, see [`crate::log_replay`]): the resampled spans, the take-off altitude,
+/// the battery samples the rest voltage is taken from and, when the log says when the
+/// motors were on, that window.
+#[derive(Debug, Clone)]
+pub struct ReplayInput {
+    /// The log (named in errors).
+    pub source: std::path::PathBuf,
+    /// The log on the replay grid ([`Span::current_a`] 0 where not measured).
+    pub spans: Vec<Span>,
+    /// Take-off altitude above mean sea level [m] (air density).
+    pub alt_m: f64,
+    /// Battery samples (time [s], voltage [V], current [A], 0 where not measured).
+    pub battery_rows: Vec<(f64, f64, f64)>,
+    /// The motors-on window [s] when the log gives it; `None`: from the measured
+    /// current ([`M100Model::motors_on_a`], module docs).
+    pub window_s: Option<(f64, f64)>,
+}
+
+/// A replay before its metrics: the compared series and the diagnostics (the fields of
+/// [`M100Replay`] of the same names).
+#[derive(Debug, Clone)]
+pub struct ReplayRun {
+    /// Motors-on window [s].
+    pub window_s: (f64, f64),
+    /// Compared time [s].
+    pub compared_s: f64,
+    /// Window time not compared because of gaps [s].
+    pub gap_s: f64,
+    /// Rest voltage SoC₀ was taken from [V].
+    pub rest_voltage_v: f64,
+    /// Initial SoC.
+    pub soc_initial: f64,
+    /// SoC₀ clamped to 1.
+    pub soc_clamped: bool,
+    /// SoC₀ from a loaded voltage.
+    pub soc_from_loaded_voltage: bool,
+    /// Grid points with a negative rotor thrust set to 0.
+    pub clamped_rotor_steps: usize,
+    /// Grid points with ESC saturation.
+    pub saturated_steps: usize,
+    /// Air density used [kg/m³].
+    pub rho_kg_m3: f64,
+    /// When the model's SoC reached 0 [s], if it did.
+    pub model_depleted_at_s: Option<f64>,
+    /// The compared grid points, by time.
+    pub series: Vec<ReplaySample>,
+}
+
 /// Replays `log` through `model` and compares with the measured current and voltage
 /// (module docs define the window, the initial state and the metrics).
 pub fn replay(log: &M100Log, model: &M100Model) -> Result<M100Replay, M100Error> {
-    let fail = |message: String| M100Error::Log {
+    let input = ReplayInput {
+        source: log.source.clone(),
+        spans: log.resample(model.dt_s, model.max_gap_s)?,
+        alt_m: log.origin_lon_lat_alt[2],
+        battery_rows: (0..log.t_s.len())
+            .map(|k| (log.t_s[k], log.voltage_v[k], log.current_a[k]))
+            .collect(),
+        window_s: None,
+    };
+    let r = replay_input(&input, model)?;
+    let metrics = metrics(&r.series, model.dt_s).ok_or_else(|| M100Error::Log {
         file: log.source.clone(),
+        message: "the motors-on window has no measured current to compare with".into(),
+    })?;
+    Ok(M100Replay {
+        source: log.source.clone(),
+        window_s: r.window_s,
+        compared_s: r.compared_s,
+        gap_s: r.gap_s,
+        rest_voltage_v: r.rest_voltage_v,
+        soc_initial: r.soc_initial,
+        soc_clamped: r.soc_clamped,
+        soc_from_loaded_voltage: r.soc_from_loaded_voltage,
+        clamped_rotor_steps: r.clamped_rotor_steps,
+        saturated_steps: r.saturated_steps,
+        rho_kg_m3: r.rho_kg_m3,
+        model_depleted: r.model_depleted_at_s.is_some(),
+        model_depleted_at_s: r.model_depleted_at_s,
+        metrics,
+        series: r.series,
+    })
+}
+
+/// The replay of any [`ReplayInput`] (module docs: kinematics, flatness, mixer, rotor,
+/// Thévenin pack on the grid; the window, SoC₀ and the depletion rule), without metrics.
+pub fn replay_input(input: &ReplayInput, model: &M100Model) -> Result<ReplayRun, M100Error> {
+    let fail = |message: String| M100Error::Log {
+        file: input.source.clone(),
         message,
     };
-    let spans = log.resample(model.dt_s, model.max_gap_s)?;
     let dt = model.dt_s;
     let airframe = model.airframe();
-    let rho = sortie_dynamics::atmosphere::isa_density_kg_m3(log.origin_lon_lat_alt[2])
+    let rho = sortie_dynamics::atmosphere::isa_density_kg_m3(input.alt_m)
         .map_err(|e| fail(format!("air density: {e}")))?;
     let hover_rotor_n = airframe.mass_kg * sortie_dynamics::flatness::GRAVITY_M_S2 / 4.0;
     let mixer = Mixer::neurobem(
@@ -401,33 +485,40 @@ pub fn replay(log: &M100Log, model: &M100Model) -> Result<M100Replay, M100Error>
 
     // Rotor inputs on every covered grid point, keyed by global grid index.
     let mut points: Vec<(i64, GridPoint)> = Vec::new();
-    for span in &spans {
+    for span in &input.spans {
         span_points(span, model, &airframe, &mixer, rho, h, &mut points)
             .map_err(|e| fail(format!("t = {:.2} s: flatness: {}", e.1, e.0)))?;
     }
     let on: Vec<usize> = points
         .iter()
         .enumerate()
-        .filter(|(_, (_, p))| p.i_meas > model.motors_on_a)
+        .filter(|(_, (_, p))| match input.window_s {
+            Some((a, b)) => p.t >= a && p.t <= b,
+            None => p.i_meas > model.motors_on_a,
+        })
         .map(|(i, _)| i)
         .collect();
     let (Some(&first), Some(&last)) = (on.first(), on.last()) else {
-        return Err(fail(format!(
-            "the measured current never exceeds {} A: no motors-on window to replay",
-            model.motors_on_a
-        )));
+        return Err(fail(match input.window_s {
+            Some((a, b)) => format!(
+                "no replayable sample (position, velocity, attitude and battery all logged) \
+                 while the motors were on, {a:.2} s to {b:.2} s"
+            ),
+            None => format!(
+                "the measured current never exceeds {} A: no motors-on window to replay",
+                model.motors_on_a
+            ),
+        }));
     };
     let (k_start, k_end) = (points[first].0, points[last].0);
     let t_start = points[first].1.t;
 
     // Rest voltage: ground-idle rows in the REST_WINDOW_S before the window.
-    let mut idle: Vec<f64> = log
-        .t_s
+    let mut idle: Vec<f64> = input
+        .battery_rows
         .iter()
-        .zip(&log.voltage_v)
-        .zip(&log.current_a)
-        .filter(|((t, _), i)| **t < t_start && **t >= t_start - REST_WINDOW_S && **i < 2.0)
-        .map(|((_, v), _)| *v)
+        .filter(|(t, _, i)| *t < t_start && *t >= t_start - REST_WINDOW_S && *i < 2.0)
+        .map(|(_, v, _)| *v)
         .collect();
     let pt = &model.powertrain;
     let (rest_v, from_loaded) = if idle.len() >= 3 {
@@ -493,11 +584,7 @@ pub fn replay(log: &M100Log, model: &M100Model) -> Result<M100Replay, M100Error>
             depleted_at.get_or_insert(k as f64 * dt);
         }
     }
-    let metrics = metrics(&series, dt).ok_or_else(|| {
-        fail("the motors-on window has no measured current to compare with".into())
-    })?;
-    Ok(M100Replay {
-        source: log.source.clone(),
+    Ok(ReplayRun {
         window_s: (t_start, points[last].1.t),
         compared_s: series.len() as f64 * dt,
         gap_s: gap_steps as f64 * dt,
@@ -508,9 +595,7 @@ pub fn replay(log: &M100Log, model: &M100Model) -> Result<M100Replay, M100Error>
         clamped_rotor_steps,
         saturated_steps,
         rho_kg_m3: rho,
-        model_depleted: depleted_at.is_some(),
         model_depleted_at_s: depleted_at,
-        metrics,
         series,
     })
 }
@@ -586,7 +671,9 @@ fn span_points(
 #[derive(Debug, Clone, Copy)]
 struct SpanError(FlatnessError, f64);
 
-fn metrics(s: &[ReplaySample], dt: f64) -> Option<ReplayMetrics> {
+/// The metrics of the compared points on a grid of step `dt` [s]; `None` without a
+/// positive mean measured current and energy.
+pub(crate) fn metrics(s: &[ReplaySample], dt: f64) -> Option<ReplayMetrics> {
     if s.is_empty() {
         return None;
     }

@@ -1,0 +1,217 @@
+//! `sortie validate` on a PX4 ULog or ArduPilot DataFlash log: the log read into the
+//! neutral flight log, replayed through the vehicle's whole chain
+//! ([`sortie_validate::log_replay`]) and compared with the measured battery current
+//! (when measured) and voltage.
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::{anyhow, bail, Result};
+use serde::Serialize;
+use sortie_planner::vehicle::FlightVehicle;
+use sortie_report::{write_json, OutputDir, RefLine, Series, TimeSeriesFigure, PALETTE};
+use sortie_validate::log_replay::{choose_battery, replay_flight_log, LogReplay, CELL_V_RANGE};
+use sortie_validate::m100_replay::M100Model;
+
+use super::{verdict, CURRENT_MISMATCH_FACTOR};
+use crate::simulate::file_name;
+
+#[derive(Serialize)]
+struct Summary<'a> {
+    command: &'static str,
+    format: &'static str,
+    log_file: String,
+    vehicle: String,
+    /// The log does not match the vehicle (`mismatch_reasons`); exit code 1.
+    mismatch: bool,
+    mismatch_reasons: Vec<String>,
+    /// What was compared: `current_and_voltage`, or `voltage_only` when the log's battery
+    /// current is not measured (PX4 `current_a = -1`).
+    compared: &'static str,
+    /// The payload assumed [kg]: 0, the vehicle file's `mass_kg` is taken as all-up.
+    payload_kg: f64,
+    /// The battery's first logged voltage [V], checked against the vehicle's cells.
+    first_voltage_v: f64,
+    #[serde(flatten)]
+    replay: &'a LogReplay,
+    window_s: (f64, f64),
+    compared_s: f64,
+    gap_s: f64,
+    rest_voltage_v: f64,
+    soc_initial: f64,
+    soc_clamped: bool,
+    model_depleted: bool,
+    model_depleted_at_s: Option<f64>,
+    saturated_steps: usize,
+    clamped_rotor_steps: usize,
+}
+
+/// Replays the autopilot log `log_path` through `vehicle_path` into `dir`; exit 1 when
+/// the log does not fit the vehicle (wrong cell count, mean current outside
+/// [1/2, 2] × the model's).
+pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode> {
+    let fv = FlightVehicle::load(vehicle_path)?;
+    let mut model = M100Model::from_flight_vehicle(&fv)?;
+    model.payload_kg = 0.0;
+    let log = sortie_logs::read_flight_log(log_path)?;
+    let name = log.format.name();
+    if log.batteries.is_empty() {
+        bail!(
+            "{}: no battery topic in this {name} log (PX4 `battery_status`, ArduPilot `BAT`): \
+             no measured voltage or current to compare the model with",
+            log_path.display()
+        );
+    }
+    if log.position.is_none() {
+        bail!(
+            "{}: no local position in this {name} log (PX4 `vehicle_local_position`, ArduPilot \
+             `POS`): the flight cannot be replayed",
+            log_path.display()
+        );
+    }
+    let cells = fv.vehicle.powertrain.battery.params.cells_series;
+    let battery = choose_battery(&log, cells).expect("batteries is not empty");
+    let first_v = battery.voltage_v.first().copied().unwrap_or(f64::NAN);
+    let mut mismatch = Vec::new();
+    if !sortie_validate::log_replay::cells_fit(first_v, cells) {
+        mismatch.push(format!(
+            "battery {}: first voltage {first_v:.2} V is outside the vehicle's {cells} cells × \
+             [{}, {}] V",
+            battery.instance, CELL_V_RANGE.0, CELL_V_RANGE.1
+        ));
+    }
+    let r = replay_flight_log(&log, log_path, battery, &model)
+        .map_err(|e| anyhow!("{e}{}", cells_hint(&mismatch)))?;
+    if let (Some(meas), pred) = (r.mean_current_meas_a, r.mean_current_pred_a) {
+        let ratio = meas / pred;
+        if !(1.0 / CURRENT_MISMATCH_FACTOR..=CURRENT_MISMATCH_FACTOR).contains(&ratio) {
+            mismatch.push(format!(
+                "mean measured current {meas:.2} A is {ratio:.2} × the {pred:.2} A the vehicle \
+                 draws for the logged flight (outside 1/{f}..{f})",
+                f = CURRENT_MISMATCH_FACTOR
+            ));
+        }
+    }
+    if !r.current_measured {
+        eprintln!(
+            "note: {}: battery {} has no measured current; comparing the voltage only",
+            log_path.display(),
+            r.battery_instance
+        );
+    }
+    let title = file_name(log_path);
+    write_plots(&dir, &format!("{title} ({})", fv.vehicle.file.name), &r)?;
+    let run = &r.run;
+    let s = Summary {
+        command: "validate",
+        format: name,
+        log_file: log_path.display().to_string(),
+        vehicle: vehicle_path.display().to_string(),
+        mismatch: !mismatch.is_empty(),
+        mismatch_reasons: mismatch.clone(),
+        compared: if r.current_measured {
+            "current_and_voltage"
+        } else {
+            "voltage_only"
+        },
+        payload_kg: model.payload_kg,
+        first_voltage_v: first_v,
+        replay: &r,
+        window_s: run.window_s,
+        compared_s: run.compared_s,
+        gap_s: run.gap_s,
+        rest_voltage_v: run.rest_voltage_v,
+        soc_initial: run.soc_initial,
+        soc_clamped: run.soc_clamped,
+        model_depleted: run.model_depleted_at_s.is_some(),
+        model_depleted_at_s: run.model_depleted_at_s,
+        saturated_steps: run.saturated_steps,
+        clamped_rotor_steps: run.clamped_rotor_steps,
+    };
+    write_json(dir.join("summary.json"), &s)?;
+    let path = dir.commit()?;
+    let pct = |x: Option<f64>| x.map_or("not measured".into(), |x| format!("{:+.1} %", 100.0 * x));
+    outln!(
+        "{title}: battery {}, current RMSE {}, voltage RMSE {:.3} V, charge error {}",
+        r.battery_instance,
+        r.current_rmse_a
+            .map_or("not measured".into(), |x| format!("{x:.2} A")),
+        r.voltage_rmse_v,
+        pct(r.charge_error_rel)
+    );
+    outln!("results in {}", path.display());
+    Ok(verdict(&mismatch))
+}
+
+/// The cell-count reason appended to a replay error (a pack of another vehicle often
+/// cannot start the model's pack at all).
+fn cells_hint(mismatch: &[String]) -> String {
+    match mismatch.first() {
+        Some(m) => format!(" (the log does not match the vehicle: {m})"),
+        None => String::new(),
+    }
+}
+
+/// `current` (when measured) and `voltage`: predicted and measured against time.
+fn write_plots(dir: &OutputDir, subject: &str, r: &LogReplay) -> Result<()> {
+    let s = &r.run.series;
+    let t: Vec<f64> = s.iter().map(|x| x.t_s).collect();
+    let mark = |fig: TimeSeriesFigure| match r.run.model_depleted_at_s {
+        Some(t0) => fig.reference_line(RefLine::vertical(t0, "model pack empty (SoC 0)")),
+        None => fig,
+    };
+    let mut current = mark(TimeSeriesFigure::new(
+        format!(
+            "Battery {} current, predicted and measured — {subject}",
+            r.battery_instance
+        ),
+        "time [s]",
+        "battery current [A]",
+    ));
+    if r.current_measured {
+        current = current.series(
+            Series::line(
+                "measured",
+                t.clone(),
+                s.iter().map(|x| x.i_meas_a).collect::<Vec<f64>>(),
+            )
+            .color(PALETTE[0]),
+        );
+    }
+    current
+        .series(
+            Series::line(
+                "predicted",
+                t.clone(),
+                s.iter().map(|x| x.i_pred_a).collect::<Vec<f64>>(),
+            )
+            .color(PALETTE[3]),
+        )
+        .write(dir.path(), "current")?;
+    mark(TimeSeriesFigure::new(
+        format!(
+            "Battery {} voltage, predicted and measured — {subject}",
+            r.battery_instance
+        ),
+        "time [s]",
+        "battery voltage [V]",
+    ))
+    .series(
+        Series::line(
+            "measured",
+            t.clone(),
+            s.iter().map(|x| x.v_meas_v).collect::<Vec<f64>>(),
+        )
+        .color(PALETTE[0]),
+    )
+    .series(
+        Series::line(
+            "predicted",
+            t,
+            s.iter().map(|x| x.v_pred_v).collect::<Vec<f64>>(),
+        )
+        .color(PALETTE[3]),
+    )
+    .write(dir.path(), "voltage")?;
+    Ok(())
+}

@@ -1,0 +1,330 @@
+//! The Matrice 100 replay ([`crate::m100_replay::replay_input`]: logged trajectory and
+//! attitude → flatness → mixer → rotor → Thévenin pack) fed from the neutral
+//! [`FlightLog`] of a PX4 ULog or ArduPilot DataFlash log (issue #18, item 3).
+//!
+//! # What is taken from the log
+//! - ENU position, ENU velocity and attitude (required), body rates (zeros when not
+//!   logged, reported), resampled on the replay grid by linear interpolation (normalized
+//!   quaternion interpolation), never across a sample gap longer than
+//!   [`M100Model::max_gap_s`]. No wind is known: air-relative velocity = ground velocity.
+//! - One battery instance ([`choose_battery`]): its voltage and, when measured, its
+//!   current (PX4 logs `current_a = −1` for "not measured": the comparison is then on the
+//!   voltage only, with the predicted current driving the pack model).
+//! - The motors-on window: from the first armed state to the next disarmed one (or the
+//!   end of the log); without a logged armed state, from the measured current as for the
+//!   Matrice 100 CSV.
+//!
+//! The measured consumed charge is the trapezoidal rule over the battery's own samples
+//! inside the window ([`BatterySeries::charge_ah`]); the predicted one is the model's
+//! current summed over the compared grid points.
+
+use std::path::Path;
+
+use serde::Serialize;
+use sortie_dynamics::flatness::Vec3;
+use sortie_logs::flight_log::{BatterySeries, FlightLog};
+use sortie_logs::m100::Span;
+
+use crate::m100_replay::{
+    metrics, replay_input, M100Error, M100Model, ReplayInput, ReplayMetrics, ReplayRun, WindSource,
+};
+
+/// Lowest and highest plausible cell voltage at rest [V] (Li-ion/LiPo/LiHV): a first rest
+/// voltage outside `cells × [CELL_V_MIN, CELL_V_MAX]` is not of the vehicle's pack.
+pub const CELL_V_RANGE: (f64, f64) = (3.0, 4.35);
+
+/// Whether `v` [V] is a plausible rest voltage of a pack of `cells` series cells.
+pub fn cells_fit(v: f64, cells: u32) -> bool {
+    let n = f64::from(cells);
+    v >= n * CELL_V_RANGE.0 && v <= n * CELL_V_RANGE.1
+}
+
+/// The battery to compare with: the first instance (by instance number) whose first
+/// voltage fits the vehicle's `cells`, preferring one with measured current; if none
+/// fits, the first with measured current (or the first), which the caller flags.
+pub fn choose_battery(log: &FlightLog, cells: u32) -> Option<&BatterySeries> {
+    let first_v = |b: &BatterySeries| b.voltage_v.first().copied().unwrap_or(f64::NAN);
+    let fits = |b: &&BatterySeries| cells_fit(first_v(b), cells);
+    let measured = |b: &&BatterySeries| b.current_measured();
+    let bs = &log.batteries;
+    bs.iter()
+        .filter(fits)
+        .find(measured)
+        .or_else(|| bs.iter().find(fits))
+        .or_else(|| bs.iter().find(measured))
+        .or_else(|| bs.first())
+}
+
+/// The motors-on window [s] from the logged armed state: the first armed state to the
+/// next disarmed one, else the end of the log; `None` without an armed state.
+pub fn armed_window(log: &FlightLog) -> Option<(f64, f64)> {
+    let on = log.armed.iter().find(|t| t.state)?;
+    let off = log
+        .armed
+        .iter()
+        .find(|t| !t.state && t.t_s > on.t_s)
+        .map_or(log.duration_s, |t| t.t_s);
+    Some((on.t_s, off))
+}
+
+/// The comparison of a [`FlightLog`] replay (see the module docs).
+#[derive(Debug, Clone, Serialize)]
+pub struct LogReplay {
+    /// The battery instance compared with.
+    pub battery_instance: u8,
+    /// Whether that battery's current is measured (else voltage only).
+    pub current_measured: bool,
+    /// Whether the log has body rates (else zeros were used).
+    pub body_rates_logged: bool,
+    /// Where the window came from: `armed` or `current_threshold`.
+    pub window_source: &'static str,
+    /// RMS of predicted − measured current [A] (`None`: current not measured).
+    pub current_rmse_a: Option<f64>,
+    /// `current_rmse_a` / mean measured current.
+    pub current_rmse_rel: Option<f64>,
+    /// RMS of predicted − measured terminal voltage [V].
+    pub voltage_rmse_v: f64,
+    /// `voltage_rmse_v` / mean measured voltage.
+    pub voltage_rmse_rel: f64,
+    /// Measured consumed charge over the window (trapezoid over the battery's samples) [Ah].
+    pub charge_meas_ah: Option<f64>,
+    /// Measured consumed charge over the whole log (as `sortie inspect` reports) [Ah].
+    pub charge_meas_whole_log_ah: Option<f64>,
+    /// Predicted consumed charge over the compared grid points [Ah].
+    pub charge_pred_ah: f64,
+    /// (predicted − measured) / measured consumed charge over the window.
+    pub charge_error_rel: Option<f64>,
+    /// Mean measured current over the compared points [A].
+    pub mean_current_meas_a: Option<f64>,
+    /// Mean predicted current over the compared points [A].
+    pub mean_current_pred_a: f64,
+    /// The grid metrics when the current is measured.
+    pub metrics: Option<ReplayMetrics>,
+    /// The replay itself (window, SoC₀, diagnostics, series).
+    #[serde(skip)]
+    pub run: ReplayRun,
+}
+
+/// Replays `log` (read from `source`) through `model` against `battery` (one of
+/// `log.batteries`). Refuses, naming `source`, a log without position, velocity or
+/// attitude, or with nothing replayable inside the motors-on window.
+pub fn replay_flight_log(
+    log: &FlightLog,
+    source: &Path,
+    battery: &BatterySeries,
+    model: &M100Model,
+) -> Result<LogReplay, M100Error> {
+    let fail = |message: String| M100Error::Log {
+        file: source.to_path_buf(),
+        message,
+    };
+    let missing = |what: &str| fail(format!("no {what} in the log: cannot replay the flight"));
+    let pos = log
+        .position
+        .as_ref()
+        .ok_or_else(|| missing("local position"))?;
+    let vel = log.velocity.as_ref().ok_or_else(|| missing("velocity"))?;
+    let att = log.attitude.as_ref().ok_or_else(|| missing("attitude"))?;
+    let measured = battery.current_measured();
+    let armed = armed_window(log);
+    if armed.is_none() && !measured {
+        return Err(fail(format!(
+            "battery {}: no measured current and no armed state: no motors-on window",
+            battery.instance
+        )));
+    }
+    let mut model = model.clone();
+    model.wind = WindSource::None;
+    let grid = Grid {
+        dt: model.dt_s,
+        max_gap: model.max_gap_s,
+    };
+    let rates = log.body_rates.as_ref();
+    let at = |t: f64| -> Option<Sample> {
+        let b = grid.bracket(&battery.t_s, t)?;
+        let current = if measured {
+            let (i0, i1) = (battery.current_a[b.0]?, battery.current_a[b.1]?);
+            lerp(i0, i1, b.2)
+        } else {
+            0.0
+        };
+        Some(Sample {
+            pos: grid.vec3(&pos.t_s, &pos.enu_m, t)?,
+            vel: grid.vec3(&vel.t_s, &vel.enu_m_s, t)?,
+            quat: grid.quat(&att.t_s, &att.quat_wxyz, t)?,
+            rates: match rates {
+                Some(r) => grid.vec3(&r.t_s, &r.flu_rad_s, t)?,
+                None => [0.0; 3],
+            },
+            voltage: lerp(battery.voltage_v[b.0], battery.voltage_v[b.1], b.2),
+            current,
+        })
+    };
+    let input = ReplayInput {
+        source: source.to_path_buf(),
+        spans: grid.spans(log.duration_s, at),
+        alt_m: log.origin().map_or(0.0, |o| o.alt_m),
+        battery_rows: (0..battery.t_s.len())
+            .map(|k| {
+                let i = battery.current_a[k].unwrap_or(0.0);
+                (battery.t_s[k], battery.voltage_v[k], i)
+            })
+            .collect(),
+        window_s: armed,
+    };
+    let run = replay_input(&input, &model)?;
+    compare(
+        run,
+        battery,
+        measured,
+        rates.is_some(),
+        armed.is_some(),
+        &model,
+    )
+    .ok_or_else(|| fail("no measured current or voltage inside the motors-on window".into()))
+}
+
+fn compare(
+    run: ReplayRun,
+    battery: &BatterySeries,
+    measured: bool,
+    body_rates_logged: bool,
+    armed: bool,
+    model: &M100Model,
+) -> Option<LogReplay> {
+    let s = &run.series;
+    if s.is_empty() {
+        return None;
+    }
+    let n = s.len() as f64;
+    let dv2: f64 = s.iter().map(|x| (x.v_pred_v - x.v_meas_v).powi(2)).sum();
+    let v_mean = s.iter().map(|x| x.v_meas_v).sum::<f64>() / n;
+    let i_pred_sum: f64 = s.iter().map(|x| x.i_pred_a).sum();
+    let m = if measured {
+        Some(metrics(s, model.dt_s)?)
+    } else {
+        None
+    };
+    let (w0, w1) = run.window_s;
+    let inside: Vec<usize> = (0..battery.t_s.len())
+        .filter(|&k| battery.t_s[k] >= w0 && battery.t_s[k] <= w1)
+        .collect();
+    let window = BatterySeries {
+        instance: battery.instance,
+        t_s: inside.iter().map(|&k| battery.t_s[k]).collect(),
+        voltage_v: inside.iter().map(|&k| battery.voltage_v[k]).collect(),
+        current_a: inside.iter().map(|&k| battery.current_a[k]).collect(),
+    };
+    let charge_pred_ah = i_pred_sum * model.dt_s / 3600.0;
+    let charge_meas_ah = window.charge_ah();
+    Some(LogReplay {
+        battery_instance: battery.instance,
+        current_measured: measured,
+        body_rates_logged,
+        window_source: if armed { "armed" } else { "current_threshold" },
+        current_rmse_a: m.map(|m| m.current_rmse_a),
+        current_rmse_rel: m.map(|m| m.current_rmse_rel),
+        voltage_rmse_v: (dv2 / n).sqrt(),
+        voltage_rmse_rel: (dv2 / n).sqrt() / v_mean,
+        charge_meas_ah,
+        charge_meas_whole_log_ah: battery.charge_ah(),
+        charge_pred_ah,
+        charge_error_rel: charge_meas_ah
+            .filter(|q| *q > 0.0)
+            .map(|q| (charge_pred_ah - q) / q),
+        mean_current_meas_a: m.map(|m| m.mean_current_meas_a),
+        mean_current_pred_a: i_pred_sum / n,
+        metrics: m,
+        run,
+    })
+}
+
+fn lerp(a: f64, b: f64, w: f64) -> f64 {
+    a + (b - a) * w
+}
+
+/// One grid point read from the log.
+struct Sample {
+    pos: Vec3,
+    vel: Vec3,
+    quat: [f64; 4],
+    rates: Vec3,
+    voltage: f64,
+    current: f64,
+}
+
+/// The replay grid: step and the longest interval interpolated across [s].
+struct Grid {
+    dt: f64,
+    max_gap: f64,
+}
+
+impl Grid {
+    /// The samples (i0, i1, weight) around `x` in the increasing times `t`; `None` outside
+    /// them or across a gap longer than `max_gap` (or a non-increasing pair).
+    fn bracket(&self, t: &[f64], x: f64) -> Option<(usize, usize, f64)> {
+        let j = t.partition_point(|&s| s <= x);
+        let i0 = j.checked_sub(1)?;
+        if t[i0] == x {
+            return Some((i0, i0, 0.0));
+        }
+        let gap = t.get(j)? - t[i0];
+        (gap > 0.0 && gap <= self.max_gap).then(|| (i0, j, (x - t[i0]) / gap))
+    }
+
+    fn vec3(&self, t: &[f64], v: &[Vec3], x: f64) -> Option<Vec3> {
+        let (a, b, w) = self.bracket(t, x)?;
+        Some(std::array::from_fn(|c| lerp(v[a][c], v[b][c], w)))
+    }
+
+    /// Normalized linear interpolation of unit quaternions (the shorter way round).
+    fn quat(&self, t: &[f64], q: &[[f64; 4]], x: f64) -> Option<[f64; 4]> {
+        let (a, b, w) = self.bracket(t, x)?;
+        let (qa, mut qb) = (q[a], q[b]);
+        if qa.iter().zip(&qb).map(|(a, b)| a * b).sum::<f64>() < 0.0 {
+            qb = qb.map(|c| -c);
+        }
+        let r: [f64; 4] = std::array::from_fn(|c| lerp(qa[c], qb[c], w));
+        let n = r.iter().map(|c| c * c).sum::<f64>().sqrt();
+        (n.is_finite() && n > 0.0).then(|| r.map(|c| c / n))
+    }
+
+    /// The grid points k·dt in [0, duration] where `at` gives a sample, as contiguous spans.
+    fn spans(&self, duration_s: f64, at: impl Fn(f64) -> Option<Sample>) -> Vec<Span> {
+        let mut spans: Vec<Span> = Vec::new();
+        let k_end = (duration_s / self.dt).floor().max(0.0) as i64;
+        let mut open = false;
+        for k in 0..=k_end {
+            let t = k as f64 * self.dt;
+            let Some(p) = at(t) else {
+                open = false;
+                continue;
+            };
+            if !open {
+                spans.push(Span {
+                    dt_s: self.dt,
+                    k0: k,
+                    t_s: Vec::new(),
+                    pos_enu_m: Vec::new(),
+                    vel_world_m_s: Vec::new(),
+                    quat_wxyz: Vec::new(),
+                    body_rates_rad_s: Vec::new(),
+                    air_vel_en_m_s: Vec::new(),
+                    voltage_v: Vec::new(),
+                    current_a: Vec::new(),
+                });
+                open = true;
+            }
+            let s = spans.last_mut().expect("a span was just opened");
+            s.t_s.push(t);
+            s.pos_enu_m.push(p.pos);
+            s.vel_world_m_s.push(p.vel);
+            s.quat_wxyz.push(p.quat);
+            s.body_rates_rad_s.push(p.rates);
+            s.air_vel_en_m_s.push([p.vel[0], p.vel[1]]);
+            s.voltage_v.push(p.voltage);
+            s.current_a.push(p.current);
+        }
+        spans
+    }
+}
