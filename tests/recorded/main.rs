@@ -39,6 +39,7 @@ mod neurobem;
 mod neurobem_voltage;
 mod plans;
 mod ulog;
+mod validate_log;
 
 fn main() -> ExitCode {
     let args = Arguments::from_args();
@@ -47,7 +48,7 @@ fn main() -> ExitCode {
         // The binary under test sees the folder the tests read (the tool has no default).
         std::env::set_var(sortie_logs::DATA_DIR_ENV, dir);
     }
-    let modules: [(&str, &[Test]); 8] = [
+    let modules: [(&str, &[Test]); 9] = [
         ("apc", apc::TESTS),
         ("calibrate", calibrate::TESTS),
         ("cli", cli::TESTS),
@@ -56,6 +57,7 @@ fn main() -> ExitCode {
         ("neurobem_voltage", neurobem_voltage::TESTS),
         ("plans", plans::TESTS),
         ("ulog", ulog::TESTS),
+        ("validate_log", validate_log::TESTS),
     ];
     let mut trials = Vec::new();
     for (module, tests) in modules {

@@ -1,0 +1,112 @@
+//! `sortie validate --log` on the recorded PX4 ULogs of `$SORTIE_DATA_DIR/px4_ulog/`
+//! (SOURCE.md): the two-battery CubeOrange log against a 4S vehicle (its packs are 6S
+//! and 12S: flagged), the SITL log without measured current (voltage only), and the flight
+//! without a battery topic (refused).
+
+use std::path::Path;
+
+use crate::common::{read_json, sortie, stderr};
+
+crate::trials!(
+    small_log_replays_with_inspect_charge_and_flags_the_cells,
+    sitl_log_without_current_compares_the_voltage_only,
+    log_without_battery_topic_is_refused_naming_the_file,
+);
+
+fn validate(data: &Path, name: &str, out: &Path) -> std::process::Output {
+    let log = data.join("px4_ulog").join(name);
+    sortie(&[
+        "validate",
+        "--log",
+        log.to_str().unwrap(),
+        "--vehicle",
+        "missions/vehicles/quad-4s2p.toml",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
+pub fn small_log_replays_with_inspect_charge_and_flags_the_cells(data: &Path) {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("v");
+    let o = validate(data, "sample_log_small.ulg", &out);
+    // 23.35 V (6S) on a 4S vehicle, and 0.28 A mean against the model's ≈ 10 A: exit 1.
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let s = read_json(&out.join("summary.json"));
+    assert_eq!(s["format"], "px4_ulog");
+    assert_eq!(s["mismatch"], true);
+    let reasons = s["mismatch_reasons"].to_string();
+    assert!(reasons.contains("4 cells"), "{reasons}");
+    assert!(reasons.contains("mean measured current"), "{reasons}");
+    assert_eq!(s["compared"], "current_and_voltage");
+    for k in [
+        "current_rmse_a",
+        "voltage_rmse_v",
+        "charge_meas_ah",
+        "charge_pred_ah",
+        "charge_meas_whole_log_ah",
+        "mean_current_pred_a",
+        "soc_initial",
+    ] {
+        let x = s[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("no finite {k}: {s}"));
+        assert!(x.is_finite(), "{k} = {x}");
+    }
+    // The whole-log charge is `sortie inspect`'s for the compared battery (0: the first
+    // with measured current when none fits the vehicle's cells).
+    let insp = tmp.path().join("i");
+    let log = data.join("px4_ulog").join("sample_log_small.ulg");
+    let oi = sortie(&[
+        "inspect",
+        log.to_str().unwrap(),
+        "--out",
+        insp.to_str().unwrap(),
+    ]);
+    assert_eq!(oi.status.code(), Some(0), "{}", stderr(&oi));
+    let i = read_json(&insp.join("summary.json"));
+    let inst = s["battery_instance"].as_u64().unwrap();
+    assert_eq!(inst, 0);
+    let b = &i["batteries"][inst as usize];
+    assert_eq!(b["instance"].as_u64(), Some(inst));
+    assert_eq!(s["charge_meas_whole_log_ah"], b["charge_ah"]);
+    // The armed window (log start … disarmed at 5.503 s) holds less charge than the log.
+    let (w, whole) = (
+        s["charge_meas_ah"].as_f64().unwrap(),
+        s["charge_meas_whole_log_ah"].as_f64().unwrap(),
+    );
+    assert!(w > 0.0 && w < whole, "{w} vs {whole}");
+    assert_eq!(s["window_source"], "armed");
+    assert!(s["window_s"][1].as_f64().unwrap() <= 5.503023 + 1e-9);
+    assert!(out.join("current.png").exists() && out.join("voltage.svg").exists());
+}
+
+pub fn sitl_log_without_current_compares_the_voltage_only(data: &Path) {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("v");
+    let o = validate(data, "sample_px4_events.ulg", &out);
+    let err = stderr(&o);
+    assert!(err.contains("no measured current"), "{err}");
+    let s = read_json(&out.join("summary.json"));
+    assert_eq!(s["compared"], "voltage_only");
+    assert_eq!(s["current_measured"], false);
+    assert!(s["current_rmse_a"].is_null() && s["charge_meas_ah"].is_null());
+    let v = s["voltage_rmse_v"].as_f64().unwrap();
+    assert!(v.is_finite() && v >= 0.0, "{v}");
+    assert!(s["charge_pred_ah"].as_f64().unwrap() > 0.0);
+    // Without a measured current only the cell count can flag it; a 4S SITL pack fits.
+    assert_eq!(o.status.code(), Some(0), "{err}");
+}
+
+pub fn log_without_battery_topic_is_refused_naming_the_file(data: &Path) {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("v");
+    let o = validate(data, "sample.ulg", &out);
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert!(
+        err.contains("sample.ulg") && err.contains("no battery topic"),
+        "{err}"
+    );
+    assert!(!out.join("summary.json").exists());
+}
