@@ -99,6 +99,16 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
             r.battery_instance
         );
     }
+    if let Some(t0) = r.run.model_depleted_at_s {
+        eprintln!(
+            "warning: {}: the model's pack is empty at t = {t0:.1} s (SoC₀ = {:.3} from the rest \
+             voltage {:.2} V) but the logged flight goes on; the replay continues with the \
+             model's SoC held at 0 (summary.json: model_depleted)",
+            log_path.display(),
+            r.run.soc_initial,
+            r.run.rest_voltage_v
+        );
+    }
     let title = file_name(log_path);
     write_plots(&dir, &format!("{title} ({})", fv.vehicle.file.name), &r)?;
     let run = &r.run;
