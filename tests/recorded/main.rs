@@ -40,6 +40,7 @@ mod neurobem;
 mod neurobem_voltage;
 mod plans;
 mod ulog;
+mod validate_log;
 
 fn main() -> ExitCode {
     let args = Arguments::from_args();
@@ -58,6 +59,7 @@ fn main() -> ExitCode {
         ("neurobem_voltage", neurobem_voltage::TESTS),
         ("plans", plans::TESTS),
         ("ulog", ulog::TESTS),
+        ("validate_log", validate_log::TESTS),
     ];
     let mut trials = Vec::new();
     for (module, tests) in modules {
