@@ -49,7 +49,7 @@ fn main() -> ExitCode {
         // The binary under test sees the folder the tests read (the tool has no default).
         std::env::set_var(sortie_logs::DATA_DIR_ENV, dir);
     }
-    let modules: [(&str, &[Test]); 9] = [
+    let modules: &[(&str, &[Test])] = &[
         ("apc", apc::TESTS),
         ("calibrate", calibrate::TESTS),
         ("calibrate_neurobem", calibrate_neurobem::TESTS),
@@ -62,7 +62,7 @@ fn main() -> ExitCode {
         ("validate_log", validate_log::TESTS),
     ];
     let mut trials = Vec::new();
-    for (module, tests) in modules {
+    for &(module, tests) in modules {
         for &(name, body) in tests {
             let data = data.clone();
             trials.push(Trial::ignorable_test(
