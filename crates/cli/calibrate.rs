@@ -19,6 +19,8 @@ use sortie_logs::m100::M100Log;
 use sortie_planner::progress::Progress;
 use sortie_planner::vehicle::{CalibrationMethod, FlightVehicle, Vehicle};
 use sortie_report::{write_json, OutputDir};
+
+use crate::log_kind::{self, LogKind};
 use sortie_validate::calibrate::{
     calibrate, CalibrateOptions, CalibrationRun, Param, TrainingFlight, TrainingLog,
 };
@@ -138,25 +140,18 @@ impl LogFormat {
     }
 }
 
-/// The format of `path`, None when its first line is neither format's header.
+/// The format of `path` for calibration, `None` when it is no log; a PX4 or ArduPilot
+/// log is refused (not calibrated yet).
 fn sniff(path: &Path) -> Result<Option<LogFormat>> {
-    use std::io::Read;
-    let mut head = [0u8; 4096];
-    let n = std::fs::File::open(path)
-        .and_then(|mut f| f.read(&mut head))
-        .with_context(|| format!("{}: cannot read", path.display()))?;
-    let head = &head[..n];
-    if head.starts_with(&[0x1f, 0x8b]) {
-        return Ok(Some(LogFormat::M100)); // the M100 set is the one shipped gzipped
-    }
-    let text = String::from_utf8_lossy(head);
-    let first = text.lines().next().unwrap_or("");
-    Ok(if first.contains("mot 1") {
-        Some(LogFormat::NeuroBem)
-    } else if first.contains("battery_current") {
-        Some(LogFormat::M100)
-    } else {
-        None
+    Ok(match log_kind::sniff(path)? {
+        Some(LogKind::M100) => Some(LogFormat::M100),
+        Some(LogKind::NeuroBem) => Some(LogFormat::NeuroBem),
+        Some(LogKind::Autopilot) => bail!(
+            "{}: a PX4 or ArduPilot log: `calibrate` reads Matrice 100 and NeuroBEM logs \
+             today (`sortie validate --log` compares such a log with a vehicle)",
+            path.display()
+        ),
+        None => None,
     })
 }
 

@@ -26,6 +26,7 @@ mod fleet;
 mod inputs;
 mod inspect;
 mod interval_report;
+mod log_kind;
 mod map_outputs;
 mod mission_input;
 mod optimize;

@@ -4,7 +4,6 @@
 //! current and voltage measured: the whole chain against them), or a PX4 ULog / ArduPilot
 //! DataFlash log (the same chain through the neutral flight log: [`validate_log`]).
 
-use std::io::Read;
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -22,6 +21,7 @@ use sortie_validate::rotor_speeds::{
     ValidationMetrics, ValidationModel,
 };
 
+use crate::log_kind::{self, LogKind};
 use crate::simulate::file_name;
 
 #[path = "validate_log.rs"]
@@ -30,42 +30,15 @@ mod validate_log;
 mod voltage;
 use voltage::{PackVoltageSummary, VoltageRuns, WithVoltage};
 
-/// What kind of log a file holds.
-enum Format {
-    NeuroBem,
-    M100,
-    /// PX4 ULog or ArduPilot DataFlash (binary or text).
-    Autopilot,
-}
-
-fn sniff(path: &Path) -> Result<Format> {
-    let mut head = [0u8; 4096];
-    let n = std::fs::File::open(path)
-        .and_then(|mut f| f.read(&mut head))
-        .with_context(|| format!("{}: cannot read", path.display()))?;
-    let head = &head[..n];
-    if sortie_logs::ulog::is_ulog(head)
-        || sortie_logs::dataflash::is_bin(head)
-        || sortie_logs::dataflash::is_text(head)
-    {
-        return Ok(Format::Autopilot);
-    }
-    if head.starts_with(&[0x1f, 0x8b]) {
-        return Ok(Format::M100); // the M100 set is the one shipped gzipped
-    }
-    let first = String::from_utf8_lossy(head);
-    let first = first.lines().next().unwrap_or("");
-    if first.contains("mot 1") {
-        Ok(Format::NeuroBem)
-    } else if first.contains("battery_current") {
-        Ok(Format::M100)
-    } else {
-        bail!(
+fn sniff(path: &Path) -> Result<LogKind> {
+    match log_kind::sniff(path)? {
+        Some(k) => Ok(k),
+        None => bail!(
             "{}:1: unrecognised log header: expected a NeuroBEM log (columns `t`, …, `mot 1`..`mot 4`) \
              or a Matrice 100 log (columns `time`, `battery_voltage`, `battery_current`, …), \
              a PX4 ULog or an ArduPilot DataFlash log",
             path.display()
-        )
+        ),
     }
 }
 
@@ -73,9 +46,9 @@ pub fn run_cmd(log: &Path, vehicle: &Path, out: &Path) -> Result<ExitCode> {
     // First: refuse an --out sortie did not write before reading the log.
     let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     match sniff(log)? {
-        Format::NeuroBem => neurobem(log, vehicle, dir),
-        Format::M100 => m100(log, vehicle, dir),
-        Format::Autopilot => validate_log::run(log, vehicle, dir),
+        LogKind::NeuroBem => neurobem(log, vehicle, dir),
+        LogKind::M100 => m100(log, vehicle, dir),
+        LogKind::Autopilot => validate_log::run(log, vehicle, dir),
     }
 }
 

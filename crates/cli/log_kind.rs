@@ -1,0 +1,45 @@
+//! What kind of log a file holds, recognised from its first bytes — shared by `validate`
+//! and `calibrate`.
+
+use std::io::Read;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+
+/// The log families the commands read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LogKind {
+    /// A NeuroBEM 400 Hz CSV (`mot 1`..`mot 4` columns).
+    NeuroBem,
+    /// A Matrice 100 delivery-data-set CSV, plain or gzip.
+    M100,
+    /// PX4 ULog or ArduPilot DataFlash (binary or text).
+    Autopilot,
+}
+
+/// The kind of `path`, `None` when its first bytes are none of them.
+pub fn sniff(path: &Path) -> Result<Option<LogKind>> {
+    let mut head = [0u8; 4096];
+    let n = std::fs::File::open(path)
+        .and_then(|mut f| f.read(&mut head))
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let head = &head[..n];
+    if sortie_logs::ulog::is_ulog(head)
+        || sortie_logs::dataflash::is_bin(head)
+        || sortie_logs::dataflash::is_text(head)
+    {
+        return Ok(Some(LogKind::Autopilot));
+    }
+    if head.starts_with(&[0x1f, 0x8b]) {
+        return Ok(Some(LogKind::M100)); // the M100 set is the one shipped gzipped
+    }
+    let text = String::from_utf8_lossy(head);
+    let first = text.lines().next().unwrap_or("");
+    Ok(if first.contains("mot 1") {
+        Some(LogKind::NeuroBem)
+    } else if first.contains("battery_current") {
+        Some(LogKind::M100)
+    } else {
+        None
+    })
+}
