@@ -5,10 +5,15 @@
 //! `[calibration]` table of the k-fold held-out pre-flight errors — and `DIR/summary.json`.
 //! Progress goes to stderr, a line per stage (and a bar on a terminal).
 //!
-//! Logs: Matrice 100 CSV (`.csv`, `.csv.gz`) or NeuroBEM CSV (the pack only:
-//! [`crate::calibrate_neurobem`]), recognised from the content; a folder gives its logs. Training
-//! flights: all given, or `--train` (`all`, `mod:M:R` = numbers ≡ R mod M, or a list of
-//! numbers and ranges `3,6,10-20`).
+//! Logs: PX4 ULog and ArduPilot DataFlash (`.ulg`, `.bin`, `.log`: replayed through
+//! `sortie_validate::log_replay`, payload 0 — the mass identified is all-up — and each
+//! needs a battery with measured current that fits the vehicle's cells, a route and a
+//! starting SoC above `LOW_START_SOC`), Matrice 100 CSV (`.csv`, `.csv.gz`) or NeuroBEM
+//! CSV (the pack only: [`crate::calibrate_neurobem`]), recognised from the content, one
+//! format at a time; a folder gives its logs. Training flights: all given, or `--train`
+//! (`all`, `mod:M:R` = numbers ≡ R mod M, or a list of numbers and ranges `3,6,10-20`,
+//! by the file name without its ending). Fewer than [`MIN_CALIBRATION_ERRORS`] held-out
+//! pre-flight errors write no `[calibration]` table (said on stderr).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -17,7 +22,7 @@ use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use sortie_logs::m100::M100Log;
 use sortie_planner::progress::Progress;
-use sortie_planner::vehicle::{CalibrationMethod, FlightVehicle, Vehicle};
+use sortie_planner::vehicle::{CalibrationMethod, FlightVehicle, Vehicle, MIN_CALIBRATION_ERRORS};
 use sortie_report::{write_json, OutputDir};
 
 use crate::log_kind::{self, LogKind};
@@ -129,6 +134,7 @@ struct Summary<'a> {
 pub(crate) enum LogFormat {
     M100,
     NeuroBem,
+    Autopilot,
 }
 
 impl LogFormat {
@@ -136,23 +142,51 @@ impl LogFormat {
         match self {
             Self::M100 => "Matrice 100",
             Self::NeuroBem => "NeuroBEM",
+            Self::Autopilot => "PX4/ArduPilot",
         }
     }
 }
 
-/// The format of `path` for calibration, `None` when it is no log; a PX4 or ArduPilot
-/// log is refused (not calibrated yet).
+/// The format of `path` for calibration, `None` when it is no log.
 fn sniff(path: &Path) -> Result<Option<LogFormat>> {
-    Ok(match log_kind::sniff(path)? {
-        Some(LogKind::M100) => Some(LogFormat::M100),
-        Some(LogKind::NeuroBem) => Some(LogFormat::NeuroBem),
-        Some(LogKind::Autopilot) => bail!(
-            "{}: a PX4 or ArduPilot log: `calibrate` reads Matrice 100 and NeuroBEM logs \
-             today (`sortie validate --log` compares such a log with a vehicle)",
-            path.display()
-        ),
-        None => None,
-    })
+    Ok(log_kind::sniff(path)?.map(|k| match k {
+        LogKind::M100 => LogFormat::M100,
+        LogKind::NeuroBem => LogFormat::NeuroBem,
+        LogKind::Autopilot => LogFormat::Autopilot,
+    }))
+}
+
+/// File endings of PX4 and ArduPilot logs, looked for in a folder beside the CSV logs.
+const AUTOPILOT_ENDINGS: [&str; 3] = [".ulg", ".bin", ".log"];
+
+/// A log's flight name: its file name without the log ending (`12.csv.gz` → `12`,
+/// `log_3.ulg` → `log_3`); `--train` selects by it when it is a number.
+fn log_name(path: &Path) -> String {
+    let n = flight_name(path);
+    AUTOPILOT_ENDINGS
+        .iter()
+        .find_map(|e| {
+            n.strip_suffix(e)
+                .or_else(|| n.strip_suffix(&e.to_uppercase()))
+        })
+        .map_or(n.clone(), str::to_owned)
+}
+
+/// The logs of folder `dir`: its CSV logs ([`list_logs`]) and its PX4/ArduPilot logs,
+/// sorted by name.
+fn folder_logs(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut v = list_logs(dir)?;
+    let mut other: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot read the folder", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let n = p.to_string_lossy().to_lowercase();
+            p.is_file() && AUTOPILOT_ENDINGS.iter().any(|e| n.ends_with(e))
+        })
+        .collect();
+    other.sort();
+    v.extend(other);
+    Ok(v)
 }
 
 /// The log files named on the command line (folders expanded, sorted by flight number)
@@ -162,7 +196,7 @@ fn expand(logs: &[PathBuf]) -> Result<(Vec<PathBuf>, LogFormat)> {
     let mut v: Vec<(PathBuf, LogFormat)> = Vec::new();
     for p in logs {
         if p.is_dir() {
-            for f in list_logs(p)? {
+            for f in folder_logs(p)? {
                 match sniff(&f)? {
                     Some(k) => v.push((f, k)),
                     None => eprintln!("calibrate: {}: not a log, left out", f.display()),
@@ -171,7 +205,8 @@ fn expand(logs: &[PathBuf]) -> Result<(Vec<PathBuf>, LogFormat)> {
         } else if p.is_file() {
             let k = sniff(p)?.with_context(|| {
                 format!(
-                    "{}:1: unrecognised log header: expected a NeuroBEM log (columns `t`, …, \
+                    "{}:1: unrecognised log header: expected a PX4 ULog, an ArduPilot \
+                     DataFlash log (.bin or .log), a NeuroBEM log (columns `t`, …, \
                      `mot 1`..`mot 4`) or a Matrice 100 log (columns `time`, \
                      `battery_voltage`, `battery_current`, …)",
                     p.display()
@@ -183,23 +218,24 @@ fn expand(logs: &[PathBuf]) -> Result<(Vec<PathBuf>, LogFormat)> {
         }
     }
     let Some(&(_, first)) = v.first() else {
-        bail!("no .csv or .csv.gz logs in the given paths");
+        bail!("no logs (.csv, .csv.gz, .ulg, .bin, .log) in the given paths");
     };
     if v.iter().any(|(_, k)| *k != first) {
         let of = |k: LogFormat| {
-            v.iter()
+            let files: Vec<String> = v
+                .iter()
                 .filter(|(_, x)| *x == k)
                 .map(|(p, _)| p.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
+                .collect();
+            (!files.is_empty()).then(|| format!("{} logs ({})", k.label(), files.join(", ")))
         };
+        let found: Vec<String> = [LogFormat::M100, LogFormat::NeuroBem, LogFormat::Autopilot]
+            .into_iter()
+            .filter_map(of)
+            .collect();
         bail!(
-            "mixed log formats: {} logs ({}) and {} logs ({}); calibrate from logs of one \
-             format (one vehicle) at a time",
-            LogFormat::M100.label(),
-            of(LogFormat::M100),
-            LogFormat::NeuroBem.label(),
-            of(LogFormat::NeuroBem)
+            "mixed log formats: {}; calibrate from logs of one format (one vehicle) at a time",
+            found.join(" and ")
         );
     }
     Ok((v.into_iter().map(|(p, _)| p).collect(), first))
@@ -214,12 +250,25 @@ pub fn run_cmd(a: Args) -> Result<ExitCode> {
         OutputDir::create(a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let spec = TrainSpec::parse(a.train.unwrap_or("all"))?;
     let fv = FlightVehicle::load(a.vehicle)?;
-    let template = M100Model::from_flight_vehicle(&fv)?;
+    let mut template = M100Model::from_flight_vehicle(&fv)?;
+    if format == LogFormat::Autopilot {
+        // A user's logs carry no payload record: the mass identified is the all-up mass as
+        // flown (and the no-load current is fitted at the file's mass plus nothing).
+        template.payload_kg = 0.0;
+    }
     let mut flights = Vec::new();
     let mut skipped = Vec::new();
+    let cells = fv.vehicle.powertrain.battery.params.cells_series;
     for p in &paths {
-        let name = flight_name(p);
+        let name = log_name(p);
         if !spec.takes(name.parse().ok()) {
+            continue;
+        }
+        if format == LogFormat::Autopilot {
+            match autopilot_flight(p, name.clone(), cells, &template)? {
+                Ok(f) => flights.push(f),
+                Err(why) => skipped.push((name, why)),
+            }
             continue;
         }
         let log = M100Log::read(p)?;
@@ -312,6 +361,70 @@ pub fn run_cmd(a: Args) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The training flight of the PX4/ArduPilot log `path`, or why it cannot train: its
+/// battery (the instance whose first voltage fits `cells` and whose current is measured)
+/// and a route the pre-flight prediction can fly (the error estimate needs it). An
+/// unreadable log is an error (exit 2).
+fn autopilot_flight(
+    path: &Path,
+    name: String,
+    cells: u32,
+    template: &M100Model,
+) -> Result<std::result::Result<TrainingFlight, String>> {
+    use sortie_validate::log_replay::{cells_fit, low_start_reason, route_rows};
+    let log = sortie_logs::read_flight_log(path)?;
+    let Some(b) = log.batteries.iter().find(|b| {
+        b.current_measured() && b.voltage_v.first().is_some_and(|&v| cells_fit(v, cells))
+    }) else {
+        let seen: Vec<String> = log
+            .batteries
+            .iter()
+            .map(|b| {
+                format!(
+                    "battery {} starts at {:.2} V, current {}",
+                    b.instance,
+                    b.voltage_v.first().copied().unwrap_or(f64::NAN),
+                    if b.current_measured() {
+                        "measured"
+                    } else {
+                        "not measured"
+                    }
+                )
+            })
+            .collect();
+        return Ok(Err(format!(
+            "no battery with measured current whose voltage fits the vehicle's {cells} cells \
+             ({})",
+            if seen.is_empty() {
+                "no battery topic".into()
+            } else {
+                seen.join("; ")
+            }
+        )));
+    };
+    let rows = match route_rows(&log, path, b, template) {
+        Ok(r) => r,
+        Err(e) => return Ok(Err(e.to_string())),
+    };
+    match sortie_validate::m100_replay::preflight::extract_route_rows(&rows.rows(), template) {
+        Err(e) => return Ok(Err(e.to_string())),
+        Ok(route) => {
+            if let Some(why) = low_start_reason(template, route.rest_voltage_v, route.soc_initial) {
+                return Ok(Err(why));
+            }
+        }
+    }
+    let battery = b.instance;
+    Ok(Ok(TrainingFlight {
+        name,
+        log: TrainingLog::Flight {
+            log: Box::new(log),
+            source: path.to_path_buf(),
+            battery,
+        },
+    }))
+}
+
 /// The calibrated vehicle file: `fv`'s file with the identified values replaced and
 /// commented, its paths absolute, and the `[calibration]` table.
 fn vehicle_toml(
@@ -360,8 +473,48 @@ fn vehicle_toml(
     }
     absolute_paths(&mut doc, fv, a.vehicle)?;
     doc.remove("calibration");
-    let mut t = Table::new();
     let errors = run.preflight_errors();
+    if errors.len() < MIN_CALIBRATION_ERRORS {
+        // Too few held-out errors for an interval: the file says nothing about one, and
+        // `check` reports its interval as unknown.
+        eprintln!(
+            "calibrate: {} held-out pre-flight errors, {MIN_CALIBRATION_ERRORS} needed for a \
+             prediction interval: no [calibration] table written (check will say its interval \
+             is unknown); calibrate on more flights for one",
+            errors.len()
+        );
+    } else {
+        doc.insert(
+            "calibration",
+            Item::Table(calibration_table(run, a, paths, &errors)),
+        );
+    }
+    let header = format!(
+        "# CALIBRATED by `sortie calibrate` from {} ({flights} training flights, train = {}, mass {}):\n\
+         #   sortie calibrate {} --vehicle {}{}{} --folds {}\n\
+         # Values marked CALIBRATED below were identified; every other value and comment is\n\
+         # the given file's. Fold fits and per-flight errors: summary.json beside this file.\n",
+        a.vehicle.display(),
+        a.train.unwrap_or("all"),
+        if a.mass_unknown { "identified" } else { "known (kept)" },
+        a.logs
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(" "),
+        a.vehicle.display(),
+        a.train.map_or(String::new(), |t| format!(" --train {t}")),
+        if a.mass_unknown { " --mass-unknown" } else { "" },
+        a.folds
+    );
+    Ok(format!("{header}{doc}"))
+}
+
+/// The `[calibration]` table of `run`'s held-out pre-flight `errors` (at least
+/// [`MIN_CALIBRATION_ERRORS`]) and replay errors.
+fn calibration_table(run: &CalibrationRun, a: Args, paths: &[PathBuf], errors: &[f64]) -> Table {
+    let flights = run.fit.flights.len();
+    let mut t = Table::new();
     t["method"] = value(run.method.to_string());
     t["flights"] = value(flights as i64);
     t["source"] = value(format!(
@@ -382,9 +535,9 @@ fn vehicle_toml(
             .collect::<Vec<_>>()
             .join(", ")
     ));
-    t["preflight_charge_error_rel"] = Item::Value(Value::Array(wrapped(&errors)));
+    t["preflight_charge_error_rel"] = Item::Value(Value::Array(wrapped(errors)));
     let replay = run.replay_errors();
-    if replay.len() >= sortie_planner::vehicle::MIN_CALIBRATION_ERRORS {
+    if replay.len() >= MIN_CALIBRATION_ERRORS {
         t["replay_charge_error_rel"] = Item::Value(Value::Array(wrapped(&replay)));
     }
     t.decor_mut().set_prefix(
@@ -392,26 +545,7 @@ fn vehicle_toml(
          # one per training flight, each from a fit that did not see it (written by\n\
          # `sortie calibrate`; `check` reads its prediction interval from them).\n",
     );
-    doc.insert("calibration", Item::Table(t));
-    let header = format!(
-        "# CALIBRATED by `sortie calibrate` from {} ({flights} training flights, train = {}, mass {}):\n\
-         #   sortie calibrate {} --vehicle {}{}{} --folds {}\n\
-         # Values marked CALIBRATED below were identified; every other value and comment is\n\
-         # the given file's. Fold fits and per-flight errors: summary.json beside this file.\n",
-        a.vehicle.display(),
-        a.train.unwrap_or("all"),
-        if a.mass_unknown { "identified" } else { "known (kept)" },
-        a.logs
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect::<Vec<_>>()
-            .join(" "),
-        a.vehicle.display(),
-        a.train.map_or(String::new(), |t| format!(" --train {t}")),
-        if a.mass_unknown { " --mass-unknown" } else { "" },
-        a.folds
-    );
-    Ok(format!("{header}{doc}"))
+    t
 }
 
 /// `doc`'s file paths made absolute: relative to the given file they would not resolve

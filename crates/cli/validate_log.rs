@@ -82,6 +82,11 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
     }
     let r = replay_flight_log(&log, log_path, battery, &model)
         .map_err(|e| anyhow!("{e}{}", cells_hint(&mismatch)))?;
+    mismatch.extend(sortie_validate::log_replay::low_start_reason(
+        &model,
+        r.run.rest_voltage_v,
+        r.run.soc_initial,
+    ));
     if let (Some(meas), pred) = (r.mean_current_meas_a, r.mean_current_pred_a) {
         let ratio = meas / pred;
         if !(1.0 / CURRENT_MISMATCH_FACTOR..=CURRENT_MISMATCH_FACTOR).contains(&ratio) {
@@ -142,12 +147,17 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
     let path = dir.commit()?;
     let pct = |x: Option<f64>| x.map_or("not measured".into(), |x| format!("{:+.1} %", 100.0 * x));
     outln!(
-        "{title}: battery {}, current RMSE {}, voltage RMSE {:.3} V, charge error {}",
+        "{title}: battery {}, current RMSE {}, voltage RMSE {:.3} V, charge error {}{}",
         r.battery_instance,
         r.current_rmse_a
             .map_or("not measured".into(), |x| format!("{x:.2} A")),
         r.voltage_rmse_v,
-        pct(r.charge_error_rel)
+        pct(r.charge_error_rel),
+        r.rotor_speeds.map_or(String::new(), |w| format!(
+            ", mean rotor speed RMSE {:.1} % ({} ESCs)",
+            100.0 * w.rmse_rel,
+            w.escs
+        ))
     );
     outln!("results in {}", path.display());
     Ok(verdict(&mismatch))

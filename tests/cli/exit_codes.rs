@@ -303,3 +303,24 @@ fn help_lists_the_exit_codes() {
         assert!(out.contains(needle), "{needle:?} not in --help:\n{out}");
     }
 }
+
+#[test]
+fn validate_a_3s_dataflash_log_against_a_4s_vehicle_flags_the_cell_count() {
+    // The shipped ArduPilot fixture flies a 3S pack (12.6 V full): inside 4 × 3.0–4.35 V,
+    // so the cell-count range alone lets it pass as a 4S pack — near empty by the OCV.
+    let log = root().join("crates/logs/tests/fixtures/ardupilot_copter.bin");
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("v");
+    let o = validate(&log, &root().join("missions/vehicles/quad-4s2p.toml"), &out);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let j = read_json(&out.join("summary.json"));
+    assert_eq!(j["mismatch"], true);
+    let soc0 = j["soc_initial"].as_f64().unwrap();
+    assert!(soc0 < 0.1, "{soc0}");
+    let reasons = j["mismatch_reasons"].to_string();
+    assert!(
+        reasons.contains("a pack of 3 cells would start at SoC 1.00"),
+        "{reasons}"
+    );
+}

@@ -6,6 +6,7 @@
 mod common;
 
 mod byte_identity;
+mod calibrate_autopilot;
 mod check;
 mod collapse;
 mod confidence;

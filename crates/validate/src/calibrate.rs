@@ -17,8 +17,8 @@
 //! - `battery.r0_ohm`, the pack's series resistance (per cell), from the voltage steps.
 //!
 //! # How ([`identify`])
-//! Coordinate descent with golden-section line searches over fixed ranges
-//! ([`Param::range`]; [`CalibrateOptions::rounds`] rounds of
+//! Coordinate descent with golden-section line searches over ranges set by the given file
+//! ([`SearchRanges`]; [`CalibrateOptions::rounds`] rounds of
 //! [`CalibrateOptions::golden_iterations`] each) on the replay of the training flights
 //! ([`crate::m100_replay::replay`]): mass, no-load current and drag area minimise
 //! Σ (replay charge error)², R₀ minimises Σ (voltage RMSE / mean voltage)². A flight whose
@@ -40,16 +40,24 @@
 //! vehicle file's `[calibration]` table.
 //!
 //! # Formats
-//! Today the Matrice 100 CSV logs ([`TrainingLog::M100`]); other formats join
-//! [`TrainingLog`] through `sortie_logs::FlightLog` once their replay exists.
+//! The Matrice 100 CSV logs ([`TrainingLog::M100`], replayed with their anemometer's
+//! wind) and every format behind `sortie_logs::FlightLog` — PX4 ULog, ArduPilot
+//! DataFlash ([`TrainingLog::Flight`]: [`crate::log_replay`], no wind known; the
+//! pre-flight route read off the log's replay grid by
+//! [`crate::log_replay::route_rows`]). Each needs the battery current measured.
 
 use rayon::prelude::*;
 use serde::Serialize;
 
+use std::path::{Path, PathBuf};
+
+use crate::log_replay::{replay_flight_log, route_rows, LogReplay};
 use crate::m100_replay::fit::golden;
-use crate::m100_replay::preflight::preflight;
+use crate::m100_replay::preflight::{preflight, preflight_rows};
 use crate::m100_replay::{replay, M100Error, M100Model};
 use sortie_dynamics::flatness::DragModel;
+use sortie_energy::ocv::Level;
+use sortie_logs::flight_log::{BatterySeries, FlightLog};
 use sortie_logs::m100::M100Log;
 use sortie_planner::progress::Progress;
 use sortie_planner::vehicle::{CalibrationMethod, FlightVehicle, Vehicle};
@@ -57,8 +65,19 @@ use sortie_planner::vehicle::{CalibrationMethod, FlightVehicle, Vehicle};
 /// One training flight's log, by format.
 #[derive(Debug, Clone)]
 pub enum TrainingLog {
-    /// A Matrice 100 delivery-data-set CSV log.
+    /// A Matrice 100 delivery-data-set CSV log (replayed with its anemometer's wind).
     M100(Box<M100Log>),
+    /// Any other log behind the neutral [`FlightLog`] (PX4 ULog, ArduPilot DataFlash):
+    /// replayed by [`replay_flight_log`] against its battery `battery` (an instance of
+    /// `log.batteries` with measured current), read from `source`. No wind is known.
+    Flight {
+        /// The log.
+        log: Box<FlightLog>,
+        /// Its file.
+        source: PathBuf,
+        /// The battery instance compared with.
+        battery: u8,
+    },
 }
 
 /// A training flight: its name and its log.
@@ -70,11 +89,104 @@ pub struct TrainingFlight {
     pub log: TrainingLog,
 }
 
+/// A replay's or a prediction's consumed charge against the measured one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Charges {
+    pred_ah: f64,
+    meas_ah: f64,
+}
+
 impl TrainingFlight {
-    fn m100(&self) -> &M100Log {
+    /// The replay's relative charge error and relative voltage RMSE under `model`.
+    fn replay_errors(&self, model: &M100Model) -> Result<(f64, f64), M100Error> {
         match &self.log {
-            TrainingLog::M100(l) => l,
+            TrainingLog::M100(l) => {
+                let r = replay(l, model)?;
+                Ok((r.metrics.charge_error_rel, r.metrics.voltage_rmse_rel))
+            }
+            TrainingLog::Flight {
+                log,
+                source,
+                battery,
+            } => {
+                let r = self.flight_replay((log, source, *battery), model)?;
+                let e = r.charge_error_rel.ok_or_else(|| self.no_charge())?;
+                Ok((e, r.voltage_rmse_rel))
+            }
         }
+    }
+
+    /// The replay's consumed charge against the measured one.
+    fn replay_charges(&self, model: &M100Model) -> Result<Charges, M100Error> {
+        match &self.log {
+            TrainingLog::M100(l) => {
+                let m = replay(l, model)?.metrics;
+                Ok(Charges {
+                    pred_ah: m.charge_pred_ah,
+                    meas_ah: m.charge_meas_ah,
+                })
+            }
+            TrainingLog::Flight {
+                log,
+                source,
+                battery,
+            } => {
+                let r = self.flight_replay((log, source, *battery), model)?;
+                Ok(Charges {
+                    pred_ah: r.charge_pred_ah,
+                    meas_ah: r.charge_meas_ah.ok_or_else(|| self.no_charge())?,
+                })
+            }
+        }
+    }
+
+    /// The pre-flight prediction from the route alone against the measured charge.
+    fn preflight_charges(
+        &self,
+        model: &M100Model,
+        fv: &FlightVehicle,
+    ) -> Result<Charges, M100Error> {
+        let p = match &self.log {
+            TrainingLog::M100(l) => preflight(l, model, fv)?.0,
+            TrainingLog::Flight {
+                log,
+                source,
+                battery,
+            } => {
+                let rows = route_rows(log, source, self.battery(log, *battery)?, model)?;
+                preflight_rows(&rows.rows(), model, fv)?.0
+            }
+        };
+        Ok(Charges {
+            pred_ah: p.charge_pred_ah,
+            meas_ah: p.charge_meas_ah,
+        })
+    }
+
+    fn flight_replay(
+        &self,
+        (log, source, battery): (&FlightLog, &Path, u8),
+        model: &M100Model,
+    ) -> Result<LogReplay, M100Error> {
+        replay_flight_log(log, source, self.battery(log, battery)?, model)
+    }
+
+    fn battery<'a>(
+        &self,
+        log: &'a FlightLog,
+        instance: u8,
+    ) -> Result<&'a BatterySeries, M100Error> {
+        log.batteries
+            .iter()
+            .find(|b| b.instance == instance)
+            .ok_or_else(|| M100Error::Model(format!("{}: no battery {instance}", self.name)))
+    }
+
+    fn no_charge(&self) -> M100Error {
+        M100Error::Model(format!(
+            "{}: no measured charge inside the motors-on window",
+            self.name
+        ))
     }
 }
 
@@ -110,26 +222,59 @@ impl Param {
         }
     }
 
-    /// The search interval of the line search.
-    pub fn range(self) -> [f64; 2] {
-        match self {
-            Param::MassKg => [1.0, 8.0],
-            Param::MotorI0A => [0.0, 5.0],
-            Param::CdAreaM2 => [0.0, 0.5],
-            Param::R0CellOhm => [0.0005, 0.03],
-        }
-    }
-
     fn objective(self) -> Objective {
         match self {
             Param::R0CellOhm => Objective::Voltage,
             _ => Objective::Charge,
         }
     }
+}
+
+/// The search intervals of the line searches for one vehicle file: the mass 0.4–3 × the
+/// file's, the no-load current 0–5 A, the drag area 0–0.5 m², R₀ 0.5–30 mΩ per cell at
+/// the file's level (× N_s/N_p for pack values) — wide enough for any multirotor's pack.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SearchRanges {
+    /// `mass_kg` [kg].
+    pub mass_kg: [f64; 2],
+    /// `motor.i0_a` [A].
+    pub i0_a: [f64; 2],
+    /// `airframe.drag.cd_area_m2` [m²].
+    pub cd_area_m2: [f64; 2],
+    /// `battery.r0_ohm` at the file's level [Ω].
+    pub r0_ohm: [f64; 2],
+}
+
+impl SearchRanges {
+    /// The ranges for `fv`'s file.
+    pub fn of(fv: &FlightVehicle) -> Self {
+        let f = &fv.vehicle.file;
+        let b = &f.battery;
+        let per_cell = match b.values {
+            Level::Cell => 1.0,
+            Level::Pack => f64::from(b.cells_series) / f64::from(b.cells_parallel.max(1)),
+        };
+        Self {
+            mass_kg: [0.4 * f.mass_kg, 3.0 * f.mass_kg],
+            i0_a: [0.0, 5.0],
+            cd_area_m2: [0.0, 0.5],
+            r0_ohm: [0.0005 * per_cell, 0.03 * per_cell],
+        }
+    }
+
+    /// The interval of `p`.
+    pub fn get(&self, p: Param) -> [f64; 2] {
+        match p {
+            Param::MassKg => self.mass_kg,
+            Param::MotorI0A => self.i0_a,
+            Param::CdAreaM2 => self.cd_area_m2,
+            Param::R0CellOhm => self.r0_ohm,
+        }
+    }
 
     /// The step of the one-sided difference of the uncertainty (1 % of the range).
-    fn step(self) -> f64 {
-        let [a, b] = self.range();
+    fn step(&self, p: Param) -> f64 {
+        let [a, b] = self.get(p);
         0.01 * (b - a)
     }
 }
@@ -291,11 +436,7 @@ fn cost(
     let model = values.model(fv, template)?.1;
     let per: Vec<Option<(f64, f64)>> = flights
         .par_iter()
-        .map(|f| {
-            replay(f.m100(), &model)
-                .ok()
-                .map(|r| (r.metrics.charge_error_rel, r.metrics.voltage_rmse_rel))
-        })
+        .map(|f| f.replay_errors(&model).ok())
         .collect();
     let charge_residuals: Vec<f64> = per.iter().map(|p| p.map_or(1.0, |x| x.0)).collect();
     let voltage_residuals: Vec<f64> = per.iter().map(|p| p.map_or(1.0, |x| x.1)).collect();
@@ -332,6 +473,8 @@ pub struct Fit {
     pub flights: Vec<String>,
     /// What was identified.
     pub params: Vec<Param>,
+    /// The search intervals.
+    pub ranges: SearchRanges,
     /// The starting values (the given vehicle file).
     pub initial: VehicleValues,
     /// The identified values.
@@ -377,6 +520,7 @@ pub fn identify(
     stage: &str,
 ) -> Result<Fit, M100Error> {
     let params = opts.params();
+    let ranges = SearchRanges::of(fv);
     let per_search = opts.golden_iterations as u64 + 2;
     let mut tick = Tick {
         progress,
@@ -391,7 +535,7 @@ pub fn identify(
     let mut evaluations = 1;
     for _ in 0..opts.rounds {
         for &p in &params {
-            let [a, b] = p.range();
+            let [a, b] = ranges.get(p);
             let x = golden(a, b, opts.golden_iterations, |x| {
                 evaluations += 1;
                 tick.tick();
@@ -409,12 +553,9 @@ pub fn identify(
     // Jacobians of the residuals by one-sided differences (inward at the upper bound).
     let mut jac: Vec<(Param, Vec<f64>)> = Vec::new();
     for &p in params.iter().chain([opts.probe()].iter()) {
-        let [_, b] = p.range();
-        let h = if v.get(p) + p.step() > b {
-            -p.step()
-        } else {
-            p.step()
-        };
+        let [_, b] = ranges.get(p);
+        let step = ranges.step(p);
+        let h = if v.get(p) + step > b { -step } else { step };
         let c = cost(&v.with(p, v.get(p) + h), fv, template, flights)?;
         evaluations += 1;
         tick.tick();
@@ -425,17 +566,18 @@ pub fn identify(
         jac.push((p, r1.iter().zip(r0).map(|(a, b)| (a - b) / h).collect()));
     }
     let (probe, fitted_jac) = jac.split_last().expect("the probe's column");
-    let (unc, _) = uncertainty(&v, fitted_jac, &cost_fitted);
+    let (unc, _) = uncertainty(&v, &ranges, fitted_jac, &cost_fitted);
     let mut with_probe: Vec<(Param, Vec<f64>)> = fitted_jac
         .iter()
         .filter(|(p, _)| p.objective() == Objective::Charge)
         .cloned()
         .collect();
     with_probe.push(probe.clone());
-    let (_, correlation) = uncertainty(&v, &with_probe, &cost_fitted);
+    let (_, correlation) = uncertainty(&v, &ranges, &with_probe, &cost_fitted);
     Ok(Fit {
         flights: flights.iter().map(|f| f.name.clone()).collect(),
         params,
+        ranges,
         initial,
         fitted: v,
         cost_initial,
@@ -451,6 +593,7 @@ pub fn identify(
 /// docs).
 fn uncertainty(
     v: &VehicleValues,
+    ranges: &SearchRanges,
     jac: &[(Param, Vec<f64>)],
     fitted: &Cost,
 ) -> (Vec<Uncertainty>, Vec<Vec<Option<f64>>>) {
@@ -476,7 +619,7 @@ fn uncertainty(
                 (jj > 0.0).then(|| (s2 / jj).sqrt())
             }
         };
-        let [a, b] = p.range();
+        let [a, b] = ranges.get(*p);
         let x = v.get(*p);
         out.push(Uncertainty {
             param: *p,
@@ -665,17 +808,15 @@ fn held_out_errors(
     model: &M100Model,
     fv: &FlightVehicle,
 ) -> HeldOut {
-    let log = t.m100();
-    let rel = |pred: f64, meas: f64| (meas - pred) / pred;
+    let rel = |c: Charges| (c.meas_ah - c.pred_ah) / c.pred_ah;
     HeldOut {
         flight: t.name.clone(),
         fold,
-        preflight_error_rel: preflight(log, model, fv)
-            .map(|(p, _)| rel(p.charge_pred_ah, p.charge_meas_ah))
+        preflight_error_rel: t
+            .preflight_charges(model, fv)
+            .map(rel)
             .map_err(|e| e.to_string()),
-        replay_error_rel: replay(log, model)
-            .map(|r| rel(r.metrics.charge_pred_ah, r.metrics.charge_meas_ah))
-            .map_err(|e| e.to_string()),
+        replay_error_rel: t.replay_charges(model).map(rel).map_err(|e| e.to_string()),
     }
 }
 

@@ -22,11 +22,15 @@ use std::path::Path;
 
 use serde::Serialize;
 use sortie_dynamics::flatness::Vec3;
-use sortie_logs::flight_log::{BatterySeries, FlightLog};
+use sortie_logs::flight_log::{
+    AttitudeSeries, BatterySeries, FlightLog, PositionSeries, RotorSpeedSeries, VelocitySeries,
+};
 use sortie_logs::m100::Span;
 
+use crate::m100_replay::preflight::RouteRows;
 use crate::m100_replay::{
-    metrics, replay_input, M100Error, M100Model, ReplayInput, ReplayMetrics, ReplayRun, WindSource,
+    metrics, replay_input, soc_from_ocv, M100Error, M100Model, ReplayInput, ReplayMetrics,
+    ReplayRun, ReplaySample, WindSource,
 };
 
 /// Lowest and highest plausible cell voltage at rest [V] (Li-ion/LiPo/LiHV): a first rest
@@ -37,6 +41,41 @@ pub const CELL_V_RANGE: (f64, f64) = (3.0, 4.35);
 pub fn cells_fit(v: f64, cells: u32) -> bool {
     let n = f64::from(cells);
     v >= n * CELL_V_RANGE.0 && v <= n * CELL_V_RANGE.1
+}
+
+/// Below this starting SoC by the vehicle's OCV a log is flagged: a depleted pack, or a
+/// pack of fewer cells than the vehicle's (a full 3S pack at 12.6 V passes the cell-count
+/// range of a 4S one, 4 × 3.0–4.35 V, as an almost empty 4S pack).
+pub const LOW_START_SOC: f64 = 0.10;
+
+/// Why a replay that starts at `soc_initial` from `rest_voltage_v` is suspect (below
+/// [`LOW_START_SOC`]), naming the SoC a pack of one cell fewer would start at; `None`
+/// when it is not.
+pub fn low_start_reason(
+    model: &M100Model,
+    rest_voltage_v: f64,
+    soc_initial: f64,
+) -> Option<String> {
+    if soc_initial >= LOW_START_SOC {
+        return None;
+    }
+    let n = model.powertrain.battery.params.cells_series;
+    let fewer = if n > 1 {
+        let v = rest_voltage_v * f64::from(n) / f64::from(n - 1);
+        let (soc, clamped) = soc_from_ocv(&model.powertrain, v);
+        format!(
+            "; a pack of {} cells would start at SoC {soc:.2}{}",
+            n - 1,
+            if clamped { " (clamped)" } else { "" }
+        )
+    } else {
+        String::new()
+    };
+    Some(format!(
+        "the pack starts at SoC {soc_initial:.2} by the vehicle's OCV (rest voltage \
+         {rest_voltage_v:.2} V over {n} cells): a depleted pack or fewer cells than the \
+         vehicle's{fewer}"
+    ))
 }
 
 /// The battery to compare with: the first instance (by instance number) whose first
@@ -100,9 +139,76 @@ pub struct LogReplay {
     pub mean_current_pred_a: f64,
     /// The grid metrics when the current is measured.
     pub metrics: Option<ReplayMetrics>,
+    /// Predicted against logged rotor speeds (ESC telemetry), where the log has them.
+    pub rotor_speeds: Option<RotorSpeedComparison>,
     /// The replay itself (window, SoC₀, diagnostics, series).
     #[serde(skip)]
     pub run: ReplayRun,
+}
+
+/// The mean rotor speed of the model against the log's ESC telemetry: at each compared
+/// grid point where every logged ESC has a sample on both sides (no gap longer than the
+/// model's `max_gap_s`), the mean of the four predicted speeds against the mean of the
+/// logged ones — the mean, so that the ESC numbering need not match the vehicle file's
+/// rotor order.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RotorSpeedComparison {
+    /// ESC instances logged.
+    pub escs: usize,
+    /// Grid points compared.
+    pub points: usize,
+    /// Mean logged rotor speed over those points [rad/s].
+    pub mean_meas_rad_s: f64,
+    /// Mean predicted rotor speed over those points [rad/s].
+    pub mean_pred_rad_s: f64,
+    /// RMS of predicted − logged mean rotor speed [rad/s].
+    pub rmse_rad_s: f64,
+    /// `rmse_rad_s` / `mean_meas_rad_s`.
+    pub rmse_rel: f64,
+}
+
+/// [`RotorSpeedComparison`] of the replay `series` against `escs`; `None` without ESC
+/// telemetry or without a grid point all ESCs cover.
+fn compare_rotor_speeds(
+    series: &[ReplaySample],
+    escs: &[RotorSpeedSeries],
+    max_gap: f64,
+) -> Option<RotorSpeedComparison> {
+    let escs: Vec<&RotorSpeedSeries> = escs.iter().filter(|e| !e.t_s.is_empty()).collect();
+    if escs.is_empty() {
+        return None;
+    }
+    let grid = Grid { dt: 0.0, max_gap };
+    let (mut n, mut sm, mut sp, mut d2) = (0usize, 0.0, 0.0, 0.0);
+    for x in series {
+        let meas: Option<f64> = escs
+            .iter()
+            .map(|e| {
+                let (a, b, w) = grid.bracket(&e.t_s, x.t_s)?;
+                Some(lerp(e.omega_rad_s[a], e.omega_rad_s[b], w))
+            })
+            .sum::<Option<f64>>()
+            .map(|s| s / escs.len() as f64);
+        if let Some(m) = meas.filter(|m| m.is_finite()) {
+            n += 1;
+            sm += m;
+            sp += x.omega_mean_pred_rad_s;
+            d2 += (x.omega_mean_pred_rad_s - m).powi(2);
+        }
+    }
+    if n == 0 || sm <= 0.0 {
+        return None;
+    }
+    let nf = n as f64;
+    let rmse = (d2 / nf).sqrt();
+    Some(RotorSpeedComparison {
+        escs: escs.len(),
+        points: n,
+        mean_meas_rad_s: sm / nf,
+        mean_pred_rad_s: sp / nf,
+        rmse_rad_s: rmse,
+        rmse_rel: rmse / (sm / nf),
+    })
 }
 
 /// Replays `log` (read from `source`) through `model` against `battery` (one of
@@ -135,10 +241,48 @@ pub fn replay_flight_log(
     }
     let mut model = model.clone();
     model.wind = WindSource::None;
+    let spans = grid_spans(log, battery, &model, pos, vel, att);
+    let rates = log.body_rates.as_ref();
+    let input = ReplayInput {
+        source: source.to_path_buf(),
+        spans,
+        alt_m: log.origin().map_or(0.0, |o| o.alt_m),
+        battery_rows: (0..battery.t_s.len())
+            .map(|k| {
+                let i = battery.current_a[k].unwrap_or(0.0);
+                (battery.t_s[k], battery.voltage_v[k], i)
+            })
+            .collect(),
+        window_s: armed,
+    };
+    let run = replay_input(&input, &model)?;
+    let rotor_speeds = compare_rotor_speeds(&run.series, &log.rotor_speeds, model.max_gap_s);
+    compare(
+        run,
+        battery,
+        measured,
+        rates.is_some(),
+        armed.is_some(),
+        &model,
+    )
+    .map(|r| LogReplay { rotor_speeds, ..r })
+    .ok_or_else(|| fail("no measured current or voltage inside the motors-on window".into()))
+}
+
+/// The log's series on the replay grid (module docs), as contiguous spans.
+fn grid_spans(
+    log: &FlightLog,
+    battery: &BatterySeries,
+    model: &M100Model,
+    pos: &PositionSeries,
+    vel: &VelocitySeries,
+    att: &AttitudeSeries,
+) -> Vec<Span> {
     let grid = Grid {
         dt: model.dt_s,
         max_gap: model.max_gap_s,
     };
+    let measured = battery.current_measured();
     let rates = log.body_rates.as_ref();
     let at = |t: f64| -> Option<Sample> {
         let b = grid.bracket(&battery.t_s, t)?;
@@ -160,28 +304,89 @@ pub fn replay_flight_log(
             current,
         })
     };
-    let input = ReplayInput {
-        source: source.to_path_buf(),
-        spans: grid.spans(log.duration_s, at),
-        alt_m: log.origin().map_or(0.0, |o| o.alt_m),
-        battery_rows: (0..battery.t_s.len())
-            .map(|k| {
-                let i = battery.current_a[k].unwrap_or(0.0);
-                (battery.t_s[k], battery.voltage_v[k], i)
-            })
-            .collect(),
-        window_s: armed,
+    grid.spans(log.duration_s, at)
+}
+
+/// A [`FlightLog`] on one time base, for the pre-flight route
+/// ([`crate::m100_replay::preflight::extract_route_rows`]): the replay grid's points
+/// (module docs), gaps left out. No anemometer: the route's wind is zero.
+#[derive(Debug, Clone)]
+pub struct FlightRows {
+    source: std::path::PathBuf,
+    t_s: Vec<f64>,
+    pos_enu_m: Vec<Vec3>,
+    vel_world_m_s: Vec<Vec3>,
+    current_a: Vec<f64>,
+    voltage_v: Vec<f64>,
+    origin_alt_m: f64,
+}
+
+impl FlightRows {
+    /// The rows as the route extraction reads them.
+    pub fn rows(&self) -> RouteRows<'_> {
+        RouteRows {
+            source: &self.source,
+            t_s: &self.t_s,
+            pos_enu_m: &self.pos_enu_m,
+            vel_world_m_s: &self.vel_world_m_s,
+            current_a: &self.current_a,
+            voltage_v: &self.voltage_v,
+            air_vel_en_m_s: None,
+            origin_alt_m: self.origin_alt_m,
+        }
+    }
+}
+
+/// `log` (read from `source`) with `battery` on the replay grid of `model`, for the
+/// pre-flight route. Refuses, naming `source`, a log without position, velocity or
+/// attitude, a battery without measured current (there is no measured charge to
+/// predict), or a log with no grid point.
+pub fn route_rows(
+    log: &FlightLog,
+    source: &Path,
+    battery: &BatterySeries,
+    model: &M100Model,
+) -> Result<FlightRows, M100Error> {
+    let fail = |message: String| M100Error::Log {
+        file: source.to_path_buf(),
+        message,
     };
-    let run = replay_input(&input, &model)?;
-    compare(
-        run,
-        battery,
-        measured,
-        rates.is_some(),
-        armed.is_some(),
-        &model,
-    )
-    .ok_or_else(|| fail("no measured current or voltage inside the motors-on window".into()))
+    let missing = |what: &str| fail(format!("no {what} in the log: no route"));
+    let pos = log
+        .position
+        .as_ref()
+        .ok_or_else(|| missing("local position"))?;
+    let vel = log.velocity.as_ref().ok_or_else(|| missing("velocity"))?;
+    let att = log.attitude.as_ref().ok_or_else(|| missing("attitude"))?;
+    if !battery.current_measured() {
+        return Err(fail(format!(
+            "battery {}: current not measured: no measured charge to predict",
+            battery.instance
+        )));
+    }
+    let spans = grid_spans(log, battery, model, pos, vel, att);
+    let mut r = FlightRows {
+        source: source.to_path_buf(),
+        t_s: Vec::new(),
+        pos_enu_m: Vec::new(),
+        vel_world_m_s: Vec::new(),
+        current_a: Vec::new(),
+        voltage_v: Vec::new(),
+        origin_alt_m: log.origin().map_or(0.0, |o| o.alt_m),
+    };
+    for s in spans {
+        r.t_s.extend(s.t_s);
+        r.pos_enu_m.extend(s.pos_enu_m);
+        r.vel_world_m_s.extend(s.vel_world_m_s);
+        r.current_a.extend(s.current_a);
+        r.voltage_v.extend(s.voltage_v);
+    }
+    if r.t_s.is_empty() {
+        return Err(fail(
+            "no time where position, velocity, attitude and battery are all logged".into(),
+        ));
+    }
+    Ok(r)
 }
 
 fn compare(
@@ -235,6 +440,7 @@ fn compare(
         mean_current_meas_a: m.map(|m| m.mean_current_meas_a),
         mean_current_pred_a: i_pred_sum / n,
         metrics: m,
+        rotor_speeds: None,
         run,
     })
 }

@@ -250,6 +250,8 @@ pub struct ReplaySample {
     pub v_meas_v: f64,
     /// Predicted collective thrust [N].
     pub thrust_n: f64,
+    /// Mean of the four predicted rotor speeds [rad/s].
+    pub omega_mean_pred_rad_s: f64,
 }
 
 /// Comparison metrics over the compared grid points (see the module docs).
@@ -573,6 +575,7 @@ pub fn replay_input(input: &ReplayInput, model: &M100Model) -> Result<ReplayRun,
                 v_pred_v: v_b,
                 v_meas_v: held.v_meas,
                 thrust_n: held.thrust_n,
+                omega_mean_pred_rad_s: held.omega.iter().sum::<f64>() / 4.0,
             });
             idx += 1;
         } else {

@@ -123,6 +123,46 @@ pub struct Preflight {
     pub feasible: bool,
 }
 
+/// The rows a route is read from: one time base, every series sampled on it (the
+/// Matrice 100 CSV's own rows, or a [`sortie_logs::flight_log::FlightLog`] resampled by
+/// [`crate::log_replay::route_rows`]).
+#[derive(Debug, Clone, Copy)]
+pub struct RouteRows<'a> {
+    /// The log's file, for messages.
+    pub source: &'a Path,
+    /// Time [s].
+    pub t_s: &'a [f64],
+    /// Position, ENU about the log's origin [m].
+    pub pos_enu_m: &'a [Vec3],
+    /// Ground velocity, ENU [m/s].
+    pub vel_world_m_s: &'a [Vec3],
+    /// Measured battery current [A].
+    pub current_a: &'a [f64],
+    /// Measured battery voltage [V].
+    pub voltage_v: &'a [f64],
+    /// Horizontal air-relative velocity, east and north [m/s], where an anemometer was
+    /// logged (else the route's wind is zero).
+    pub air_vel_en_m_s: Option<&'a [[f64; 2]]>,
+    /// Altitude of the ENU origin [m].
+    pub origin_alt_m: f64,
+}
+
+impl<'a> RouteRows<'a> {
+    /// The rows of a Matrice 100 CSV log.
+    pub fn of_m100(log: &'a M100Log) -> Self {
+        Self {
+            source: &log.source,
+            t_s: &log.t_s,
+            pos_enu_m: &log.pos_enu_m,
+            vel_world_m_s: &log.vel_world_m_s,
+            current_a: &log.current_a,
+            voltage_v: &log.voltage_v,
+            air_vel_en_m_s: Some(&log.air_vel_en_m_s),
+            origin_alt_m: log.origin_lon_lat_alt[2],
+        }
+    }
+}
+
 fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     let x = p * (v.len().saturating_sub(1)) as f64;
@@ -172,6 +212,11 @@ pub fn rdp(p: &[[f64; 2]], eps: f64) -> Vec<usize> {
 /// Reads the route off `log` (module docs). Errors name the log: no motors-on window, no
 /// climb. A recording that starts in the air is planned from its first row, flagged.
 pub fn extract_route(log: &M100Log, model: &M100Model) -> Result<Route, M100Error> {
+    extract_route_rows(&RouteRows::of_m100(log), model)
+}
+
+/// [`extract_route`] of any flight's [`RouteRows`].
+pub fn extract_route_rows(log: &RouteRows, model: &M100Model) -> Result<Route, M100Error> {
     let (first, last) = motors_on_window(log, model)?;
     let t = &log.t_s;
     let (rest_v, starts_in_air) = rest_voltage_v(log, model, first);
@@ -216,7 +261,7 @@ pub fn extract_route(log: &M100Log, model: &M100Model) -> Result<Route, M100Erro
         climb_rate_mps: mean_vertical_rate(log, first..c0, 1.0),
         descent_rate_mps: mean_vertical_rate(log, c1..last, -1.0),
         wind_mps: mean_wind_mps(log, first, last, z0),
-        takeoff_altitude_m: log.origin_lon_lat_alt[2] + z0,
+        takeoff_altitude_m: log.origin_alt_m + z0,
         rest_voltage_v: rest_v,
         soc_initial: soc0,
         charge_meas_ah: measured_charge_as(log, first, last) / 3600.0,
@@ -226,16 +271,16 @@ pub fn extract_route(log: &M100Log, model: &M100Model) -> Result<Route, M100Erro
 }
 
 /// An error about `log` itself.
-fn log_error(log: &M100Log, message: String) -> M100Error {
+fn log_error(log: &RouteRows, message: String) -> M100Error {
     M100Error::Log {
-        file: log.source.clone(),
+        file: log.source.to_path_buf(),
         message,
     }
 }
 
 /// The motors-on window: the first and the last row whose current exceeds the model's
 /// `motors_on_a`.
-fn motors_on_window(log: &M100Log, model: &M100Model) -> Result<(usize, usize), M100Error> {
+fn motors_on_window(log: &RouteRows, model: &M100Model) -> Result<(usize, usize), M100Error> {
     let on = model.motors_on_a;
     match (
         log.current_a.iter().position(|&i| i > on),
@@ -252,7 +297,7 @@ fn motors_on_window(log: &M100Log, model: &M100Model) -> Result<(usize, usize), 
 /// The rest voltage before the window starting at row `first` [V], and whether the
 /// recording starts in the air (fewer than three idle rows before it: then the first
 /// row's voltage plus R₀·I, as the replay does).
-fn rest_voltage_v(log: &M100Log, model: &M100Model, first: usize) -> (f64, bool) {
+fn rest_voltage_v(log: &RouteRows, model: &M100Model, first: usize) -> (f64, bool) {
     let t_start = log.t_s[first];
     let idle: Vec<f64> = (0..first)
         .filter(|&k| log.t_s[k] >= t_start - REST_WINDOW_S && log.current_a[k] < 2.0)
@@ -269,12 +314,12 @@ fn rest_voltage_v(log: &M100Log, model: &M100Model, first: usize) -> (f64, bool)
 /// Time-weighted mean vertical speed of the rows `ks` moving faster than 0.2 m/s in the
 /// direction `sign` (1 up: the climb before the cruise; −1 down: the descent after it)
 /// [m/s]; 1 when there are none.
-fn mean_vertical_rate(log: &M100Log, ks: std::ops::Range<usize>, sign: f64) -> f64 {
+fn mean_vertical_rate(log: &RouteRows, ks: std::ops::Range<usize>, sign: f64) -> f64 {
     let t = &log.t_s;
     let (mut dz, mut dt) = (0.0, 0.0);
     for k in ks {
         let vz = sign * log.vel_world_m_s[k][2];
-        if vz > 0.2 && k + 1 < log.len() {
+        if vz > 0.2 && k + 1 < log.t_s.len() {
             let h = t[k + 1] - t[k];
             dz += vz * h;
             dt += h;
@@ -342,12 +387,14 @@ fn drop_shallow_turns(corners: &mut Vec<Vec3>, takeoff: Vec3, landing: Vec3) {
 
 /// Mean ambient wind `v_ground − v_air` over the airborne rows of the window
 /// `first..=last` (higher than [`GROUND_HEIGHT_M`] above `z0`), horizontal [m/s].
-fn mean_wind_mps(log: &M100Log, first: usize, last: usize, z0: f64) -> Vec3 {
+fn mean_wind_mps(log: &RouteRows, first: usize, last: usize, z0: f64) -> Vec3 {
     let (mut w, mut n) = ([0.0; 2], 0usize);
     for (k, pk) in log.pos_enu_m.iter().enumerate().take(last + 1).skip(first) {
         if pk[2] - z0 > GROUND_HEIGHT_M {
             let v = log.vel_world_m_s[k];
-            let a = log.air_vel_en_m_s[k];
+            let Some(a) = log.air_vel_en_m_s.map(|a| a[k]) else {
+                continue;
+            };
             w[0] += v[0] - a[0];
             w[1] += v[1] - a[1];
             n += 1;
@@ -361,7 +408,7 @@ fn mean_wind_mps(log: &M100Log, first: usize, last: usize, z0: f64) -> Vec3 {
 }
 
 /// Measured charge over the window `first..=last`: trapezoid over its rows [A·s].
-fn measured_charge_as(log: &M100Log, first: usize, last: usize) -> f64 {
+fn measured_charge_as(log: &RouteRows, first: usize, last: usize) -> f64 {
     let (t, i) = (&log.t_s, &log.current_a);
     (first..last)
         .map(|k| 0.5 * (i[k] + i[k + 1]) * (t[k + 1] - t[k]))
@@ -432,17 +479,26 @@ pub fn preflight(
     model: &M100Model,
     fv: &FlightVehicle,
 ) -> Result<(Preflight, CheckResult), M100Error> {
-    let route = extract_route(log, model)?;
-    let mission = mission_from_route(&route, &fv.vehicle.path, model.payload_kg, &log.source)?;
+    preflight_rows(&RouteRows::of_m100(log), model, fv)
+}
+
+/// [`preflight`] of any flight's [`RouteRows`].
+pub fn preflight_rows(
+    log: &RouteRows,
+    model: &M100Model,
+    fv: &FlightVehicle,
+) -> Result<(Preflight, CheckResult), M100Error> {
+    let route = extract_route_rows(log, model)?;
+    let mission = mission_from_route(&route, &fv.vehicle.path, model.payload_kg, log.source)?;
     let mut fv = fv.clone();
     fv.vehicle.powertrain.battery.params.soc_initial = route.soc_initial;
     let r = evaluate(&mission, &fv).map_err(|e| M100Error::Log {
-        file: log.source.clone(),
+        file: log.source.to_path_buf(),
         message: format!("pre-flight check: {e}"),
     })?;
     if r.summary.end_reason.name() != "inputs_exhausted" {
         return Err(M100Error::Log {
-            file: log.source.clone(),
+            file: log.source.to_path_buf(),
             message: format!(
                 "pre-flight check: the predicted flight ended early ({}) at {:.1} s of {:.1} s",
                 r.summary.end_reason.name(),

@@ -1,0 +1,306 @@
+//! `sortie calibrate` on ArduPilot DataFlash logs of a known vehicle, then `sortie check`
+//! with the result: the path a PX4 or ArduPilot user takes (issue #18).
+//!
+//! The "flights" are `sortie check` runs of six triangle missions (4 to 14 m/s) on a
+//! *true* vehicle — the shipped `quad-4s2p` made 20 % heavier, with twice its drag area
+//! and 1.5 × its series resistance — written as DataFlash text logs the way ArduPilot
+//! writes them (ORGN, POS in degrees and metres above sea level, NKF1 NED velocity, ATT
+//! Euler angles in FRD/NED, BAT volts and amps, ESC rpm, EV armed/disarmed). The
+//! attitude is the one flatness gives the check's thrust: z_b ∥ m(a + g e_z) − f_drag, from the logged
+//! positions' own differences (the test checks that its magnitude is the check's thrust).
+//! The calibration starts from the shipped file and must find the true mass and R₀; the
+//! replay of the true vehicle must give back the logged charge (the conventions are
+//! right), the held-out pre-flight errors must be small (the route is read back off the
+//! logs), and the written vehicle must fly a mission with a known prediction interval.
+//! This tests the identification and the plumbing against a known truth, not the physics
+//! (the logs come from the same model).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use sortie_planner::check::{evaluate, CheckResult};
+use sortie_planner::mission::Mission;
+use sortie_planner::vehicle::FlightVehicle;
+
+use crate::common::{read_json, root, shipped_vehicle_text, sortie, stderr};
+
+const TRUE_MASS_KG: f64 = 0.9024; // 1.2 × 0.752
+const TRUE_R0_OHM: f64 = 0.030; // 1.5 × 0.020 (pack)
+const TRUE_CD_AREA_M2: f64 = 0.02; // 2 × 0.01
+const SPEEDS_MPS: [f64; 6] = [4.0, 6.0, 8.0, 10.0, 12.0, 14.0];
+/// ENU origin of the logs: Zürich, 408 m above sea level.
+const ORIGIN: (f64, f64, f64) = (47.3977, 8.5456, 408.0);
+
+/// The shipped file with the true values in place of the given ones.
+fn true_vehicle(dir: &Path) -> PathBuf {
+    let mut text = shipped_vehicle_text("quad-4s2p.toml");
+    for (from, to) in [
+        ("mass_kg = 0.752", format!("mass_kg = {TRUE_MASS_KG}")),
+        ("r0_ohm = 0.020", format!("r0_ohm = {TRUE_R0_OHM}")),
+        (
+            "cd_area_m2 = 0.01",
+            format!("cd_area_m2 = {TRUE_CD_AREA_M2}"),
+        ),
+    ] {
+        assert!(text.contains(from), "{from}");
+        text = text.replacen(from, &to, 1);
+    }
+    let p = dir.join("true-quad.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// A 300 m triangle at 30 m flown at `speed`, climbing at 2 m/s and descending at 1.5.
+fn triangle(dir: &Path, vehicle: &Path, speed: f64) -> PathBuf {
+    let text = format!(
+        "vehicle = {vehicle:?}\n\
+         waypoints = [[0.0, 0.0, 0.0], [0.0, 0.0, 30.0], [300.0, 0.0, 30.0], \
+         [300.0, 300.0, 30.0], [0.0, 0.0, 30.0], [0.0, 0.0, 0.0]]\n\
+         leg_speeds_mps = [2.0, {speed}, {speed}, {speed}, 1.5]\n\
+         hover_s = 0.0\n\
+         dt_s = 0.05\n\
+         [environment]\naltitude_m = {}\n",
+        ORIGIN.2
+    );
+    let p = dir.join(format!("triangle-{speed}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Degrees of latitude and longitude per metre north and east at the origin (WGS 84).
+fn deg_per_m() -> (f64, f64) {
+    let (a, e2) = (6_378_137.0_f64, 6.694_379_990_14e-3_f64);
+    let s = ORIGIN.0.to_radians().sin();
+    let w = (1.0 - e2 * s * s).sqrt();
+    let meridian = a * (1.0 - e2) / (w * w * w);
+    let normal = a / w;
+    (
+        (1.0 / meridian).to_degrees(),
+        (1.0 / (normal * ORIGIN.0.to_radians().cos())).to_degrees(),
+    )
+}
+
+/// The check's flight as an ArduPilot DataFlash text log (see the module docs).
+fn dataflash_text(r: &CheckResult) -> String {
+    let s = &r.samples;
+    let n = s.t_s.len();
+    let d = |k: usize, c: usize, h: usize| {
+        let (a, b) = (k.saturating_sub(h), (k + h).min(n - 1));
+        (s.position_m[b][c] - s.position_m[a][c]) / (s.t_s[b] - s.t_s[a])
+    };
+    let vel: Vec<[f64; 3]> = (0..n)
+        .map(|k| std::array::from_fn(|c| d(k, c, 1)))
+        .collect();
+    let mut out = String::from(
+        "FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns\n\
+         FMT, 10, 24, ORGN, QBLLe, TimeUS,Type,Lat,Lng,Alt\n\
+         FMT, 11, 31, POS, QLLfff, TimeUS,Lat,Lng,Alt,RelHomeAlt,RelOriginAlt\n\
+         FMT, 12, 29, NKF1, QccCfff, TimeUS,Roll,Pitch,Yaw,VN,VE,VD\n\
+         FMT, 13, 27, ATT, QccccCCCC, TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw\n\
+         FMT, 14, 23, BAT, Qfff, TimeUS,Volt,Curr,CurrTot\n\
+         FMT, 15, 12, EV, QB, TimeUS,Id\n\
+         FMT, 16, 16, ESC, QBf, TimeUS,Instance,RPM\n",
+    );
+    let us = |t: f64| (1e6 * (t + 1.0)).round() as u64; // stamp 0 means "no time"
+    let (dlat, dlon) = deg_per_m();
+    let (m, rho) = (r.mass_kg, r.rho_kg_m3);
+    let cd = TRUE_CD_AREA_M2;
+    writeln!(
+        out,
+        "ORGN, {}, 0, {}, {}, {}",
+        us(0.0),
+        ORIGIN.0,
+        ORIGIN.1,
+        ORIGIN.2
+    )
+    .unwrap();
+    writeln!(out, "EV, {}, 10", us(0.0)).unwrap();
+    let mut worst_thrust = 0.0_f64;
+    for k in 0..n {
+        let (p, v) = (s.position_m[k], vel[k]);
+        // Acceleration from the velocities' own differences; thrust by flatness.
+        let acc: [f64; 3] = std::array::from_fn(|c| {
+            let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
+            (vel[b][c] - vel[a][c]) / (s.t_s[b] - s.t_s[a])
+        });
+        let speed = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let f: [f64; 3] = std::array::from_fn(|c| {
+            let g = if c == 2 { 9.80665 } else { 0.0 };
+            m * (acc[c] + g) + 0.5 * rho * cd * speed * v[c]
+        });
+        let t = f.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if k > 1 && k + 2 < n {
+            worst_thrust = worst_thrust.max((t - s.thrust_n[k]).abs() / s.thrust_n[k]);
+        }
+        let (te, tn, tu) = (f[0] / t, f[1] / t, f[2] / t);
+        // Yaw 0 (north): z_FRD in NED = (sθ cφ, −sφ, cθ cφ) = −thrust axis.
+        let roll = te.asin().to_degrees();
+        let pitch = (-tn).atan2(tu).to_degrees();
+        let time = us(s.t_s[k]);
+        let (lat, lon) = (ORIGIN.0 + p[1] * dlat, ORIGIN.1 + p[0] * dlon);
+        let alt = ORIGIN.2 + p[2];
+        writeln!(
+            out,
+            "POS, {time}, {lat:.9}, {lon:.9}, {alt}, {}, {}",
+            p[2], p[2]
+        )
+        .unwrap();
+        writeln!(
+            out,
+            "NKF1, {time}, {roll:.2}, {pitch:.2}, 0.0, {}, {}, {}",
+            v[1], v[0], -v[2]
+        )
+        .unwrap();
+        writeln!(
+            out,
+            "ATT, {time}, {roll:.2}, {roll:.2}, {pitch:.2}, {pitch:.2}, 0.0, 0.0, 0.0, 0.0"
+        )
+        .unwrap();
+        // ESC telemetry in rpm, numbered as ArduPilot numbers its motors (not the file's
+        // rotor order: the comparison is of the mean).
+        for (e, w) in s.omega_rad_s[k].iter().rev().enumerate() {
+            writeln!(
+                out,
+                "ESC, {time}, {e}, {}",
+                w * 60.0 / std::f64::consts::TAU
+            )
+            .unwrap();
+        }
+    }
+    assert!(
+        worst_thrust < 0.02,
+        "thrust from the positions off by {worst_thrust}"
+    );
+    let tr = &r.trace;
+    let mut used_ah = 0.0;
+    for k in 0..tr.t_s.len() {
+        if k > 0 {
+            used_ah += 0.5 * (tr.i_b[k] + tr.i_b[k - 1]) * (tr.t_s[k] - tr.t_s[k - 1]) / 3600.0;
+        }
+        let (v, i) = (tr.v_b[k], tr.i_b[k]);
+        writeln!(
+            out,
+            "BAT, {}, {v}, {i}, {}",
+            us(tr.t_s[k]),
+            1000.0 * used_ah
+        )
+        .unwrap();
+    }
+    writeln!(out, "EV, {}, 11", us(*tr.t_s.last().unwrap())).unwrap();
+    out
+}
+
+#[test]
+fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let truth = true_vehicle(dir);
+    let fv_true = FlightVehicle::load(&truth).unwrap_or_else(|e| panic!("{e}"));
+    let logs = dir.join("logs");
+    std::fs::create_dir(&logs).unwrap();
+    let mut charges = Vec::new();
+    for (i, &v) in SPEEDS_MPS.iter().enumerate() {
+        let mission = Mission::load(&triangle(dir, &truth, v)).unwrap();
+        let r = evaluate(&mission, &fv_true).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(r.summary.end_reason.name(), "inputs_exhausted");
+        charges.push(r.summary.charge_ah);
+        let log = logs.join(format!("{}.log", i + 1));
+        std::fs::write(&log, dataflash_text(&r)).unwrap();
+    }
+
+    // The replay of the true vehicle gives back the logged charge: the log's frames,
+    // units and attitude are read as written.
+    let out = dir.join("val");
+    let o = sortie(&[
+        "validate",
+        "--log",
+        logs.join("3.log").to_str().unwrap(),
+        "--vehicle",
+        truth.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v = read_json(&out.join("summary.json"));
+    let e = v["charge_error_rel"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{v:#}"));
+    assert!(e.abs() < 0.01, "true vehicle's replay: charge error {e}");
+    let w = &v["rotor_speeds"];
+    assert_eq!(w["escs"], 4, "{v:#}");
+    let rel = w["rmse_rel"].as_f64().unwrap();
+    eprintln!("true vehicle's replay: charge {e:+.2e}, mean rotor speed RMSE {rel:.2e}");
+    assert!(rel < 0.01, "true vehicle's mean rotor speed RMSE {rel}");
+
+    // Calibrate from the shipped file, mass unknown, leave one flight out.
+    let cal = dir.join("cal");
+    let shipped = root().join("missions/vehicles/quad-4s2p.toml");
+    let o = sortie(&[
+        "calibrate",
+        logs.to_str().unwrap(),
+        "--vehicle",
+        shipped.to_str().unwrap(),
+        "--mass-unknown",
+        "--folds",
+        "3",
+        "--out",
+        cal.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let fv = FlightVehicle::load(&cal.join("vehicle.toml")).unwrap_or_else(|e| panic!("{e}"));
+    let f = &fv.vehicle.file;
+    let s = read_json(&cal.join("summary.json"));
+    eprintln!(
+        "identified mass {} kg (true {TRUE_MASS_KG}), R0 {} Ω (true {TRUE_R0_OHM}), drag area {:?}; \
+         held-out pre-flight {:?}, replay {:?}",
+        f.mass_kg,
+        f.battery.r0_ohm,
+        s["run"]["fit"]["fitted"]["cd_area_m2"],
+        s["held_out_preflight_abs_error_median"],
+        s["held_out_replay_abs_error_median"],
+    );
+    eprintln!("held-out pre-flight errors: {:?}", s["run"]["held_out"]);
+    // Measured: mass +0.08 %, R₀ −0.1 %, drag area −4 %, held-out pre-flight median 3.4 %.
+    assert!(
+        (f.mass_kg / TRUE_MASS_KG - 1.0).abs() < 0.01,
+        "mass {}",
+        f.mass_kg
+    );
+    assert!(
+        (f.battery.r0_ohm / TRUE_R0_OHM - 1.0).abs() < 0.03,
+        "R0 {}",
+        f.battery.r0_ohm
+    );
+    let cd = s["run"]["fit"]["fitted"]["cd_area_m2"].as_f64().unwrap();
+    assert!((cd / TRUE_CD_AREA_M2 - 1.0).abs() < 0.10, "drag area {cd}");
+    let c = fv.vehicle.calibration.as_ref().expect("[calibration]");
+    assert_eq!(c.flights, 6);
+    assert!(
+        c.preflight_charge_error_rel.iter().all(|e| e.abs() < 0.06),
+        "{c:?}"
+    );
+
+    // `check` with the calibrated file: a known interval around the truth's charge.
+    let mission = triangle(dir, &cal.join("vehicle.toml"), 8.0);
+    let chk = dir.join("chk");
+    let o = sortie(&[
+        "check",
+        mission.to_str().unwrap(),
+        "--out",
+        chk.to_str().unwrap(),
+    ]);
+    assert!(
+        o.status.code() == Some(0) || o.status.code() == Some(1),
+        "{}",
+        stderr(&o)
+    );
+    let c = read_json(&chk.join("summary.json"));
+    let pi = &c["prediction_interval"];
+    assert_eq!(pi["known"], true, "{pi:#}");
+    let q = c["charge_ah"].as_f64().unwrap();
+    assert!(
+        (q / charges[2] - 1.0).abs() < 0.03,
+        "{q} vs true {}",
+        charges[2]
+    );
+}
