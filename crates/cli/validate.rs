@@ -15,7 +15,9 @@ use sortie_logs::neurobem::NeuroBemLog;
 use sortie_planner::speed_residual::SpeedResidual;
 use sortie_planner::vehicle::FlightVehicle;
 use sortie_report::{write_json, OutputDir, RefLine, Series, TimeSeriesFigure, XyFigure, PALETTE};
-use sortie_validate::m100_replay::{replay as m100_replay, M100Model, ReplayMetrics};
+use sortie_validate::m100_replay::{
+    replay as m100_replay, M100Model, ReplayDiagnostics, ReplayMetrics,
+};
 use sortie_validate::rotor_speeds::{
     fit, validate_log_split_with, FitOptions, FitReport, RotorValidation, Split, ValidationError,
     ValidationMetrics, ValidationModel,
@@ -406,19 +408,10 @@ struct M100Summary {
     charge_error_rel: f64,
     energy_error_rel: f64,
     metrics: ReplayMetrics,
-    window_s: (f64, f64),
-    compared_s: f64,
-    gap_s: f64,
-    rest_voltage_v: f64,
-    soc_initial: f64,
-    soc_clamped: bool,
-    /// The model's pack emptied before the log ended; the replay went on with the SoC
-    /// held at 0 (`sortie_validate::m100_replay` module docs).
-    model_depleted: bool,
-    /// When [s since the recording started].
-    model_depleted_at_s: Option<f64>,
-    saturated_steps: usize,
-    clamped_rotor_steps: usize,
+    /// Window, initial state, clamped steps (`model_depleted`: the model's pack emptied
+    /// before the log ended and the replay went on with the SoC held at 0).
+    #[serde(flatten)]
+    diagnostics: ReplayDiagnostics,
 }
 
 fn m100(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode> {
@@ -441,18 +434,18 @@ fn m100(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode
     let get = |f: fn(&sortie_validate::m100_replay::ReplaySample) -> f64| {
         r.series.iter().map(f).collect::<Vec<f64>>()
     };
-    if let Some(t0) = r.model_depleted_at_s {
+    if let Some(t0) = r.diagnostics.model_depleted_at_s {
         eprintln!(
             "warning: {}: the model's pack is empty at t = {t0:.1} s (SoC₀ = {:.3} from the rest \
              voltage {:.2} V) but the logged flight goes on; the replay continues to the end of \
              the log with the model's SoC held at 0 (summary.json: model_depleted)",
             log_path.display(),
-            r.soc_initial,
-            r.rest_voltage_v
+            r.diagnostics.soc_initial,
+            r.diagnostics.rest_voltage_v
         );
     }
     // The depletion, marked on both plots.
-    let mark = |fig: TimeSeriesFigure| match r.model_depleted_at_s {
+    let mark = |fig: TimeSeriesFigure| match r.diagnostics.model_depleted_at_s {
         Some(t0) => fig.reference_line(RefLine::vertical(t0, "model pack empty (SoC 0)")),
         None => fig,
     };
@@ -484,7 +477,7 @@ fn m100(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode
             f = CURRENT_MISMATCH_FACTOR
         ));
     }
-    let saturated = r.saturated_steps as f64 / r.series.len().max(1) as f64;
+    let saturated = r.diagnostics.saturated_steps as f64 / r.series.len().max(1) as f64;
     if saturated > SATURATED_MISMATCH_FRACTION {
         mismatch.push(format!(
             "{:.1} % of the compared steps saturated (above {:.0} %): the vehicle cannot fly \
@@ -506,16 +499,7 @@ fn m100(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode
         charge_error_rel: m.charge_error_rel,
         energy_error_rel: m.energy_error_rel,
         metrics: m,
-        window_s: r.window_s,
-        compared_s: r.compared_s,
-        gap_s: r.gap_s,
-        rest_voltage_v: r.rest_voltage_v,
-        soc_initial: r.soc_initial,
-        soc_clamped: r.soc_clamped,
-        model_depleted: r.model_depleted,
-        model_depleted_at_s: r.model_depleted_at_s,
-        saturated_steps: r.saturated_steps,
-        clamped_rotor_steps: r.clamped_rotor_steps,
+        diagnostics: r.diagnostics,
     };
     write_json(dir.join("summary.json"), &s)?;
     let path = dir.commit()?;

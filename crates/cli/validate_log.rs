@@ -11,7 +11,7 @@ use serde::Serialize;
 use sortie_planner::vehicle::FlightVehicle;
 use sortie_report::{write_json, OutputDir, RefLine, Series, TimeSeriesFigure, PALETTE};
 use sortie_validate::log_replay::{choose_battery, replay_flight_log, LogReplay, CELL_V_RANGE};
-use sortie_validate::m100_replay::M100Model;
+use sortie_validate::m100_replay::{M100Model, ReplayDiagnostics};
 
 use super::{verdict, CURRENT_MISMATCH_FACTOR};
 use crate::simulate::file_name;
@@ -34,16 +34,8 @@ struct Summary<'a> {
     first_voltage_v: f64,
     #[serde(flatten)]
     replay: &'a LogReplay,
-    window_s: (f64, f64),
-    compared_s: f64,
-    gap_s: f64,
-    rest_voltage_v: f64,
-    soc_initial: f64,
-    soc_clamped: bool,
-    model_depleted: bool,
-    model_depleted_at_s: Option<f64>,
-    saturated_steps: usize,
-    clamped_rotor_steps: usize,
+    #[serde(flatten)]
+    diagnostics: ReplayDiagnostics,
 }
 
 /// Replays the autopilot log `log_path` through `vehicle_path` into `dir`; exit 1 when
@@ -84,8 +76,8 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
         .map_err(|e| anyhow!("{e}{}", cells_hint(&mismatch)))?;
     mismatch.extend(sortie_validate::log_replay::low_start_reason(
         &model,
-        r.run.rest_voltage_v,
-        r.run.soc_initial,
+        r.run.diagnostics.rest_voltage_v,
+        r.run.diagnostics.soc_initial,
     ));
     if let (Some(meas), pred) = (r.mean_current_meas_a, r.mean_current_pred_a) {
         let ratio = meas / pred;
@@ -104,19 +96,18 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
             r.battery_instance
         );
     }
-    if let Some(t0) = r.run.model_depleted_at_s {
+    if let Some(t0) = r.run.diagnostics.model_depleted_at_s {
         eprintln!(
             "warning: {}: the model's pack is empty at t = {t0:.1} s (SoC₀ = {:.3} from the rest \
              voltage {:.2} V) but the logged flight goes on; the replay continues with the \
              model's SoC held at 0 (summary.json: model_depleted)",
             log_path.display(),
-            r.run.soc_initial,
-            r.run.rest_voltage_v
+            r.run.diagnostics.soc_initial,
+            r.run.diagnostics.rest_voltage_v
         );
     }
     let title = file_name(log_path);
     write_plots(&dir, &format!("{title} ({})", fv.vehicle.file.name), &r)?;
-    let run = &r.run;
     let s = Summary {
         command: "validate",
         format: name,
@@ -132,16 +123,7 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
         payload_kg: model.payload_kg,
         first_voltage_v: first_v,
         replay: &r,
-        window_s: run.window_s,
-        compared_s: run.compared_s,
-        gap_s: run.gap_s,
-        rest_voltage_v: run.rest_voltage_v,
-        soc_initial: run.soc_initial,
-        soc_clamped: run.soc_clamped,
-        model_depleted: run.model_depleted_at_s.is_some(),
-        model_depleted_at_s: run.model_depleted_at_s,
-        saturated_steps: run.saturated_steps,
-        clamped_rotor_steps: run.clamped_rotor_steps,
+        diagnostics: r.run.diagnostics,
     };
     write_json(dir.join("summary.json"), &s)?;
     let path = dir.commit()?;
@@ -176,7 +158,7 @@ fn cells_hint(mismatch: &[String]) -> String {
 fn write_plots(dir: &OutputDir, subject: &str, r: &LogReplay) -> Result<()> {
     let s = &r.run.series;
     let t: Vec<f64> = s.iter().map(|x| x.t_s).collect();
-    let mark = |fig: TimeSeriesFigure| match r.run.model_depleted_at_s {
+    let mark = |fig: TimeSeriesFigure| match r.run.diagnostics.model_depleted_at_s {
         Some(t0) => fig.reference_line(RefLine::vertical(t0, "model pack empty (SoC 0)")),
         None => fig,
     };

@@ -247,8 +247,8 @@ pub fn replay_of_cruise_flights_gives_finite_metrics_within_the_reached_bound(da
         let m = r.metrics;
         println!(
             "flight {code}: window {:.1}–{:.1} s, I meas {:.2} pred {:.2} A, I RMSE {:.2} A ({:.0} %), V RMSE {:.3} V, dQ {:+.1} %, dE {:+.1} %",
-            r.window_s.0,
-            r.window_s.1,
+            r.diagnostics.window_s.0,
+            r.diagnostics.window_s.1,
             m.mean_current_meas_a,
             m.mean_current_pred_a,
             m.current_rmse_a,
@@ -271,7 +271,7 @@ pub fn replay_of_cruise_flights_gives_finite_metrics_within_the_reached_bound(da
             .iter()
             .all(|s| s.i_pred_a.is_finite() && s.v_pred_v.is_finite()));
         assert!(r.series.windows(2).all(|w| w[1].t_s > w[0].t_s));
-        assert!(r.compared_s > 60.0);
+        assert!(r.diagnostics.compared_s > 60.0);
         // Honest per-flight bounds actually reached (datasheet-only).
         assert!(m.voltage_rmse_v < 2.0, "flight {code}");
         assert!(
@@ -321,7 +321,7 @@ pub fn gaps_are_not_compared(data: &Path) {
     let r = replay(&log, &model).unwrap_or_else(|e| panic!("{e}"));
     println!(
         "flight {} (max gap {} s): gap time in window {:.1} s",
-        worst.1, worst.0, r.gap_s
+        worst.1, worst.0, r.diagnostics.gap_s
     );
     for s in &r.series {
         for (a, b) in &gaps {
@@ -343,15 +343,15 @@ pub fn flight_60_replays_to_the_end_with_the_depletion_flagged(data: &Path) {
     let model = M100Model::from_flight_vehicle(&fv).unwrap();
     let log = M100Log::read(data.join("m100_delivery_energy/flights_gz/60.csv.gz")).unwrap();
     let r = replay(&log, &model).unwrap_or_else(|e| panic!("{e}"));
-    assert!(r.model_depleted);
-    let t0 = r.model_depleted_at_s.unwrap();
+    assert!(r.diagnostics.model_depleted);
+    let t0 = r.diagnostics.model_depleted_at_s.unwrap();
     assert!(t0 > 60.0 && t0 < 90.0, "{t0}");
     // The comparison runs past the depletion to the end of the motors-on window.
     let last = r.series.last().unwrap().t_s;
     assert!(
-        last > t0 + 40.0 && (last - r.window_s.1).abs() < 0.2,
+        last > t0 + 40.0 && (last - r.diagnostics.window_s.1).abs() < 0.2,
         "{last} {:?}",
-        r.window_s
+        r.diagnostics.window_s
     );
     let route = extract_route(&log, &model).unwrap();
     let m = r.metrics;
@@ -372,7 +372,7 @@ pub fn flight_60_replays_to_the_end_with_the_depletion_flagged(data: &Path) {
     // A flight that does not empty the pack is not flagged.
     let log88 = M100Log::read(data.join("m100_delivery_energy/flights_csv/88.csv")).unwrap();
     let r88 = replay(&log88, &model).unwrap();
-    assert!(!r88.model_depleted && r88.model_depleted_at_s.is_none());
+    assert!(!r88.diagnostics.model_depleted && r88.diagnostics.model_depleted_at_s.is_none());
 }
 
 /// Flight 88 (8 m/s, 100 m) climbs from ≈ 20 s to 95 m at ≈ 3 m/s: the climb window runs

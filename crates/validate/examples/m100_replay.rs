@@ -156,7 +156,7 @@ fn main() {
                     code,
                     ty,
                     sa,
-                    r.window_s.1 - r.window_s.0,
+                    r.diagnostics.window_s.1 - r.diagnostics.window_s.0,
                     m.mean_current_meas_a,
                     m.mean_current_pred_a,
                     m.current_rmse_a,
@@ -166,9 +166,9 @@ fn main() {
                     r.soc_initial,
                     format!(
                         "{}{}{}",
-                        if r.soc_clamped { "C" } else { "" },
-                        if r.soc_from_loaded_voltage { "L" } else { "" },
-                        if r.gap_s > 0.0 { "G" } else { "" }
+                        if r.diagnostics.soc_clamped { "C" } else { "" },
+                        if r.diagnostics.soc_from_loaded_voltage { "L" } else { "" },
+                        if r.diagnostics.gap_s > 0.0 { "G" } else { "" }
                     )
                 );
                 if ty == "cruise_route" {

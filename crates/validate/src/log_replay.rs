@@ -410,7 +410,7 @@ fn compare(
     } else {
         None
     };
-    let (w0, w1) = run.window_s;
+    let (w0, w1) = run.diagnostics.window_s;
     let inside: Vec<usize> = (0..battery.t_s.len())
         .filter(|&k| battery.t_s[k] >= w0 && battery.t_s[k] <= w1)
         .collect();

@@ -283,11 +283,10 @@ pub struct ReplayMetrics {
     pub mean_current_pred_a: f64,
 }
 
-/// The result of a replay: metrics, time series and diagnostics.
-#[derive(Debug, Clone, Serialize)]
-pub struct M100Replay {
-    /// The log.
-    pub source: std::path::PathBuf,
+/// What a replay found besides its series and metrics: the window, the initial state and
+/// the steps the model clamped (the same fields in every replay's summary).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ReplayDiagnostics {
     /// Motors-on window [s].
     pub window_s: (f64, f64),
     /// Compared time [s] (covered grid points × dt).
@@ -313,6 +312,16 @@ pub struct M100Replay {
     pub model_depleted: bool,
     /// Time since the recording started at which the model's SoC reached 0 [s].
     pub model_depleted_at_s: Option<f64>,
+}
+
+/// The result of a replay: metrics, time series and diagnostics.
+#[derive(Debug, Clone, Serialize)]
+pub struct M100Replay {
+    /// The log.
+    pub source: std::path::PathBuf,
+    /// Window, initial state, clamped steps.
+    #[serde(flatten)]
+    pub diagnostics: ReplayDiagnostics,
     /// Metrics.
     pub metrics: ReplayMetrics,
     /// The compared grid points, by time.
@@ -401,32 +410,11 @@ pub struct ReplayInput {
     pub window_s: Option<(f64, f64)>,
 }
 
-/// A replay before its metrics: the compared series and the diagnostics (the fields of
-/// [`M100Replay`] of the same names).
+/// A replay before its metrics: the diagnostics and the compared series.
 #[derive(Debug, Clone)]
 pub struct ReplayRun {
-    /// Motors-on window [s].
-    pub window_s: (f64, f64),
-    /// Compared time [s].
-    pub compared_s: f64,
-    /// Window time not compared because of gaps [s].
-    pub gap_s: f64,
-    /// Rest voltage SoC₀ was taken from [V].
-    pub rest_voltage_v: f64,
-    /// Initial SoC.
-    pub soc_initial: f64,
-    /// SoC₀ clamped to 1.
-    pub soc_clamped: bool,
-    /// SoC₀ from a loaded voltage.
-    pub soc_from_loaded_voltage: bool,
-    /// Grid points with a negative rotor thrust set to 0.
-    pub clamped_rotor_steps: usize,
-    /// Grid points with ESC saturation.
-    pub saturated_steps: usize,
-    /// Air density used [kg/m³].
-    pub rho_kg_m3: f64,
-    /// When the model's SoC reached 0 [s], if it did.
-    pub model_depleted_at_s: Option<f64>,
+    /// Window, initial state, clamped steps.
+    pub diagnostics: ReplayDiagnostics,
     /// The compared grid points, by time.
     pub series: Vec<ReplaySample>,
 }
@@ -450,18 +438,7 @@ pub fn replay(log: &M100Log, model: &M100Model) -> Result<M100Replay, M100Error>
     })?;
     Ok(M100Replay {
         source: log.source.clone(),
-        window_s: r.window_s,
-        compared_s: r.compared_s,
-        gap_s: r.gap_s,
-        rest_voltage_v: r.rest_voltage_v,
-        soc_initial: r.soc_initial,
-        soc_clamped: r.soc_clamped,
-        soc_from_loaded_voltage: r.soc_from_loaded_voltage,
-        clamped_rotor_steps: r.clamped_rotor_steps,
-        saturated_steps: r.saturated_steps,
-        rho_kg_m3: r.rho_kg_m3,
-        model_depleted: r.model_depleted_at_s.is_some(),
-        model_depleted_at_s: r.model_depleted_at_s,
+        diagnostics: r.diagnostics,
         metrics,
         series: r.series,
     })
@@ -588,17 +565,20 @@ pub fn replay_input(input: &ReplayInput, model: &M100Model) -> Result<ReplayRun,
         }
     }
     Ok(ReplayRun {
-        window_s: (t_start, points[last].1.t),
-        compared_s: series.len() as f64 * dt,
-        gap_s: gap_steps as f64 * dt,
-        rest_voltage_v: rest_v,
-        soc_initial: soc0,
-        soc_clamped: clamped,
-        soc_from_loaded_voltage: from_loaded,
-        clamped_rotor_steps,
-        saturated_steps,
-        rho_kg_m3: rho,
-        model_depleted_at_s: depleted_at,
+        diagnostics: ReplayDiagnostics {
+            window_s: (t_start, points[last].1.t),
+            compared_s: series.len() as f64 * dt,
+            gap_s: gap_steps as f64 * dt,
+            rest_voltage_v: rest_v,
+            soc_initial: soc0,
+            soc_clamped: clamped,
+            soc_from_loaded_voltage: from_loaded,
+            clamped_rotor_steps,
+            saturated_steps,
+            rho_kg_m3: rho,
+            model_depleted: depleted_at.is_some(),
+            model_depleted_at_s: depleted_at,
+        },
         series,
     })
 }

@@ -47,20 +47,22 @@ pub enum CalibrationMethod {
 }
 
 impl CalibrationMethod {
-    /// Parses `"leave-one-flight-out"` or `"k-fold:<k>"` (k ≥ 2).
-    pub fn parse(s: &str) -> Result<Self, String> {
+    /// Parses `"leave-one-flight-out"` or `"k-fold:<k>"` (k ≥ 2); the refusal names the
+    /// key `calibration.method`.
+    pub fn parse(s: &str) -> Result<Self, ParamError> {
+        let bad = |msg: String| ParamError::new("calibration.method", msg);
         if s == "leave-one-flight-out" {
             return Ok(Self::LeaveOneFlightOut);
         }
         if let Some(k) = s.strip_prefix("k-fold:") {
             return match k.parse::<usize>() {
                 Ok(k) if k >= 2 => Ok(Self::KFold { k }),
-                _ => Err(format!("k-fold needs an integer k ≥ 2, got {k:?}")),
+                _ => Err(bad(format!("k-fold needs an integer k ≥ 2, got {k:?}"))),
             };
         }
-        Err(format!(
+        Err(bad(format!(
             "expected \"leave-one-flight-out\" or \"k-fold:<k>\", got {s:?}"
-        ))
+        )))
     }
 }
 
@@ -120,8 +122,7 @@ impl Calibration {
     /// least the number of errors. Refusals name the key
     /// (`calibration.preflight_charge_error_rel[3]`).
     pub fn from_config(c: &CalibrationConfig) -> Result<Self, ParamError> {
-        let method = CalibrationMethod::parse(&c.method)
-            .map_err(|e| ParamError::new("calibration.method", e))?;
+        let method = CalibrationMethod::parse(&c.method)?;
         let check = |name: &str, v: &[f64]| -> Result<Vec<f64>, ParamError> {
             let key = format!("calibration.{name}");
             if v.len() < MIN_CALIBRATION_ERRORS {

@@ -92,10 +92,10 @@ impl From<&M100Replay> for ReplayRow {
             voltage_rmse_v: m.voltage_rmse_v,
             voltage_rmse_rel: m.voltage_rmse_rel,
             mean_voltage_meas_v: m.voltage_rmse_v / m.voltage_rmse_rel.max(1e-300),
-            soc_initial: r.soc_initial,
-            soc_clamped: r.soc_clamped,
-            gap_s: r.gap_s,
-            model_depleted_at_s: r.model_depleted_at_s,
+            soc_initial: r.diagnostics.soc_initial,
+            soc_clamped: r.diagnostics.soc_clamped,
+            gap_s: r.diagnostics.gap_s,
+            model_depleted_at_s: r.diagnostics.model_depleted_at_s,
         }
     }
 }

@@ -90,7 +90,7 @@ fn check_result_replayed_as_a_log_gives_back_its_current_and_charge() {
         got.charge_pred_ah,
         q_meas,
         100.0 * got.charge_error_rel.unwrap(),
-        got.run.rho_kg_m3,
+        got.run.diagnostics.rho_kg_m3,
         r.rho_kg_m3
     );
     // The window is the whole trace: the trapezoid is the check's own consumed charge.
