@@ -42,6 +42,7 @@ pub struct Args<'a> {
     pub train: Option<&'a str>,
     pub mass_unknown: bool,
     pub folds: usize,
+    pub rc_branch: bool,
 }
 
 /// Which flight numbers train (`--train`).
@@ -290,6 +291,7 @@ pub fn run_cmd(a: Args) -> Result<ExitCode> {
     }
     let opts = CalibrateOptions {
         mass_known: !a.mass_unknown,
+        rc_branch: a.rc_branch,
         folds: a.folds,
         ..CalibrateOptions::default()
     };
@@ -451,7 +453,7 @@ fn vehicle_toml(
             " # CALIBRATED: {} {se} (1σ, linearised), {} on {flights} flights{}; given {}",
             sig(u.value),
             match u.param {
-                Param::R0CellOhm => "voltage RMSE fit",
+                Param::R0CellOhm | Param::RsOhm | Param::CsF => "voltage RMSE fit",
                 _ => "replay charge fit",
             },
             if u.at_bound {
@@ -469,6 +471,8 @@ fn vehicle_toml(
             Param::MotorI0A => doc["motor"]["i0_a"] = item,
             Param::CdAreaM2 => doc["airframe"]["drag"]["cd_area_m2"] = item,
             Param::R0CellOhm => doc["battery"]["r0_ohm"] = item,
+            Param::RsOhm => doc["battery"]["rs_ohm"] = item,
+            Param::CsF => doc["battery"]["cs_f"] = item,
         }
     }
     absolute_paths(&mut doc, fv, a.vehicle)?;
@@ -491,7 +495,7 @@ fn vehicle_toml(
     }
     let header = format!(
         "# CALIBRATED by `sortie calibrate` from {} ({flights} training flights, train = {}, mass {}):\n\
-         #   sortie calibrate {} --vehicle {}{}{} --folds {}\n\
+         #   sortie calibrate {} --vehicle {}{}{} --folds {}{}\n\
          # Values marked CALIBRATED below were identified; every other value and comment is\n\
          # the given file's. Fold fits and per-flight errors: summary.json beside this file.\n",
         a.vehicle.display(),
@@ -505,7 +509,8 @@ fn vehicle_toml(
         a.vehicle.display(),
         a.train.map_or(String::new(), |t| format!(" --train {t}")),
         if a.mass_unknown { " --mass-unknown" } else { "" },
-        a.folds
+        a.folds,
+        if a.rc_branch { " --rc-branch" } else { "" },
     );
     Ok(format!("{header}{doc}"))
 }

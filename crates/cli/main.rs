@@ -203,10 +203,11 @@ enum Command {
     /// Identify what the datasheet does not give (mass when told it is unknown, the
     /// motor's no-load current, the drag area, R0) from your own flight logs, with a
     /// k-fold estimate of the pre-flight prediction error: DIR/vehicle.toml (loads as it
-    /// is, with a [calibration] table) and DIR/summary.json. Matrice 100 CSV logs, or
+    /// is, with a [calibration] table) and DIR/summary.json. PX4 ULog, ArduPilot
+    /// DataFlash (.bin, .log) or Matrice 100 CSV logs with the battery current, or
     /// NeuroBEM logs (the battery's R0, RS, CS, capacity from the measured voltage).
     Calibrate {
-        /// Logs or folders of logs (.csv, .csv.gz).
+        /// Logs or folders of logs (.ulg, .bin, .log, .csv, .csv.gz).
         #[arg(required = true)]
         logs: Vec<PathBuf>,
         /// The vehicle file to start from, e.g. missions/vehicles/m100.toml.
@@ -229,6 +230,11 @@ enum Command {
         /// leave-one-flight-out).
         #[arg(long, default_value_t = 5)]
         folds: usize,
+        /// Identify the short RC branch (battery.rs_ohm, battery.cs_f) beside R0, from the
+        /// voltage's response to the current steps. Off by default: delivery-style flights
+        /// rarely separate it from R0 (the standard errors say how well they did).
+        #[arg(long)]
+        rc_branch: bool,
     },
     /// Replay and pre-flight prediction of every Matrice 100 log in a folder (in
     /// parallel): flights.csv, summary.json and plots, and the coverage of the vehicle's
@@ -426,6 +432,7 @@ fn run(command: Command) -> anyhow::Result<ExitCode> {
             mass_known: _,
             mass_unknown,
             folds,
+            rc_branch,
         } => calibrate::run_cmd(calibrate::Args {
             logs: &logs,
             vehicle: &vehicle,
@@ -433,6 +440,7 @@ fn run(command: Command) -> anyhow::Result<ExitCode> {
             train: train.as_deref(),
             mass_unknown,
             folds,
+            rc_branch,
         }),
         Command::ValidateSet {
             dir,

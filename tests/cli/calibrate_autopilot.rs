@@ -3,12 +3,13 @@
 //!
 //! The "flights" are `sortie check` runs of six triangle missions (4 to 14 m/s) on a
 //! *true* vehicle — the shipped `quad-4s2p` made 20 % heavier, with twice its drag area
-//! and 1.5 × its series resistance — written as DataFlash text logs the way ArduPilot
+//! and 1.5 × its series resistance R₀ and short-branch R_S — written as DataFlash text logs the way ArduPilot
 //! writes them (ORGN, POS in degrees and metres above sea level, NKF1 NED velocity, ATT
 //! Euler angles in FRD/NED, BAT volts and amps, ESC rpm, EV armed/disarmed). The
 //! attitude is the one flatness gives the check's thrust: z_b ∥ m(a + g e_z) − f_drag, from the logged
 //! positions' own differences (the test checks that its magnitude is the check's thrust).
-//! The calibration starts from the shipped file and must find the true mass and R₀; the
+//! The calibration starts from the shipped file and must find the true mass, the pack's DC
+//! resistance R₀ + R_S, and R₀, R_S, C_S each within three of its standard errors; the
 //! replay of the true vehicle must give back the logged charge (the conventions are
 //! right), the held-out pre-flight errors must be small (the route is read back off the
 //! logs), and the written vehicle must fly a mission with a known prediction interval.
@@ -27,6 +28,7 @@ use crate::common::{read_json, root, shipped_vehicle_text, sortie, stderr};
 const TRUE_MASS_KG: f64 = 0.9024; // 1.2 × 0.752
 const TRUE_R0_OHM: f64 = 0.030; // 1.5 × 0.020 (pack)
 const TRUE_CD_AREA_M2: f64 = 0.02; // 2 × 0.01
+const TRUE_RS_OHM: f64 = 0.015; // 1.5 × 0.010 (pack; C_S kept at 2500 F)
 const SPEEDS_MPS: [f64; 6] = [4.0, 6.0, 8.0, 10.0, 12.0, 14.0];
 /// ENU origin of the logs: Zürich, 408 m above sea level.
 const ORIGIN: (f64, f64, f64) = (47.3977, 8.5456, 408.0);
@@ -41,6 +43,7 @@ fn true_vehicle(dir: &Path) -> PathBuf {
             "cd_area_m2 = 0.01",
             format!("cd_area_m2 = {TRUE_CD_AREA_M2}"),
         ),
+        ("rs_ohm = 0.010", format!("rs_ohm = {TRUE_RS_OHM}")),
     ] {
         assert!(text.contains(from), "{from}");
         text = text.replacen(from, &to, 1);
@@ -241,6 +244,7 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
         "--vehicle",
         shipped.to_str().unwrap(),
         "--mass-unknown",
+        "--rc-branch",
         "--folds",
         "3",
         "--out",
@@ -260,17 +264,37 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
         s["held_out_replay_abs_error_median"],
     );
     eprintln!("held-out pre-flight errors: {:?}", s["run"]["held_out"]);
-    // Measured: mass +0.08 %, R₀ −0.1 %, drag area −4 %, held-out pre-flight median 3.4 %.
+    // Measured: mass +0.14 %, drag area −7 %, R₀ + R_S +0.2 % (R₀ +11 %, R_S −21 %: the
+    // split is not determined by these steps, and the standard errors say so).
     assert!(
         (f.mass_kg / TRUE_MASS_KG - 1.0).abs() < 0.01,
         "mass {}",
         f.mass_kg
     );
+    let b = &f.battery;
+    let dc = b.r0_ohm + b.rs_ohm;
     assert!(
-        (f.battery.r0_ohm / TRUE_R0_OHM - 1.0).abs() < 0.03,
-        "R0 {}",
-        f.battery.r0_ohm
+        (dc / (TRUE_R0_OHM + TRUE_RS_OHM) - 1.0).abs() < 0.03,
+        "R0 + RS {dc}"
     );
+    let se = |key: &str| {
+        s["run"]["fit"]["uncertainty"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|u| u["key"] == key)
+            .and_then(|u| u["std_error"].as_f64())
+            .unwrap_or_else(|| panic!("{key}: no standard error"))
+    };
+    for (key, got, truth) in [
+        ("battery.r0_ohm", b.r0_ohm, TRUE_R0_OHM),
+        ("battery.rs_ohm", b.rs_ohm, TRUE_RS_OHM),
+        ("battery.cs_f", b.cs_f, 2500.0),
+    ] {
+        let sigma = se(key);
+        eprintln!("{key}: {got:.5} ± {sigma:.5} (true {truth})");
+        assert!((got - truth).abs() < 3.0 * sigma, "{key}: {got} ± {sigma}, true {truth}");
+    }
     let cd = s["run"]["fit"]["fitted"]["cd_area_m2"].as_f64().unwrap();
     assert!((cd / TRUE_CD_AREA_M2 - 1.0).abs() < 0.10, "drag area {cd}");
     let c = fv.vehicle.calibration.as_ref().expect("[calibration]");

@@ -14,18 +14,26 @@
 //!   of the two is identified and the other enters the Jacobian only, to report the
 //!   correlation ([`CalibrateOptions::probe`], [`Fit::correlation`]);
 //! - `airframe.drag.cd_area_m2`, the quadratic body drag area;
-//! - `battery.r0_ohm`, the pack's series resistance (per cell), from the voltage steps.
+//! - `battery.r0_ohm`, the pack's series resistance, and with
+//!   [`CalibrateOptions::rc_branch`] the short RC branch `battery.rs_ohm`,
+//!   `battery.cs_f` (paper eq. 1–4), from the voltage's response to the current steps
+//!   (take-off, climb, cruise, descent), at the file's level (cell or pack). The branch is
+//!   off by default: on the Matrice 100 flights it moves the training voltage cost by
+//!   2 % and R₀ and R_S come out ±100 % each (only their sum is determined). The long
+//!   branch (`rl_ohm`, `cl_f`) is kept: on the NeuroBEM logs freeing it sends `cl_f` to
+//!   its bound, correlated −0.8…−0.96 with the capacity.
 //!
 //! # How ([`identify`])
 //! Coordinate descent with golden-section line searches over ranges set by the given file
 //! ([`SearchRanges`]; [`CalibrateOptions::rounds`] rounds of
 //! [`CalibrateOptions::golden_iterations`] each) on the replay of the training flights
 //! ([`crate::m100_replay::replay`]): mass, no-load current and drag area minimise
-//! Σ (replay charge error)², R₀ minimises Σ (voltage RMSE / mean voltage)². A flight whose
-//! replay fails counts 1 in either sum. The uncertainty is the linearised least-squares
-//! one at the optimum: one-sided differences give the Jacobian J of the per-flight
-//! residuals, σ² = Σr²/(n − p), Cov = σ²(JᵀJ)⁻¹ ([`Uncertainty`]); the residuals are
-//! treated as independent, so it is a lower bound on the real spread.
+//! Σ (replay charge error)², R₀, R_S and C_S minimise Σ (voltage RMSE / mean voltage)². A
+//! flight whose replay fails counts 1 in either sum. The uncertainty is the linearised
+//! least-squares one at the optimum, per objective: one-sided differences give the
+//! Jacobian J of the per-flight residuals, σ² = Σr²/(n − p), Cov = σ²(JᵀJ)⁻¹
+//! ([`Uncertainty`]); the residuals are treated as independent, so it is a lower bound
+//! on the real spread.
 //!
 //! # The error estimate ([`calibrate`])
 //! k-fold cross-validation over the flights ([`CalibrateOptions::folds`], default 5:
@@ -56,6 +64,7 @@ use crate::m100_replay::fit::golden;
 use crate::m100_replay::preflight::{preflight, preflight_rows};
 use crate::m100_replay::{replay, M100Error, M100Model};
 use sortie_dynamics::flatness::DragModel;
+use sortie_dynamics::linalg::inverse_symmetric;
 use sortie_energy::ocv::Level;
 use sortie_logs::flight_log::{BatterySeries, FlightLog};
 use sortie_logs::m100::M100Log;
@@ -200,8 +209,12 @@ pub enum Param {
     MotorI0A,
     /// `airframe.drag.cd_area_m2` [m²].
     CdAreaM2,
-    /// `battery.r0_ohm` per cell [Ω].
+    /// `battery.r0_ohm` at the file's level [Ω].
     R0CellOhm,
+    /// `battery.rs_ohm`, the short RC branch's resistance, at the file's level [Ω].
+    RsOhm,
+    /// `battery.cs_f`, the short RC branch's capacitance, at the file's level [F].
+    CsF,
 }
 
 /// What a [`Param`] is fitted to.
@@ -219,20 +232,23 @@ impl Param {
             Param::MotorI0A => "motor.i0_a",
             Param::CdAreaM2 => "airframe.drag.cd_area_m2",
             Param::R0CellOhm => "battery.r0_ohm",
+            Param::RsOhm => "battery.rs_ohm",
+            Param::CsF => "battery.cs_f",
         }
     }
 
     fn objective(self) -> Objective {
         match self {
-            Param::R0CellOhm => Objective::Voltage,
-            _ => Objective::Charge,
+            Param::R0CellOhm | Param::RsOhm | Param::CsF => Objective::Voltage,
+            Param::MassKg | Param::MotorI0A | Param::CdAreaM2 => Objective::Charge,
         }
     }
 }
 
 /// The search intervals of the line searches for one vehicle file: the mass 0.4–3 × the
-/// file's, the no-load current 0–5 A, the drag area 0–0.5 m², R₀ 0.5–30 mΩ per cell at
-/// the file's level (× N_s/N_p for pack values) — wide enough for any multirotor's pack.
+/// file's, the no-load current 0–5 A, the drag area 0–0.5 m², R₀ 0.5–30 mΩ and R_S
+/// 0–30 mΩ per cell, C_S 200–50 000 F per cell, each at the file's level (R × N_s/N_p,
+/// C × N_p/N_s for pack values) — wide enough for any multirotor's pack.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SearchRanges {
     /// `mass_kg` [kg].
@@ -243,6 +259,10 @@ pub struct SearchRanges {
     pub cd_area_m2: [f64; 2],
     /// `battery.r0_ohm` at the file's level [Ω].
     pub r0_ohm: [f64; 2],
+    /// `battery.rs_ohm` at the file's level [Ω].
+    pub rs_ohm: [f64; 2],
+    /// `battery.cs_f` at the file's level [F].
+    pub cs_f: [f64; 2],
 }
 
 impl SearchRanges {
@@ -259,6 +279,8 @@ impl SearchRanges {
             i0_a: [0.0, 5.0],
             cd_area_m2: [0.0, 0.5],
             r0_ohm: [0.0005 * per_cell, 0.03 * per_cell],
+            rs_ohm: [0.0, 0.03 * per_cell],
+            cs_f: [200.0 / per_cell, 50_000.0 / per_cell],
         }
     }
 
@@ -269,6 +291,8 @@ impl SearchRanges {
             Param::MotorI0A => self.i0_a,
             Param::CdAreaM2 => self.cd_area_m2,
             Param::R0CellOhm => self.r0_ohm,
+            Param::RsOhm => self.rs_ohm,
+            Param::CsF => self.cs_f,
         }
     }
 
@@ -290,6 +314,10 @@ pub struct VehicleValues {
     pub cd_area_m2: f64,
     /// `battery.r0_ohm` (per cell, the file's level) [Ω].
     pub r0_cell_ohm: f64,
+    /// `battery.rs_ohm` (the file's level) [Ω].
+    pub rs_ohm: f64,
+    /// `battery.cs_f` (the file's level) [F].
+    pub cs_f: f64,
 }
 
 impl VehicleValues {
@@ -304,6 +332,8 @@ impl VehicleValues {
                 _ => 0.0,
             },
             r0_cell_ohm: f.battery.r0_ohm,
+            rs_ohm: f.battery.rs_ohm,
+            cs_f: f.battery.cs_f,
         }
     }
 
@@ -314,6 +344,8 @@ impl VehicleValues {
             Param::MotorI0A => self.i0_a,
             Param::CdAreaM2 => self.cd_area_m2,
             Param::R0CellOhm => self.r0_cell_ohm,
+            Param::RsOhm => self.rs_ohm,
+            Param::CsF => self.cs_f,
         }
     }
 
@@ -324,6 +356,8 @@ impl VehicleValues {
             Param::MotorI0A => self.i0_a = x,
             Param::CdAreaM2 => self.cd_area_m2 = x,
             Param::R0CellOhm => self.r0_cell_ohm = x,
+            Param::RsOhm => self.rs_ohm = x,
+            Param::CsF => self.cs_f = x,
         }
         self
     }
@@ -335,6 +369,8 @@ impl VehicleValues {
         file.mass_kg = self.mass_kg;
         file.motor.i0_a = self.i0_a;
         file.battery.r0_ohm = self.r0_cell_ohm;
+        file.battery.rs_ohm = self.rs_ohm;
+        file.battery.cs_f = self.cs_f;
         if let Some(a) = file.airframe.as_mut() {
             a.drag = DragModel::Quadratic {
                 cd_area_m2: self.cd_area_m2,
@@ -366,6 +402,8 @@ impl VehicleValues {
 pub struct CalibrateOptions {
     /// The vehicle file's `mass_kg` is the real mass: it is kept, not identified.
     pub mass_known: bool,
+    /// Identify the short RC branch (R_S, C_S) beside R₀.
+    pub rc_branch: bool,
     /// Folds of the error estimate (≥ 2).
     pub folds: usize,
     /// Rounds of the coordinate descent.
@@ -375,10 +413,11 @@ pub struct CalibrateOptions {
 }
 
 impl Default for CalibrateOptions {
-    /// Mass unknown, 5 folds, 3 rounds of 14 iterations.
+    /// Mass unknown, R₀ only, 5 folds, 3 rounds of 14 iterations.
     fn default() -> Self {
         Self {
             mass_known: false,
+            rc_branch: false,
             folds: 5,
             rounds: 3,
             golden_iterations: 14,
@@ -388,14 +427,19 @@ impl Default for CalibrateOptions {
 
 impl CalibrateOptions {
     /// The parameters identified: mass (when unknown) or else the no-load current, the
-    /// drag area, R₀.
+    /// drag area, R₀, and with [`CalibrateOptions::rc_branch`] the short RC branch (R_S,
+    /// C_S).
     pub fn params(&self) -> Vec<Param> {
         let power = if self.mass_known {
             Param::MotorI0A
         } else {
             Param::MassKg
         };
-        vec![power, Param::CdAreaM2, Param::R0CellOhm]
+        let mut p = vec![power, Param::CdAreaM2, Param::R0CellOhm];
+        if self.rc_branch {
+            p.extend([Param::RsOhm, Param::CsF]);
+        }
+        p
     }
 
     /// The one of mass and no-load current that is not identified: it enters the
@@ -486,7 +530,8 @@ pub struct Fit {
     /// Each identified value with its standard error.
     pub uncertainty: Vec<Uncertainty>,
     /// The order of [`Fit::correlation`]'s rows: the charge-fitted parameters and the
-    /// probe ([`CalibrateOptions::probe`]); R₀ is left out (fitted to the voltage alone).
+    /// probe ([`CalibrateOptions::probe`]); the pack's values are left out (fitted to the
+    /// voltage alone).
     pub correlation_params: Vec<Param>,
     /// Correlation matrix of the linearised fit with the probe freed as well: how well
     /// the data tell the parameters apart.
@@ -589,36 +634,31 @@ pub fn identify(
     })
 }
 
-/// Standard errors and the charge parameters' correlation from the Jacobians (module
-/// docs).
+/// Standard errors of each objective's parameters, from their joint linearised covariance
+/// σ²(JᵀJ)⁻¹ (σ² = Σr²/(n − p) of that objective's residuals), and the correlation of the
+/// charge parameters (module docs).
 fn uncertainty(
     v: &VehicleValues,
     ranges: &SearchRanges,
     jac: &[(Param, Vec<f64>)],
     fitted: &Cost,
 ) -> (Vec<Uncertainty>, Vec<Vec<Option<f64>>>) {
-    let charge: Vec<&(Param, Vec<f64>)> = jac
-        .iter()
-        .filter(|(p, _)| p.objective() == Objective::Charge)
-        .collect();
-    let n = fitted.charge_residuals.len() as f64;
-    let cov = covariance(
-        &charge.iter().map(|(_, j)| j.as_slice()).collect::<Vec<_>>(),
-        fitted.charge / (n - charge.len() as f64).max(1.0),
-    );
+    let group = |o: Objective| -> Vec<&(Param, Vec<f64>)> {
+        jac.iter().filter(|(p, _)| p.objective() == o).collect()
+    };
+    let (charge, voltage) = (group(Objective::Charge), group(Objective::Voltage));
+    let cov_charge = covariance(&charge, fitted.charge);
+    let cov_voltage = covariance(&voltage, fitted.voltage);
     let mut out = Vec::new();
-    for (k, (p, j)) in jac.iter().enumerate() {
-        let se = match p.objective() {
-            Objective::Charge => {
-                let i = charge.iter().position(|(q, _)| q == p).unwrap_or(k);
-                cov.as_ref().map(|c| c[i][i].max(0.0).sqrt())
-            }
-            Objective::Voltage => {
-                let jj: f64 = j.iter().map(|x| x * x).sum();
-                let s2 = fitted.voltage / (n - 1.0).max(1.0);
-                (jj > 0.0).then(|| (s2 / jj).sqrt())
-            }
+    for (p, _) in jac {
+        let (members, cov) = match p.objective() {
+            Objective::Charge => (&charge, &cov_charge),
+            Objective::Voltage => (&voltage, &cov_voltage),
         };
+        let i = members.iter().position(|(q, _)| q == p);
+        let se = i
+            .zip(cov.as_ref())
+            .map(|(i, c)| c[i][i].max(0.0).sqrt());
         let [a, b] = ranges.get(*p);
         let x = v.get(*p);
         out.push(Uncertainty {
@@ -633,7 +673,7 @@ fn uncertainty(
         .map(|i| {
             (0..charge.len())
                 .map(|j| {
-                    let c = cov.as_ref()?;
+                    let c = cov_charge.as_ref()?;
                     let d = (c[i][i] * c[j][j]).sqrt();
                     (d > 0.0).then(|| c[i][j] / d)
                 })
@@ -643,42 +683,24 @@ fn uncertainty(
     (out, corr)
 }
 
-/// σ²(JᵀJ)⁻¹ for the Jacobian columns `cols` (Gauss–Jordan with partial pivoting);
-/// `None` if JᵀJ is singular.
-fn covariance(cols: &[&[f64]], sigma2: f64) -> Option<Vec<Vec<f64>>> {
+/// σ²(JᵀJ)⁻¹ of the Jacobian columns `cols` (one per parameter, one row per flight) with
+/// σ² = `residual_ss` / (n − p); `None` if JᵀJ is singular
+/// ([`sortie_dynamics::linalg::inverse_symmetric`]) or there is no column.
+fn covariance(cols: &[&(Param, Vec<f64>)], residual_ss: f64) -> Option<Vec<Vec<f64>>> {
     let p = cols.len();
-    let mut a: Vec<Vec<f64>> = (0..p)
+    let n = cols.first()?.1.len() as f64;
+    let jtj: Vec<Vec<f64>> = (0..p)
         .map(|i| {
-            let mut row: Vec<f64> = (0..p)
-                .map(|j| cols[i].iter().zip(cols[j]).map(|(x, y)| x * y).sum())
-                .collect();
-            row.extend((0..p).map(|j| f64::from(u8::from(i == j))));
-            row
+            (0..p)
+                .map(|j| cols[i].1.iter().zip(&cols[j].1).map(|(x, y)| x * y).sum())
+                .collect()
         })
         .collect();
-    let scale = (0..p).map(|i| a[i][i].abs()).fold(0.0, f64::max);
-    for c in 0..p {
-        let piv = (c..p).max_by(|&x, &y| a[x][c].abs().total_cmp(&a[y][c].abs()))?;
-        let pivot = a[piv][c].abs();
-        if pivot.is_nan() || pivot <= 1e-12 * scale {
-            return None;
-        }
-        a.swap(c, piv);
-        let d = a[c][c];
-        a[c].iter_mut().for_each(|x| *x /= d);
-        for r in 0..p {
-            if r != c {
-                let f = a[r][c];
-                let pivot_row = a[c].clone();
-                a[r].iter_mut()
-                    .zip(&pivot_row)
-                    .for_each(|(x, y)| *x -= f * y);
-            }
-        }
-    }
+    let sigma2 = residual_ss / (n - p as f64).max(1.0);
+    let inv = inverse_symmetric(&jtj)?;
     Some(
-        a.into_iter()
-            .map(|row| row[p..].iter().map(|x| x * sigma2).collect())
+        inv.into_iter()
+            .map(|row| row.into_iter().map(|x| x * sigma2).collect())
             .collect(),
     )
 }
@@ -826,9 +848,10 @@ mod tests {
 
     #[test]
     fn covariance_of_a_hand_computed_jacobian() {
-        // J = [[1, 0], [1, 1], [0, 1]]: JᵀJ = [[2, 1], [1, 2]], inverse [[2, −1], [−1, 2]]/3.
-        let c1 = [1.0, 1.0, 0.0];
-        let c2 = [0.0, 1.0, 1.0];
+        // J = [[1, 0], [1, 1], [0, 1]]: JᵀJ = [[2, 1], [1, 2]], inverse [[2, −1], [−1, 2]]/3;
+        // σ² = Σr² / (n − p) = 3 / (3 − 2) = 3.
+        let c1 = (Param::MassKg, vec![1.0, 1.0, 0.0]);
+        let c2 = (Param::CdAreaM2, vec![0.0, 1.0, 1.0]);
         let c = covariance(&[&c1, &c2], 3.0).unwrap();
         assert!((c[0][0] - 2.0).abs() < 1e-12 && (c[0][1] + 1.0).abs() < 1e-12);
         assert!((c[1][1] - 2.0).abs() < 1e-12);
