@@ -47,14 +47,14 @@ pub struct Args<'a> {
 
 /// Which flight numbers train (`--train`).
 #[derive(Debug, Clone, PartialEq)]
-enum TrainSpec {
+pub(crate) enum TrainSpec {
     All,
     Mod { m: u32, r: u32 },
     List(Vec<(u32, u32)>),
 }
 
 impl TrainSpec {
-    fn parse(s: &str) -> Result<Self> {
+    pub(crate) fn parse(s: &str) -> Result<Self> {
         let bad = || {
             anyhow::anyhow!(
                 "--train {s:?}: expected `all`, `mod:M:R` (numbers ≡ R mod M) or a list like `3,6,10-20`"
@@ -86,7 +86,7 @@ impl TrainSpec {
         Ok(Self::List(v))
     }
 
-    fn takes(&self, number: Option<u32>) -> bool {
+    pub(crate) fn takes(&self, number: Option<u32>) -> bool {
         match (self, number) {
             (Self::All, _) => true,
             (Self::Mod { m, r }, Some(n)) => n % m == *r,

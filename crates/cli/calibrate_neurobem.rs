@@ -2,7 +2,9 @@
 //! identified from the measured voltage (`vbat`) by
 //! [`sortie_validate::pack_voltage::fit_pack_voltage`] with its defaults (current from the
 //! measured rotor speeds; RL, CL kept: docs/validation.md#neurobem-pack-voltage), fitted
-//! on the first half of every log and evaluated on the second halves. Writes
+//! on the first half of every log and evaluated on the second halves — or, with
+//! `--train`, fitted on the whole logs it selects by their position in the order given
+//! (1-based: `--train 1,3,5`, `mod:2:1`) and evaluated on the others. Writes
 //! `DIR/vehicle.toml` (the given file with those `[battery]` values replaced, each
 //! commented with value ± standard error and the logs) and `DIR/summary.json`.
 //!
@@ -19,11 +21,12 @@ use sortie_logs::neurobem::NeuroBemLog;
 use sortie_planner::vehicle::{FlightVehicle, Vehicle};
 use sortie_report::{write_json, OutputDir};
 use sortie_validate::pack_voltage::{fit_pack_voltage, PackFit, PackFitOptions};
+use sortie_validate::rotor_speeds::Split;
 use toml_edit::{value, DocumentMut, Item, Value};
 
-use crate::calibrate::{absolute_paths, round_sig, sig, Args};
+use crate::calibrate::{absolute_paths, round_sig, sig, Args, TrainSpec};
 
-/// How the held-out error is estimated (also in summary.json).
+/// How the held-out error is estimated by default (also in summary.json).
 const HELD_OUT: &str = "fit on the first half of every log's rows, evaluated on the second \
                         halves (held out: the fit did not see them)";
 
@@ -54,7 +57,7 @@ struct Summary<'a> {
     vehicle_written: String,
     logs: Vec<String>,
     identified: Vec<&'static str>,
-    held_out: &'static str,
+    held_out: String,
     calibration_table: &'static str,
     per_log: Vec<LogErrors>,
     heldout_voltage_rmse_rel_max: Option<f64>,
@@ -74,12 +77,30 @@ fn short_name(p: &Path) -> String {
 
 /// Calibrates the pack of `a.vehicle` from the NeuroBEM logs `paths`.
 pub fn run_cmd(a: Args, paths: &[PathBuf]) -> Result<ExitCode> {
-    if a.train.is_some() || a.mass_unknown {
+    if a.mass_unknown {
         bail!(
-            "--train and --mass-unknown apply to Matrice 100 logs; NeuroBEM logs identify the \
-             pack only, fitted on every log's first half"
+            "--mass-unknown applies to logs with a battery current; NeuroBEM logs identify the \
+             pack only"
         );
     }
+    let split = match a.train {
+        None => None,
+        Some(t) => {
+            let spec = TrainSpec::parse(t)?;
+            let train: Vec<usize> = (0..paths.len())
+                .filter(|&i| spec.takes(u32::try_from(i + 1).ok()))
+                .collect();
+            if train.is_empty() || train.len() == paths.len() {
+                bail!(
+                    "--train {t:?} selects {} of the {} NeuroBEM logs (by position, 1-based, in \
+                     the order given): at least one must train and one be held out",
+                    train.len(),
+                    paths.len()
+                );
+            }
+            Some(train)
+        }
+    };
     let outdir =
         OutputDir::create(a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let fv = FlightVehicle::load(a.vehicle)?;
@@ -87,22 +108,50 @@ pub fn run_cmd(a: Args, paths: &[PathBuf]) -> Result<ExitCode> {
         .iter()
         .map(NeuroBemLog::read)
         .collect::<Result<Vec<_>, _>>()?;
-    let opts = PackFitOptions::default();
+    let names: Vec<String> = paths.iter().map(|p| short_name(p)).collect();
+    let mut opts = PackFitOptions::default();
+    let held_out = match &split {
+        None => HELD_OUT.to_string(),
+        Some(train) => {
+            opts.split = Split::Logs {
+                train: train.clone(),
+            };
+            let pick = |keep: bool| -> Vec<&str> {
+                (0..names.len())
+                    .filter(|i| train.contains(i) == keep)
+                    .map(|i| names[i].as_str())
+                    .collect()
+            };
+            format!(
+                "fit on the whole logs {} (--train {}), evaluated on the logs held out: {}",
+                pick(true).join(", "),
+                a.train.unwrap_or_default(),
+                pick(false).join(", ")
+            )
+        }
+    };
     let free: Vec<&'static str> = sortie_validate::pack_voltage::PackParams::KEYS
         .into_iter()
         .zip(opts.free.mask())
         .filter_map(|(k, f)| f.then_some(k))
         .collect();
     eprintln!(
-        "calibrate: {} NeuroBEM logs: identifying battery {} from the measured voltage; {HELD_OUT}",
+        "calibrate: {} NeuroBEM logs: identifying battery {} from the measured voltage; {held_out}",
         logs.len(),
         free.join(", ")
     );
     eprintln!("calibrate: {NO_CALIBRATION}");
     let refs: Vec<&NeuroBemLog> = logs.iter().collect();
     let fit = fit_pack_voltage(&refs, &fv, &opts)?;
-    let names: Vec<String> = paths.iter().map(|p| short_name(p)).collect();
-    let text = vehicle_toml(&fv, &fit, a, &names)?;
+    let fitted_on = match &split {
+        None => format!("the first halves of {} NeuroBEM logs", names.len()),
+        Some(train) => format!("{} whole NeuroBEM logs", train.len()),
+    };
+    let trained: Vec<String> = (0..names.len())
+        .filter(|i| split.as_ref().is_none_or(|t| t.contains(i)))
+        .map(|i| names[i].clone())
+        .collect();
+    let text = vehicle_toml(&fv, &fit, a, &fitted_on, &trained)?;
     let written = outdir.join("vehicle.toml");
     std::fs::write(&written, &text)?;
     // The file must load as it is.
@@ -135,7 +184,7 @@ pub fn run_cmd(a: Args, paths: &[PathBuf]) -> Result<ExitCode> {
         vehicle_written: "vehicle.toml".into(),
         logs: paths.iter().map(|p| p.display().to_string()).collect(),
         identified: free,
-        held_out: HELD_OUT,
+        held_out,
         calibration_table: NO_CALIBRATION,
         heldout_voltage_rmse_rel_max: per_log
             .iter()
@@ -179,7 +228,13 @@ pub fn run_cmd(a: Args, paths: &[PathBuf]) -> Result<ExitCode> {
 /// The calibrated vehicle file: the given file with the fitted `[battery]` values
 /// replaced (at the file's level: pack values scaled to a cell for `values = "cell"`)
 /// and commented, its paths absolute, and no `[calibration]` table.
-fn vehicle_toml(fv: &FlightVehicle, fit: &PackFit, a: Args, names: &[String]) -> Result<String> {
+fn vehicle_toml(
+    fv: &FlightVehicle,
+    fit: &PackFit,
+    a: Args,
+    fitted_on: &str,
+    names: &[String],
+) -> Result<String> {
     let src = std::fs::read_to_string(a.vehicle)
         .with_context(|| format!("{}: cannot read", a.vehicle.display()))?;
     let mut doc: DocumentMut = src
@@ -205,10 +260,8 @@ fn vehicle_toml(fv: &FlightVehicle, fit: &PackFit, a: Args, names: &[String]) ->
             .std_error
             .map_or("± not determined".into(), |e| format!("± {}", sig(e * k)));
         let note = format!(
-            " # CALIBRATED: {} {se} (1σ), voltage fit on the first halves of {} NeuroBEM logs \
-             ({}){}; given {}",
+            " # CALIBRATED: {} {se} (1σ), voltage fit on {fitted_on} ({}){}; given {}",
             sig(fp.value * k),
-            names.len(),
             names.join(", "),
             if fp.at_bound {
                 ", AT ITS SEARCH BOUND"
@@ -229,21 +282,21 @@ fn vehicle_toml(fv: &FlightVehicle, fit: &PackFit, a: Args, names: &[String]) ->
         );
     }
     let header = format!(
-        "# CALIBRATED by `sortie calibrate` from {} (battery pack from {} NeuroBEM logs'\n\
-         # measured voltage, fitted on their first halves):\n\
-         #   sortie calibrate {} --vehicle {}\n\
+        "# CALIBRATED by `sortie calibrate` from {} (battery pack from the measured voltage,\n\
+         # fitted on {fitted_on}):\n\
+         #   sortie calibrate {} --vehicle {}{}\n\
          # Values marked CALIBRATED below were identified; every other value and comment is\n\
          # the given file's. No [calibration] table: the logs carry no battery current, so\n\
          # there is no measured charge to estimate a charge error from. Per-log errors:\n\
          # summary.json beside this file.\n",
         a.vehicle.display(),
-        names.len(),
         a.logs
             .iter()
             .map(|p| p.display().to_string())
             .collect::<Vec<_>>()
             .join(" "),
         a.vehicle.display(),
+        a.train.map_or(String::new(), |t| format!(" --train {t}")),
     );
     Ok(format!("{header}{doc}"))
 }

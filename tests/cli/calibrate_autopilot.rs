@@ -293,7 +293,10 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
     ] {
         let sigma = se(key);
         eprintln!("{key}: {got:.5} ± {sigma:.5} (true {truth})");
-        assert!((got - truth).abs() < 3.0 * sigma, "{key}: {got} ± {sigma}, true {truth}");
+        assert!(
+            (got - truth).abs() < 3.0 * sigma,
+            "{key}: {got} ± {sigma}, true {truth}"
+        );
     }
     let cd = s["run"]["fit"]["fitted"]["cd_area_m2"].as_f64().unwrap();
     assert!((cd / TRUE_CD_AREA_M2 - 1.0).abs() < 0.10, "drag area {cd}");

@@ -3,7 +3,8 @@
 //! docs/validation.md#neurobem-pack-voltage study (a) within its standard errors, every
 //! held-out second half but the fastest segment's meets the 1.5 %, the written
 //! file loads and flies a shipped mission on the identified capacity, no
-//! `[calibration]` table is written; mixed Matrice 100 and NeuroBEM logs are refused.
+//! `[calibration]` table is written; `--train 1,3,5` fits on three whole segments and
+//! holds out the other three (study b); mixed Matrice 100 and NeuroBEM logs are refused.
 
 use std::path::Path;
 
@@ -13,6 +14,7 @@ use crate::common::{assert_input_error, read_json, root, sortie, stderr};
 
 crate::trials!(
     calibrate_recovers_the_documented_pack_from_table_i,
+    calibrate_on_three_segments_holds_out_the_other_three,
     calibrate_refuses_mixed_formats_naming_the_files,
 );
 
@@ -197,4 +199,67 @@ pub fn calibrate_refuses_mixed_formats_naming_the_files(data: &Path) {
         &format!("{}:1: unrecognised log header", catalogue.display()),
         &out,
     );
+}
+
+/// Study (b) of docs/validation.md through the command: trained on Figure-8_1, Race
+/// track_2 and Melon_1 (positions 1, 3, 5 of the folder's sorted logs), held out the
+/// other three whole, started from Table I's pack. Measured: Race track_1 0.39 %,
+/// Figure-8_2 0.06 %, Figure-8_4 1.85 % (the 1.5 % missed) — from this start the
+/// three segments' fit lets the RC branch collapse to its bounds (R₀ alone, 22.3 mΩ);
+/// started from the shipped (study a) pack it finds the study's 0.38, 0.10, 1.51 %.
+pub fn calibrate_on_three_segments_holds_out_the_other_three(data: &Path) {
+    let tmp = tempfile::tempdir().unwrap();
+    let given = table_i_vehicle(tmp.path());
+    let out = tmp.path().join("cal-b");
+    let segments = data.join("neurobem_segments");
+    let o = sortie(&[
+        "calibrate",
+        segments.to_str().unwrap(),
+        "--vehicle",
+        given.to_str().unwrap(),
+        "--train",
+        "1,3,5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let s = read_json(&out.join("summary.json"));
+    let held = s["held_out"].as_str().unwrap();
+    assert!(held.contains("--train 1,3,5"), "{held}");
+    let train = [
+        "2021-02-18-17-03-20_seg_2",
+        "2021-02-18-17-26-00_seg_1",
+        "2021-02-23-11-41-38_seg_3",
+    ];
+    for l in s["per_log"].as_array().unwrap() {
+        let name = l["log"].as_str().unwrap();
+        let h = l["heldout_voltage_rmse_rel"].as_f64();
+        if train.contains(&name) {
+            assert!(h.is_none(), "{name} trained, yet held out: {l}");
+            continue;
+        }
+        let h = h.unwrap_or_else(|| panic!("{name}: no held-out figure"));
+        eprintln!("(b) held out {name}: {:.2} %", 100.0 * h);
+        if name == "2021-02-23-17-27-24_seg_2" {
+            assert!(h > 0.015 && h < 0.02, "{name}: {h}");
+        } else {
+            assert!(h <= 0.015, "{name}: held-out {h}");
+        }
+    }
+    let text = std::fs::read_to_string(out.join("vehicle.toml")).unwrap();
+    assert!(text.contains("fitted on 3 whole NeuroBEM logs"), "{text}");
+    assert!(text.contains("--train 1,3,5"));
+    // A split with nothing held out is refused, naming the count.
+    let o = sortie(&[
+        "calibrate",
+        segments.to_str().unwrap(),
+        "--vehicle",
+        given.to_str().unwrap(),
+        "--train",
+        "1-6",
+        "--out",
+        tmp.path().join("none").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("selects 6 of the 6"), "{}", stderr(&o));
 }

@@ -656,9 +656,7 @@ fn uncertainty(
             Objective::Voltage => (&voltage, &cov_voltage),
         };
         let i = members.iter().position(|(q, _)| q == p);
-        let se = i
-            .zip(cov.as_ref())
-            .map(|(i, c)| c[i][i].max(0.0).sqrt());
+        let se = i.zip(cov.as_ref()).map(|(i, c)| c[i][i].max(0.0).sqrt());
         let [a, b] = ranges.get(*p);
         let x = v.get(*p);
         out.push(Uncertainty {
