@@ -45,6 +45,21 @@ pub struct Args<'a> {
     pub rc_branch: bool,
 }
 
+impl Args<'_> {
+    /// `LOGS… --vehicle V[ --train SPEC]`: the command's arguments as given, for the
+    /// written file's header.
+    pub(crate) fn logs_and_vehicle(&self) -> String {
+        let logs: Vec<String> = self.logs.iter().map(|p| p.display().to_string()).collect();
+        format!(
+            "{} --vehicle {}{}",
+            logs.join(" "),
+            self.vehicle.display(),
+            self.train
+                .map_or(String::new(), |t| format!(" --train {t}"))
+        )
+    }
+}
+
 /// Which flight numbers train (`--train`).
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) enum TrainSpec {
@@ -495,19 +510,13 @@ fn vehicle_toml(
     }
     let header = format!(
         "# CALIBRATED by `sortie calibrate` from {} ({flights} training flights, train = {}, mass {}):\n\
-         #   sortie calibrate {} --vehicle {}{}{} --folds {}{}\n\
+         #   sortie calibrate {}{} --folds {}{}\n\
          # Values marked CALIBRATED below were identified; every other value and comment is\n\
          # the given file's. Fold fits and per-flight errors: summary.json beside this file.\n",
         a.vehicle.display(),
         a.train.unwrap_or("all"),
         if a.mass_unknown { "identified" } else { "known (kept)" },
-        a.logs
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect::<Vec<_>>()
-            .join(" "),
-        a.vehicle.display(),
-        a.train.map_or(String::new(), |t| format!(" --train {t}")),
+        a.logs_and_vehicle(),
         if a.mass_unknown { " --mass-unknown" } else { "" },
         a.folds,
         if a.rc_branch { " --rc-branch" } else { "" },

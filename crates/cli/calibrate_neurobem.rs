@@ -284,19 +284,13 @@ fn vehicle_toml(
     let header = format!(
         "# CALIBRATED by `sortie calibrate` from {} (battery pack from the measured voltage,\n\
          # fitted on {fitted_on}):\n\
-         #   sortie calibrate {} --vehicle {}{}\n\
+         #   sortie calibrate {}\n\
          # Values marked CALIBRATED below were identified; every other value and comment is\n\
          # the given file's. No [calibration] table: the logs carry no battery current, so\n\
          # there is no measured charge to estimate a charge error from. Per-log errors:\n\
          # summary.json beside this file.\n",
         a.vehicle.display(),
-        a.logs
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect::<Vec<_>>()
-            .join(" "),
-        a.vehicle.display(),
-        a.train.map_or(String::new(), |t| format!(" --train {t}")),
+        a.logs_and_vehicle(),
     );
     Ok(format!("{header}{doc}"))
 }

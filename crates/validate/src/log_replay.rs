@@ -211,6 +211,31 @@ fn compare_rotor_speeds(
     })
 }
 
+/// An error about the log `source`.
+fn log_error(source: &Path, message: String) -> M100Error {
+    M100Error::Log {
+        file: source.to_path_buf(),
+        message,
+    }
+}
+
+/// The log's position, velocity and attitude; without one of them an error naming
+/// `source`, what is missing and `consequence` ("no route").
+fn kinematics<'a>(
+    log: &'a FlightLog,
+    source: &Path,
+    consequence: &str,
+) -> Result<(&'a PositionSeries, &'a VelocitySeries, &'a AttitudeSeries), M100Error> {
+    let missing = |what: &str| log_error(source, format!("no {what} in the log: {consequence}"));
+    Ok((
+        log.position
+            .as_ref()
+            .ok_or_else(|| missing("local position"))?,
+        log.velocity.as_ref().ok_or_else(|| missing("velocity"))?,
+        log.attitude.as_ref().ok_or_else(|| missing("attitude"))?,
+    ))
+}
+
 /// Replays `log` (read from `source`) through `model` against `battery` (one of
 /// `log.batteries`). Refuses, naming `source`, a log without position, velocity or
 /// attitude, or with nothing replayable inside the motors-on window.
@@ -220,17 +245,8 @@ pub fn replay_flight_log(
     battery: &BatterySeries,
     model: &M100Model,
 ) -> Result<LogReplay, M100Error> {
-    let fail = |message: String| M100Error::Log {
-        file: source.to_path_buf(),
-        message,
-    };
-    let missing = |what: &str| fail(format!("no {what} in the log: cannot replay the flight"));
-    let pos = log
-        .position
-        .as_ref()
-        .ok_or_else(|| missing("local position"))?;
-    let vel = log.velocity.as_ref().ok_or_else(|| missing("velocity"))?;
-    let att = log.attitude.as_ref().ok_or_else(|| missing("attitude"))?;
+    let fail = |message: String| log_error(source, message);
+    let (pos, vel, att) = kinematics(log, source, "cannot replay the flight")?;
     let measured = battery.current_measured();
     let armed = armed_window(log);
     if armed.is_none() && !measured {
@@ -347,17 +363,8 @@ pub fn route_rows(
     battery: &BatterySeries,
     model: &M100Model,
 ) -> Result<FlightRows, M100Error> {
-    let fail = |message: String| M100Error::Log {
-        file: source.to_path_buf(),
-        message,
-    };
-    let missing = |what: &str| fail(format!("no {what} in the log: no route"));
-    let pos = log
-        .position
-        .as_ref()
-        .ok_or_else(|| missing("local position"))?;
-    let vel = log.velocity.as_ref().ok_or_else(|| missing("velocity"))?;
-    let att = log.attitude.as_ref().ok_or_else(|| missing("attitude"))?;
+    let fail = |message: String| log_error(source, message);
+    let (pos, vel, att) = kinematics(log, source, "no route")?;
     if !battery.current_measured() {
         return Err(fail(format!(
             "battery {}: current not measured: no measured charge to predict",
