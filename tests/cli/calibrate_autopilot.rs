@@ -53,12 +53,12 @@ fn true_vehicle(dir: &Path) -> PathBuf {
     p
 }
 
-/// A 300 m triangle at 30 m flown at `speed`, climbing at 2 m/s and descending at 1.5.
+/// A 200 m triangle at 30 m flown at `speed`, climbing at 2 m/s and descending at 1.5.
 fn triangle(dir: &Path, vehicle: &Path, speed: f64) -> PathBuf {
     let text = format!(
         "vehicle = {vehicle:?}\n\
-         waypoints = [[0.0, 0.0, 0.0], [0.0, 0.0, 30.0], [300.0, 0.0, 30.0], \
-         [300.0, 300.0, 30.0], [0.0, 0.0, 30.0], [0.0, 0.0, 0.0]]\n\
+         waypoints = [[0.0, 0.0, 0.0], [0.0, 0.0, 30.0], [200.0, 0.0, 30.0], \
+         [200.0, 200.0, 30.0], [0.0, 0.0, 30.0], [0.0, 0.0, 0.0]]\n\
          leg_speeds_mps = [2.0, {speed}, {speed}, {speed}, 1.5]\n\
          hover_s = 0.0\n\
          dt_s = 0.05\n\
@@ -264,7 +264,7 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
         s["held_out_replay_abs_error_median"],
     );
     eprintln!("held-out pre-flight errors: {:?}", s["run"]["held_out"]);
-    // Measured: mass +0.14 %, drag area −7 %, R₀ + R_S +0.2 % (R₀ +11 %, R_S −21 %: the
+    // Measured: mass +0.08 %, drag area −6 %, R₀ + R_S +0.4 % (R₀ +10 %, R_S −18 %: the
     // split is not determined by these steps, and the standard errors say so).
     assert!(
         (f.mass_kg / TRUE_MASS_KG - 1.0).abs() < 0.01,
