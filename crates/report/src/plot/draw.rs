@@ -90,6 +90,11 @@ pub(super) struct RefDraw {
     pub(super) color: RGBColor,
 }
 
+/// Whether a vertical line at `value` stands in the right 15 % of the x range `x`.
+fn near_right(value: f64, x: (f64, f64)) -> bool {
+    (value - x.0) / (x.1 - x.0) > 0.85
+}
+
 pub(super) fn draw_refs<'a, DB: DrawingBackend + 'a>(
     chart: &mut Chart2d<'a, DB>,
     refs: &[RefDraw],
@@ -118,12 +123,18 @@ pub(super) fn draw_refs<'a, DB: DrawingBackend + 'a>(
                         font.pos(Pos::new(HPos::Left, vpos)),
                     )
             } else {
+                // Near the right edge the label goes left of its line, inside the plot.
                 let ypos = y.1 - (y.1 - y.0) * 0.02;
+                let (dx, hpos) = if near_right(r.value, x) {
+                    (-5, HPos::Right)
+                } else {
+                    (5, HPos::Left)
+                };
                 EmptyElement::at((r.value, ypos))
                     + Text::new(
                         r.label.clone(),
-                        (5, 0),
-                        font.pos(Pos::new(HPos::Left, VPos::Top)),
+                        (dx, 0),
+                        font.pos(Pos::new(hpos, VPos::Top)),
                     )
             };
             let (tw, th) = (FAMILY, REF_PX)
@@ -139,8 +150,13 @@ pub(super) fn draw_refs<'a, DB: DrawingBackend + 'a>(
                     + Rectangle::new([(-2, top), (tw + 3, bottom)], WHITE.mix(0.8).filled())
             } else {
                 let ypos = y.1 - (y.1 - y.0) * 0.02;
+                let (left, right) = if near_right(r.value, x) {
+                    (-tw - 8, -3)
+                } else {
+                    (3, tw + 8)
+                };
                 EmptyElement::at((r.value, ypos))
-                    + Rectangle::new([(3, -1), (tw + 8, th + 2)], WHITE.mix(0.8).filled())
+                    + Rectangle::new([(left, -1), (right, th + 2)], WHITE.mix(0.8).filled())
             };
             chart.plotting_area().draw(&bg).ds()?;
             chart.plotting_area().draw(&el).ds()?;
