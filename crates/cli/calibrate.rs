@@ -390,28 +390,36 @@ fn autopilot_flight(
 ) -> Result<std::result::Result<TrainingFlight, String>> {
     use sortie_validate::log_replay::{cells_fit, low_start_reason, route_rows};
     let log = sortie_logs::read_flight_log(path)?;
+    let declared_fits = |b: &sortie_logs::flight_log::BatterySeries| {
+        log.declared_cells(b.instance)
+            .is_none_or(|(_, n)| n == cells)
+    };
     let Some(b) = log.batteries.iter().find(|b| {
-        b.current_measured() && b.voltage_v.first().is_some_and(|&v| cells_fit(v, cells))
+        b.current_measured()
+            && declared_fits(b)
+            && b.voltage_v.first().is_some_and(|&v| cells_fit(v, cells))
     }) else {
         let seen: Vec<String> = log
             .batteries
             .iter()
             .map(|b| {
                 format!(
-                    "battery {} starts at {:.2} V, current {}",
+                    "battery {} starts at {:.2} V, current {}{}",
                     b.instance,
                     b.voltage_v.first().copied().unwrap_or(f64::NAN),
                     if b.current_measured() {
                         "measured"
                     } else {
                         "not measured"
-                    }
+                    },
+                    log.declared_cells(b.instance)
+                        .map_or(String::new(), |(k, n)| format!(", {k} = {n}"))
                 )
             })
             .collect();
         return Ok(Err(format!(
-            "no battery with measured current whose voltage fits the vehicle's {cells} cells \
-             ({})",
+            "no battery with measured current whose cell count and voltage fit the vehicle's \
+             {cells} cells ({})",
             if seen.is_empty() {
                 "no battery topic".into()
             } else {

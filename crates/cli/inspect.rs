@@ -85,6 +85,8 @@ struct Battery {
     v_min_v: Option<f64>,
     v_max_v: Option<f64>,
     i_max_a: Option<f64>,
+    /// The cell count the autopilot was told (PX4 `BAT1_N_CELLS`, …), when logged.
+    declared_cells: Option<u32>,
 }
 
 #[derive(Serialize)]
@@ -123,8 +125,9 @@ struct Origin {
     alt_m: f64,
 }
 
-fn battery(b: &BatterySeries) -> Battery {
+fn battery(b: &BatterySeries, log: &FlightLog) -> Battery {
     Battery {
+        declared_cells: log.declared_cells(b.instance).map(|(_, n)| n),
         instance: b.instance,
         current_measured: b.current_measured(),
         samples: b.t_s.len(),
@@ -194,7 +197,7 @@ pub fn run_cmd(log_path: &Path, out: &Path) -> Result<ExitCode> {
             count: log.dropouts.count,
             total_ms: log.dropouts.total_ms,
         },
-        batteries: log.batteries.iter().map(battery).collect(),
+        batteries: log.batteries.iter().map(|b| battery(b, &log)).collect(),
         segments: segments(&log),
         position: log.position.as_ref().map(|p| Position {
             samples: p.t_s.len(),

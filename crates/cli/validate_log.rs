@@ -32,6 +32,8 @@ struct Summary<'a> {
     payload_kg: f64,
     /// The battery's first logged voltage [V], checked against the vehicle's cells.
     first_voltage_v: f64,
+    /// The cell count the autopilot was told (PX4 `BAT1_N_CELLS`), when the log says.
+    declared_cells: Option<u32>,
     #[serde(flatten)]
     replay: &'a LogReplay,
     #[serde(flatten)]
@@ -65,6 +67,13 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
     let battery = choose_battery(&log, cells).expect("batteries is not empty");
     let first_v = battery.voltage_v.first().copied().unwrap_or(f64::NAN);
     let mut mismatch = Vec::new();
+    let declared = log.declared_cells(battery.instance);
+    if let Some((param, n)) = declared.as_ref().filter(|(_, n)| *n != cells) {
+        mismatch.push(format!(
+            "battery {}: the log's {param} = {n}: a {n}-cell pack, the vehicle's has {cells}",
+            battery.instance
+        ));
+    }
     if !sortie_validate::log_replay::cells_fit(first_v, cells) {
         mismatch.push(format!(
             "battery {}: first voltage {first_v:.2} V is outside the vehicle's {cells} cells × \
@@ -122,6 +131,7 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
         },
         payload_kg: model.payload_kg,
         first_voltage_v: first_v,
+        declared_cells: declared.map(|(_, n)| n),
         replay: &r,
         diagnostics: r.run.diagnostics,
     };

@@ -38,6 +38,9 @@ pub fn small_log_replays_with_inspect_charge_and_flags_the_cells(data: &Path) {
     let reasons = s["mismatch_reasons"].to_string();
     assert!(reasons.contains("4 cells"), "{reasons}");
     assert!(reasons.contains("mean measured current"), "{reasons}");
+    // The log itself says so: PX4's BAT1_N_CELLS (BAT2_N_CELLS = 12 for the 49.5 V pack).
+    assert!(reasons.contains("BAT1_N_CELLS = 6"), "{reasons}");
+    assert_eq!(s["declared_cells"], 6);
     assert_eq!(s["compared"], "current_and_voltage");
     for k in [
         "current_rmse_a",
@@ -94,8 +97,10 @@ pub fn sitl_log_without_current_compares_the_voltage_only(data: &Path) {
     let v = s["voltage_rmse_v"].as_f64().unwrap();
     assert!(v.is_finite() && v >= 0.0, "{v}");
     assert!(s["charge_pred_ah"].as_f64().unwrap() > 0.0);
-    // Without a measured current only the cell count can flag it; a 4S SITL pack fits.
+    // Without a measured current only the cell count can flag it; a 4S SITL pack fits,
+    // and its BAT1_N_CELLS says 4.
     assert_eq!(o.status.code(), Some(0), "{err}");
+    assert_eq!(s["declared_cells"], 4);
 }
 
 pub fn log_without_battery_topic_is_refused_naming_the_file(data: &Path) {

@@ -9,6 +9,8 @@
 //! log NED/FRD (PX4, ArduPilot) convert; every series a log does not have is `None` (or
 //! empty), never invented.
 
+use std::collections::BTreeMap;
+
 /// The log format a file was recognised as (from its content, not its name).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LogFormat {
@@ -79,9 +81,27 @@ pub struct FlightLog {
     pub motor_outputs: Option<MotorOutputSeries>,
     /// Barometer and airspeed readings, when logged.
     pub air_data: Option<AirDataSeries>,
+    /// The autopilot's parameters as logged at the start (PX4 `P` records, ArduPilot
+    /// `PARM` messages; the first value of each name), by name; empty for other formats.
+    pub params: BTreeMap<String, f64>,
 }
 
 impl FlightLog {
+    /// The cell count the autopilot was told for battery `instance` (PX4
+    /// `BAT{instance + 1}_N_CELLS`, else the older `BAT_N_CELLS`), with the parameter's
+    /// name; `None` when the log does not say (ArduPilot logs no cell count).
+    pub fn declared_cells(&self, instance: u8) -> Option<(String, u32)> {
+        [
+            format!("BAT{}_N_CELLS", u32::from(instance) + 1),
+            "BAT_N_CELLS".to_string(),
+        ]
+        .into_iter()
+        .find_map(|k| {
+            let v = *self.params.get(&k)?;
+            ((1.0..=64.0).contains(&v) && v.fract() == 0.0).then_some((k, v as u32))
+        })
+    }
+
     /// The geodetic point the local ENU frame is anchored at, when the log gives it
     /// (the [`PositionSeries::origin`] of [`Self::position`]).
     pub fn origin(&self) -> Option<GeodeticOrigin> {
@@ -108,6 +128,7 @@ impl FlightLog {
             rotor_speeds: Vec::new(),
             motor_outputs: None,
             air_data: None,
+            params: BTreeMap::new(),
         }
     }
 }

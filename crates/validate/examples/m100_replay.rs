@@ -163,7 +163,7 @@ fn main() {
                     m.voltage_rmse_v,
                     100.0 * m.charge_error_rel,
                     100.0 * m.energy_error_rel,
-                    r.soc_initial,
+                    r.diagnostics.soc_initial,
                     format!(
                         "{}{}{}",
                         if r.diagnostics.soc_clamped { "C" } else { "" },

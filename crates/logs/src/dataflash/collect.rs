@@ -125,7 +125,7 @@ impl Collector {
         let name = f.name.as_str();
         if name == "PARM" {
             if let (Some(n), Some(v)) = (f.col("Name").and_then(|k| rec.text(f, k)), num("Value")) {
-                self.params.insert(n, v);
+                self.params.entry(n).or_insert(v);
             }
             return;
         }
@@ -315,6 +315,7 @@ impl Collector {
                 .collect(),
             motor_outputs: motor_outputs(&clock.stamps(&self.outputs.0), &self.outputs.1),
             air_data: air_data(&self.air, clock),
+            params: self.params,
             ..FlightLog::empty(format)
         }
     }

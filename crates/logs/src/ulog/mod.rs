@@ -16,6 +16,7 @@
 //!   \[°C\], `baro_alt_meter` \[m\];
 //! - `actuator_armed.armed` (or, without it, `vehicle_status.arming_state` = 2);
 //! - `vehicle_land_detected.landed`;
+//! - the parameters (the first value of each name: `BAT1_N_CELLS` says the pack's cells);
 //! - the logger's dropout records.
 //!
 //! The file is recognised by its magic bytes, not its name. A file that ends inside a
@@ -27,7 +28,7 @@ mod frame;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use px4_ulog::stream_parser::model::{DropoutMessage, FlattenedFieldType};
+use px4_ulog::stream_parser::model::{DropoutMessage, FlattenedFieldType, ParameterMessage};
 use px4_ulog::stream_parser::{DataMessage, LogParser};
 
 use crate::flight_log::{
@@ -53,15 +54,27 @@ pub fn read(path: &Path) -> Result<FlightLog, DataError> {
 pub fn parse(bytes: &[u8], source: &Path) -> Result<FlightLog, DataError> {
     let mut raw = Raw::default();
     let mut dropouts = Dropouts::default();
+    let mut params: BTreeMap<String, f64> = BTreeMap::new();
     {
         let mut on_data = |m: &DataMessage| raw.push(m);
         let mut on_dropout = |d: &DropoutMessage| {
             dropouts.count += 1;
             dropouts.total_ms += u64::from(d.duration_ms);
         };
+        // Parameters: the first value of each name (as at the start of the log).
+        let mut on_param = |p: &ParameterMessage| {
+            let (name, value) = match p {
+                ParameterMessage::Float(n, v, _) => (*n, f64::from(*v)),
+                ParameterMessage::Int32(n, v, _) => (*n, f64::from(*v)),
+            };
+            if value.is_finite() {
+                params.entry(name.to_string()).or_insert(value);
+            }
+        };
         let mut parser = LogParser::default();
         parser.set_data_message_callback(&mut on_data);
         parser.set_dropout_message_callback(&mut on_dropout);
+        parser.set_parameter_message_callback(&mut on_param);
         frame::decode_records(&mut parser, bytes).map_err(|e| match e {
             frame::FrameError::NotUlog => DataError::whole(
                 source,
@@ -84,7 +97,10 @@ pub fn parse(bytes: &[u8], source: &Path) -> Result<FlightLog, DataError> {
             }
         })?;
     }
-    Ok(raw.finish(dropouts))
+    Ok(FlightLog {
+        params,
+        ..raw.finish(dropouts)
+    })
 }
 
 /// Counts and first/last stamps of one (topic, instance).
