@@ -22,6 +22,7 @@
 #![warn(missing_docs)]
 
 pub mod apc;
+mod csv_lines;
 pub mod dataflash;
 mod error;
 pub mod flight_log;

@@ -229,11 +229,7 @@ impl M100Log {
         let file = source_name.as_ref();
         let err = |line: usize, msg: String| DataError::at(file, line, msg);
         let mut lines = text.lines();
-        let header = lines
-            .next()
-            .map(|h| h.trim_start_matches('\u{feff}'))
-            .filter(|h| !h.trim().is_empty())
-            .ok_or_else(|| err(1, "empty file: expected a header of column names".into()))?;
+        let header = crate::csv_lines::header(&mut lines, file)?;
         let names: Vec<&str> = header.split(',').map(str::trim).collect();
         let ncols = names.len();
         // slot[c] = index into REQUIRED_COLUMNS for column c.
@@ -263,16 +259,8 @@ impl M100Log {
 
         let cap = text.len() / (ncols * 12).max(1) + 1;
         let mut raw: Vec<[f64; 21]> = Vec::with_capacity(cap);
-        let mut blank_at: Option<usize> = None;
-        for (idx, line) in lines.enumerate() {
-            let ln = idx + 2;
-            if line.trim().is_empty() {
-                blank_at.get_or_insert(ln);
-                continue;
-            }
-            if let Some(b) = blank_at {
-                return Err(err(b, "blank line inside the data".into()));
-            }
+        for row in crate::csv_lines::data_lines(lines, file) {
+            let (ln, line) = row?;
             let nf = line.bytes().filter(|&c| c == b',').count() + 1;
             if nf != ncols {
                 return Err(err(

@@ -230,29 +230,12 @@ impl NeuroBemLog {
         let file = source_name.as_ref();
         let err = |line: usize, msg: String| DataError::at(file, line, msg);
         let mut lines = text.lines();
-        let header = lines
-            .next()
-            .map(|h| h.trim_start_matches('\u{feff}'))
-            .filter(|h| !h.trim().is_empty())
-            .ok_or_else(|| {
-                err(
-                    1,
-                    "empty file: expected a header line of column names".into(),
-                )
-            })?;
+        let header = crate::csv_lines::header(&mut lines, file)?;
         let columns = Columns::of_header(header, file)?;
         let cap = text.len() / (columns.names.len() * 9).max(1) + 1;
         let mut log = NeuroBemLog::with_capacity(file, cap, &columns.extra_names);
-        let mut blank_at: Option<usize> = None;
-        for (idx, line) in lines.enumerate() {
-            let ln = idx + 2;
-            if line.trim().is_empty() {
-                blank_at.get_or_insert(ln);
-                continue;
-            }
-            if let Some(b) = blank_at {
-                return Err(err(b, "blank line inside the data".into()));
-            }
+        for row in crate::csv_lines::data_lines(lines, file) {
+            let (ln, line) = row?;
             log.push_row(line, ln, &columns)?;
         }
         if log.t.len() < 2 {

@@ -142,24 +142,7 @@ pub fn flat_to_state_jet(
     airframe: &Airframe,
     env: &Environment,
 ) -> Result<FlatOutput, FlatnessError> {
-    airframe.validate()?;
-    if !(env.rho_kg_m3.is_finite() && env.rho_kg_m3 > 0.0) {
-        return Err(FlatnessError::InvalidDensity {
-            rho_kg_m3: env.rho_kg_m3,
-        });
-    }
-    let finite = |v: Vec3| v.iter().all(|x| x.is_finite());
-    if !(finite(state.vel_m_s)
-        && finite(state.acc_m_s2)
-        && finite(state.jerk_m_s3)
-        && finite(state.snap_m_s4)
-        && finite(env.wind_m_s)
-        && state.yaw_rad.is_finite()
-        && state.yaw_rate_rad_s.is_finite()
-        && state.yaw_acc_rad_s2.is_finite())
-    {
-        return Err(FlatnessError::NonFinite);
-    }
+    super::check_inputs(state, airframe, env)?;
     let m = airframe.mass_kg;
 
     // Air-relative velocity u = v − wind (wind constant): u̇ = a, ü = j.
