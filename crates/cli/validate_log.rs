@@ -145,7 +145,7 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
             .map_or("not measured".into(), |x| format!("{x:.2} A")),
         r.voltage_rmse_v,
         pct(r.charge_error_rel),
-        r.rotor_speeds.map_or(String::new(), |w| format!(
+        r.rotor_speeds.as_ref().map_or(String::new(), |w| format!(
             ", mean rotor speed RMSE {:.1} % ({} ESCs)",
             100.0 * w.rmse_rel,
             w.escs
@@ -164,7 +164,8 @@ fn cells_hint(mismatch: &[String]) -> String {
     }
 }
 
-/// `current` (when measured) and `voltage`: predicted and measured against time.
+/// `current` (when measured), `voltage` and, with ESC telemetry, `rotor_speed`: predicted
+/// and measured against time.
 fn write_plots(dir: &OutputDir, subject: &str, r: &LogReplay) -> Result<()> {
     let s = &r.run.series;
     let t: Vec<f64> = s.iter().map(|x| x.t_s).collect();
@@ -225,5 +226,21 @@ fn write_plots(dir: &OutputDir, subject: &str, r: &LogReplay) -> Result<()> {
         .color(PALETTE[3]),
     )
     .write(dir.path(), "voltage")?;
+    if let Some(w) = &r.rotor_speeds {
+        let col = |f: fn(&(f64, f64, f64)) -> f64| w.series.iter().map(f).collect::<Vec<f64>>();
+        mark(TimeSeriesFigure::new(
+            format!(
+                "Mean rotor speed, predicted and logged ({} ESCs) — {subject}",
+                w.escs
+            ),
+            "time [s]",
+            "mean rotor speed [rad/s]",
+        ))
+        .series(
+            Series::line("logged (ESC telemetry)", col(|p| p.0), col(|p| p.2)).color(PALETTE[0]),
+        )
+        .series(Series::line("predicted", col(|p| p.0), col(|p| p.1)).color(PALETTE[3]))
+        .write(dir.path(), "rotor_speed")?;
+    }
     Ok(())
 }

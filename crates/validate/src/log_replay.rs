@@ -151,7 +151,7 @@ pub struct LogReplay {
 /// model's `max_gap_s`), the mean of the four predicted speeds against the mean of the
 /// logged ones — the mean, so that the ESC numbering need not match the vehicle file's
 /// rotor order.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RotorSpeedComparison {
     /// ESC instances logged.
     pub escs: usize,
@@ -165,6 +165,9 @@ pub struct RotorSpeedComparison {
     pub rmse_rad_s: f64,
     /// `rmse_rad_s` / `mean_meas_rad_s`.
     pub rmse_rel: f64,
+    /// The compared points: (time [s], predicted mean, logged mean [rad/s]).
+    #[serde(skip)]
+    pub series: Vec<(f64, f64, f64)>,
 }
 
 /// [`RotorSpeedComparison`] of the replay `series` against `escs`; `None` without ESC
@@ -180,6 +183,7 @@ fn compare_rotor_speeds(
     }
     let grid = Grid { dt: 0.0, max_gap };
     let (mut n, mut sm, mut sp, mut d2) = (0usize, 0.0, 0.0, 0.0);
+    let mut points = Vec::new();
     for x in series {
         let meas: Option<f64> = escs
             .iter()
@@ -194,6 +198,7 @@ fn compare_rotor_speeds(
             sm += m;
             sp += x.omega_mean_pred_rad_s;
             d2 += (x.omega_mean_pred_rad_s - m).powi(2);
+            points.push((x.t_s, x.omega_mean_pred_rad_s, m));
         }
     }
     if n == 0 || sm <= 0.0 {
@@ -208,6 +213,7 @@ fn compare_rotor_speeds(
         mean_pred_rad_s: sp / nf,
         rmse_rad_s: rmse,
         rmse_rel: rmse / (sm / nf),
+        series: points,
     })
 }
 
