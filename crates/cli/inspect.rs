@@ -87,6 +87,9 @@ struct Battery {
     i_max_a: Option<f64>,
     /// The cell count the autopilot was told (PX4 `BAT1_N_CELLS`, …), when logged.
     declared_cells: Option<u32>,
+    /// The capacity the autopilot was told [mAh] (PX4 `BAT1_CAPACITY`, ArduPilot
+    /// `BATT_CAPACITY`), when logged and set.
+    declared_capacity_mah: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -128,6 +131,7 @@ struct Origin {
 fn battery(b: &BatterySeries, log: &FlightLog) -> Battery {
     Battery {
         declared_cells: log.declared_cells(b.instance).map(|(_, n)| n),
+        declared_capacity_mah: log.declared_capacity_mah(b.instance).map(|(_, c)| c),
         instance: b.instance,
         current_measured: b.current_measured(),
         samples: b.t_s.len(),

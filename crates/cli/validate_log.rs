@@ -34,11 +34,16 @@ struct Summary<'a> {
     first_voltage_v: f64,
     /// The cell count the autopilot was told (PX4 `BAT1_N_CELLS`), when the log says.
     declared_cells: Option<u32>,
+    /// The capacity the autopilot was told [mAh], when the log says.
+    declared_capacity_mah: Option<f64>,
     #[serde(flatten)]
     replay: &'a LogReplay,
     #[serde(flatten)]
     diagnostics: ReplayDiagnostics,
 }
+
+/// A declared capacity further than this fraction from the vehicle's is noted on stderr.
+const CAPACITY_NOTE_FRACTION: f64 = 0.25;
 
 /// Replays the autopilot log `log_path` through `vehicle_path` into `dir`; exit 1 when
 /// the log does not fit the vehicle (wrong cell count, mean current outside
@@ -73,6 +78,18 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
             "battery {}: the log's {param} = {n}: a {n}-cell pack, the vehicle's has {cells}",
             battery.instance
         ));
+    }
+    // The capacity is a note, not a mismatch: autopilots are often left at a default.
+    let declared_capacity = log.declared_capacity_mah(battery.instance);
+    let file_mah = fv.vehicle.powertrain.battery.params.capacity_as / 3.6;
+    if let Some((param, c)) = declared_capacity
+        .as_ref()
+        .filter(|(_, c)| (c / file_mah - 1.0).abs() > CAPACITY_NOTE_FRACTION)
+    {
+        eprintln!(
+            "note: {}: the log's {param} = {c:.0} mAh, the vehicle's pack {file_mah:.0} mAh",
+            log_path.display()
+        );
     }
     if !sortie_validate::log_replay::cells_fit(first_v, cells) {
         mismatch.push(format!(
@@ -132,6 +149,7 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
         payload_kg: model.payload_kg,
         first_voltage_v: first_v,
         declared_cells: declared.map(|(_, n)| n),
+        declared_capacity_mah: declared_capacity.map(|(_, c)| c),
         replay: &r,
         diagnostics: r.run.diagnostics,
     };

@@ -234,7 +234,12 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
     let rel = w["rmse_rel"].as_f64().unwrap();
     eprintln!("true vehicle's replay: charge {e:+.2e}, mean rotor speed RMSE {rel:.2e}");
     assert!(rel < 0.01, "true vehicle's mean rotor speed RMSE {rel}");
-    for f in ["rotor_speed.png", "rotor_speed.svg", "current.png", "voltage.png"] {
+    for f in [
+        "rotor_speed.png",
+        "rotor_speed.svg",
+        "current.png",
+        "voltage.png",
+    ] {
         assert!(out.join(f).exists(), "{f}");
     }
 

@@ -323,4 +323,8 @@ fn validate_a_3s_dataflash_log_against_a_4s_vehicle_flags_the_cell_count() {
         reasons.contains("a pack of 3 cells would start at SoC 1.00"),
         "{reasons}"
     );
+    // ArduPilot logs no cell count, but its BATT_CAPACITY: a note, not a mismatch.
+    assert!(j["declared_cells"].is_null());
+    assert_eq!(j["declared_capacity_mah"], 5300.0);
+    assert!(err.contains("BATT_CAPACITY = 5300 mAh"), "{err}");
 }

@@ -163,6 +163,7 @@ pub fn inspect_end_to_end_on_the_three_logs(data: &Path) {
     // BAT1_N_CELLS and BAT2_N_CELLS: a 6S (23.3 V) and a 12S (49.5 V) pack.
     assert_eq!(s["batteries"][0]["declared_cells"], 6);
     assert_eq!(s["batteries"][1]["declared_cells"], 12);
+    assert_eq!(s["batteries"][0]["declared_capacity_mah"], 30000.0);
     let q = s["batteries"][1]["charge_ah"].as_f64().unwrap();
     assert!(close(q, 2.581377880e-3, 1e-9), "{q:e}");
     let events: Vec<&str> = s["segments"]["events"]

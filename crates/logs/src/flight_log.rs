@@ -87,6 +87,24 @@ pub struct FlightLog {
 }
 
 impl FlightLog {
+    /// The capacity [mAh] the autopilot was told for battery `instance` (PX4
+    /// `BAT{instance + 1}_CAPACITY`, ArduPilot `BATT_CAPACITY` / `BATT{instance + 1}_CAPACITY`),
+    /// with the parameter's name; `None` when not logged or not set (PX4 −1, 0).
+    pub fn declared_capacity_mah(&self, instance: u8) -> Option<(String, f64)> {
+        let n = u32::from(instance) + 1;
+        let ardupilot = if instance == 0 {
+            "BATT_CAPACITY".to_string()
+        } else {
+            format!("BATT{n}_CAPACITY")
+        };
+        [format!("BAT{n}_CAPACITY"), ardupilot]
+            .into_iter()
+            .find_map(|k| {
+                let v = *self.params.get(&k)?;
+                (v > 0.0).then_some((k, v))
+            })
+    }
+
     /// The cell count the autopilot was told for battery `instance` (PX4
     /// `BAT{instance + 1}_N_CELLS`, else the older `BAT_N_CELLS`), with the parameter's
     /// name; `None` when the log does not say (ArduPilot logs no cell count).
