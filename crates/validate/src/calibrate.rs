@@ -105,34 +105,29 @@ struct Charges {
     meas_ah: f64,
 }
 
-impl TrainingFlight {
-    /// The replay's relative charge error and relative voltage RMSE under `model`.
-    fn replay_errors(&self, model: &M100Model) -> Result<(f64, f64), M100Error> {
-        match &self.log {
-            TrainingLog::M100(l) => {
-                let r = replay(l, model)?;
-                Ok((r.metrics.charge_error_rel, r.metrics.voltage_rmse_rel))
-            }
-            TrainingLog::Flight {
-                log,
-                source,
-                battery,
-            } => {
-                let r = self.flight_replay((log, source, *battery), model)?;
-                let e = r.charge_error_rel.ok_or_else(|| self.no_charge())?;
-                Ok((e, r.voltage_rmse_rel))
-            }
-        }
-    }
+/// What the identification and the held-out estimate read off one replay.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ReplayOutcome {
+    /// (predicted − measured) / measured charge.
+    charge_error_rel: f64,
+    /// Voltage RMSE / mean measured voltage.
+    voltage_rmse_rel: f64,
+    charges: Charges,
+}
 
-    /// The replay's consumed charge against the measured one.
-    fn replay_charges(&self, model: &M100Model) -> Result<Charges, M100Error> {
+impl TrainingFlight {
+    /// The replay under `model`: its relative charge and voltage errors and its charges.
+    fn replay_outcome(&self, model: &M100Model) -> Result<ReplayOutcome, M100Error> {
         match &self.log {
             TrainingLog::M100(l) => {
                 let m = replay(l, model)?.metrics;
-                Ok(Charges {
-                    pred_ah: m.charge_pred_ah,
-                    meas_ah: m.charge_meas_ah,
+                Ok(ReplayOutcome {
+                    charge_error_rel: m.charge_error_rel,
+                    voltage_rmse_rel: m.voltage_rmse_rel,
+                    charges: Charges {
+                        pred_ah: m.charge_pred_ah,
+                        meas_ah: m.charge_meas_ah,
+                    },
                 })
             }
             TrainingLog::Flight {
@@ -141,9 +136,16 @@ impl TrainingFlight {
                 battery,
             } => {
                 let r = self.flight_replay((log, source, *battery), model)?;
-                Ok(Charges {
-                    pred_ah: r.charge_pred_ah,
-                    meas_ah: r.charge_meas_ah.ok_or_else(|| self.no_charge())?,
+                let (Some(e), Some(q)) = (r.charge_error_rel, r.charge_meas_ah) else {
+                    return Err(self.no_charge());
+                };
+                Ok(ReplayOutcome {
+                    charge_error_rel: e,
+                    voltage_rmse_rel: r.voltage_rmse_rel,
+                    charges: Charges {
+                        pred_ah: r.charge_pred_ah,
+                        meas_ah: q,
+                    },
                 })
             }
         }
@@ -480,7 +482,11 @@ fn cost(
     let model = values.model(fv, template)?.1;
     let per: Vec<Option<(f64, f64)>> = flights
         .par_iter()
-        .map(|f| f.replay_errors(&model).ok())
+        .map(|f| {
+            f.replay_outcome(&model)
+                .ok()
+                .map(|o| (o.charge_error_rel, o.voltage_rmse_rel))
+        })
         .collect();
     let charge_residuals: Vec<f64> = per.iter().map(|p| p.map_or(1.0, |x| x.0)).collect();
     let voltage_residuals: Vec<f64> = per.iter().map(|p| p.map_or(1.0, |x| x.1)).collect();
@@ -836,7 +842,10 @@ fn held_out_errors(
             .preflight_charges(model, fv)
             .map(rel)
             .map_err(|e| e.to_string()),
-        replay_error_rel: t.replay_charges(model).map(rel).map_err(|e| e.to_string()),
+        replay_error_rel: t
+            .replay_outcome(model)
+            .map(|o| rel(o.charges))
+            .map_err(|e| e.to_string()),
     }
 }
 
