@@ -46,6 +46,14 @@ pub struct Args<'a> {
 }
 
 impl Args<'_> {
+    /// The given vehicle file as an editable TOML document (comments and layout kept).
+    pub(crate) fn given_document(&self) -> Result<DocumentMut> {
+        let src = std::fs::read_to_string(self.vehicle)
+            .with_context(|| format!("{}: cannot read", self.vehicle.display()))?;
+        src.parse()
+            .with_context(|| format!("{}: not TOML", self.vehicle.display()))
+    }
+
     /// `LOGS… --vehicle V[ --train SPEC]`: the command's arguments as given, for the
     /// written file's header.
     pub(crate) fn logs_and_vehicle(&self) -> String {
@@ -458,11 +466,7 @@ fn vehicle_toml(
     a: Args,
     paths: &[PathBuf],
 ) -> Result<String> {
-    let src = std::fs::read_to_string(a.vehicle)
-        .with_context(|| format!("{}: cannot read", a.vehicle.display()))?;
-    let mut doc: DocumentMut = src
-        .parse()
-        .with_context(|| format!("{}: not TOML", a.vehicle.display()))?;
+    let mut doc = a.given_document()?;
     let fit = &run.fit;
     let flights = fit.flights.len();
     let name = format!("{}-calibrated", fv.vehicle.file.name);

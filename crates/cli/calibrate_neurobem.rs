@@ -22,7 +22,7 @@ use sortie_planner::vehicle::{FlightVehicle, Vehicle};
 use sortie_report::{write_json, OutputDir};
 use sortie_validate::pack_voltage::{fit_pack_voltage, PackFit, PackFitOptions};
 use sortie_validate::rotor_speeds::Split;
-use toml_edit::{value, DocumentMut, Item, Value};
+use toml_edit::{value, Item, Value};
 
 use crate::calibrate::{absolute_paths, round_sig, sig, Args, TrainSpec};
 
@@ -235,11 +235,7 @@ fn vehicle_toml(
     fitted_on: &str,
     names: &[String],
 ) -> Result<String> {
-    let src = std::fs::read_to_string(a.vehicle)
-        .with_context(|| format!("{}: cannot read", a.vehicle.display()))?;
-    let mut doc: DocumentMut = src
-        .parse()
-        .with_context(|| format!("{}: not TOML", a.vehicle.display()))?;
+    let mut doc = a.given_document()?;
     doc["name"] = value(format!("{}-calibrated", fv.vehicle.file.name));
     let b = &fv.vehicle.file.battery;
     let (s, p) = (f64::from(b.cells_series), f64::from(b.cells_parallel));

@@ -82,8 +82,9 @@ pub(crate) fn verdict(mismatch: &[String]) -> ExitCode {
     ExitCode::from(1)
 }
 
+/// The keys every `validate` summary opens with.
 #[derive(Serialize)]
-struct NeuroBemSummary {
+pub(crate) struct ValidateHead {
     command: &'static str,
     format: &'static str,
     log_file: String,
@@ -92,6 +93,31 @@ struct NeuroBemSummary {
     mismatch: bool,
     /// Why (empty when it matches).
     mismatch_reasons: Vec<String>,
+}
+
+impl ValidateHead {
+    /// The head of a `format` log at `log_path` against `vehicle`, flagged by `mismatch`.
+    pub(crate) fn new(
+        format: &'static str,
+        log_path: &Path,
+        vehicle: String,
+        mismatch: &[String],
+    ) -> Self {
+        Self {
+            command: "validate",
+            format,
+            log_file: log_path.display().to_string(),
+            vehicle,
+            mismatch: !mismatch.is_empty(),
+            mismatch_reasons: mismatch.to_vec(),
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct NeuroBemSummary {
+    #[serde(flatten)]
+    head: ValidateHead,
     rows: usize,
     /// RMSE over the four rotors and all rows, divided by the mean measured speed.
     rotor_speed_rmse_rel: f64,
@@ -326,12 +352,7 @@ impl NeuroBemSummary {
         let v = runs.vehicle;
         let [all, first, second] = &volts.measured_metrics;
         NeuroBemSummary {
-            command: "validate",
-            format: "neurobem",
-            log_file: log_path.display().to_string(),
-            vehicle: fv.vehicle.file.name.clone(),
-            mismatch: !mismatch.is_empty(),
-            mismatch_reasons: mismatch.to_vec(),
+            head: ValidateHead::new("neurobem", log_path, fv.vehicle.file.name.clone(), mismatch),
             rows: v.metrics.rows,
             rotor_speed_rmse_rel: v.metrics.rotor_speed_rmse_rel,
             thrust_rmse_rel: v.metrics.thrust_rmse_rel,
@@ -394,14 +415,8 @@ fn print_neurobem(title: &str, s: &NeuroBemSummary, residual: Option<&SpeedResid
 
 #[derive(Serialize)]
 struct M100Summary {
-    command: &'static str,
-    format: &'static str,
-    log_file: String,
-    vehicle: String,
-    /// The log does not match the vehicle (`mismatch_reasons`); exit code 1.
-    mismatch: bool,
-    /// Why (empty when it matches).
-    mismatch_reasons: Vec<String>,
+    #[serde(flatten)]
+    head: ValidateHead,
     current_rmse_a: f64,
     current_rmse_rel: f64,
     voltage_rmse_v: f64,
@@ -487,12 +502,12 @@ fn m100(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode
         ));
     }
     let s = M100Summary {
-        command: "validate",
-        format: "m100",
-        log_file: log_path.display().to_string(),
-        vehicle: vehicle_path.display().to_string(),
-        mismatch: !mismatch.is_empty(),
-        mismatch_reasons: mismatch.clone(),
+        head: ValidateHead::new(
+            "m100",
+            log_path,
+            vehicle_path.display().to_string(),
+            &mismatch,
+        ),
         current_rmse_a: m.current_rmse_a,
         current_rmse_rel: m.current_rmse_rel,
         voltage_rmse_v: m.voltage_rmse_v,

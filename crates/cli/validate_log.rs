@@ -6,6 +6,7 @@
 use std::path::Path;
 use std::process::ExitCode;
 
+use crate::validate::ValidateHead;
 use anyhow::{anyhow, bail, Result};
 use serde::Serialize;
 use sortie_planner::vehicle::FlightVehicle;
@@ -18,13 +19,8 @@ use crate::simulate::file_name;
 
 #[derive(Serialize)]
 struct Summary<'a> {
-    command: &'static str,
-    format: &'static str,
-    log_file: String,
-    vehicle: String,
-    /// The log does not match the vehicle (`mismatch_reasons`); exit code 1.
-    mismatch: bool,
-    mismatch_reasons: Vec<String>,
+    #[serde(flatten)]
+    head: ValidateHead,
     /// What was compared: `current_and_voltage`, or `voltage_only` when the log's battery
     /// current is not measured (PX4 `current_a = -1`).
     compared: &'static str,
@@ -135,12 +131,12 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
     let title = file_name(log_path);
     write_plots(&dir, &format!("{title} ({})", fv.vehicle.file.name), &r)?;
     let s = Summary {
-        command: "validate",
-        format: name,
-        log_file: log_path.display().to_string(),
-        vehicle: vehicle_path.display().to_string(),
-        mismatch: !mismatch.is_empty(),
-        mismatch_reasons: mismatch.clone(),
+        head: ValidateHead::new(
+            name,
+            log_path,
+            vehicle_path.display().to_string(),
+            &mismatch,
+        ),
         compared: if r.current_measured {
             "current_and_voltage"
         } else {
