@@ -264,7 +264,6 @@ pub fn replay_flight_log(
     let mut model = model.clone();
     model.wind = WindSource::None;
     let spans = grid_spans(log, battery, &model, pos, vel, att);
-    let rates = log.body_rates.as_ref();
     let input = ReplayInput {
         source: source.to_path_buf(),
         spans,
@@ -278,17 +277,8 @@ pub fn replay_flight_log(
         window_s: armed,
     };
     let run = replay_input(&input, &model)?;
-    let rotor_speeds = compare_rotor_speeds(&run.series, &log.rotor_speeds, model.max_gap_s);
-    compare(
-        run,
-        battery,
-        measured,
-        rates.is_some(),
-        armed.is_some(),
-        &model,
-    )
-    .map(|r| LogReplay { rotor_speeds, ..r })
-    .ok_or_else(|| fail("no measured current or voltage inside the motors-on window".into()))
+    compare(run, log, battery, armed.is_some(), &model)
+        .ok_or_else(|| fail("no measured current or voltage inside the motors-on window".into()))
 }
 
 /// The log's series on the replay grid (module docs), as contiguous spans.
@@ -402,14 +392,16 @@ pub fn route_rows(
     Ok(r)
 }
 
+/// The replay `run` of `log` against its `battery` (`armed`: the window came from the
+/// logged armed state); `None` without a compared point.
 fn compare(
     run: ReplayRun,
+    log: &FlightLog,
     battery: &BatterySeries,
-    measured: bool,
-    body_rates_logged: bool,
     armed: bool,
     model: &M100Model,
 ) -> Option<LogReplay> {
+    let measured = battery.current_measured();
     let s = &run.series;
     if s.is_empty() {
         return None;
@@ -438,7 +430,7 @@ fn compare(
     Some(LogReplay {
         battery_instance: battery.instance,
         current_measured: measured,
-        body_rates_logged,
+        body_rates_logged: log.body_rates.is_some(),
         window_source: if armed { "armed" } else { "current_threshold" },
         current_rmse_a: m.map(|m| m.current_rmse_a),
         current_rmse_rel: m.map(|m| m.current_rmse_rel),
@@ -453,7 +445,7 @@ fn compare(
         mean_current_meas_a: m.map(|m| m.mean_current_meas_a),
         mean_current_pred_a: i_pred_sum / n,
         metrics: m,
-        rotor_speeds: None,
+        rotor_speeds: compare_rotor_speeds(s, &log.rotor_speeds, model.max_gap_s),
         run,
     })
 }
