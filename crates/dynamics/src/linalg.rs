@@ -1,33 +1,41 @@
-//! Small dense linear algebra on faer, shared by the mixer (its 4×4 allocation inverse)
-//! and the least-squares fits of `validate::rotor_speeds` and of the NeuroBEM study examples
-//! ([`lstsq`] is public for them).
+//! Small dense linear algebra on nalgebra, shared by the mixer (its 4×4 allocation
+//! inverse), the rotor calibration's fit to the propeller table, the least-squares fits of
+//! `validate::rotor_speeds` and of the NeuroBEM study examples ([`lstsq`] is public for
+//! them), and the parameter covariances of `validate::calibrate` ([`inverse_symmetric`]).
 //!
 //! Every entry refuses an ill-conditioned problem (`None`) rather than return a
 //! solution dominated by round-off: the ratio of the smallest to the largest singular
 //! value of the (column-scaled) matrix must exceed a stated bound.
 
-use faer::linalg::solvers::DenseSolveCore;
-use faer::prelude::*;
+use nalgebra::{DMatrix, DVector, SVD};
 
 /// Smallest accepted σ_min/σ_max of a square matrix that is inverted or solved.
 const RCOND_SQUARE: f64 = 1e-12;
 /// Smallest accepted σ_min/σ_max of a column-scaled least-squares design matrix.
 const RCOND_LSTSQ: f64 = 1e-8;
+/// Iteration cap of the SVD (its implicit QR sweeps); a matrix of finite entries
+/// converges in a few per singular value, so reaching it means no answer.
+const SVD_MAX_ITERATIONS: usize = 10_000;
+
+/// The SVD of `m` (U and Vᵀ only when asked for), `None` if it does not converge.
+fn svd(m: DMatrix<f64>, vectors: bool) -> Option<SVD<f64, nalgebra::Dyn, nalgebra::Dyn>> {
+    SVD::try_new(m, vectors, vectors, f64::EPSILON, SVD_MAX_ITERATIONS)
+}
+
+/// σ_min/σ_max of singular values `s` (0 when they are zero, empty or not finite).
+fn rcond_of(s: &DVector<f64>) -> f64 {
+    let max = s.iter().copied().fold(0.0_f64, f64::max);
+    let min = s.iter().copied().fold(f64::INFINITY, f64::min);
+    if max > 0.0 && max.is_finite() {
+        min / max
+    } else {
+        0.0
+    }
+}
 
 /// σ_min/σ_max of `m` (0 when `m` is zero or the SVD fails).
-fn rcond(m: MatRef<'_, f64>) -> f64 {
-    match m.singular_values() {
-        Ok(s) => {
-            let max = s.iter().copied().fold(0.0_f64, f64::max);
-            let min = s.iter().copied().fold(f64::INFINITY, f64::min);
-            if max > 0.0 && max.is_finite() {
-                min / max
-            } else {
-                0.0
-            }
-        }
-        Err(_) => 0.0,
-    }
+fn rcond(m: &DMatrix<f64>) -> f64 {
+    svd(m.clone(), false).map_or(0.0, |d| rcond_of(&d.singular_values))
 }
 
 /// The inverse of the `N × N` matrix `a` (LU with partial pivoting); `None` if `a` is
@@ -36,11 +44,11 @@ pub fn inverse<const N: usize>(a: &[[f64; N]; N]) -> Option<[[f64; N]; N]> {
     if a.iter().flatten().any(|x| !x.is_finite()) {
         return None;
     }
-    let m = Mat::from_fn(N, N, |i, j| a[i][j]);
-    if rcond(m.as_ref()) <= RCOND_SQUARE {
+    let m = DMatrix::from_fn(N, N, |i, j| a[i][j]);
+    if rcond(&m) <= RCOND_SQUARE {
         return None;
     }
-    let inv = m.partial_piv_lu().inverse();
+    let inv = m.lu().try_inverse()?;
     let out: [[f64; N]; N] = std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)]));
     out.iter().flatten().all(|x| x.is_finite()).then_some(out)
 }
@@ -53,12 +61,12 @@ pub fn solve_normal<const N: usize>(a: [[f64; N]; N], b: [f64; N]) -> Option<[f6
     if s.iter().any(|x| !(x.is_finite() && *x > 0.0)) || b.iter().any(|x| !x.is_finite()) {
         return None;
     }
-    let m = Mat::from_fn(N, N, |i, j| a[i][j] / (s[i] * s[j]));
-    if rcond(m.as_ref()) <= RCOND_SQUARE {
+    let m = DMatrix::from_fn(N, N, |i, j| a[i][j] / (s[i] * s[j]));
+    if rcond(&m) <= RCOND_SQUARE {
         return None;
     }
-    let r = Col::from_fn(N, |i| b[i] / s[i]);
-    let y = m.partial_piv_lu().solve(&r);
+    let r = DVector::from_fn(N, |i, _| b[i] / s[i]);
+    let y = m.lu().solve(&r)?;
     let x: [f64; N] = std::array::from_fn(|i| y[i] / s[i]);
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
@@ -80,22 +88,23 @@ pub fn inverse_symmetric(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
     if s.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
         return None;
     }
-    let m = Mat::from_fn(n, n, |i, j| a[i][j] / (s[i] * s[j]));
-    if rcond(m.as_ref()) <= RCOND_SQUARE {
+    let m = DMatrix::from_fn(n, n, |i, j| a[i][j] / (s[i] * s[j]));
+    if rcond(&m) <= RCOND_SQUARE {
         return None;
     }
-    let inv = m.partial_piv_lu().inverse();
+    let inv = m.lu().try_inverse()?;
     let out: Vec<Vec<f64>> = (0..n)
         .map(|i| (0..n).map(|j| inv[(i, j)] / (s[i] * s[j])).collect())
         .collect();
     out.iter().flatten().all(|x| x.is_finite()).then_some(out)
 }
 
-/// Least squares `y ≈ X β` over `rows` of `(x, y)` by column-pivoted QR of the
-/// column-scaled design matrix (not the normal equations, which square its condition
-/// number). Returns β and the coefficient of determination R² about the mean of y;
-/// `None` with no more rows than columns, a zero or non-finite column, or a design
-/// matrix whose scaled σ_min/σ_max ≤ 1e-8.
+/// Least squares `y ≈ X β` over `rows` of `(x, y)` by the SVD of the column-scaled design
+/// matrix (not the normal equations, which square its condition number; the one
+/// decomposition gives both the conditioning check and the solution). Returns β and the
+/// coefficient of determination R² about the mean of y; `None` with no more rows than
+/// columns, a zero or non-finite column, or a design matrix whose scaled
+/// σ_min/σ_max ≤ 1e-8.
 pub fn lstsq(rows: &[(Vec<f64>, f64)]) -> Option<(Vec<f64>, f64)> {
     let p = rows.first()?.0.len();
     let n = rows.len();
@@ -111,12 +120,13 @@ pub fn lstsq(rows: &[(Vec<f64>, f64)]) -> Option<(Vec<f64>, f64)> {
     if scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
         return None;
     }
-    let x = Mat::from_fn(n, p, |i, j| rows[i].0[j] / scale[j]);
-    if rcond(x.as_ref()) <= RCOND_LSTSQ {
+    let x = DMatrix::from_fn(n, p, |i, j| rows[i].0[j] / scale[j]);
+    let d = svd(x, true)?;
+    if rcond_of(&d.singular_values) <= RCOND_LSTSQ {
         return None;
     }
-    let y = Col::from_fn(n, |i| rows[i].1);
-    let b = x.col_piv_qr().solve_lstsq(&y);
+    let y = DVector::from_fn(n, |i, _| rows[i].1);
+    let b = d.solve(&y, 0.0).ok()?;
     let sol: Vec<f64> = (0..p).map(|j| b[j] / scale[j]).collect();
     let my = rows.iter().map(|r| r.1).sum::<f64>() / n as f64;
     let (mut sse, mut sst) = (0.0, 0.0);

@@ -14,7 +14,7 @@
 //! ```
 //!
 //! i.e. `[T, τx, τy, τz]ᵀ = M [T_1 … T_4]ᵀ`. M is inverted once at construction
-//! (faer LU with partial pivoting, refused when σ_min/σ_max ≤ 1e-12); [`Mixer::allocate`] and [`Mixer::wrench`] are
+//! (nalgebra LU with partial pivoting, refused when σ_min/σ_max ≤ 1e-12); [`Mixer::allocate`] and [`Mixer::wrench`] are
 //! then 4×4 matrix–vector products.
 //!
 //! # Default: NeuroBEM

@@ -133,6 +133,9 @@ struct Dense {
     b: Vec<f64>,
 }
 
+/// Relative tolerance of [`SpeedResidual::outside_training_range`] at the range's bounds.
+const RANGE_SLACK: f64 = 1e-9;
+
 /// A loaded, validated residual ensemble (module docs).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SpeedResidual {
@@ -329,9 +332,14 @@ impl SpeedResidual {
     }
 
     /// The first input of `x` outside the training rows' range (`input_min`, `input_max`),
-    /// where the networks extrapolate; None inside.
+    /// where the networks extrapolate; None inside. A row within 1e-9 of the range's
+    /// width of a bound is inside: the file's bounds are the fitting script's features,
+    /// and the same rows' features recomputed here may differ in their last bits.
     pub fn outside_training_range(&self, x: &[f64; N_INPUTS]) -> Option<usize> {
-        (0..N_INPUTS).find(|&i| !(x[i] >= self.min[i] && x[i] <= self.max[i]))
+        (0..N_INPUTS).find(|&i| {
+            let slack = RANGE_SLACK * (self.max[i] - self.min[i]);
+            !(x[i] >= self.min[i] - slack && x[i] <= self.max[i] + slack)
+        })
     }
 
     /// The correction of the four modes (rad/s, [`MODES`] order) for features `x`: the
@@ -417,6 +425,11 @@ mod tests {
         assert_eq!(r.modes_rad_s(&x), [2.0, -4.0, 12.0, 2.0]);
         // Inside the range [−1, 1] of every input but x0 = 3.
         assert_eq!(r.outside_training_range(&x), Some(0));
+        // Just past a bound by more than round-off is outside; by round-off, inside.
+        x[0] = 1.0 + 1e-6;
+        assert_eq!(r.outside_training_range(&x), Some(0));
+        x[0] = 1.0 + 1e-12;
+        assert_eq!(r.outside_training_range(&x), None);
         // ReLU: x0 < x1 gives h = 0, only the bias remains.
         x[0] = -1.0;
         assert_eq!(r.outside_training_range(&x), None);

@@ -58,7 +58,7 @@ struct Row {
 
 /// Least squares `y ≈ X β`.
 fn lsq(x: &[Vec<f64>], y: &[f64]) -> Option<Vec<f64>> {
-    // The library's column-pivoted QR (faer), which refuses an ill-conditioned design.
+    // The library's SVD least squares (nalgebra), which refuses an ill-conditioned design.
     let rows: Vec<(Vec<f64>, f64)> = x.iter().cloned().zip(y.iter().copied()).collect();
     sortie_dynamics::linalg::lstsq(&rows).map(|(b, _)| b)
 }

@@ -323,7 +323,7 @@ pub(super) fn rms(e: &[f64]) -> f64 {
     (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt()
 }
 
-/// Least squares min ‖X b − y‖ (small N) by `linalg::lstsq` (column-pivoted QR of the
+/// Least squares min ‖X b − y‖ (small N) by `linalg::lstsq` (the SVD of the
 /// column-scaled design matrix); None if singular or too few rows.
 pub(super) fn least_squares<const N: usize>(rows: &[[f64; N]], y: &[f64]) -> Option<[f64; N]> {
     let data: Vec<(Vec<f64>, f64)> = rows
