@@ -26,11 +26,13 @@ use sortie_planner::vehicle::{CalibrationMethod, FlightVehicle, Vehicle, MIN_CAL
 use sortie_report::{write_json, OutputDir};
 
 use crate::log_kind::{self, LogKind};
+use sortie_energy::ocv::{Interpolation, OcvConfig};
 use sortie_validate::calibrate::{
     calibrate, CalibrateOptions, CalibrationRun, Param, TrainingFlight, TrainingLog,
 };
 use sortie_validate::m100_replay::set::{flight_name, list_logs, percentile};
 use sortie_validate::m100_replay::M100Model;
+use sortie_validate::rest::RestFit;
 use toml_edit::{value, Array, DocumentMut, Item, Table, Value};
 
 /// What `calibrate` was given.
@@ -43,6 +45,8 @@ pub struct Args<'a> {
     pub mass_unknown: bool,
     pub folds: usize,
     pub rc_branch: bool,
+    /// Identify the auxiliary current and the OCV curve from the logs' rest segments.
+    pub rest: bool,
 }
 
 impl Args<'_> {
@@ -315,6 +319,7 @@ pub fn run_cmd(a: Args) -> Result<ExitCode> {
     let opts = CalibrateOptions {
         mass_known: !a.mass_unknown,
         rc_branch: a.rc_branch,
+        rest: a.rest,
         folds: a.folds,
         ..CalibrateOptions::default()
     };
@@ -373,6 +378,27 @@ pub fn run_cmd(a: Args) -> Result<ExitCode> {
                 ""
             }
         );
+    }
+    if let Some(r) = &run.rest {
+        if let Ok(aux) = &r.aux {
+            outln!(
+                "  {:<26} {:.6} ± {:.6} (median current of {} rest segments)",
+                "rest current [A]",
+                aux.current_a,
+                aux.se_a,
+                aux.segments
+            );
+        }
+        match &r.ocv {
+            Ok(o) => outln!(
+                "  {:<26} from {} rest pairs, {:.3}–{:.3} V per cell",
+                "battery.ocv",
+                o.pairs,
+                o.node_v_cell[0],
+                o.node_v_cell[o.node_v_cell.len() - 1]
+            ),
+            Err(_) => outln!("  {:<26} the given file's (stderr says why)", "battery.ocv"),
+        }
     }
     let pct = |v: Option<f64>| v.map_or("–".into(), |x| format!("{:.1} %", 100.0 * x));
     outln!(
@@ -502,6 +528,9 @@ fn vehicle_toml(
             Param::CsF => doc["battery"]["cs_f"] = item,
         }
     }
+    if let Some(rest) = &run.rest {
+        write_rests(&mut doc, fv, rest);
+    }
     absolute_paths(&mut doc, fv, a.vehicle)?;
     doc.remove("calibration");
     let errors = run.preflight_errors();
@@ -522,7 +551,7 @@ fn vehicle_toml(
     }
     let header = format!(
         "# CALIBRATED by `sortie calibrate` from {} ({flights} training flights, train = {}, mass {}):\n\
-         #   sortie calibrate {}{} --folds {}{}\n\
+         #   sortie calibrate {}{} --folds {}{}{}\n\
          # Values marked CALIBRATED below were identified; every other value and comment is\n\
          # the given file's. Fold fits and per-flight errors: summary.json beside this file.\n",
         a.vehicle.display(),
@@ -532,6 +561,7 @@ fn vehicle_toml(
         if a.mass_unknown { " --mass-unknown" } else { "" },
         a.folds,
         if a.rc_branch { " --rc-branch" } else { "" },
+        if a.rest { "" } else { " --no-rest" },
     );
     Ok(format!("{header}{doc}"))
 }
@@ -597,6 +627,67 @@ pub(crate) fn absolute_paths(
     Ok(())
 }
 
+/// The auxiliary current and the OCV curve of `rest` written into `doc` where they were
+/// identified, each commented with its fit; the reason on stderr where not.
+fn write_rests(doc: &mut DocumentMut, fv: &FlightVehicle, rest: &RestFit) {
+    let loads = &fv.vehicle.file.loads;
+    match &rest.aux {
+        Ok(aux) => {
+            let i_fcs = (aux.current_a - loads.i_payload_a).max(0.0);
+            let mut v = Value::from(round_sig(i_fcs));
+            v.decor_mut().set_suffix(format!(
+                " # CALIBRATED: median rest current {} ± {} A (motors off, below {} A) of {} rest \
+                 segments on {} flights, less i_payload_a; given {}",
+                sig(aux.current_a),
+                sig(aux.se_a),
+                sortie_validate::rest::REST_CURRENT_A,
+                aux.segments,
+                rest.flights.len(),
+                sig(loads.i_fcs_a)
+            ));
+            doc["loads"]["i_fcs_a"] = Item::Value(v);
+        }
+        Err(why) => eprintln!("calibrate: auxiliary current kept: {why}"),
+    }
+    match &rest.ocv {
+        Ok(o) => {
+            let mut t = Table::new();
+            let nodes: Vec<String> = o
+                .node_v_cell
+                .iter()
+                .zip(o.node_soc.iter().zip(&o.node_soc_se))
+                .zip(&o.given_soc)
+                .map(|((u, (s, se)), g)| format!("{u:.3} V: {s:.3} ± {se:.3} (given {g:.3})"))
+                .collect();
+            t.decor_mut().set_prefix(format!(
+                "\n# CALIBRATED from {} rest pairs (before take-off, after landing; the after-rest \
+                 voltage corrected by the\n# RC branches' relaxation): SoC at rest voltage per cell, \
+                 anchored at the top node —\n#   {}\n# Residual RMS {:.4} SoC. Below {:.3} V and above \
+                 {:.3} V per cell, the given curve's shape.\n",
+                o.pairs,
+                nodes.join(",\n#   "),
+                o.residual_rms_soc,
+                o.node_v_cell[0],
+                o.node_v_cell[o.node_v_cell.len() - 1],
+            ));
+            let interpolation = match &fv.vehicle.file.battery.ocv {
+                OcvConfig::Table { interpolation, .. } => *interpolation,
+                OcvConfig::Polynomial { .. } => Interpolation::Pchip,
+            };
+            t["kind"] = value("table");
+            t["level"] = value("cell");
+            t["interpolation"] = value(match interpolation {
+                Interpolation::Pchip => "pchip",
+                Interpolation::Linear => "linear",
+            });
+            t["soc"] = Item::Value(Value::Array(wrapped(&o.table_soc)));
+            t["v"] = Item::Value(Value::Array(wrapped(&o.table_v_cell)));
+            doc["battery"]["ocv"] = Item::Table(t);
+        }
+        Err(why) => eprintln!("calibrate: OCV curve kept: {why}"),
+    }
+}
+
 /// `x` to four significant digits, as text.
 pub(crate) fn sig(x: f64) -> String {
     format!("{}", round_sig(x))
@@ -629,6 +720,65 @@ fn wrapped(v: &[f64]) -> Array {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn identified_rests_are_written_into_a_file_that_loads() {
+        use sortie_validate::rest::{AuxFit, OcvFit};
+        let given = Path::new(env!("CARGO_MANIFEST_DIR")).join("missions/vehicles/quad-4s2p.toml");
+        let fv = FlightVehicle::from_vehicle(Vehicle::load(&given).unwrap()).unwrap();
+        let a = Args {
+            logs: &[],
+            vehicle: &given,
+            out: Path::new("unused"),
+            train: None,
+            mass_unknown: false,
+            folds: 5,
+            rc_branch: false,
+            rest: true,
+        };
+        let mut doc = a.given_document().unwrap();
+        let ocv = OcvFit {
+            pairs: 9,
+            node_v_cell: vec![3.7, 3.95, 4.2],
+            node_soc: vec![0.2, 0.55, 1.0],
+            node_soc_se: vec![0.01, 0.005, 0.0],
+            given_soc: vec![0.25, 0.6, 1.0],
+            residual_rms_soc: 0.004,
+            table_soc: vec![0.0, 0.1, 0.2, 0.55, 1.0],
+            table_v_cell: vec![3.3, 3.6, 3.7, 3.95, 4.2],
+        };
+        let rest = RestFit {
+            flights: vec![],
+            aux: Ok(AuxFit {
+                segments: 12,
+                current_a: 0.35,
+                se_a: 0.02,
+            }),
+            ocv: Ok(ocv.clone()),
+        };
+        write_rests(&mut doc, &fv, &rest);
+        absolute_paths(&mut doc, &fv, &given).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("vehicle.toml");
+        std::fs::write(&path, doc.to_string()).unwrap();
+        let v = Vehicle::load(&path).unwrap();
+        let want_fcs = 0.35 - fv.vehicle.file.loads.i_payload_a;
+        assert!((v.file.loads.i_fcs_a - want_fcs).abs() < 1e-9);
+        let OcvConfig::Table {
+            soc,
+            v: volts,
+            level,
+            ..
+        } = &v.file.battery.ocv
+        else {
+            panic!("a table: {:?}", v.file.battery.ocv);
+        };
+        assert_eq!((soc, volts), (&ocv.table_soc, &ocv.table_v_cell));
+        assert_eq!(*level, sortie_energy::ocv::Level::Cell);
+        // 4 cells in series: the pack curve is four times the cell table.
+        assert!((v.powertrain.battery.ocv.eval(0.55) - 4.0 * 3.95).abs() < 1e-9);
+        assert!(doc.to_string().contains("# CALIBRATED from 9 rest pairs"));
+    }
 
     #[test]
     fn train_specs_parse_and_select() {

@@ -235,6 +235,11 @@ enum Command {
         /// rarely separate it from R0 (the standard errors say how well they did).
         #[arg(long)]
         rc_branch: bool,
+        /// Keep the file's auxiliary current (loads.i_fcs_a) and OCV curve: by default they
+        /// are identified from the logs' rest segments (motors off before take-off and
+        /// after landing) where there are enough of them.
+        #[arg(long)]
+        no_rest: bool,
     },
     /// Replay and pre-flight prediction of every Matrice 100 log in a folder (in
     /// parallel): flights.csv, summary.json and plots, and the coverage of the vehicle's
@@ -433,6 +438,7 @@ fn run(command: Command) -> anyhow::Result<ExitCode> {
             mass_unknown,
             folds,
             rc_branch,
+            no_rest,
         } => calibrate::run_cmd(calibrate::Args {
             logs: &logs,
             vehicle: &vehicle,
@@ -441,6 +447,7 @@ fn run(command: Command) -> anyhow::Result<ExitCode> {
             mass_unknown,
             folds,
             rc_branch,
+            rest: !no_rest,
         }),
         Command::ValidateSet {
             dir,

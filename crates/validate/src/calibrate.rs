@@ -63,9 +63,10 @@ use crate::log_replay::{replay_flight_log, route_rows, LogReplay};
 use crate::m100_replay::fit::golden;
 use crate::m100_replay::preflight::{preflight, preflight_rows};
 use crate::m100_replay::{replay, M100Error, M100Model};
+use crate::rest::{rest_fit, RestColumns, RestFit, RestSeries};
 use sortie_dynamics::flatness::DragModel;
 use sortie_dynamics::linalg::inverse_symmetric;
-use sortie_energy::ocv::Level;
+use sortie_energy::ocv::{Interpolation, Level, OcvConfig};
 use sortie_logs::flight_log::{BatterySeries, FlightLog};
 use sortie_logs::m100::M100Log;
 use sortie_planner::progress::Progress;
@@ -172,6 +173,30 @@ impl TrainingFlight {
             pred_ah: p.charge_pred_ah,
             meas_ah: p.charge_meas_ah,
         })
+    }
+
+    /// The battery samples with measured current, for [`crate::rest`]: time, voltage,
+    /// current (the Matrice 100's offset-corrected).
+    fn rest_columns(&self) -> Option<RestColumns> {
+        match &self.log {
+            TrainingLog::M100(l) => Some(RestColumns {
+                t_s: l.t_s.clone(),
+                voltage_v: l.voltage_v.clone(),
+                current_a: l.current_a.clone(),
+            }),
+            TrainingLog::Flight { log, battery, .. } => {
+                let b = log.batteries.iter().find(|b| b.instance == *battery)?;
+                let mut c = RestColumns::default();
+                for (k, i) in b.current_a.iter().enumerate() {
+                    if let Some(i) = i {
+                        c.t_s.push(b.t_s[k]);
+                        c.voltage_v.push(b.voltage_v[k]);
+                        c.current_a.push(*i);
+                    }
+                }
+                Some(c)
+            }
+        }
     }
 
     fn flight_replay(
@@ -406,6 +431,9 @@ pub struct CalibrateOptions {
     pub mass_known: bool,
     /// Identify the short RC branch (R_S, C_S) beside R₀.
     pub rc_branch: bool,
+    /// Identify the auxiliary current and the OCV curve from the logs' rest segments
+    /// ([`crate::rest`]) before the fit, where they have them.
+    pub rest: bool,
     /// Folds of the error estimate (≥ 2).
     pub folds: usize,
     /// Rounds of the coordinate descent.
@@ -415,11 +443,12 @@ pub struct CalibrateOptions {
 }
 
 impl Default for CalibrateOptions {
-    /// Mass unknown, R₀ only, 5 folds, 3 rounds of 14 iterations.
+    /// Mass unknown, R₀ only, rests used, 5 folds, 3 rounds of 14 iterations.
     fn default() -> Self {
         Self {
             mass_known: false,
             rc_branch: false,
+            rest: true,
             folds: 5,
             rounds: 3,
             golden_iterations: 14,
@@ -736,6 +765,9 @@ pub struct FoldFit {
 /// The result of [`calibrate`].
 #[derive(Debug, Clone, Serialize)]
 pub struct CalibrationRun {
+    /// What the rest segments of every flight gave (None: not asked for); what it
+    /// identified is in the vehicle the fit started from.
+    pub rest: Option<RestFit>,
     /// The fit on every flight: the values written to the vehicle file.
     pub fit: Fit,
     /// How the errors were made.
@@ -782,7 +814,15 @@ pub fn calibrate(
         )));
     }
     let all: Vec<&TrainingFlight> = flights.iter().collect();
-    let fit = identify(fv, template, &all, opts, progress, "fit on all flights")?;
+    let (fv_all, rest) = with_rests(fv, &all, opts.rest)?;
+    let fit = identify(
+        &fv_all,
+        template,
+        &all,
+        opts,
+        progress,
+        "fit on all flights",
+    )?;
     let mut folds = Vec::with_capacity(k);
     let mut held_out: Vec<HeldOut> = Vec::with_capacity(flights.len());
     for fold in 0..k {
@@ -793,8 +833,11 @@ pub fn calibrate(
             .map(|(_, f)| f)
             .collect();
         let stage = format!("fold {}/{k}", fold + 1);
-        let f = identify(fv, template, &train, opts, progress, &stage)?;
-        let (fv_f, model_f) = f.fitted.model(fv, template)?;
+        // The rests of the training folds only: the held-out flights' own rests do
+        // not shape the vehicle they are predicted with.
+        let (fv_r, _) = with_rests(fv, &train, opts.rest)?;
+        let f = identify(&fv_r, template, &train, opts, progress, &stage)?;
+        let (fv_f, model_f) = f.fitted.model(&fv_r, template)?;
         let test: Vec<(usize, &TrainingFlight)> = flights
             .iter()
             .enumerate()
@@ -815,6 +858,7 @@ pub fn calibrate(
     let order: Vec<&str> = flights.iter().map(|f| f.name.as_str()).collect();
     held_out.sort_by_key(|h| order.iter().position(|n| *n == h.flight));
     Ok(CalibrationRun {
+        rest,
         fit,
         // One flight per fold is leave-one-flight-out.
         method: if k == flights.len() {
@@ -825,6 +869,40 @@ pub fn calibrate(
         folds,
         held_out,
     })
+}
+
+/// `fv` with the auxiliary current and the OCV curve that the rest segments of
+/// `flights` give ([`crate::rest`]; each only where it was identified), and what they
+/// gave; `fv` unchanged and None when `use_rests` is false. The auxiliary current at rest
+/// is `loads.i_payload_a + loads.i_fcs_a`: `i_fcs_a` takes what the payload's share
+/// leaves.
+fn with_rests(
+    fv: &FlightVehicle,
+    flights: &[&TrainingFlight],
+    use_rests: bool,
+) -> Result<(FlightVehicle, Option<RestFit>), M100Error> {
+    if !use_rests {
+        return Ok((fv.clone(), None));
+    }
+    let cols: Vec<(&str, RestColumns)> = flights
+        .iter()
+        .filter_map(|f| Some((f.name.as_str(), f.rest_columns()?)))
+        .collect();
+    let series: Vec<RestSeries> = cols.iter().map(|(n, c)| c.series(n)).collect();
+    let fit = rest_fit(&series, &fv.vehicle.powertrain.battery);
+    let mut file = fv.vehicle.file.clone();
+    if let Ok(a) = &fit.aux {
+        file.loads.i_fcs_a = (a.current_a - file.loads.i_payload_a).max(0.0);
+    }
+    if let Ok(o) = &fit.ocv {
+        let interpolation = match &file.battery.ocv {
+            OcvConfig::Table { interpolation, .. } => *interpolation,
+            OcvConfig::Polynomial { .. } => Interpolation::Pchip,
+        };
+        file.battery.ocv = o.config(interpolation);
+    }
+    let v = Vehicle::from_file(file, &fv.vehicle.path)?;
+    Ok((FlightVehicle::from_vehicle(v)?, Some(fit)))
 }
 
 /// The pre-flight and replay errors of `t` under a fold's vehicle.

@@ -18,4 +18,5 @@ pub mod log_replay;
 pub mod m100_replay;
 pub mod pack_voltage;
 pub mod replay;
+pub mod rest;
 pub mod rotor_speeds;
