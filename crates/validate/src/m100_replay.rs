@@ -372,7 +372,12 @@ struct GridPoint {
 
 /// SoC whose OCV equals `v` (bisection on the monotone OCV), clamped to [0, 1].
 pub(crate) fn soc_from_ocv(pt: &Powertrain, v: f64) -> (f64, bool) {
-    let ocv = &pt.battery.ocv;
+    soc_at_ocv(&pt.battery.ocv, v)
+}
+
+/// SoC at which the pack curve `ocv` equals `v` (bisection on the monotone curve), and
+/// whether it was clamped to [0, 1].
+pub(crate) fn soc_at_ocv(ocv: &sortie_energy::ocv::Ocv, v: f64) -> (f64, bool) {
     if v >= ocv.eval(1.0) {
         return (1.0, true);
     }

@@ -246,25 +246,9 @@ pub fn rest_pair(s: &RestSeries, battery: &Battery) -> RestPair {
     }
 }
 
-/// SoC of the given pack at pack voltage `v` (bisection; clamped to [0, 1]).
+/// SoC of the given pack at pack voltage `v` (clamped to [0, 1]).
 fn given_soc(battery: &Battery, v: f64) -> f64 {
-    let ocv = &battery.ocv;
-    if v >= ocv.eval(1.0) {
-        return 1.0;
-    }
-    if v <= ocv.eval(0.0) {
-        return 0.0;
-    }
-    let (mut lo, mut hi) = (0.0, 1.0);
-    for _ in 0..60 {
-        let mid = 0.5 * (lo + hi);
-        if ocv.eval(mid) < v {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    0.5 * (lo + hi)
+    crate::m100_replay::soc_at_ocv(&battery.ocv, v).0
 }
 
 /// The auxiliary current: the median current of every rest segment.
