@@ -5,10 +5,12 @@
 //! *true* vehicle — the shipped `quad-4s2p` made 20 % heavier, with twice its drag area
 //! and 1.5 × its series resistance R₀ and short-branch R_S — written as DataFlash text logs the way ArduPilot
 //! writes them (ORGN, POS in degrees and metres above sea level, NKF1 NED velocity, ATT
-//! Euler angles in FRD/NED, BAT volts and amps, ESC rpm, EV armed/disarmed). The
+//! Euler angles in FRD/NED, BAT volts and amps, ESC rpm, EV armed/disarmed), with 5 s of
+//! rest before arming and 4 s after disarming at the true avionics current. The
 //! attitude is the one flatness gives the check's thrust: z_b ∥ m(a + g e_z) − f_drag, from the logged
 //! positions' own differences (the test checks that its magnitude is the check's thrust).
-//! The calibration starts from the shipped file and must find the true mass, the pack's DC
+//! The calibration starts from the shipped file and must find the true avionics current
+//! (from the rests), the true mass, the pack's DC
 //! resistance R₀ + R_S, and R₀, R_S, C_S each within three of its standard errors; the
 //! replay of the true vehicle must give back the logged charge (the conventions are
 //! right), the held-out pre-flight errors must be small (the route is read back off the
@@ -19,6 +21,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use sortie_energy::battery::BatteryParams;
 use sortie_planner::check::{evaluate, CheckResult};
 use sortie_planner::mission::Mission;
 use sortie_planner::vehicle::FlightVehicle;
@@ -29,6 +32,11 @@ const TRUE_MASS_KG: f64 = 0.9024; // 1.2 × 0.752
 const TRUE_R0_OHM: f64 = 0.030; // 1.5 × 0.020 (pack)
 const TRUE_CD_AREA_M2: f64 = 0.02; // 2 × 0.01
 const TRUE_RS_OHM: f64 = 0.015; // 1.5 × 0.010 (pack; C_S kept at 2500 F)
+/// The avionics current (the shipped file has none): drawn through every flight and alone
+/// in the rests before arming and after disarming.
+const TRUE_AUX_A: f64 = 0.5;
+/// Rest before arming [s]; the rest after disarming is 4 s (too short for an OCV point).
+const REST_BEFORE_S: f64 = 5.0;
 const SPEEDS_MPS: [f64; 6] = [4.0, 6.0, 8.0, 10.0, 12.0, 14.0];
 /// ENU origin of the logs: Zürich, 408 m above sea level.
 const ORIGIN: (f64, f64, f64) = (47.3977, 8.5456, 408.0);
@@ -44,6 +52,7 @@ fn true_vehicle(dir: &Path) -> PathBuf {
             format!("cd_area_m2 = {TRUE_CD_AREA_M2}"),
         ),
         ("rs_ohm = 0.010", format!("rs_ohm = {TRUE_RS_OHM}")),
+        ("i_fcs_a = 0.0", format!("i_fcs_a = {TRUE_AUX_A}")),
     ] {
         assert!(text.contains(from), "{from}");
         text = text.replacen(from, &to, 1);
@@ -83,8 +92,9 @@ fn deg_per_m() -> (f64, f64) {
     )
 }
 
-/// The check's flight as an ArduPilot DataFlash text log (see the module docs).
-fn dataflash_text(r: &CheckResult) -> String {
+/// The check's flight of the pack `b` as an ArduPilot DataFlash text log (see the module
+/// docs), with rests before arming and after disarming.
+fn dataflash_text(r: &CheckResult, b: &BatteryParams) -> String {
     let s = &r.samples;
     let n = s.t_s.len();
     let d = |k: usize, c: usize, h: usize| {
@@ -104,7 +114,8 @@ fn dataflash_text(r: &CheckResult) -> String {
          FMT, 15, 12, EV, QB, TimeUS,Id\n\
          FMT, 16, 16, ESC, QBf, TimeUS,Instance,RPM\n",
     );
-    let us = |t: f64| (1e6 * (t + 1.0)).round() as u64; // stamp 0 means "no time"
+    // Stamp 0 means "no time"; the rest before arming starts at 1 s.
+    let us = |t: f64| (1e6 * (t + 1.0 + REST_BEFORE_S)).round() as u64;
     let (dlat, dlon) = deg_per_m();
     let (m, rho) = (r.mass_kg, r.rho_kg_m3);
     let cd = TRUE_CD_AREA_M2;
@@ -176,6 +187,12 @@ fn dataflash_text(r: &CheckResult) -> String {
     );
     let tr = &r.trace;
     let mut used_ah = 0.0;
+    // At rest before arming: the pack relaxed, the avionics' current through R₀ only.
+    let rest_v = tr.v_oc[0] - b.r0_ohm * TRUE_AUX_A;
+    for j in 0..(REST_BEFORE_S / 0.2) as usize {
+        let t = -REST_BEFORE_S + 0.2 * j as f64;
+        writeln!(out, "BAT, {}, {rest_v}, {TRUE_AUX_A}, 0", us(t)).unwrap();
+    }
     for k in 0..tr.t_s.len() {
         if k > 0 {
             used_ah += 0.5 * (tr.i_b[k] + tr.i_b[k - 1]) * (tr.t_s[k] - tr.t_s[k - 1]) / 3600.0;
@@ -189,7 +206,25 @@ fn dataflash_text(r: &CheckResult) -> String {
         )
         .unwrap();
     }
-    writeln!(out, "EV, {}, 11", us(*tr.t_s.last().unwrap())).unwrap();
+    let end = tr.t_s.len() - 1;
+    let t_end = tr.t_s[end];
+    writeln!(out, "EV, {}, 11", us(t_end)).unwrap();
+    // At rest after disarming: the RC branches relax (eq. 2–3 with the current's step
+    // to the avionics' alone, in closed form).
+    let (tau_s, tau_l) = (b.rs_ohm * b.cs_f, b.rl_ohm * b.cl_f);
+    for j in 1..=20 {
+        let dt = 0.2 * j as f64;
+        let v =
+            tr.v_oc[end] + tr.v_s[end] * (-dt / tau_s).exp() + tr.v_l[end] * (-dt / tau_l).exp()
+                - b.r0_ohm * TRUE_AUX_A;
+        writeln!(
+            out,
+            "BAT, {}, {v}, {TRUE_AUX_A}, {}",
+            us(t_end + dt),
+            1000.0 * used_ah
+        )
+        .unwrap();
+    }
     out
 }
 
@@ -208,7 +243,8 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
         assert_eq!(r.summary.end_reason.name(), "inputs_exhausted");
         charges.push(r.summary.charge_ah);
         let log = logs.join(format!("{}.log", i + 1));
-        std::fs::write(&log, dataflash_text(&r)).unwrap();
+        let b = &fv_true.vehicle.powertrain.battery.params;
+        std::fs::write(&log, dataflash_text(&r, b)).unwrap();
     }
 
     // The replay of the true vehicle gives back the logged charge: the log's frames,
@@ -272,7 +308,7 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
         s["held_out_replay_abs_error_median"],
     );
     eprintln!("held-out pre-flight errors: {:?}", s["run"]["held_out"]);
-    // Measured: mass +0.08 %, drag area −6 %, R₀ + R_S +0.4 % (R₀ +10 %, R_S −18 %: the
+    // Measured: mass +0.08 %, drag area −7 %, R₀ + R_S −0.7 % (R₀ +8 %, R_S −17 %: the
     // split is not determined by these steps, and the standard errors say so).
     assert!(
         (f.mass_kg / TRUE_MASS_KG - 1.0).abs() < 0.01,
@@ -306,6 +342,19 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
             "{key}: {got} ± {sigma}, true {truth}"
         );
     }
+    // The avionics current from the twelve rests (the shipped file says 0 A); no OCV
+    // point (the rests after disarming are shorter than 5 s), so the file's curve is kept.
+    let rest = &s["run"]["rest"];
+    assert_eq!(rest["aux"]["Ok"]["segments"], 12, "{rest:#}");
+    assert!(
+        (f.loads.i_fcs_a - TRUE_AUX_A).abs() < 1e-9,
+        "i_fcs_a {}",
+        f.loads.i_fcs_a
+    );
+    let why = rest["ocv"]["Err"]
+        .as_str()
+        .unwrap_or_else(|| panic!("{rest:#}"));
+    assert!(why.starts_with("0 flights rest"), "{why}");
     let cd = s["run"]["fit"]["fitted"]["cd_area_m2"].as_f64().unwrap();
     assert!((cd / TRUE_CD_AREA_M2 - 1.0).abs() < 0.10, "drag area {cd}");
     let c = fv.vehicle.calibration.as_ref().expect("[calibration]");
