@@ -12,6 +12,7 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 use sortie_logs::flight_log::{BatterySeries, FlightLog, SegmentSource, Transition};
 use sortie_report::{write_json, OutputDir, RefLine, Rgb, Series, TimeSeriesFigure, PALETTE};
+use sortie_validate::rest::{rest_segments, RestColumns, RestSegment};
 
 use crate::plots::title;
 use crate::simulate::file_name;
@@ -90,6 +91,12 @@ struct Battery {
     /// The capacity the autopilot was told [mAh] (PX4 `BAT1_CAPACITY`, ArduPilot
     /// `BATT_CAPACITY`), when logged and set.
     declared_capacity_mah: Option<f64>,
+    /// The rest before take-off (motors off: below 1 A for at least 2 s at the log's
+    /// start), what `calibrate` reads the avionics current and an OCV point from; null
+    /// when there is none or the current is not measured.
+    rest_before: Option<RestSegment>,
+    /// The rest after landing, as `rest_before`.
+    rest_after: Option<RestSegment>,
 }
 
 #[derive(Serialize)]
@@ -129,7 +136,22 @@ struct Origin {
 }
 
 fn battery(b: &BatterySeries, log: &FlightLog) -> Battery {
+    let (rest_before, rest_after) = if b.current_measured() {
+        let mut c = RestColumns::default();
+        for (k, i) in b.current_a.iter().enumerate() {
+            if let Some(i) = i.filter(|i| i.is_finite() && b.voltage_v[k].is_finite()) {
+                c.t_s.push(b.t_s[k]);
+                c.voltage_v.push(b.voltage_v[k]);
+                c.current_a.push(i);
+            }
+        }
+        rest_segments(&c.series(""))
+    } else {
+        (None, None)
+    };
     Battery {
+        rest_before,
+        rest_after,
         declared_cells: log.declared_cells(b.instance).map(|(_, n)| n),
         declared_capacity_mah: log.declared_capacity_mah(b.instance).map(|(_, c)| c),
         instance: b.instance,
@@ -345,6 +367,23 @@ fn print_summary(path: &Path, s: &Summary<'_>) {
             opt(b.v_max_v, 3, "V"),
             current
         );
+        if b.current_measured {
+            let rest = |r: &Option<RestSegment>| {
+                r.map_or("none".to_string(), |r| {
+                    format!(
+                        "{:.1} s, {:.3} V at {:.3} A",
+                        r.t_end_s - r.t_start_s,
+                        r.voltage_v,
+                        r.current_a
+                    )
+                })
+            };
+            outln!(
+                "  rest before take-off {}; after landing {}",
+                rest(&b.rest_before),
+                rest(&b.rest_after)
+            );
+        }
     }
     let mut seg = Vec::new();
     let measured = s.segments.threshold.is_some();

@@ -26,6 +26,7 @@ crate::trials!(
     gaps_are_not_compared,
     flight_60_replays_to_the_end_with_the_depletion_flagged,
     own_climb_payload_matches_the_climb_and_lies_in_the_data_sets_range,
+    inspect_reports_the_rests_before_take_off_and_after_landing,
 );
 
 /// The datasheet-only Matrice 100 vehicle file.
@@ -409,4 +410,82 @@ pub fn own_climb_payload_matches_the_climb_and_lies_in_the_data_sets_range(data:
     }
     assert!((p / m - 1.0).abs() < 2e-3, "climb charge ratio {}", p / m);
     assert!(o.replay.metrics.charge_error_rel.is_finite());
+}
+
+/// `sortie inspect` on a Matrice 100 flight reports its rests (motors off before take-off
+/// and after landing: what `calibrate` reads the avionics current and OCV points from),
+/// as a reading of the CSV's own columns gives them: the rows from the start (and back
+/// from the end) whose offset-corrected current is below 1 A, their last 2 s's median
+/// voltage and current.
+pub fn inspect_reports_the_rests_before_take_off_and_after_landing(data: &Path) {
+    let csv = data.join("m100_delivery_energy/flights_csv/1.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows: Vec<[f64; 3]> = text
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            // time, battery_voltage, battery_current − the documented −0.15 A offset
+            [c[0], c[3], c[4] + 0.15]
+        })
+        .collect();
+    let median = |mut x: Vec<f64>| {
+        x.sort_by(f64::total_cmp);
+        let n = x.len();
+        if n % 2 == 1 {
+            x[n / 2]
+        } else {
+            0.5 * (x[n / 2 - 1] + x[n / 2])
+        }
+    };
+    let summarise = |seg: &[[f64; 3]]| {
+        let end = seg.last().unwrap()[0];
+        let tail: Vec<&[f64; 3]> = seg.iter().filter(|r| r[0] >= end - 2.0).collect();
+        (
+            end - seg[0][0],
+            median(tail.iter().map(|r| r[1]).collect()),
+            median(tail.iter().map(|r| r[2]).collect()),
+        )
+    };
+    let lead = rows.iter().take_while(|r| r[2] < 1.0).count();
+    let trail = rows.iter().rev().take_while(|r| r[2] < 1.0).count();
+    let want = [
+        summarise(&rows[..lead]),
+        summarise(&rows[rows.len() - trail..]),
+    ];
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("i");
+    let o = crate::common::sortie(&[
+        "inspect",
+        csv.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", crate::common::stderr(&o));
+    let s = crate::common::read_json(&out.join("summary.json"));
+    let b = &s["batteries"][0];
+    for (key, (dur, v, i)) in ["rest_before", "rest_after"].iter().zip(want) {
+        let r = &b[*key];
+        let got_dur = r["t_end_s"].as_f64().unwrap() - r["t_start_s"].as_f64().unwrap();
+        eprintln!(
+            "{key}: {got_dur:.1} s, {} V, {} A",
+            r["voltage_v"], r["current_a"]
+        );
+        assert!(
+            dur > 10.0 && (got_dur - dur).abs() < 1e-6,
+            "{key}: {r} vs {dur}"
+        );
+        assert!(
+            (r["voltage_v"].as_f64().unwrap() - v).abs() < 1e-9,
+            "{key}: {r}"
+        );
+        assert!(
+            (r["current_a"].as_f64().unwrap() - i).abs() < 1e-9,
+            "{key}: {r}"
+        );
+        // Motors off: the avionics alone, a fraction of an ampere.
+        assert!(i > 0.0 && i < 0.6, "{key}: {i} A");
+    }
+    // The pack rested lower after the flight than before it.
+    assert!(want[1].1 < want[0].1 - 0.5);
 }

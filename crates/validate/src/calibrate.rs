@@ -176,27 +176,32 @@ impl TrainingFlight {
     }
 
     /// The battery samples with measured current, for [`crate::rest`]: time, voltage,
-    /// current (the Matrice 100's offset-corrected).
+    /// current (the Matrice 100's offset-corrected), non-finite samples left out.
     fn rest_columns(&self) -> Option<RestColumns> {
+        let mut c = RestColumns::default();
+        let mut push = |t: f64, v: f64, i: f64| {
+            if t.is_finite() && v.is_finite() && i.is_finite() {
+                c.t_s.push(t);
+                c.voltage_v.push(v);
+                c.current_a.push(i);
+            }
+        };
         match &self.log {
-            TrainingLog::M100(l) => Some(RestColumns {
-                t_s: l.t_s.clone(),
-                voltage_v: l.voltage_v.clone(),
-                current_a: l.current_a.clone(),
-            }),
+            TrainingLog::M100(l) => {
+                for k in 0..l.t_s.len() {
+                    push(l.t_s[k], l.voltage_v[k], l.current_a[k]);
+                }
+            }
             TrainingLog::Flight { log, battery, .. } => {
                 let b = log.batteries.iter().find(|b| b.instance == *battery)?;
-                let mut c = RestColumns::default();
                 for (k, i) in b.current_a.iter().enumerate() {
                     if let Some(i) = i {
-                        c.t_s.push(b.t_s[k]);
-                        c.voltage_v.push(b.voltage_v[k]);
-                        c.current_a.push(*i);
+                        push(b.t_s[k], b.voltage_v[k], *i);
                     }
                 }
-                Some(c)
             }
         }
+        Some(c)
     }
 
     fn flight_replay(
@@ -889,7 +894,7 @@ fn with_rests(
         .filter_map(|f| Some((f.name.as_str(), f.rest_columns()?)))
         .collect();
     let series: Vec<RestSeries> = cols.iter().map(|(n, c)| c.series(n)).collect();
-    let fit = rest_fit(&series, &fv.vehicle.powertrain.battery);
+    let mut fit = rest_fit(&series, &fv.vehicle.powertrain.battery);
     let mut file = fv.vehicle.file.clone();
     if let Ok(a) = &fit.aux {
         file.loads.i_fcs_a = (a.current_a - file.loads.i_payload_a).max(0.0);
@@ -899,7 +904,12 @@ fn with_rests(
             OcvConfig::Table { interpolation, .. } => *interpolation,
             OcvConfig::Polynomial { .. } => Interpolation::Pchip,
         };
-        file.battery.ocv = o.config(interpolation);
+        let ocv = o.config(interpolation);
+        // A table the vehicle file would refuse is not written: the file's curve stays.
+        match ocv.build(file.battery.cells_series, "battery.ocv") {
+            Ok(_) => file.battery.ocv = ocv,
+            Err(e) => fit.ocv = Err(format!("the identified table does not validate: {e}")),
+        }
     }
     let v = Vehicle::from_file(file, &fv.vehicle.path)?;
     Ok((FlightVehicle::from_vehicle(v)?, Some(fit)))

@@ -214,18 +214,33 @@ fn segment(s: &RestSeries, range: std::ops::Range<usize>) -> Option<RestSegment>
     })
 }
 
-/// A flight's rests, the charge between them and the RC relaxation at its end
-/// (`battery`: the given pack).
-pub fn rest_pair(s: &RestSeries, battery: &Battery) -> RestPair {
+/// A log's rests: the samples below [`REST_CURRENT_A`] before its first one at or above
+/// it, and after its last (each None where shorter than [`MIN_REST_S`]); a log that never
+/// draws that much is one rest, before. With the number of leading rest samples.
+fn rests(s: &RestSeries) -> (Option<RestSegment>, Option<RestSegment>, usize) {
     let n = s.t_s.len();
     let rest = |k: usize| s.current_a[k] < REST_CURRENT_A;
     let lead = (0..n).take_while(|&k| rest(k)).count();
     let trail = (0..n).rev().take_while(|&k| rest(k)).count();
-    let (before, after) = if lead == n {
-        (segment(s, 0..n), None) // never flew
+    if lead == n {
+        (segment(s, 0..n), None, lead)
     } else {
-        (segment(s, 0..lead), segment(s, n - trail..n))
-    };
+        (segment(s, 0..lead), segment(s, n - trail..n), lead)
+    }
+}
+
+/// A log's rest before take-off and after landing (motors off: module docs), each None
+/// where it is missing or shorter than [`MIN_REST_S`].
+pub fn rest_segments(s: &RestSeries) -> (Option<RestSegment>, Option<RestSegment>) {
+    let (before, after, _) = rests(s);
+    (before, after)
+}
+
+/// A flight's rests, the charge between them and the RC relaxation at its end
+/// (`battery`: the given pack).
+pub fn rest_pair(s: &RestSeries, battery: &Battery) -> RestPair {
+    let n = s.t_s.len();
+    let (before, after, lead) = rests(s);
     let from = before.map_or(0, |_| lead - 1);
     let mut state = battery.initial_state(BatteryModel::Thevenin, 0.5);
     let mut charge_as = 0.0;
