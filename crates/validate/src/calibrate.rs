@@ -3,6 +3,10 @@
 //! prediction error (issue #18, item 4).
 //!
 //! # What is identified ([`Param`])
+//! - first, from the logs' rest segments with the motors off ([`crate::rest`], unless
+//!   [`CalibrateOptions::rest`] is false): `loads.i_fcs_a`, the avionics current, and
+//!   where enough flights rest at both ends the `[battery.ocv]` curve — identified on each
+//!   fit's own training flights, before the parameters below;
 //! - `mass_kg`, the all-up mass without payload — only when the mass is unknown
 //!   ([`CalibrateOptions::mass_known`] false);
 //! - `motor.i0_a`, the motor's no-load current — only when the mass is known: the one
