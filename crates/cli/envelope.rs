@@ -32,7 +32,7 @@ struct Summary<'a> {
     altitude_m: Option<f64>,
     battery_model: BatteryChoice,
     max_payload_kg: Option<f64>,
-    /// Lap of the level-flight runs and their time step [s].
+    /// Lap of the level-flight runs and their time step \[s\].
     lap_s: f64,
     dt_s: f64,
     #[serde(flatten)]

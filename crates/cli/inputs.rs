@@ -186,7 +186,7 @@ impl<'a> Row<'a> {
     }
 }
 
-/// The auxiliary current of `row` [A]: the file's `i_payload_a` and `i_fcs_a` where
+/// The auxiliary current of `row` \[A\]: the file's `i_payload_a` and `i_fcs_a` where
 /// present, the vehicle's constants in `loads` where not.
 fn aux_current_a(row: &Row, columns: &Columns, loads: &LoadsConfig) -> Result<f64> {
     let mut a = 0.0;
@@ -206,7 +206,7 @@ fn aux_current_a(row: &Row, columns: &Columns, loads: &LoadsConfig) -> Result<f6
 /// later one.
 struct TimeGrid {
     t_prev: f64,
-    /// The step [s]; NaN until two rows have been seen.
+    /// The step \[s\]; NaN until two rows have been seen.
     dt: f64,
 }
 

@@ -23,10 +23,10 @@ struct Summary<'a> {
     file: String,
     /// `px4_ulog`, `ardupilot_bin`, `ardupilot_log`, `m100_csv`, `neurobem_csv`.
     format: &'static str,
-    /// First to last sample of `duration_topic` [s].
+    /// First to last sample of `duration_topic` \[s\].
     duration_s: f64,
     duration_topic: &'a str,
-    /// The autopilot timestamp of t = 0 [µs]; every `t_s` is counted from it.
+    /// The autopilot timestamp of t = 0 \[µs\]; every `t_s` is counted from it.
     start_timestamp_us: u64,
     topics: Vec<Topic<'a>>,
     dropouts: Dropouts,
@@ -88,7 +88,7 @@ struct Battery {
     i_max_a: Option<f64>,
     /// The cell count the autopilot was told (PX4 `BAT1_N_CELLS`, …), when logged.
     declared_cells: Option<u32>,
-    /// The capacity the autopilot was told [mAh] (PX4 `BAT1_CAPACITY`, ArduPilot
+    /// The capacity the autopilot was told \[mAh\] (PX4 `BAT1_CAPACITY`, ArduPilot
     /// `BATT_CAPACITY`), when logged and set.
     declared_capacity_mah: Option<f64>,
     /// The rest before take-off (motors off: below 1 A for at least 2 s at the log's

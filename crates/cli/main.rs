@@ -127,7 +127,7 @@ enum Command {
         /// Vehicle file; default: the built-in Table I vehicle (missions/vehicles/paper-quad.toml).
         #[arg(long)]
         vehicle: Option<PathBuf>,
-        /// Vehicle mass for the thrust fit [kg]; default: the vehicle file's mass_kg.
+        /// Vehicle mass for the thrust fit \[kg\]; default: the vehicle file's mass_kg.
         #[arg(long)]
         mass_kg: Option<f64>,
         /// Results folder (written atomically).
@@ -203,7 +203,7 @@ enum Command {
     /// Identify what the datasheet does not give (mass when told it is unknown, the
     /// motor's no-load current, the drag area, R0) from your own flight logs, with a
     /// k-fold estimate of the pre-flight prediction error: DIR/vehicle.toml (loads as it
-    /// is, with a [calibration] table) and DIR/summary.json. PX4 ULog, ArduPilot
+    /// is, with a \[calibration\] table) and DIR/summary.json. PX4 ULog, ArduPilot
     /// DataFlash (.bin, .log) or Matrice 100 CSV logs with the battery current, or
     /// NeuroBEM logs (the battery's R0, RS, CS, capacity from the measured voltage).
     Calibrate {
@@ -296,10 +296,10 @@ enum Command {
         /// Results folder (written atomically).
         #[arg(long)]
         out: PathBuf,
-        /// A payload to add to 0 and the vehicle's `limits.max_payload_kg` [kg].
+        /// A payload to add to 0 and the vehicle's `limits.max_payload_kg` \[kg\].
         #[arg(long)]
         payload_kg: Option<f64>,
-        /// Altitude above mean sea level [m] (ISA density); default sea level.
+        /// Altitude above mean sea level \[m\] (ISA density); default sea level.
         #[arg(long)]
         altitude_m: Option<f64>,
         /// Battery model.
@@ -326,7 +326,7 @@ enum Command {
         /// What to minimize.
         #[arg(long, value_enum, default_value_t = ObjectiveArg::Charge)]
         objective: ObjectiveArg,
-        /// Total flight time limit [s] (holds included).
+        /// Total flight time limit \[s\] (holds included).
         #[arg(long)]
         deadline_s: Option<f64>,
         /// Grid points along the whole path (at most 20 000).

@@ -5,7 +5,7 @@ use sortie_planner::check::CheckResult;
 use sortie_planner::safe_return::{ReturnAnalysis, ReturnPoint};
 use sortie_report::{GeoPath, GeoPoint};
 
-/// Time between the path's vertices [s] (the last step is always a vertex).
+/// Time between the path's vertices \[s\] (the last step is always a vertex).
 pub const VERTEX_EVERY_S: f64 = 1.0;
 
 /// The flown path of `r` about `home` (the mission's origin), with per-vertex time,

@@ -26,7 +26,7 @@ pub struct PlanFlags {
     /// west).
     #[arg(long)]
     pub wind_from_deg: Option<f64>,
-    /// Altitude above mean sea level for the air density (ISA) [m]; default the plan's
+    /// Altitude above mean sea level for the air density (ISA) \[m\]; default the plan's
     /// home altitude.
     #[arg(long)]
     pub altitude_m: Option<f64>,
@@ -36,7 +36,7 @@ pub struct PlanFlags {
     /// State of charge that must remain at landing, in [0, 1); default 0.2.
     #[arg(long)]
     pub reserve: Option<f64>,
-    /// Terrain height above mean sea level [m], assumed flat: needed by items given
+    /// Terrain height above mean sea level \[m\], assumed flat: needed by items given
     /// above terrain (MAV_FRAME 10/11).
     #[arg(long)]
     pub terrain_alt_m: Option<f64>,

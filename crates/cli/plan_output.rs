@@ -38,11 +38,11 @@ pub struct PlanOutput {
     pub original_slot_speeds_mps: Vec<f64>,
     /// The per-leg speeds taken from the optimized profile, before the refinement [m/s].
     pub profile_slot_speeds_mps: Vec<f64>,
-    /// Charge of the original plan, as `sortie check` flies it [Ah].
+    /// Charge of the original plan, as `sortie check` flies it \[Ah\].
     pub original_charge_ah: f64,
-    /// Charge of the written plan, as `sortie check` flies it [Ah].
+    /// Charge of the written plan, as `sortie check` flies it \[Ah\].
     pub written_charge_ah: f64,
-    /// Charge of the continuous optimized profile [Ah] (a flight controller following the
+    /// Charge of the continuous optimized profile \[Ah\] (a flight controller following the
     /// profile itself, not per-leg speeds).
     pub profile_charge_ah: f64,
     /// Whether the written plan is feasible.

@@ -15,11 +15,11 @@ pub struct Run<'a> {
 /// The limits drawn on the battery figures (and shaded where the main run breaks them).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Limits {
-    /// Pack cut-off voltage [V].
+    /// Pack cut-off voltage \[V\].
     pub cutoff_v: Option<f64>,
     /// SoC reserve at landing, as a fraction (as `summary.json` reports SoC).
     pub soc_reserve: Option<f64>,
-    /// Time of the last point of safe return [s], when a later return is unsafe.
+    /// Time of the last point of safe return \[s\], when a later return is unsafe.
     pub last_safe_return_s: Option<f64>,
 }
 

@@ -24,13 +24,13 @@ struct Summary<'a> {
     /// What was compared: `current_and_voltage`, or `voltage_only` when the log's battery
     /// current is not measured (PX4 `current_a = -1`).
     compared: &'static str,
-    /// The payload assumed [kg]: 0, the vehicle file's `mass_kg` is taken as all-up.
+    /// The payload assumed \[kg\]: 0, the vehicle file's `mass_kg` is taken as all-up.
     payload_kg: f64,
-    /// The battery's first logged voltage [V], checked against the vehicle's cells.
+    /// The battery's first logged voltage \[V\], checked against the vehicle's cells.
     first_voltage_v: f64,
     /// The cell count the autopilot was told (PX4 `BAT1_N_CELLS`), when the log says.
     declared_cells: Option<u32>,
-    /// The capacity the autopilot was told [mAh], when the log says.
+    /// The capacity the autopilot was told \[mAh\], when the log says.
     declared_capacity_mah: Option<f64>,
     #[serde(flatten)]
     replay: &'a LogReplay,

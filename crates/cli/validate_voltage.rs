@@ -15,7 +15,7 @@ use sortie_validate::pack_voltage::{
 };
 use sortie_validate::rotor_speeds::{Split, ValidationMetrics, ValidationModel};
 
-/// Per-cell voltage of the log's first window outside this range [V] means the log is
+/// Per-cell voltage of the log's first window outside this range \[V\] means the log is
 /// not of this vehicle's pack (wrong cell count): a loaded Li-ion or LiPo cell in flight.
 const CELL_VOLTAGE_RANGE_V: (f64, f64) = (3.0, 4.35);
 
@@ -25,13 +25,13 @@ const CELL_VOLTAGE_RANGE_V: (f64, f64) = (3.0, 4.35);
 pub(super) struct VoltageKeys {
     /// RMSE of the predicted terminal voltage / mean measured voltage.
     voltage_rmse_rel: f64,
-    /// RMSE of the predicted terminal voltage [V].
+    /// RMSE of the predicted terminal voltage \[V\].
     voltage_rmse_v: f64,
-    /// Mean (predicted − measured) voltage [V].
+    /// Mean (predicted − measured) voltage \[V\].
     voltage_bias_v: f64,
-    /// Mean measured voltage [V].
+    /// Mean measured voltage \[V\].
     mean_measured_voltage_v: f64,
-    /// Mean predicted battery current [A].
+    /// Mean predicted battery current \[A\].
     mean_predicted_current_a: f64,
 }
 

@@ -38,23 +38,23 @@ pub struct BatteryParams {
     pub cells_parallel: u32,
     /// Nominal capacity C_n [A·s].
     pub capacity_as: f64,
-    /// R_0 [Ω].
+    /// R_0 \[Ω\].
     pub r0_ohm: f64,
-    /// R_S [Ω].
+    /// R_S \[Ω\].
     pub rs_ohm: f64,
-    /// C_S [F].
+    /// C_S \[F\].
     pub cs_f: f64,
-    /// R_L [Ω].
+    /// R_L \[Ω\].
     pub rl_ohm: f64,
-    /// C_L [F].
+    /// C_L \[F\].
     pub cl_f: f64,
-    /// Pack voltage of the constant-voltage baseline [V].
+    /// Pack voltage of the constant-voltage baseline \[V\].
     pub v_nominal_v: f64,
     /// Initial state of charge.
     pub soc_initial: f64,
     /// SoC floor that ends a run.
     pub soc_min: f64,
-    /// Pack cut-off voltage that ends a run [V], if any.
+    /// Pack cut-off voltage that ends a run \[V\], if any.
     pub v_cutoff_v: Option<f64>,
 }
 
@@ -72,15 +72,15 @@ pub struct Battery {
 pub struct BatteryState {
     /// State of charge SoC_k.
     pub soc: f64,
-    /// Short-term RC voltage V_S,k [V] (≤ 0 in discharge).
+    /// Short-term RC voltage V_S,k \[V\] (≤ 0 in discharge).
     pub v_s: f64,
-    /// Long-term RC voltage V_L,k [V] (≤ 0 in discharge).
+    /// Long-term RC voltage V_L,k \[V\] (≤ 0 in discharge).
     pub v_l: f64,
-    /// Terminal voltage V_B,k [V]: what step k's ESCs see.
+    /// Terminal voltage V_B,k \[V\]: what step k's ESCs see.
     pub v_b: f64,
-    /// Open-circuit voltage V_OC(SoC_k) [V].
+    /// Open-circuit voltage V_OC(SoC_k) \[V\].
     pub v_oc: f64,
-    /// I_B,k−1 [A], whose R_0 drop is in V_B,k.
+    /// I_B,k−1 \[A\], whose R_0 drop is in V_B,k.
     pub i_prev: f64,
 }
 
@@ -91,13 +91,13 @@ pub struct Discrete {
     pub dt_over_cn: f64,
     /// `a_S = exp(−Δt/(R_S C_S))`.
     pub a_s: f64,
-    /// `R_S·(1 − a_S)` [Ω].
+    /// `R_S·(1 − a_S)` \[Ω\].
     pub b_s: f64,
     /// `a_L = exp(−Δt/(R_L C_L))`.
     pub a_l: f64,
-    /// `R_L·(1 − a_L)` [Ω].
+    /// `R_L·(1 − a_L)` \[Ω\].
     pub b_l: f64,
-    /// R_0 [Ω].
+    /// R_0 \[Ω\].
     pub r0: f64,
 }
 
@@ -154,7 +154,7 @@ impl Battery {
 }
 
 impl BatteryState {
-    /// Advances the Thévenin pack by one step under current `i_b` [A], eq. (1)–(4):
+    /// Advances the Thévenin pack by one step under current `i_b` \[A\], eq. (1)–(4):
     ///
     /// ```text
     /// SoC_k+1 = SoC_k − I_B,k·Δt/C_n

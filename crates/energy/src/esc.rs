@@ -6,7 +6,7 @@ use crate::motor::Motor;
 /// Validated ESC parameters in SI units.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Esc {
-    /// MOSFET on-resistance R_ON [Ω].
+    /// MOSFET on-resistance R_ON \[Ω\].
     pub r_on_ohm: f64,
     /// `½·(t_ON + t_OFF)·f`, the dimensionless switching-loss factor of eq. (9).
     pub half_tsw_f: f64,
@@ -19,21 +19,21 @@ pub struct Esc {
 /// Everything one propulsion branch (ESC + motor, the paper's EPS) draws in one step.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Branch {
-    /// Motor AC current I_MAC [A], eq. (10).
+    /// Motor AC current I_MAC \[A\], eq. (10).
     pub i_mac_a: f64,
-    /// Motor AC voltage V_MAC [V], eq. (11).
+    /// Motor AC voltage V_MAC \[V\], eq. (11).
     pub v_mac_v: f64,
     /// Duty cycle d = V_MAC / V_B, eq. (12).
     pub duty: f64,
-    /// Motor-side DC current I_MDC = √3·d·I_MAC [A], eq. (6).
+    /// Motor-side DC current I_MDC = √3·d·I_MAC \[A\], eq. (6).
     pub i_mdc_a: f64,
-    /// Conduction loss P_C = d·R_ON·I_MDC² [W], eq. (8).
+    /// Conduction loss P_C = d·R_ON·I_MDC² \[W\], eq. (8).
     pub p_cond_w: f64,
-    /// Switching loss P_SW = ½·I_MDC·V_B·(t_ON + t_OFF)·f [W], eq. (9).
+    /// Switching loss P_SW = ½·I_MDC·V_B·(t_ON + t_OFF)·f \[W\], eq. (9).
     pub p_sw_w: f64,
-    /// Loss-equivalent current I_ESC = (P_C + P_SW)/V_B [A], eq. (13).
+    /// Loss-equivalent current I_ESC = (P_C + P_SW)/V_B \[A\], eq. (13).
     pub i_esc_a: f64,
-    /// Branch current I_EPS = I_MDC + I_ESC [A], eq. (14).
+    /// Branch current I_EPS = I_MDC + I_ESC \[A\], eq. (14).
     pub i_eps_a: f64,
 }
 

@@ -13,7 +13,7 @@
 //!   (12)–(14);
 //! - [`powertrain`]: N branches plus payload and flight-controller currents, eq. (15),
 //!   and the one-step update of §III.A;
-//! - [`run`]: stop conditions, trace, summary, energy breakdown and a rayon batch.
+//! - [`run`](mod@run): stop conditions, trace, summary, energy breakdown and a rayon batch.
 //!
 //! Pure: no I/O, no allocation per step, `f64` in SI inside (and no `mul_add`: without a
 //! target FMA it is a library call, ten times slower than the multiply-add it replaces);

@@ -7,22 +7,22 @@ pub struct Motor {
     pub kv_rad_s_per_v: f64,
     /// Torque-to-current constant K_F [A/(N·m)].
     pub kf_a_per_nm: f64,
-    /// Winding resistance R_m [Ω].
+    /// Winding resistance R_m \[Ω\].
     pub rm_ohm: f64,
-    /// No-load current I_0 [A] (0 in the paper).
+    /// No-load current I_0 \[A\] (0 in the paper).
     pub i0_a: f64,
     /// 1/K_V [V/(rad/s)], kept so that eq. (11) needs no division per step.
     pub(crate) inv_kv: f64,
 }
 
 impl Motor {
-    /// Eq. (10) with the optional no-load current: `I_MAC = K_F·Q + I_0` [A].
+    /// Eq. (10) with the optional no-load current: `I_MAC = K_F·Q + I_0` \[A\].
     #[inline(always)]
     pub fn current_a(&self, torque_nm: f64) -> f64 {
         self.kf_a_per_nm * torque_nm + self.i0_a
     }
 
-    /// Eq. (11): `V_MAC = ω/K_V + I_MAC·R_m` [V], with ω in rad/s.
+    /// Eq. (11): `V_MAC = ω/K_V + I_MAC·R_m` \[V\], with ω in rad/s.
     #[inline(always)]
     pub fn voltage_v(&self, omega_rad_s: f64, i_mac_a: f64) -> f64 {
         i_mac_a * self.rm_ohm + omega_rad_s * self.inv_kv

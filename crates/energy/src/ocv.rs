@@ -50,7 +50,7 @@ pub enum OcvConfig {
         level: Level,
         /// State of charge, strictly increasing, first 0 and last 1.
         soc: Vec<f64>,
-        /// Open-circuit voltage at each `soc` [V].
+        /// Open-circuit voltage at each `soc` \[V\].
         v: Vec<f64>,
         /// Interpolation between points.
         #[serde(default)]

@@ -22,9 +22,9 @@ pub struct MotorConfig {
     pub kv_rpm_per_v: Option<f64>,
     /// Torque-to-current constant K_F = 1/K_t [A/(N·m)] (Table I: 272.2).
     pub kf_a_per_nm: Option<f64>,
-    /// Winding (phase) resistance R_m [Ω].
+    /// Winding (phase) resistance R_m \[Ω\].
     pub rm_ohm: f64,
-    /// Datasheet no-load current I_0 [A], added to I_MAC; 0 reproduces the paper.
+    /// Datasheet no-load current I_0 \[A\], added to I_MAC; 0 reproduces the paper.
     #[serde(default)]
     pub i0_a: f64,
 }
@@ -33,13 +33,13 @@ pub struct MotorConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EscConfig {
-    /// MOSFET on-resistance R_ON [Ω].
+    /// MOSFET on-resistance R_ON \[Ω\].
     pub r_on_ohm: f64,
-    /// Turn-on time t_ON [ns].
+    /// Turn-on time t_ON \[ns\].
     pub t_on_ns: f64,
-    /// Turn-off time t_OFF [ns].
+    /// Turn-off time t_OFF \[ns\].
     pub t_off_ns: f64,
-    /// PWM switching frequency f [Hz].
+    /// PWM switching frequency f \[Hz\].
     pub f_pwm_hz: f64,
     /// Factor between motor AC and DC current, eq. (6): √3 in the paper; 1.0 gives the
     /// power-consistent DC-equivalent variant.
@@ -68,19 +68,19 @@ pub struct BatteryConfig {
     /// Level at which `capacity_mah` and the R and C values are stated. Cell values are
     /// scaled: R_pack = R_cell·N_s/N_p, C_pack = C_cell·N_p/N_s, Q_pack = N_p·Q_cell.
     pub values: Level,
-    /// Nominal capacity C_n [mAh].
+    /// Nominal capacity C_n \[mAh\].
     pub capacity_mah: f64,
-    /// Series resistance R_0 [Ω].
+    /// Series resistance R_0 \[Ω\].
     pub r0_ohm: f64,
-    /// Short-term RC branch resistance R_S [Ω].
+    /// Short-term RC branch resistance R_S \[Ω\].
     pub rs_ohm: f64,
-    /// Short-term RC branch capacitance C_S [F].
+    /// Short-term RC branch capacitance C_S \[F\].
     pub cs_f: f64,
-    /// Long-term RC branch resistance R_L [Ω].
+    /// Long-term RC branch resistance R_L \[Ω\].
     pub rl_ohm: f64,
-    /// Long-term RC branch capacitance C_L [F].
+    /// Long-term RC branch capacitance C_L \[F\].
     pub cl_f: f64,
-    /// Nominal cell voltage of the constant-voltage baseline [V] (3.7 V for Li-ion).
+    /// Nominal cell voltage of the constant-voltage baseline \[V\] (3.7 V for Li-ion).
     #[serde(default = "nominal_cell")]
     pub v_nominal_cell_v: f64,
     /// Initial state of charge SoC_0 in [0, 1].
@@ -89,10 +89,10 @@ pub struct BatteryConfig {
     /// Run stops when SoC ≤ this floor (0 in the paper's protocol).
     #[serde(default)]
     pub soc_min: f64,
-    /// Cut-off voltage per cell [V]; the run stops when V_B < N_s × this. Give at most
+    /// Cut-off voltage per cell \[V\]; the run stops when V_B < N_s × this. Give at most
     /// one of `v_cutoff_cell_v` and `v_cutoff_pack_v`; neither means no cut-off.
     pub v_cutoff_cell_v: Option<f64>,
-    /// Cut-off voltage of the pack [V].
+    /// Cut-off voltage of the pack \[V\].
     pub v_cutoff_pack_v: Option<f64>,
     /// Open-circuit voltage curve.
     pub ocv: OcvConfig,
@@ -106,10 +106,10 @@ fn nominal_cell() -> f64 {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LoadsConfig {
-    /// Payload current I_P [A].
+    /// Payload current I_P \[A\].
     #[serde(default)]
     pub i_payload_a: f64,
-    /// Flight-controller current I_FCS [A].
+    /// Flight-controller current I_FCS \[A\].
     #[serde(default)]
     pub i_fcs_a: f64,
 }
@@ -226,7 +226,7 @@ impl EscConfig {
 }
 
 impl LoadsConfig {
-    /// Validates the auxiliary currents (finite, ≥ 0) and returns I_P + I_FCS [A].
+    /// Validates the auxiliary currents (finite, ≥ 0) and returns I_P + I_FCS \[A\].
     pub fn build(&self, prefix: &str) -> Result<f64, ParamError> {
         let p = non_negative(&join(prefix, "i_payload_a"), self.i_payload_a, "A")?;
         let c = non_negative(&join(prefix, "i_fcs_a"), self.i_fcs_a, "A")?;

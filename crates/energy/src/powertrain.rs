@@ -21,7 +21,7 @@ pub struct Powertrain {
     pub esc: Esc,
     /// The pack.
     pub battery: Battery,
-    /// Default auxiliary current I_P + I_FCS [A] when the inputs do not give it.
+    /// Default auxiliary current I_P + I_FCS \[A\] when the inputs do not give it.
     pub i_aux_a: f64,
 }
 
@@ -29,24 +29,24 @@ pub struct Powertrain {
 /// energy breakdown (all evaluated at V_B,k).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StepLoads {
-    /// I_B,k [A], eq. (15).
+    /// I_B,k \[A\], eq. (15).
     pub i_b: f64,
-    /// Σ I_EPS,k,i [A].
+    /// Σ I_EPS,k,i \[A\].
     pub i_eps: f64,
     /// Whether any branch needs a duty above `duty_max`.
     pub saturated: bool,
-    /// Shaft power Σ Q·ω [W].
+    /// Shaft power Σ Q·ω \[W\].
     pub p_mech_w: f64,
-    /// Motor copper loss Σ I_MAC²·R_m [W].
+    /// Motor copper loss Σ I_MAC²·R_m \[W\].
     pub p_copper_w: f64,
-    /// Back-EMF power minus shaft power Σ (ω/K_V·I_MAC − Q·ω) [W]: the no-load current's
+    /// Back-EMF power minus shaft power Σ (ω/K_V·I_MAC − Q·ω) \[W\]: the no-load current's
     /// loss, plus any rounding mismatch of K_F against K_V.
     pub p_no_load_w: f64,
-    /// Phase-factor conversion term Σ (k − 1)·V_MAC·I_MAC [W] (k = √3 in the paper).
+    /// Phase-factor conversion term Σ (k − 1)·V_MAC·I_MAC \[W\] (k = √3 in the paper).
     pub p_conversion_w: f64,
-    /// ESC conduction loss Σ P_C [W], eq. (8).
+    /// ESC conduction loss Σ P_C \[W\], eq. (8).
     pub p_cond_w: f64,
-    /// ESC switching loss Σ P_SW [W], eq. (9).
+    /// ESC switching loss Σ P_SW \[W\], eq. (9).
     pub p_sw_w: f64,
 }
 

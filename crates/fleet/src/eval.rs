@@ -21,11 +21,11 @@ pub struct SampleOutcome {
     /// The feasibility verdict (see [`ElectricalEvaluator`] and
     /// [`super::MissionEvaluator`] for the rules).
     pub feasible: bool,
-    /// Flight time [s].
+    /// Flight time \[s\].
     pub flight_time_s: f64,
-    /// Charge drawn [Ah].
+    /// Charge drawn \[Ah\].
     pub charge_ah: f64,
-    /// Lowest terminal voltage [V].
+    /// Lowest terminal voltage \[V\].
     pub v_b_min_v: f64,
     /// State of charge at the end [-].
     pub soc_end: f64,
@@ -110,7 +110,7 @@ where
 pub struct Workload {
     /// One lap of rotor inputs.
     pub inputs: RotorInputs,
-    /// Duration of one lap [s].
+    /// Duration of one lap \[s\].
     pub lap_s: f64,
     /// What it is, for summaries (`hover 600 s`, `inputs hover-climb-60s.csv`).
     pub description: String,
@@ -357,7 +357,7 @@ impl Evaluator for ElectricalEvaluator {
     }
 
     /// The batch's runs four at a time in lockstep lanes ([`run_batch`]: each summary
-    /// the one [`run`] gives for that sample alone, bit for bit).
+    /// the one [`run()`] gives for that sample alone, bit for bit).
     fn evaluate_batch(
         &self,
         params: &[SampleParams],

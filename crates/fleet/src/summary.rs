@@ -287,9 +287,9 @@ pub struct Summary {
     pub rows: u64,
     /// Feasible samples, with the Wilson 95 % interval.
     pub feasible: Proportion,
-    /// Flight time [s].
+    /// Flight time \[s\].
     pub flight_time_s: Option<Percentiles>,
-    /// Lowest terminal voltage [V].
+    /// Lowest terminal voltage \[V\].
     pub v_b_min_v: Option<Percentiles>,
     /// Rows by end reason.
     pub end_reasons: BTreeMap<String, u64>,

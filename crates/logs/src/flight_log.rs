@@ -87,7 +87,7 @@ pub struct FlightLog {
 }
 
 impl FlightLog {
-    /// The capacity [mAh] the autopilot was told for battery `instance` (PX4
+    /// The capacity \[mAh\] the autopilot was told for battery `instance` (PX4
     /// `BAT{instance + 1}_CAPACITY`, ArduPilot `BATT_CAPACITY` / `BATT{instance + 1}_CAPACITY`),
     /// with the parameter's name; `None` when not logged or not set (PX4 −1, 0).
     pub fn declared_capacity_mah(&self, instance: u8) -> Option<(String, f64)> {
@@ -377,7 +377,7 @@ pub struct Dropouts {
     pub total_ms: u64,
 }
 
-/// Shortest state [s] a measured threshold crossing must hold to count as a change (the
+/// Shortest state \[s\] a measured threshold crossing must hold to count as a change (the
 /// current of a Matrice 100 crosses 5 A several times within a second at spin-up and
 /// landing).
 pub const MIN_THRESHOLD_STATE_S: f64 = 1.0;

@@ -3,8 +3,8 @@
 //! gzip-compressed (`.csv.gz`, recognized by its magic bytes, not by the name).
 //!
 //! # Columns (read by header name, any order, extra columns ignored)
-//! `time` [s] · `wind_speed` [m/s] · `wind_angle` [deg] · `battery_voltage` [V] ·
-//! `battery_current` [A] · `position_x` [deg longitude] · `position_y` [deg latitude] ·
+//! `time` \[s\] · `wind_speed` [m/s] · `wind_angle` \[deg\] · `battery_voltage` \[V\] ·
+//! `battery_current` \[A\] · `position_x` [deg longitude] · `position_y` [deg latitude] ·
 //! `position_z` [m above sea level] · `orientation_x,_y,_z,_w` (quaternion, stored in
 //! that order) · `velocity_x,_y,_z` [m/s] · `angular_x,_y,_z` [rad/s] ·
 //! `linear_acceleration_x,_y,_z` [m/s²].
@@ -48,20 +48,20 @@ use crate::flight_log::{
 };
 use sortie_dynamics::flatness::Vec3;
 
-/// Documented zero offset of the current sensor [A] (ground-idle reading with no load,
+/// Documented zero offset of the current sensor \[A\] (ground-idle reading with no load,
 /// ≈ −0.15 A, data set SOURCE.md, ground tests 211–213).
 pub const CURRENT_OFFSET_A: f64 = -0.15;
 
-/// Battery current above which the motors are taken to be running [A] when a recording
+/// Battery current above which the motors are taken to be running \[A\] when a recording
 /// is read as a [`crate::flight_log::FlightLog`] (the ground idle is below 2 A, hover
 /// ≈ 20 A; the replay's `motors_on_a` default is the same 5 A).
 pub const MOTORS_ON_A: f64 = 5.0;
 
 /// Default longest interval between two samples that the resampler interpolates
-/// across [s]: ≈ 5× the usual 0.2 s sample spacing.
+/// across \[s\]: ≈ 5× the usual 0.2 s sample spacing.
 pub const DEFAULT_MAX_GAP_S: f64 = 1.0;
 
-/// WGS-84 semi-major axis [m].
+/// WGS-84 semi-major axis \[m\].
 pub const WGS84_A_M: f64 = 6_378_137.0;
 /// WGS-84 flattening.
 pub const WGS84_F: f64 = 1.0 / 298.257_223_563;
@@ -97,11 +97,11 @@ pub const REQUIRED_COLUMNS: [&str; 21] = [
 pub struct M100Log {
     /// The file it was read from.
     pub source: PathBuf,
-    /// Time since the recording started [s].
+    /// Time since the recording started \[s\].
     pub t_s: Vec<f64>,
-    /// Longitude, latitude [deg] and altitude [m] of the first row (the ENU origin).
+    /// Longitude, latitude \[deg\] and altitude \[m\] of the first row (the ENU origin).
     pub origin_lon_lat_alt: [f64; 3],
-    /// Position in local ENU about the first row [m].
+    /// Position in local ENU about the first row \[m\].
     pub pos_enu_m: Vec<Vec3>,
     /// Attitude quaternion (w, x, y, z), body → world (ENU), normalized.
     pub quat_wxyz: Vec<[f64; 4]>,
@@ -115,15 +115,15 @@ pub struct M100Log {
     pub acc_logged_m_s2: Vec<Vec3>,
     /// Anemometer speed, as logged [m/s].
     pub wind_speed_m_s: Vec<f64>,
-    /// Anemometer bearing, as logged [deg].
+    /// Anemometer bearing, as logged \[deg\].
     pub wind_angle_deg: Vec<f64>,
     /// Horizontal air-relative velocity of the vehicle (East, North) [m/s].
     pub air_vel_en_m_s: Vec<[f64; 2]>,
-    /// Battery terminal voltage [V].
+    /// Battery terminal voltage \[V\].
     pub voltage_v: Vec<f64>,
-    /// Battery current as logged, positive = discharge [A].
+    /// Battery current as logged, positive = discharge \[A\].
     pub current_logged_a: Vec<f64>,
-    /// Battery current corrected for the sensor offset, `logged − CURRENT_OFFSET_A` [A].
+    /// Battery current corrected for the sensor offset, `logged − CURRENT_OFFSET_A` \[A\].
     pub current_a: Vec<f64>,
 }
 
@@ -132,13 +132,13 @@ pub struct M100Log {
 /// same log share one global grid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Span {
-    /// Grid step [s].
+    /// Grid step \[s\].
     pub dt_s: f64,
     /// Global index k of the first sample (time = k·dt).
     pub k0: i64,
-    /// Times [s].
+    /// Times \[s\].
     pub t_s: Vec<f64>,
-    /// ENU position [m].
+    /// ENU position \[m\].
     pub pos_enu_m: Vec<Vec3>,
     /// World velocity [m/s].
     pub vel_world_m_s: Vec<Vec3>,
@@ -148,9 +148,9 @@ pub struct Span {
     pub body_rates_rad_s: Vec<Vec3>,
     /// Horizontal air-relative velocity (East, North) [m/s].
     pub air_vel_en_m_s: Vec<[f64; 2]>,
-    /// Terminal voltage [V].
+    /// Terminal voltage \[V\].
     pub voltage_v: Vec<f64>,
-    /// Offset-corrected current [A].
+    /// Offset-corrected current \[A\].
     pub current_a: Vec<f64>,
 }
 
@@ -165,7 +165,7 @@ impl Span {
     }
 }
 
-/// ECEF coordinates [m] of a WGS-84 geodetic point (longitude, latitude [deg], height [m]).
+/// ECEF coordinates \[m\] of a WGS-84 geodetic point (longitude, latitude \[deg\], height \[m\]).
 pub fn ecef_from_geodetic(lon_deg: f64, lat_deg: f64, h_m: f64) -> Vec3 {
     let e2 = WGS84_F * (2.0 - WGS84_F);
     let (slat, clat) = lat_deg.to_radians().sin_cos();
@@ -178,7 +178,7 @@ pub fn ecef_from_geodetic(lon_deg: f64, lat_deg: f64, h_m: f64) -> Vec3 {
     ]
 }
 
-/// Local East-North-Up coordinates [m] of `point` (lon, lat [deg], h [m]) about `origin`
+/// Local East-North-Up coordinates \[m\] of `point` (lon, lat \[deg\], h \[m\]) about `origin`
 /// (same order): WGS-84 → ECEF → rotation into the origin's tangent plane. Exact (no
 /// flat-earth approximation).
 pub fn enu_from_geodetic(origin: [f64; 3], point: [f64; 3]) -> Vec3 {
@@ -358,7 +358,7 @@ impl M100Log {
         self.t_s.is_empty()
     }
 
-    /// Last time minus first time [s].
+    /// Last time minus first time \[s\].
     pub fn duration_s(&self) -> f64 {
         match (self.t_s.first(), self.t_s.last()) {
             (Some(a), Some(b)) => b - a,
@@ -366,12 +366,12 @@ impl M100Log {
         }
     }
 
-    /// Longest interval between consecutive rows [s] (0 for one row).
+    /// Longest interval between consecutive rows \[s\] (0 for one row).
     pub fn max_gap_s(&self) -> f64 {
         self.t_s.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max)
     }
 
-    /// Intervals between rows longer than `max_gap_s`, as (t_before, t_after) [s].
+    /// Intervals between rows longer than `max_gap_s`, as (t_before, t_after) \[s\].
     pub fn gaps(&self, max_gap_s: f64) -> Vec<(f64, f64)> {
         self.t_s
             .windows(2)
@@ -381,7 +381,7 @@ impl M100Log {
     }
 
     /// Median of the offset-corrected current over the ground idle before the motors
-    /// first start (rows before the first one above `motors_on_a`, and below 2 A) [A];
+    /// first start (rows before the first one above `motors_on_a`, and below 2 A) \[A\];
     /// `None` if there are fewer than 5 such rows (e.g. a recording that starts in the air).
     pub fn ground_idle_current_a(&self, motors_on_a: f64) -> Option<f64> {
         let on = self.current_a.iter().position(|&i| i > motors_on_a)?;

@@ -23,9 +23,9 @@ use crate::vehicle::FlightVehicle;
 use sortie_dynamics::atmosphere::isa_density_kg_m3;
 use sortie_trajectory::State;
 
-/// Duration of the repeated lap of a level-flight point [s].
+/// Duration of the repeated lap of a level-flight point \[s\].
 pub const LAP_S: f64 = 10.0;
-/// Time step of the envelope's runs [s] (steady states: the electrical model's RC
+/// Time step of the envelope's runs \[s\] (steady states: the electrical model's RC
 /// branches are integrated exactly over a step, so a coarse step loses nothing).
 pub const ENVELOPE_DT_S: f64 = 0.1;
 /// Default spacing of the speed sweep [m/s].
@@ -55,9 +55,9 @@ pub enum EnvelopeError {
 /// What to evaluate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EnvelopeOptions {
-    /// Payloads [kg] (each ≥ 0 and within the vehicle's `limits.max_payload_kg`).
+    /// Payloads \[kg\] (each ≥ 0 and within the vehicle's `limits.max_payload_kg`).
     pub payloads_kg: Vec<f64>,
-    /// Geometric altitude above mean sea level [m] (ISA density); None: sea level.
+    /// Geometric altitude above mean sea level \[m\] (ISA density); None: sea level.
     pub altitude_m: Option<f64>,
     /// Battery model of the runs.
     pub battery: BatteryChoice,
@@ -81,30 +81,30 @@ impl Default for EnvelopeOptions {
 pub struct LevelPoint {
     /// Ground speed = airspeed (calm air) [m/s].
     pub speed_mps: f64,
-    /// Payload [kg].
+    /// Payload \[kg\].
     pub payload_kg: f64,
     /// All constraints of the check hold at full charge (at least one lap flown, tilt,
     /// speed, rotor thrust).
     pub feasible: bool,
     /// The constraint or end reason that failed first (`none` when feasible).
     pub failed: &'static str,
-    /// Battery current at full charge (first step) [A].
+    /// Battery current at full charge (first step) \[A\].
     pub i_b_full_a: f64,
-    /// Battery power V_B·I_B at full charge (first step) [W].
+    /// Battery power V_B·I_B at full charge (first step) \[W\].
     pub p_b_full_w: f64,
-    /// Mean battery current until the end of the run [A].
+    /// Mean battery current until the end of the run \[A\].
     pub i_b_mean_a: f64,
-    /// Flight time until the reserve, the cut-off or saturation [s].
+    /// Flight time until the reserve, the cut-off or saturation \[s\].
     pub endurance_s: f64,
     /// What ended the run (`soc_floor` = the reserve, `voltage_cutoff`, …).
     pub end_reason: &'static str,
-    /// Distance flown in that time [m].
+    /// Distance flown in that time \[m\].
     pub range_m: f64,
-    /// Charge drawn until the end of the run [Ah].
+    /// Charge drawn until the end of the run \[Ah\].
     pub charge_ah: f64,
     /// Charge per km flown [Ah/km]; None in hover.
     pub charge_per_km_ah: Option<f64>,
-    /// Tilt of the thrust axis [deg].
+    /// Tilt of the thrust axis \[deg\].
     pub tilt_deg: f64,
     /// Largest ESC duty of the four at full charge.
     pub duty_max: f64,
@@ -118,11 +118,11 @@ pub struct LevelPoint {
 pub struct Optimum {
     /// The speed [m/s].
     pub speed_mps: f64,
-    /// Flight time to the end of the run [s].
+    /// Flight time to the end of the run \[s\].
     pub endurance_s: f64,
-    /// Range [m].
+    /// Range \[m\].
     pub range_m: f64,
-    /// Mean battery current [A].
+    /// Mean battery current \[A\].
     pub i_b_mean_a: f64,
     /// Charge per km [Ah/km]; None in hover.
     pub charge_per_km_ah: Option<f64>,
@@ -138,9 +138,9 @@ pub struct TopSpeed {
     /// `max_speed_mps` (the speed limit), or the constraint that fails just above it
     /// (`tilt`, `esc_saturation`, `rotor_thrust_max`, …).
     pub binding: &'static str,
-    /// Tilt at the top speed [deg] and the limit.
+    /// Tilt at the top speed \[deg\] and the limit.
     pub tilt_deg: f64,
-    /// The tilt limit [deg].
+    /// The tilt limit \[deg\].
     pub max_tilt_deg: f64,
     /// Largest ESC duty at the top speed (full charge) and the limit.
     pub duty_max: f64,
@@ -153,9 +153,9 @@ pub struct TopSpeed {
 /// The envelope at one payload.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PayloadEnvelope {
-    /// Payload [kg].
+    /// Payload \[kg\].
     pub payload_kg: f64,
-    /// All-up mass [kg].
+    /// All-up mass \[kg\].
     pub mass_kg: f64,
     /// Hover (speed 0).
     pub hover: LevelPoint,
@@ -178,7 +178,7 @@ pub struct Envelope {
     pub limits: check::EffectiveLimits,
     /// Initial SoC of the runs.
     pub soc_initial: f64,
-    /// Pack capacity [Ah].
+    /// Pack capacity \[Ah\].
     pub capacity_ah: f64,
     /// One per payload, in the order given.
     pub payloads: Vec<PayloadEnvelope>,

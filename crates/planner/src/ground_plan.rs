@@ -35,7 +35,7 @@ use crate::mission::{
 use crate::safe_return::{leg_speed_limit, return_path};
 use crate::vehicle::{Autopilot, FlightVehicle, LoadError};
 
-/// Route points closer than this [m] are flown as one waypoint.
+/// Route points closer than this \[m\] are flown as one waypoint.
 pub const MERGE_M: f64 = 0.05;
 
 /// What a plan does not carry: from a TOML file that names the plan (`plan = "…"`), or
@@ -49,24 +49,24 @@ pub struct PlanSettings {
     pub plan: Option<String>,
     /// Vehicle file, relative to the settings file or absolute.
     pub vehicle: Option<String>,
-    /// Terrain height above mean sea level [m], assumed flat: needed by items in a
+    /// Terrain height above mean sea level \[m\], assumed flat: needed by items in a
     /// terrain-relative frame (MAV_FRAME 10, 11).
     pub terrain_alt_m: Option<f64>,
     /// Horizontal speed of the legs the plan gives none [m/s].
     pub cruise_speed_mps: Option<f64>,
-    /// Payload mass [kg] added to the vehicle's.
+    /// Payload mass \[kg\] added to the vehicle's.
     #[serde(default)]
     pub payload_mass_kg: f64,
-    /// Payload current [A]; default the vehicle's.
+    /// Payload current \[A\]; default the vehicle's.
     pub i_payload_a: Option<f64>,
-    /// Flight-controller current [A]; default the vehicle's.
+    /// Flight-controller current \[A\]; default the vehicle's.
     pub i_fcs_a: Option<f64>,
-    /// Time step [s]; default 0.01.
+    /// Time step \[s\]; default 0.01.
     pub dt_s: Option<f64>,
     /// `thevenin` (default) or `constant`.
     #[serde(default)]
     pub battery_model: BatteryChoice,
-    /// Turn angle above which an inner waypoint becomes a stop [deg]; default 60.
+    /// Turn angle above which an inner waypoint becomes a stop \[deg\]; default 60.
     pub corner_stop_deg: Option<f64>,
     /// What the verdict checks.
     #[serde(default)]
@@ -120,7 +120,7 @@ pub struct PlanLeg {
     pub speed_source: SpeedSource,
     /// The leg's speed limit along it [m/s] ([`leg_speed_limit`]).
     pub limit_mps: f64,
-    /// Horizontal length [m].
+    /// Horizontal length \[m\].
     pub horizontal_m: f64,
 }
 

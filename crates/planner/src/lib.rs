@@ -3,7 +3,7 @@
 //! Vehicles and missions, minimum-snap trajectories, differential flatness, the
 //! momentum-theory rotor model, speed profiles and the feasibility verdict; the data
 //! readers (APC propeller tables, NeuroBEM logs, Matrice 100 delivery logs) the rotor
-//! model is tied to, and the replay of a Matrice 100 flight ([`m100_replay`]); the point
+//! model is tied to, and the replay of a Matrice 100 flight (`sortie_validate::m100_replay`); the point
 //! of no return along a checked mission ([`safe_return`]).
 #![warn(missing_docs)]
 

@@ -12,15 +12,15 @@ use crate::vehicle::{check_limits, read_toml, LoadError};
 use sortie_dynamics::atmosphere::{air_density_kg_m3, isa_density_kg_m3, SEA_LEVEL_DENSITY_KG_M3};
 use sortie_dynamics::flatness::{Environment, Vec3};
 
-/// Default time step of a check [s] (100 Hz).
+/// Default time step of a check \[s\] (100 Hz).
 pub const DEFAULT_DT_S: f64 = 0.01;
 /// Default cruise speed when a mission names none [m/s].
 pub const DEFAULT_CRUISE_SPEED_MPS: f64 = 5.0;
 /// Default SoC reserve at landing.
 pub const DEFAULT_SOC_RESERVE: f64 = 0.2;
-/// Default cut-off per cell when neither mission nor vehicle gives one [V].
+/// Default cut-off per cell when neither mission nor vehicle gives one \[V\].
 pub const DEFAULT_V_CUTOFF_CELL_V: f64 = 3.3;
-/// Default turn angle above which an inner waypoint becomes a stop [deg].
+/// Default turn angle above which an inner waypoint becomes a stop \[deg\].
 pub const DEFAULT_CORNER_STOP_DEG: f64 = 60.0;
 /// Fraction of the acceleration limit the trajectory is planned to when the mission
 /// gives no `accel_mps2` (the fit is exact only on its own samples).
@@ -64,7 +64,7 @@ impl From<BatteryChoice> for BatteryModel {
 pub struct StopConfig {
     /// Index into `waypoints`, counting from 0.
     pub waypoint: usize,
-    /// Hover time at the stop [s].
+    /// Hover time at the stop \[s\].
     pub hold_s: f64,
 }
 
@@ -72,13 +72,13 @@ pub struct StopConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ConstraintsConfig {
-    /// Cut-off per cell [V] (pack cut-off = N_s × this); default the vehicle's, else 3.3.
+    /// Cut-off per cell \[V\] (pack cut-off = N_s × this); default the vehicle's, else 3.3.
     pub v_cutoff_cell_v: Option<f64>,
     /// SoC that must remain at landing, in [0, 1); default 0.2.
     pub soc_reserve: Option<f64>,
     /// Largest ESC duty; default the vehicle's `esc.duty_max`.
     pub duty_max: Option<f64>,
-    /// Largest tilt [deg]; default the vehicle's `[limits]`.
+    /// Largest tilt \[deg\]; default the vehicle's `[limits]`.
     pub max_tilt_deg: Option<f64>,
     /// Largest ground speed [m/s]; default the vehicle's `[limits]`.
     pub max_speed_mps: Option<f64>,
@@ -92,7 +92,7 @@ pub struct ConstraintsConfig {
 pub struct EnvironmentConfig {
     /// Air density [kg/m³]; exclusive with `altitude_m`.
     pub air_density_kg_m3: Option<f64>,
-    /// Geometric altitude above mean sea level [m] (ISA density).
+    /// Geometric altitude above mean sea level \[m\] (ISA density).
     pub altitude_m: Option<f64>,
     /// Air temperature [°C] at that altitude (ISA pressure, ideal gas); default ISA.
     pub temperature_c: Option<f64>,
@@ -150,11 +150,11 @@ pub fn wind_speed_from(w: Vec3) -> (f64, f64) {
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct HomeConfig {
-    /// Latitude, WGS-84 [deg], in [−90, 90].
+    /// Latitude, WGS-84 \[deg\], in [−90, 90].
     pub lat_deg: f64,
-    /// Longitude, WGS-84 [deg], in [−180, 180].
+    /// Longitude, WGS-84 \[deg\], in [−180, 180].
     pub lon_deg: f64,
-    /// Altitude of the origin above mean sea level [m].
+    /// Altitude of the origin above mean sea level \[m\].
     pub alt_m: f64,
 }
 
@@ -166,7 +166,7 @@ pub struct MissionFile {
     pub description: Option<String>,
     /// Vehicle file, relative to the mission file or absolute.
     pub vehicle: String,
-    /// Waypoints [m], world ENU (x east, y north, z up); the first is the start.
+    /// Waypoints \[m\], world ENU (x east, y north, z up); the first is the start.
     pub waypoints: Vec<[f64; 3]>,
     /// Cruise speed of every leg [m/s] (the trajectory's speed limit).
     pub cruise_speed_mps: Option<f64>,
@@ -174,30 +174,30 @@ pub struct MissionFile {
     pub leg_speeds_mps: Option<Vec<f64>>,
     /// Acceleration the trajectory is planned to [m/s²]; default 0.95 × the limit.
     pub accel_mps2: Option<f64>,
-    /// Hover at the last waypoint [s].
+    /// Hover at the last waypoint \[s\].
     #[serde(default)]
     pub hover_s: f64,
     /// Stops at inner waypoints.
     #[serde(default)]
     pub stops: Vec<StopConfig>,
-    /// An inner waypoint where the path turns by more than this [deg] becomes a stop
+    /// An inner waypoint where the path turns by more than this \[deg\] becomes a stop
     /// (rest, no hover): minimum-snap through a sharp corner overshoots widely. Default
     /// 60; 180 never stops.
     pub corner_stop_deg: Option<f64>,
     /// `constant` (default) or `along_velocity`.
     #[serde(default)]
     pub yaw: YawMode,
-    /// Heading of `constant` yaw, and the initial heading, from east towards north [deg].
+    /// Heading of `constant` yaw, and the initial heading, from east towards north \[deg\].
     #[serde(default)]
     pub yaw_deg: f64,
-    /// Payload mass [kg] added to the vehicle's.
+    /// Payload mass \[kg\] added to the vehicle's.
     #[serde(default)]
     pub payload_mass_kg: f64,
-    /// Payload current [A]; default the vehicle's `loads.i_payload_a`.
+    /// Payload current \[A\]; default the vehicle's `loads.i_payload_a`.
     pub i_payload_a: Option<f64>,
-    /// Flight-controller current [A]; default the vehicle's `loads.i_fcs_a`.
+    /// Flight-controller current \[A\]; default the vehicle's `loads.i_fcs_a`.
     pub i_fcs_a: Option<f64>,
-    /// Time step [s]; default 0.01.
+    /// Time step \[s\]; default 0.01.
     pub dt_s: Option<f64>,
     /// `thevenin` (default) or `constant`.
     #[serde(default)]
@@ -224,7 +224,7 @@ pub struct Mission {
     pub vehicle_path: PathBuf,
     /// Speed limit of each leg [m/s].
     pub leg_speeds_mps: Vec<f64>,
-    /// Time step [s].
+    /// Time step \[s\].
     pub dt_s: f64,
     /// Density and wind.
     pub environment: Environment,

@@ -24,7 +24,7 @@ use crate::progress::NoProgress;
 use crate::vehicle::{Autopilot, FlightVehicle, LoadError};
 use sortie_dynamics::flatness::v3;
 
-/// Legs shorter than this are not flown [m] (and a point this close to home, vertically
+/// Legs shorter than this are not flown \[m\] (and a point this close to home, vertically
 /// and horizontally, has no return).
 pub const MIN_LEG_M: f64 = 0.5;
 
@@ -64,7 +64,7 @@ pub fn leg_speed_limit(delta_m: [f64; 3], s_h: f64, s_v_up: f64, s_v_down: f64) 
     by_h.min(by_v)
 }
 
-/// The route of a return to home from `from_m` to `home_m` (world ENU [m]): the points
+/// The route of a return to home from `from_m` to `home_m` (world ENU \[m\]): the points
 /// with the speed limit of the leg ending at each ([`leg_speed_limit`] with the
 /// autopilot's return, climb and descent speeds); the first point is `from_m` itself
 /// (speed 0: no leg ends there).
@@ -160,7 +160,7 @@ impl Default for ReturnOptions {
 
 impl ReturnOptions {
     /// `grid` points (≥ 2: the first and the last flown step included) and a bisection
-    /// down to `resolution_s` (finite, > 0) [s].
+    /// down to `resolution_s` (finite, > 0) \[s\].
     pub fn new(grid: usize, resolution_s: f64) -> Result<Self, ParamError> {
         if grid < 2 {
             return Err(ParamError::new(
@@ -180,7 +180,7 @@ impl ReturnOptions {
     pub fn grid(&self) -> usize {
         self.grid
     }
-    /// Where the bisection stops [s].
+    /// Where the bisection stops \[s\].
     pub fn resolution_s(&self) -> f64 {
         self.resolution_s
     }
@@ -191,23 +191,23 @@ impl ReturnOptions {
 pub struct ReturnPoint {
     /// Step of the mission's electrical trace (= sample).
     pub step: usize,
-    /// Time into the mission [s].
+    /// Time into the mission \[s\].
     pub t_s: f64,
-    /// Position [m], world ENU.
+    /// Position \[m\], world ENU.
     pub position_m: [f64; 3],
-    /// Distance flown along the mission's path to here [m].
+    /// Distance flown along the mission's path to here \[m\].
     pub distance_m: f64,
     /// SoC when the return starts.
     pub soc_start: f64,
-    /// Terminal voltage when the return starts [V].
+    /// Terminal voltage when the return starts \[V\].
     pub v_b_start_v: f64,
     /// SoC where the return ends: at landing, or where the battery stopped it.
     pub soc_landing: f64,
-    /// Lowest terminal voltage of the return, its start and end included [V].
+    /// Lowest terminal voltage of the return, its start and end included \[V\].
     pub v_b_min_v: f64,
-    /// Duration of the return as flown [s] (0: no return needed).
+    /// Duration of the return as flown \[s\] (0: no return needed).
     pub return_time_s: f64,
-    /// Charge the return draws [Ah].
+    /// Charge the return draws \[Ah\].
     pub charge_ah: f64,
     /// The return's [`SAFETY_CONSTRAINTS`] all hold.
     pub safe: bool,
@@ -232,7 +232,7 @@ pub struct ReturnAnalysis {
 }
 
 /// The point of no return of `mission` on `vehicle`, whose check gave `result`, home at
-/// `home_m` (world ENU [m]; usually the first waypoint): see the module docs. Returns
+/// `home_m` (world ENU \[m\]; usually the first waypoint): see the module docs. Returns
 /// from the steps 0..`result.trace.len()` (the part flown): `opts.grid()` points evenly
 /// in time, the first and the last step included, evaluated in parallel (results in
 /// step order whatever the thread count); then, between the latest safe grid point

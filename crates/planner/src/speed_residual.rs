@@ -1,7 +1,7 @@
 //! A learned rotor-speed residual on top of the physical chain (NeuroBEM's idea: a
 //! first-principles model plus a learned correction).
 //!
-//! The physical chain of [`super::neurobem`] — flatness, the mixer with the fitted
+//! The physical chain of `sortie_validate::rotor_speeds` — flatness, the mixer with the fitted
 //! aerodynamic moment, the momentum-theory rotor (docs/planner.md#mixer, #rotor-model) — predicts each
 //! rotor's speed Ω_i from the required wrench. What it leaves, measured − predicted, is
 //! mostly in the yaw mode (T1 + T4 − T2 − T3) and in the collective, and no linear term in
@@ -9,7 +9,7 @@
 //! [`SpeedResidual`] is an ensemble of small multilayer perceptrons (ReLU hidden layers,
 //! identity output) that maps [`N_INPUTS`] wrench-side features of a row ([`INPUTS`]) to a
 //! correction of the four orthogonal modes of the predicted speeds ([`MODES`]: collective,
-//! roll, pitch, yaw); the rotor speeds become Ω_i + Σ_a c_a·MODES[a][i].
+//! roll, pitch, yaw); the rotor speeds become Ω_i + Σ_a c_a·MODES\[a\]\[i\].
 //!
 //! The weights are fitted outside the project (`studies/neurobem_speed_residual.py`,
 //! scikit-learn) on a training split of the logs and stored as JSON next to the vehicle

@@ -41,9 +41,9 @@ pub struct PropellerConfig {
     /// APC performance file: a path relative to the vehicle file (or absolute), else a
     /// name looked up in `$SORTIE_DATA_DIR/apc_propellers/` ([`resolve_apc_table`]).
     pub apc_table: Option<String>,
-    /// Diameter [in].
+    /// Diameter \[in\].
     pub diameter_in: f64,
-    /// Pitch [in].
+    /// Pitch \[in\].
     pub pitch_in: Option<f64>,
     /// Number of blades.
     pub blades: u32,
@@ -56,13 +56,13 @@ pub struct PropellerConfig {
 pub struct AirframeConfig {
     /// Diagonal of the body inertia J = diag(Jxx, Jyy, Jzz) [kg·m²], FLU axes.
     pub inertia_kg_m2: [f64; 3],
-    /// Distance from the centre to each rotor hub [m] (quad-X, rotors on the diagonals).
+    /// Distance from the centre to each rotor hub \[m\] (quad-X, rotors on the diagonals).
     /// Give this or `rotor_xy_m`, not both.
     pub arm_length_m: Option<f64>,
-    /// Rectangular (non-square) frame: hub positions (±x, ±y) [m] in the quadrant of each
+    /// Rectangular (non-square) frame: hub positions (±x, ±y) \[m\] in the quadrant of each
     /// rotor's corner; a quad-X of arm l is x = y = l/√2. Give this or `arm_length_m`.
     pub rotor_xy_m: Option<[f64; 2]>,
-    /// Yaw torque-to-thrust ratio c = Q/T [m] of the mixer; default the rotor model's
+    /// Yaw torque-to-thrust ratio c = Q/T \[m\] of the mixer; default the rotor model's
     /// hover Q/T (e.g. identified from logged rotor speeds when the power model's torque
     /// is not the real propeller's).
     pub yaw_torque_ratio_m: Option<f64>,
@@ -111,7 +111,7 @@ pub struct RotorConfig {
     /// `apc_table` (default) or `coefficients`.
     #[serde(default)]
     pub source: RotorSource,
-    /// Thrust range [N] of the APC static points the calibration uses; default from
+    /// Thrust range \[N\] of the APC static points the calibration uses; default from
     /// 0.8 × the hover thrust per rotor (mass_kg·g/N) to the table's largest thrust.
     pub calibration_thrust_range_n: Option<[f64; 2]>,
     /// Density the APC table was computed at [kg/m³] (APC: 1.225).
@@ -124,7 +124,7 @@ pub struct RotorConfig {
     pub kappa1: Option<f64>,
     /// κ₂ (default 0).
     pub kappa2: Option<f64>,
-    /// T_ref [N] (default 1).
+    /// T_ref \[N\] (default 1).
     pub kappa_ref_thrust_n: Option<f64>,
     /// Clamp range of ℓ (default [0, 0]).
     pub kappa_log_range: Option<[f64; 2]>,
@@ -167,7 +167,7 @@ impl RotorConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct LimitsConfig {
-    /// Largest tilt of the thrust axis from vertical [deg] (default 35).
+    /// Largest tilt of the thrust axis from vertical \[deg\] (default 35).
     #[serde(default = "default_tilt")]
     pub max_tilt_deg: f64,
     /// Largest ground speed [m/s] (default 15).
@@ -176,7 +176,7 @@ pub struct LimitsConfig {
     /// Largest acceleration magnitude [m/s²] (default 4).
     #[serde(default = "default_accel")]
     pub max_accel_mps2: f64,
-    /// Largest payload the vehicle may carry [kg] (e.g. MTOW − `mass_kg`); none if
+    /// Largest payload the vehicle may carry \[kg\] (e.g. MTOW − `mass_kg`); none if
     /// the vehicle file gives none. `sortie envelope` draws its curves for 0 and this.
     #[serde(default)]
     pub max_payload_kg: Option<f64>,
@@ -239,7 +239,7 @@ pub struct VehicleFile {
     pub name: String,
     /// Number of rotors N.
     pub rotors: usize,
-    /// All-up mass without payload [kg].
+    /// All-up mass without payload \[kg\].
     pub mass_kg: f64,
     /// The pack.
     pub battery: BatteryConfig,
@@ -592,7 +592,7 @@ pub struct RotorCalibration {
     pub source: RotorSource,
     /// The APC table used (calibrated models only).
     pub apc_table: Option<PathBuf>,
-    /// Thrust range of the fit [N].
+    /// Thrust range of the fit \[N\].
     pub thrust_range_n: Option<[f64; 2]>,
     /// Static points used.
     pub n_points: usize,
@@ -612,11 +612,11 @@ pub struct FlightVehicle {
     pub vehicle: Vehicle,
     /// Mass (without payload), inertia and drag.
     pub airframe: Airframe,
-    /// Centre-to-hub distance [m] (√(x² + y²) of `rotor_xy_m`).
+    /// Centre-to-hub distance \[m\] (√(x² + y²) of `rotor_xy_m`).
     pub arm_length_m: f64,
-    /// Hub positions (|x|, |y|) [m] (l/√2 each for a quad-X).
+    /// Hub positions (|x|, |y|) \[m\] (l/√2 each for a quad-X).
     pub rotor_xy_m: [f64; 2],
-    /// Yaw torque-to-thrust ratio of the mixer [m]; None: the rotor model's hover Q/T.
+    /// Yaw torque-to-thrust ratio of the mixer \[m\]; None: the rotor model's hover Q/T.
     pub yaw_torque_ratio_m: Option<f64>,
     /// Aerodynamic moment subtracted before the mixer (default none).
     pub aero_moment: AeroMoment,

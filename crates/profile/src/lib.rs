@@ -23,8 +23,8 @@
 //!   programme ([`KinematicSocp`]) the minimum-charge SCP builds on.
 //! * [`scp`]: the minimum-charge sequential convex programme ([`min_charge_scp`]).
 //! * [`constant_speed_profile`], [`profile_from_speeds`]: baselines.
-//! * [`along_path`]: a mission's plan path re-timed by a profile, flown through the full
-//!   simulation; [`along_path::optimize`] (`sortie optimize`).
+//! * `sortie_planner::along_path`: a mission's plan path re-timed by a profile, flown through the full
+//!   simulation; `along_path::optimize` (`sortie optimize`).
 #![warn(missing_docs)]
 
 pub mod scp;

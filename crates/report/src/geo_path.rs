@@ -14,9 +14,9 @@ use crate::write::write_json;
 pub struct GeoPath {
     /// The LineString's `name` property.
     pub name: String,
-    /// Longitude of each vertex [deg].
+    /// Longitude of each vertex \[deg\].
     pub lon_deg: Vec<f64>,
-    /// Latitude of each vertex [deg].
+    /// Latitude of each vertex \[deg\].
     pub lat_deg: Vec<f64>,
     /// Per-vertex values (`time_s`, `soc`, …), each as long as the vertices: written as
     /// arrays in the LineString's properties (RFC 7946 has no per-vertex attributes).
@@ -30,9 +30,9 @@ pub struct GeoPath {
 /// A named point of a [`GeoPath`].
 #[derive(Debug, Clone, Default)]
 pub struct GeoPoint {
-    /// Longitude [deg].
+    /// Longitude \[deg\].
     pub lon_deg: f64,
-    /// Latitude [deg].
+    /// Latitude \[deg\].
     pub lat_deg: f64,
     /// Its properties (`name` first).
     pub properties: JsonObject,

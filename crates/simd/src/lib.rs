@@ -1,6 +1,6 @@
 //! Lane types of the physics kernels (issue #16): each kernel — the Glauert
-//! induced-velocity solve and rotor speed/torque ([`crate::rotor`]), the flatness map
-//! ([`crate::flatness`]), the trajectory's Taylor expansion ([`crate::trajectory`]) — is
+//! induced-velocity solve and rotor speed/torque (`sortie_dynamics::rotor`), the flatness map
+//! (`sortie_dynamics::flatness`), the trajectory's Taylor expansion (`sortie_trajectory`) — is
 //! written once, generic over [`Lanes`]: `f64` is one lane (the scalar functions), [`F4`]
 //! four lanes (`wide::f64x4`, packed SSE2 pairs or one AVX register).
 //!
@@ -293,7 +293,7 @@ impl Lanes for F4 {
     }
 }
 
-/// Vectors of three lanes: the `v3` operations of [`crate::flatness`] on any lane type.
+/// Vectors of three lanes: the `v3` operations of `sortie_dynamics::flatness` on any lane type.
 pub mod vec3 {
     use super::Lanes;
 

@@ -239,17 +239,17 @@ impl TrainingFlight {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Param {
-    /// `mass_kg` [kg].
+    /// `mass_kg` \[kg\].
     MassKg,
-    /// `motor.i0_a` [A].
+    /// `motor.i0_a` \[A\].
     MotorI0A,
-    /// `airframe.drag.cd_area_m2` [m²].
+    /// `airframe.drag.cd_area_m2` \[m²\].
     CdAreaM2,
-    /// `battery.r0_ohm` at the file's level [Ω].
+    /// `battery.r0_ohm` at the file's level \[Ω\].
     R0CellOhm,
-    /// `battery.rs_ohm`, the short RC branch's resistance, at the file's level [Ω].
+    /// `battery.rs_ohm`, the short RC branch's resistance, at the file's level \[Ω\].
     RsOhm,
-    /// `battery.cs_f`, the short RC branch's capacitance, at the file's level [F].
+    /// `battery.cs_f`, the short RC branch's capacitance, at the file's level \[F\].
     CsF,
 }
 
@@ -287,17 +287,17 @@ impl Param {
 /// C × N_p/N_s for pack values) — wide enough for any multirotor's pack.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SearchRanges {
-    /// `mass_kg` [kg].
+    /// `mass_kg` \[kg\].
     pub mass_kg: [f64; 2],
-    /// `motor.i0_a` [A].
+    /// `motor.i0_a` \[A\].
     pub i0_a: [f64; 2],
-    /// `airframe.drag.cd_area_m2` [m²].
+    /// `airframe.drag.cd_area_m2` \[m²\].
     pub cd_area_m2: [f64; 2],
-    /// `battery.r0_ohm` at the file's level [Ω].
+    /// `battery.r0_ohm` at the file's level \[Ω\].
     pub r0_ohm: [f64; 2],
-    /// `battery.rs_ohm` at the file's level [Ω].
+    /// `battery.rs_ohm` at the file's level \[Ω\].
     pub rs_ohm: [f64; 2],
-    /// `battery.cs_f` at the file's level [F].
+    /// `battery.cs_f` at the file's level \[F\].
     pub cs_f: [f64; 2],
 }
 
@@ -342,17 +342,17 @@ impl SearchRanges {
 /// The values a calibration may change, as in the vehicle file.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct VehicleValues {
-    /// `mass_kg` [kg].
+    /// `mass_kg` \[kg\].
     pub mass_kg: f64,
-    /// `motor.i0_a` [A].
+    /// `motor.i0_a` \[A\].
     pub i0_a: f64,
-    /// `airframe.drag.cd_area_m2` [m²].
+    /// `airframe.drag.cd_area_m2` \[m²\].
     pub cd_area_m2: f64,
-    /// `battery.r0_ohm` (per cell, the file's level) [Ω].
+    /// `battery.r0_ohm` (per cell, the file's level) \[Ω\].
     pub r0_cell_ohm: f64,
-    /// `battery.rs_ohm` (the file's level) [Ω].
+    /// `battery.rs_ohm` (the file's level) \[Ω\].
     pub rs_ohm: f64,
-    /// `battery.cs_f` (the file's level) [F].
+    /// `battery.cs_f` (the file's level) \[F\].
     pub cs_f: f64,
 }
 

@@ -33,11 +33,11 @@ use crate::m100_replay::{
     ReplayRun, ReplaySample, WindSource,
 };
 
-/// Lowest and highest plausible cell voltage at rest [V] (Li-ion/LiPo/LiHV): a first rest
+/// Lowest and highest plausible cell voltage at rest \[V\] (Li-ion/LiPo/LiHV): a first rest
 /// voltage outside `cells × [CELL_V_MIN, CELL_V_MAX]` is not of the vehicle's pack.
 pub const CELL_V_RANGE: (f64, f64) = (3.0, 4.35);
 
-/// Whether `v` [V] is a plausible rest voltage of a pack of `cells` series cells.
+/// Whether `v` \[V\] is a plausible rest voltage of a pack of `cells` series cells.
 pub fn cells_fit(v: f64, cells: u32) -> bool {
     let n = f64::from(cells);
     v >= n * CELL_V_RANGE.0 && v <= n * CELL_V_RANGE.1
@@ -94,7 +94,7 @@ pub fn choose_battery(log: &FlightLog, cells: u32) -> Option<&BatterySeries> {
         .or_else(|| bs.first())
 }
 
-/// The motors-on window [s] from the logged armed state: the first armed state to the
+/// The motors-on window \[s\] from the logged armed state: the first armed state to the
 /// next disarmed one, else the end of the log; `None` without an armed state.
 pub fn armed_window(log: &FlightLog) -> Option<(f64, f64)> {
     let on = log.armed.iter().find(|t| t.state)?;
@@ -117,25 +117,25 @@ pub struct LogReplay {
     pub body_rates_logged: bool,
     /// Where the window came from: `armed` or `current_threshold`.
     pub window_source: &'static str,
-    /// RMS of predicted − measured current [A] (`None`: current not measured).
+    /// RMS of predicted − measured current \[A\] (`None`: current not measured).
     pub current_rmse_a: Option<f64>,
     /// `current_rmse_a` / mean measured current.
     pub current_rmse_rel: Option<f64>,
-    /// RMS of predicted − measured terminal voltage [V].
+    /// RMS of predicted − measured terminal voltage \[V\].
     pub voltage_rmse_v: f64,
     /// `voltage_rmse_v` / mean measured voltage.
     pub voltage_rmse_rel: f64,
-    /// Measured consumed charge over the window (trapezoid over the battery's samples) [Ah].
+    /// Measured consumed charge over the window (trapezoid over the battery's samples) \[Ah\].
     pub charge_meas_ah: Option<f64>,
-    /// Measured consumed charge over the whole log (as `sortie inspect` reports) [Ah].
+    /// Measured consumed charge over the whole log (as `sortie inspect` reports) \[Ah\].
     pub charge_meas_whole_log_ah: Option<f64>,
-    /// Predicted consumed charge over the compared grid points [Ah].
+    /// Predicted consumed charge over the compared grid points \[Ah\].
     pub charge_pred_ah: f64,
     /// (predicted − measured) / measured consumed charge over the window.
     pub charge_error_rel: Option<f64>,
-    /// Mean measured current over the compared points [A].
+    /// Mean measured current over the compared points \[A\].
     pub mean_current_meas_a: Option<f64>,
-    /// Mean predicted current over the compared points [A].
+    /// Mean predicted current over the compared points \[A\].
     pub mean_current_pred_a: f64,
     /// The grid metrics when the current is measured.
     pub metrics: Option<ReplayMetrics>,
@@ -165,7 +165,7 @@ pub struct RotorSpeedComparison {
     pub rmse_rad_s: f64,
     /// `rmse_rad_s` / `mean_meas_rad_s`.
     pub rmse_rel: f64,
-    /// The compared points: (time [s], predicted mean, logged mean [rad/s]).
+    /// The compared points: (time \[s\], predicted mean, logged mean [rad/s]).
     #[serde(skip)]
     pub series: Vec<(f64, f64, f64)>,
 }

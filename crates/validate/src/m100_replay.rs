@@ -50,8 +50,8 @@
 //! # When the model's pack empties
 //! A flight can start with a rest voltage that puts SoC₀ near 0 (flight 60: SoC₀ ≈ 0.08
 //! on the datasheet vehicle) while the real pack carried on. The replay then does not
-//! stop: it flags the depletion ([`M100Replay::model_depleted`], the first grid time in
-//! [`M100Replay::model_depleted_at_s`]) and continues with the model's SoC **held at 0**
+//! stop: it flags the depletion ([`ReplayDiagnostics::model_depleted`], the first grid time in
+//! [`ReplayDiagnostics::model_depleted_at_s`]) and continues with the model's SoC **held at 0**
 //! and so the OCV at its SoC-0 value OCV(0) (the Thévenin branches keep evolving). The
 //! predicted current keeps following the logged flight (the rotor inputs do not depend
 //! on the battery), so the charge and current comparisons stay meaningful over the whole
@@ -98,12 +98,12 @@ pub fn load_flight_vehicle(
     Ok(FlightVehicle::from_vehicle(vehicle)?)
 }
 
-/// Payload mass used when the flight's payload is unknown [kg]: the mean of the data
+/// Payload mass used when the flight's payload is unknown \[kg\]: the mean of the data
 /// set's design values {0, 250, 500} g (parameters.csv is not available).
 pub const DEFAULT_PAYLOAD_KG: f64 = 0.25;
-/// Half-width of the moving average applied to differentiated signals [s].
+/// Half-width of the moving average applied to differentiated signals \[s\].
 pub const ACC_SMOOTH_HALF_WINDOW_S: f64 = 0.5;
-/// How far before the motors-on window the rest voltage is taken from [s].
+/// How far before the motors-on window the rest voltage is taken from \[s\].
 pub const REST_WINDOW_S: f64 = 5.0;
 
 /// Errors of the replay.
@@ -152,15 +152,15 @@ pub enum WindSource {
 pub struct M100Model {
     /// The electrical model (from the vehicle file).
     pub powertrain: Powertrain,
-    /// Mass without payload [kg] (vehicle file `mass_kg`).
+    /// Mass without payload \[kg\] (vehicle file `mass_kg`).
     pub mass_kg: f64,
-    /// Payload [kg] (default [`DEFAULT_PAYLOAD_KG`]).
+    /// Payload \[kg\] (default [`DEFAULT_PAYLOAD_KG`]).
     pub payload_kg: f64,
     /// Inertia [kg·m²] (`airframe.inertia_kg_m2`).
     pub inertia_kg_m2: Vec3,
-    /// Drag area [m²] (`airframe.drag.cd_area_m2`).
+    /// Drag area \[m²\] (`airframe.drag.cd_area_m2`).
     pub cd_area_m2: f64,
-    /// Arm length [m] (`airframe.arm_length_m`).
+    /// Arm length \[m\] (`airframe.arm_length_m`).
     pub arm_length_m: f64,
     /// Calibrated rotor model.
     pub rotor: RotorModel,
@@ -168,11 +168,11 @@ pub struct M100Model {
     pub rotor_fit_max_rel_err: f64,
     /// Wind source.
     pub wind: WindSource,
-    /// Grid step [s].
+    /// Grid step \[s\].
     pub dt_s: f64,
-    /// Longest interpolated interval [s].
+    /// Longest interpolated interval \[s\].
     pub max_gap_s: f64,
-    /// Current above which the motors are on [A].
+    /// Current above which the motors are on \[A\].
     pub motors_on_a: f64,
 }
 
@@ -238,17 +238,17 @@ impl M100Model {
 /// One compared grid point.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ReplaySample {
-    /// Time since the recording started [s].
+    /// Time since the recording started \[s\].
     pub t_s: f64,
-    /// Predicted battery current [A].
+    /// Predicted battery current \[A\].
     pub i_pred_a: f64,
-    /// Measured (offset-corrected) battery current [A].
+    /// Measured (offset-corrected) battery current \[A\].
     pub i_meas_a: f64,
-    /// Predicted terminal voltage [V].
+    /// Predicted terminal voltage \[V\].
     pub v_pred_v: f64,
-    /// Measured terminal voltage [V].
+    /// Measured terminal voltage \[V\].
     pub v_meas_v: f64,
-    /// Predicted collective thrust [N].
+    /// Predicted collective thrust \[N\].
     pub thrust_n: f64,
     /// Mean of the four predicted rotor speeds [rad/s].
     pub omega_mean_pred_rad_s: f64,
@@ -257,11 +257,11 @@ pub struct ReplaySample {
 /// Comparison metrics over the compared grid points (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ReplayMetrics {
-    /// RMS of predicted − measured current [A].
+    /// RMS of predicted − measured current \[A\].
     pub current_rmse_a: f64,
     /// `current_rmse_a` / mean measured current.
     pub current_rmse_rel: f64,
-    /// RMS of predicted − measured voltage [V].
+    /// RMS of predicted − measured voltage \[V\].
     pub voltage_rmse_v: f64,
     /// `voltage_rmse_v` / mean measured voltage.
     pub voltage_rmse_rel: f64,
@@ -269,17 +269,17 @@ pub struct ReplayMetrics {
     pub charge_error_rel: f64,
     /// (predicted − measured terminal energy) / measured.
     pub energy_error_rel: f64,
-    /// Measured consumed charge [Ah].
+    /// Measured consumed charge \[Ah\].
     pub charge_meas_ah: f64,
-    /// Predicted consumed charge [Ah].
+    /// Predicted consumed charge \[Ah\].
     pub charge_pred_ah: f64,
-    /// Measured energy [Wh].
+    /// Measured energy \[Wh\].
     pub energy_meas_wh: f64,
-    /// Predicted energy [Wh].
+    /// Predicted energy \[Wh\].
     pub energy_pred_wh: f64,
-    /// Mean measured current [A].
+    /// Mean measured current \[A\].
     pub mean_current_meas_a: f64,
-    /// Mean predicted current [A].
+    /// Mean predicted current \[A\].
     pub mean_current_pred_a: f64,
 }
 
@@ -287,13 +287,13 @@ pub struct ReplayMetrics {
 /// the steps the model clamped (the same fields in every replay's summary).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ReplayDiagnostics {
-    /// Motors-on window [s].
+    /// Motors-on window \[s\].
     pub window_s: (f64, f64),
-    /// Compared time [s] (covered grid points × dt).
+    /// Compared time \[s\] (covered grid points × dt).
     pub compared_s: f64,
-    /// Window time not compared because of gaps [s].
+    /// Window time not compared because of gaps \[s\].
     pub gap_s: f64,
-    /// Rest voltage SoC₀ was taken from [V].
+    /// Rest voltage SoC₀ was taken from \[V\].
     pub rest_voltage_v: f64,
     /// Initial SoC.
     pub soc_initial: f64,
@@ -310,7 +310,7 @@ pub struct ReplayDiagnostics {
     /// The model's SoC reached 0 inside the window (module docs: it is then held at 0
     /// and the replay goes on to the end of the log).
     pub model_depleted: bool,
-    /// Time since the recording started at which the model's SoC reached 0 [s].
+    /// Time since the recording started at which the model's SoC reached 0 \[s\].
     pub model_depleted_at_s: Option<f64>,
 }
 
@@ -406,11 +406,11 @@ pub struct ReplayInput {
     pub source: std::path::PathBuf,
     /// The log on the replay grid ([`Span::current_a`] 0 where not measured).
     pub spans: Vec<Span>,
-    /// Take-off altitude above mean sea level [m] (air density).
+    /// Take-off altitude above mean sea level \[m\] (air density).
     pub alt_m: f64,
-    /// Battery samples (time [s], voltage [V], current [A], 0 where not measured).
+    /// Battery samples (time \[s\], voltage \[V\], current \[A\], 0 where not measured).
     pub battery_rows: Vec<(f64, f64, f64)>,
-    /// The motors-on window [s] when the log gives it; `None`: from the measured
+    /// The motors-on window \[s\] when the log gives it; `None`: from the measured
     /// current ([`M100Model::motors_on_a`], module docs).
     pub window_s: Option<(f64, f64)>,
 }

@@ -20,9 +20,9 @@ pub struct LogInputs {
     pub inputs: RotorInputs,
     /// k_T [N/(rad/s)²] such that mean Σ k_T ω_i² = m·mean(acc z).
     pub k_t_n_per_rad2_s2: f64,
-    /// Mean collective thrust [N].
+    /// Mean collective thrust \[N\].
     pub mean_thrust_n: f64,
-    /// Range of logged rotor speeds [rpm].
+    /// Range of logged rotor speeds \[rpm\].
     pub rpm_range: (f64, f64),
 }
 

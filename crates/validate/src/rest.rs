@@ -4,7 +4,7 @@
 //! A log that starts on the ground before the motors run and ends on the ground after
 //! they stop has two **rest segments**: runs of samples, at its start and at its end, whose
 //! measured current is below [`REST_CURRENT_A`]. Their current is what the avionics draw
-//! ([`RestFit::aux_current_a`], the vehicle file's `loads.i_fcs_a`); their voltages,
+//! ([`RestFit::aux`], the vehicle file's `loads.i_fcs_a`); their voltages,
 //! with the charge counted between them, are two points of the pack's open-circuit
 //! curve ([`RestFit::ocv`]).
 //!
@@ -33,13 +33,13 @@ use serde::Serialize;
 use sortie_energy::battery::{Battery, BatteryModel};
 use sortie_energy::ocv::{Interpolation, Level, OcvConfig};
 
-/// Current below which a sample is at rest (motors off) [A].
+/// Current below which a sample is at rest (motors off) \[A\].
 pub const REST_CURRENT_A: f64 = 1.0;
-/// Shortest rest segment used [s].
+/// Shortest rest segment used \[s\].
 pub const MIN_REST_S: f64 = 2.0;
-/// Shortest rest after landing used for the OCV (the voltage recovers for minutes) [s].
+/// Shortest rest after landing used for the OCV (the voltage recovers for minutes) \[s\].
 pub const MIN_REST_AFTER_S: f64 = 5.0;
-/// A segment's voltage and current: the median of its last this many seconds [s].
+/// A segment's voltage and current: the median of its last this many seconds \[s\].
 pub const REST_TAIL_S: f64 = 2.0;
 /// Fewest rest segments for the auxiliary current.
 pub const MIN_AUX_SEGMENTS: usize = 3;
@@ -55,22 +55,22 @@ pub const MAX_OCV_INTERVALS: usize = 8;
 pub struct RestSeries<'a> {
     /// The flight's name.
     pub flight: &'a str,
-    /// Time [s], increasing.
+    /// Time \[s\], increasing.
     pub t_s: &'a [f64],
-    /// Terminal voltage [V].
+    /// Terminal voltage \[V\].
     pub voltage_v: &'a [f64],
-    /// Current [A].
+    /// Current \[A\].
     pub current_a: &'a [f64],
 }
 
 /// The owned columns of a [`RestSeries`].
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RestColumns {
-    /// Time [s], increasing.
+    /// Time \[s\], increasing.
     pub t_s: Vec<f64>,
-    /// Terminal voltage [V].
+    /// Terminal voltage \[V\].
     pub voltage_v: Vec<f64>,
-    /// Current [A].
+    /// Current \[A\].
     pub current_a: Vec<f64>,
 }
 
@@ -89,13 +89,13 @@ impl RestColumns {
 /// One rest segment.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RestSegment {
-    /// First and last sample's time [s].
+    /// First and last sample's time \[s\].
     pub t_start_s: f64,
-    /// Last sample's time [s].
+    /// Last sample's time \[s\].
     pub t_end_s: f64,
-    /// Median terminal voltage of its last [`REST_TAIL_S`] [V].
+    /// Median terminal voltage of its last [`REST_TAIL_S`] \[V\].
     pub voltage_v: f64,
-    /// Median current of its last [`REST_TAIL_S`] [A].
+    /// Median current of its last [`REST_TAIL_S`] \[A\].
     pub current_a: f64,
 }
 
@@ -108,10 +108,10 @@ pub struct RestPair {
     pub before: Option<RestSegment>,
     /// The rest after they stop.
     pub after: Option<RestSegment>,
-    /// Charge counted from the end of `before` to the end of `after` [Ah].
+    /// Charge counted from the end of `before` to the end of `after` \[Ah\].
     pub charge_ah: f64,
     /// −(V_S + V_L) at the log's end, the RC branches driven by the measured current from
-    /// the end of `before` (eq. 2–3, the given file's values) [V]: added to the after-voltage.
+    /// the end of `before` (eq. 2–3, the given file's values) \[V\]: added to the after-voltage.
     pub relaxation_v: f64,
 }
 
@@ -134,7 +134,7 @@ impl RestPair {
 pub struct OcvFit {
     /// Rest pairs used.
     pub pairs: usize,
-    /// Node voltages per cell [V], increasing (the span of the pairs' voltages).
+    /// Node voltages per cell \[V\], increasing (the span of the pairs' voltages).
     pub node_v_cell: Vec<f64>,
     /// SoC at each node.
     pub node_soc: Vec<f64>,
@@ -146,7 +146,7 @@ pub struct OcvFit {
     pub residual_rms_soc: f64,
     /// The table written to the vehicle file: per-cell (SoC, V) from 0 to 1.
     pub table_soc: Vec<f64>,
-    /// Its voltages per cell [V].
+    /// Its voltages per cell \[V\].
     pub table_v_cell: Vec<f64>,
 }
 
@@ -168,9 +168,9 @@ impl OcvFit {
 pub struct AuxFit {
     /// Segments used.
     pub segments: usize,
-    /// Median of their currents [A].
+    /// Median of their currents \[A\].
     pub current_a: f64,
-    /// Standard error of that median (1.2533 σ/√n, σ from the interquartile range) [A].
+    /// Standard error of that median (1.2533 σ/√n, σ from the interquartile range) \[A\].
     pub se_a: f64,
 }
 

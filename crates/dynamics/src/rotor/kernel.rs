@@ -189,7 +189,7 @@ pub(super) fn fast_ln_series<F: Lanes>(x: F) -> F {
 
 /// [`glauert_induced_velocity_warm_mps`] for four rotors: lane `l` is bit-for-bit the
 /// scalar result. When every lane is in the normal working state at positive thrust,
-/// the Newton iteration ([`glauert_normal`]) runs on the lanes together, each lane
+/// the Newton iteration (`glauert_normal`) runs on the lanes together, each lane
 /// stopping by the scalar rule (its certified error bound) and keeping its value while
 /// the others go on; otherwise each lane takes the scalar function. Compiled for AVX
 /// where the CPU has it ([`sortie_simd::avx`]), the same code either way.

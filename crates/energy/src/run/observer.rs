@@ -9,7 +9,7 @@ use super::*;
 pub struct StepRecord<'a> {
     /// Step index k.
     pub k: u64,
-    /// t_k = k·Δt [s].
+    /// t_k = k·Δt \[s\].
     pub t_s: f64,
     /// Index of the input row used (k modulo the lap length).
     pub input_row: usize,
@@ -45,23 +45,23 @@ pub trait Observer {
 pub struct BlockRecord<'a> {
     /// Index of the block's first step.
     pub k0: u64,
-    /// Δt [s]: t_k = k·Δt.
+    /// Δt \[s\]: t_k = k·Δt.
     pub dt_s: f64,
     /// Input row of each step.
     pub input_row: &'a [usize],
     /// SoC_k.
     pub soc: &'a [f64],
-    /// V_B,k [V].
+    /// V_B,k \[V\].
     pub v_b: &'a [f64],
-    /// I_B,k [A], eq. (15).
+    /// I_B,k \[A\], eq. (15).
     pub i_b: &'a [f64],
-    /// V_OC(SoC_k) [V].
+    /// V_OC(SoC_k) \[V\].
     pub v_oc: &'a [f64],
-    /// V_S,k [V].
+    /// V_S,k \[V\].
     pub v_s: &'a [f64],
-    /// V_L,k [V].
+    /// V_L,k \[V\].
     pub v_l: &'a [f64],
-    /// Σ I_EPS,k [A].
+    /// Σ I_EPS,k \[A\].
     pub i_eps_total: &'a [f64],
     /// Whether step k saturated.
     pub saturated: &'a [bool],
@@ -87,27 +87,27 @@ impl Observer for () {
 /// A per-step trace in columns, as `simulate` writes it.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Trace {
-    /// t_k [s].
+    /// t_k \[s\].
     pub t_s: Vec<f64>,
     /// Input row of each step.
     pub input_row: Vec<usize>,
     /// SoC_k.
     pub soc: Vec<f64>,
-    /// V_B,k [V].
+    /// V_B,k \[V\].
     pub v_b: Vec<f64>,
-    /// I_B,k [A].
+    /// I_B,k \[A\].
     pub i_b: Vec<f64>,
-    /// V_OC(SoC_k) [V].
+    /// V_OC(SoC_k) \[V\].
     pub v_oc: Vec<f64>,
-    /// V_S,k [V].
+    /// V_S,k \[V\].
     pub v_s: Vec<f64>,
-    /// V_L,k [V].
+    /// V_L,k \[V\].
     pub v_l: Vec<f64>,
-    /// Σ I_EPS,k [A].
+    /// Σ I_EPS,k \[A\].
     pub i_eps_total: Vec<f64>,
     /// Duty per rotor, `duty[i][k]`.
     pub duty: Vec<Vec<f64>>,
-    /// Branch current per rotor, `i_eps[i][k]` [A].
+    /// Branch current per rotor, `i_eps[i][k]` \[A\].
     pub i_eps: Vec<Vec<f64>>,
     /// Whether step k saturated.
     pub saturated: Vec<bool>,

@@ -41,7 +41,7 @@ pub struct RunOptions {
     pub model: BatteryModel,
     /// Repeat the inputs as a closed lap until another stop condition.
     pub repeat: bool,
-    /// Stop after this much simulated time [s]. A repeating run without one stops after
+    /// Stop after this much simulated time \[s\]. A repeating run without one stops after
     /// [`DEFAULT_REPEAT_LIMIT_S`].
     pub max_time_s: Option<f64>,
     /// SoC_0 (ignored when [`RunOptions::resume`] is set: the run then starts from that
@@ -49,7 +49,7 @@ pub struct RunOptions {
     pub soc_initial: f64,
     /// SoC floor.
     pub soc_min: f64,
-    /// Pack cut-off voltage [V].
+    /// Pack cut-off voltage \[V\].
     pub v_cutoff_v: Option<f64>,
     /// Resume a run from this battery state instead of the pack's initial state
     /// ([`crate::Battery::initial_state`] at `soc_initial`): SoC, V_S, V_L, V_B, V_OC and

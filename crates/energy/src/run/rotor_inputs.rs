@@ -59,7 +59,7 @@ pub(super) fn first_bad_value(
 
 impl RotorInputs {
     /// Checks and wraps the inputs: Δt > 0, equal lengths, finite non-negative speeds
-    /// [rad/s] and torques [N·m], finite non-negative auxiliary currents [A] if given
+    /// [rad/s] and torques [N·m], finite non-negative auxiliary currents \[A\] if given
     /// (one per step, replacing the vehicle's constant I_P + I_FCS).
     pub fn new(
         dt_s: f64,
@@ -163,7 +163,7 @@ impl RotorInputs {
         Self::new(dt_s, rotors, omega_rad_s, torque_nm, None)
     }
 
-    /// Δt [s].
+    /// Δt \[s\].
     pub fn dt_s(&self) -> f64 {
         self.dt_s
     }

@@ -62,30 +62,30 @@ pub struct RunSummary {
     pub end_reason: EndReason,
     /// Steps carried out.
     pub steps: u64,
-    /// Δt [s].
+    /// Δt \[s\].
     pub dt_s: f64,
-    /// Flight time = steps·Δt [s].
+    /// Flight time = steps·Δt \[s\].
     pub flight_time_s: f64,
     /// Laps of the inputs flown (fractional).
     pub laps: f64,
     /// Steps in which some ESC needed a duty above its maximum.
     pub saturated_steps: u64,
-    /// Largest battery current [A].
+    /// Largest battery current \[A\].
     pub i_b_max_a: f64,
-    /// Mean battery current [A].
+    /// Mean battery current \[A\].
     pub i_b_mean_a: f64,
-    /// Largest total EPS current Σ I_EPS [A] (Table II's "current").
+    /// Largest total EPS current Σ I_EPS \[A\] (Table II's "current").
     pub i_eps_max_a: f64,
-    /// Mean total EPS current [A].
+    /// Mean total EPS current \[A\].
     pub i_eps_mean_a: f64,
-    /// Charge drawn Σ I_B·Δt [Ah].
+    /// Charge drawn Σ I_B·Δt \[Ah\].
     pub charge_ah: f64,
-    /// Energy delivered at the terminals Σ V_B·I_B·Δt [Wh].
+    /// Energy delivered at the terminals Σ V_B·I_B·Δt \[Wh\].
     pub energy_wh: f64,
-    /// Lowest terminal voltage over V_B,0..V_B,K, the state after the last step included [V]
+    /// Lowest terminal voltage over V_B,0..V_B,K, the state after the last step included \[V\]
     /// (never below 0: see [`RunSummary::v_b_end_v`]).
     pub v_b_min_v: f64,
-    /// Terminal voltage after the last step [V]; 0 when the run ended in a
+    /// Terminal voltage after the last step \[V\]; 0 when the run ended in a
     /// [`EndReason::VoltageCollapse`] (the model's state is then ≤ 0 V, which no pack has).
     pub v_b_end_v: f64,
     /// SoC after the last step.

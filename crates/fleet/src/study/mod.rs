@@ -37,7 +37,7 @@
 //! i_aux_a = 0.5
 //! ```
 //!
-//! Parameters ([`Param`]): `capacity_fade` (fraction of capacity lost, in [0, 1)),
+//! Parameters ([`Param`]): `capacity_fade` (fraction of capacity lost, in \[0, 1)),
 //! `r_growth` (factor > 0 on R0, RS and RL), `payload_kg` (≥ 0), `wind_speed_mps` (≥ 0),
 //! `wind_from_deg`, `air_density_kg_m3` (> 0) or `temperature_c` (> −273.15, not both),
 //! `soc_initial` (in (soc_min, 1]), `i_aux_a` (≥ 0, replaces the vehicle's I_P + I_FCS).
@@ -167,11 +167,11 @@ pub enum Sweep {
 pub enum WorkloadSpec {
     /// Hover at a fixed rotor operating point.
     Hover {
-        /// One lap [s].
+        /// One lap \[s\].
         hover_s: f64,
-        /// Time step [s].
+        /// Time step \[s\].
         dt_s: f64,
-        /// Rotor speed at the vehicle's mass and the reference density [rpm].
+        /// Rotor speed at the vehicle's mass and the reference density \[rpm\].
         rpm: f64,
         /// Rotor torque there [N·m].
         torque_nm: f64,
@@ -221,9 +221,9 @@ pub struct Study {
     /// Check: feasible only if the end SoC is at least this (default: the vehicle's
     /// floor, so only the stops decide).
     pub soc_reserve: f64,
-    /// Endurance: time limit [s], if any.
+    /// Endurance: time limit \[s\], if any.
     pub max_time_s: Option<f64>,
-    /// Altitude for the temperature → density conversion [m].
+    /// Altitude for the temperature → density conversion \[m\].
     pub altitude_m: f64,
     /// The declared parameters, in [`Param::ALL`] order.
     pub parameters: Vec<ParamSpec>,

@@ -11,11 +11,11 @@ pub enum Param {
     CapacityFade,
     /// Internal-resistance growth factor multiplying R0, RS and RL (> 0).
     RGrowth,
-    /// Payload mass added to the vehicle [kg] (≥ 0).
+    /// Payload mass added to the vehicle \[kg\] (≥ 0).
     PayloadKg,
     /// Wind speed [m/s] (≥ 0).
     WindSpeedMps,
-    /// Wind direction [deg]: where the wind blows from, clockwise from true north
+    /// Wind direction \[deg\]: where the wind blows from, clockwise from true north
     /// (meteorological; the missions' `environment.wind_from_deg`).
     WindFromDeg,
     /// Air density [kg/m³] (> 0).
@@ -24,7 +24,7 @@ pub enum Param {
     TemperatureC,
     /// Initial state of charge, in (soc_min, 1].
     SocInitial,
-    /// Auxiliary current I_P + I_FCS [A] (≥ 0).
+    /// Auxiliary current I_P + I_FCS \[A\] (≥ 0).
     IAuxA,
 }
 

@@ -21,7 +21,7 @@
 //!
 //! The file is recognised by its magic bytes, not its name. A file that ends inside a
 //! record, or holds a record the decoder refuses (or panics on), is an error naming the
-//! byte offset of that record ([`frame`]).
+//! byte offset of that record (`frame`).
 
 mod frame;
 

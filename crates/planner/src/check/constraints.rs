@@ -16,13 +16,13 @@ use sortie_trajectory::State;
 /// The limits a check applies, after mission overrides and vehicle defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct EffectiveLimits {
-    /// Pack cut-off voltage [V].
+    /// Pack cut-off voltage \[V\].
     pub v_cutoff_v: f64,
     /// SoC reserve at landing.
     pub soc_reserve: f64,
     /// Largest ESC duty.
     pub duty_max: f64,
-    /// Largest tilt [deg].
+    /// Largest tilt \[deg\].
     pub max_tilt_deg: f64,
     /// Largest ground speed [m/s].
     pub max_speed_mps: f64,
@@ -66,12 +66,12 @@ pub struct Endurance {
     pub laps_completed: u64,
     /// Laps flown, fractional.
     pub laps: f64,
-    /// Flight time until the stop [s].
+    /// Flight time until the stop \[s\].
     pub flight_time_s: f64,
     /// What stopped it: `soc_floor` (the reserve), `voltage_cutoff`, `voltage_collapse`,
     /// `esc_saturation`, `rotor_thrust_max`, `time_limit`, `no_discharge`.
     pub end_reason: &'static str,
-    /// Duration of one lap [s].
+    /// Duration of one lap \[s\].
     pub lap_time_s: f64,
 }
 
@@ -92,13 +92,13 @@ pub struct ConstraintResult {
     pub limit: f64,
     /// Signed margin in the constraint's sense (negative = violated by that much).
     pub margin: f64,
-    /// Where the worst value occurs [s].
+    /// Where the worst value occurs \[s\].
     pub t_s: f64,
-    /// Where the worst value occurs [m].
+    /// Where the worst value occurs \[m\].
     pub position_m: Vec3,
     /// Whether it holds.
     pub satisfied: bool,
-    /// First time the constraint is violated [s].
+    /// First time the constraint is violated \[s\].
     pub first_violation_t_s: Option<f64>,
     /// Steps (or samples) in violation.
     pub violating_steps: u64,

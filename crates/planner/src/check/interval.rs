@@ -42,9 +42,9 @@ const MAX_SCALE_STEPS: usize = 60;
 /// One end of an interval: the charge and what the electrical model gives at it.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct IntervalEnd {
-    /// The charge the errors' quantile asks for, Q̂ (1 + q) [Ah].
+    /// The charge the errors' quantile asks for, Q̂ (1 + q) \[Ah\].
     pub target_charge_ah: f64,
-    /// The charge the run drew [Ah]: the target, except when the pack empties first
+    /// The charge the run drew \[Ah\]: the target, except when the pack empties first
     /// (`depleted`) or the target is below what the fixed loads alone draw
     /// (`below_fixed_loads`).
     pub charge_ah: f64,
@@ -52,7 +52,7 @@ pub struct IntervalEnd {
     pub load_factor: f64,
     /// State of charge at the end of the run.
     pub soc_end: f64,
-    /// Lowest terminal voltage V_B [V].
+    /// Lowest terminal voltage V_B \[V\].
     pub v_b_min_v: f64,
     /// Steps whose demanded duty the ESCs could not give.
     pub saturated_steps: u64,
@@ -78,7 +78,7 @@ pub struct PredictionInterval {
     pub errors: usize,
     /// Free text of the vehicle's `[calibration] source`.
     pub source: String,
-    /// The point prediction's consumed charge [Ah].
+    /// The point prediction's consumed charge \[Ah\].
     pub predicted_charge_ah: f64,
     /// The two-sided interval's low-charge end (quantile (1 − P)/2 of the errors).
     pub lower: IntervalEnd,

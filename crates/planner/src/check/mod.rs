@@ -4,35 +4,36 @@
 //!
 //! Per sample k (Δt = the mission's `dt_s`):
 //! 1. p, v, a, j, snap from the piecewise minimum-snap plan (Mellinger & Kumar 2011,
-//!    Richter–Bry–Roy closed form; segment times from [`allocate_times_per_segment`]
-//!    refined by [`fit_to_limits`](sortie_trajectory::fit_to_limits)); rest at the start,
+//!    Richter–Bry–Roy closed form; times from one trapezoid per rest-to-rest move
+//!    ([`allocate_times_along_move`](sortie_trajectory::allocate_times_along_move)) refined by [`fit_to_limits`](sortie_trajectory::fit_to_limits)); rest at the start,
 //!    at every stop and at the end;
 //! 2. yaw ψ, ψ̇, ψ̈ (constant, or along the horizontal velocity);
-//! 3. [`flat_to_state`]: thrust T, attitude R, body rates ω and torques τ, with the
+//! 3. [`flat_to_state`](sortie_dynamics::flatness::flat_to_state): thrust T, attitude R, body rates ω and torques τ, with the
 //!    mission's wind and density (mass = vehicle + payload);
-//! 4. [`Mixer::allocate_in_air`]: rotor thrusts T_i for the thrust and the rigid-body
+//! 4. [`Mixer::allocate_in_air`](sortie_dynamics::mixer::Mixer::allocate_in_air): rotor thrusts T_i for the thrust and the rigid-body
 //!    torque minus the vehicle's aerodynamic moment (none unless the vehicle file has
 //!    `[airframe.aero_moment]`); a negative T_i is an infeasible wrench: a violation; the
 //!    rotor is then fed T_i = 0, never NaN;
 //! 5. per rotor the airspeed of its hub relative to the air, body frame,
 //!    `u_i = Rᵀ(v − w) + ω × r_i`: V_⊥ = u_i·e_z (positive when the air enters the disk
-//!    from above, as in climb, the sign convention of [`RotorModel::evaluate`]), and
+//!    from above, as in climb, the sign convention of
+//!    [`RotorModel::evaluate`](sortie_dynamics::rotor::RotorModel::evaluate)), and
 //!    V_∥ = ‖(u_i,x, u_i,y)‖;
-//! 6. [`RotorModel::evaluate`] → rotor speed Ω_i and shaft torque Q_i = P_i/Ω_i.
+//! 6. `RotorModel::evaluate` → rotor speed Ω_i and shaft torque Q_i = P_i/Ω_i.
 //!
 //! The stages, one module each, a value flowing down from one to the next:
-//! [`plan`] (the plan and its states, step 1) → [`states`] (yaw and the series read off
-//! the states, step 2) → [`chain`] (steps 3–6 per sample) → [`electrical`] (the
-//! electrical run, fed while the chain goes on) → [`constraints`] → [`verdict`]
+//! `plan` (the plan and its states, step 1) → `states` (yaw and the series read off
+//! the states, step 2) → `chain` (steps 3–6 per sample) → `electrical` (the
+//! electrical run, fed while the chain goes on) → `constraints` → `verdict`
 //! ([`CheckResult`]). [`CheckWorkspace`] keeps their buffers from one check to the next.
 //!
 //! Steps 1–6 run in parallel (rayon workers claim fixed chunks in order; results are
 //! combined in chunk order: deterministic); the same tasks write the energy model's
 //! row-major inputs and the per-sample series of the states. The electrical model
 //! (paper eq. 1–15) is fed those rows chunk by chunk while the chain goes on
-//! ([`Runner`], bit-identical to one [`sortie_energy::run()`]): whichever worker finishes a
+//! ([`Runner`](sortie_energy::Runner), bit-identical to one [`sortie_energy::run()`]): whichever worker finishes a
 //! chunk and finds the run free advances it over every finished chunk in order, and its
-//! observer records the [`ScalarTrace`] columns, each rotor's duty and branch current
+//! observer records the [`ScalarTrace`](sortie_energy::ScalarTrace) columns, each rotor's duty and branch current
 //! and the rotor thrust limit block by block. Endurance runs (a repeated lap) take the
 //! plain path: [`sortie_energy::run()`] after the chain, then [`Trace::branch_columns`].
 //! The constraints on the trace are then evaluated while a second task evaluates the
@@ -106,7 +107,7 @@ pub enum CheckError {
     /// The flight model failed on a sample (should not happen for validated inputs).
     #[error("flight model at t = {t_s:.3} s: {reason}")]
     Model {
-        /// Time of the sample [s].
+        /// Time of the sample \[s\].
         t_s: f64,
         /// What failed.
         reason: String,
@@ -132,7 +133,7 @@ pub struct CheckOptions {
 /// the battery outlasts allocates its whole flight (about 0.6 kB a sample).
 pub const MAX_PLAN_SAMPLES: usize = 1 << 27;
 
-/// Longest plan [`evaluate_with`] accepts [s]: 48 h, far beyond any battery flight.
+/// Longest plan [`evaluate_with`] accepts \[s\]: 48 h, far beyond any battery flight.
 pub const MAX_PLAN_DURATION_S: f64 = 48.0 * 3600.0;
 
 /// Samples of the first part of a long plan that [`evaluate_with`] flies before the rest

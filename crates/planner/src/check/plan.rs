@@ -61,10 +61,10 @@ fn subdivide(wp: &[[f64; 3]], speeds: &[f64]) -> (Vec<[f64; 3]>, Vec<f64>, Vec<u
     (w, v, legs)
 }
 
-/// Cruise time of the longest sub-segment [`subdivide`] makes [s].
+/// Cruise time of the longest sub-segment `subdivide` makes \[s\].
 pub const SUBDIVIDE_S: f64 = 2.0;
 
-/// Shortest sub-segment [`subdivide`] makes [m]: low enough that a slow leg (a climb or
+/// Shortest sub-segment `subdivide` makes \[m\]: low enough that a slow leg (a climb or
 /// descent at an autopilot's 1.5–2.5 m/s) is cut into pieces of 2 s too — with 10 m, a
 /// 40 m climb at 2.5 m/s was four 4 s pieces and nearly stopped half-way.
 pub const SUBDIVIDE_MIN_M: f64 = 2.0;
@@ -76,9 +76,9 @@ pub enum PlanPiece<'a> {
     Move(&'a Trajectory),
     /// A hover at `position_m` for `duration_s`.
     Hold {
-        /// Where [m].
+        /// Where \[m\].
         position_m: [f64; 3],
-        /// How long [s].
+        /// How long \[s\].
         duration_s: f64,
     },
 }
@@ -152,7 +152,7 @@ impl Plan {
         &self.move_legs
     }
 
-    /// Total duration [s].
+    /// Total duration \[s\].
     pub fn duration_s(&self) -> f64 {
         self.duration_s
     }

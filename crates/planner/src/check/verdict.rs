@@ -11,19 +11,19 @@ use sortie_dynamics::flatness::Vec3;
 /// The flight, per sample (one lap): what the flatness and rotor chain computed.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Samples {
-    /// t_k [s].
+    /// t_k \[s\].
     pub t_s: Vec<f64>,
-    /// Position [m], world ENU.
+    /// Position \[m\], world ENU.
     pub position_m: Vec<Vec3>,
     /// Ground speed ‖v‖ [m/s].
     pub speed_mps: Vec<f64>,
     /// ‖a‖ [m/s²].
     pub accel_mps2: Vec<f64>,
-    /// Tilt of the thrust axis from vertical [deg].
+    /// Tilt of the thrust axis from vertical \[deg\].
     pub tilt_deg: Vec<f64>,
-    /// Collective thrust T [N].
+    /// Collective thrust T \[N\].
     pub thrust_n: Vec<f64>,
-    /// Rotor thrusts from the mixer [N] (negative = infeasible wrench).
+    /// Rotor thrusts from the mixer \[N\] (negative = infeasible wrench).
     pub rotor_thrust_n: Vec<[f64; 4]>,
     /// Rotor speeds Ω [rad/s].
     pub omega_rad_s: Vec<[f64; 4]>,
@@ -49,9 +49,9 @@ impl Samples {
 pub struct Violation {
     /// Which constraint.
     pub constraint: &'static str,
-    /// Time of the worst violation [s].
+    /// Time of the worst violation \[s\].
     pub t_s: f64,
-    /// Position of the worst violation [m].
+    /// Position of the worst violation \[m\].
     pub position_m: Vec3,
     /// The value there.
     pub value: f64,
@@ -61,7 +61,7 @@ pub struct Violation {
     pub by: f64,
     /// Unit.
     pub unit: &'static str,
-    /// First time in violation [s].
+    /// First time in violation \[s\].
     pub first_t_s: Option<f64>,
     /// Steps in violation.
     pub steps: u64,
@@ -83,22 +83,22 @@ pub struct Margin {
     pub margin_rel: Option<f64>,
     /// Unit.
     pub unit: &'static str,
-    /// Where the margin is smallest [s].
+    /// Where the margin is smallest \[s\].
     pub t_s: f64,
-    /// Where the margin is smallest [m].
+    /// Where the margin is smallest \[m\].
     pub position_m: Vec3,
 }
 
 /// Rotor figures in steady hover at the mission's mass and density.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct HoverPoint {
-    /// m·g/4 [N].
+    /// m·g/4 \[N\].
     pub thrust_per_rotor_n: f64,
-    /// Rotor speed [rpm].
+    /// Rotor speed \[rpm\].
     pub rpm: f64,
     /// Shaft torque [N·m].
     pub torque_nm: f64,
-    /// Shaft power per rotor [W].
+    /// Shaft power per rotor \[W\].
     pub power_w: f64,
 }
 
@@ -109,13 +109,13 @@ pub struct CheckResult {
     pub feasible: bool,
     /// The limits applied.
     pub limits: EffectiveLimits,
-    /// All-up mass flown (vehicle + payload) [kg].
+    /// All-up mass flown (vehicle + payload) \[kg\].
     pub mass_kg: f64,
     /// Air density [kg/m³].
     pub rho_kg_m3: f64,
-    /// Duration of the plan (one lap) [s].
+    /// Duration of the plan (one lap) \[s\].
     pub mission_time_s: f64,
-    /// Path length of the plan [m].
+    /// Path length of the plan \[m\].
     pub path_length_m: f64,
     /// Steady hover at the mission's mass and density.
     pub hover: HoverPoint,
@@ -131,7 +131,7 @@ pub struct CheckResult {
     pub samples: Samples,
     /// The electrical trace, per step.
     pub trace: Trace,
-    /// Largest rotor thrust the ESC can hold at each step's V_B [N].
+    /// Largest rotor thrust the ESC can hold at each step's V_B \[N\].
     pub thrust_max_n: Vec<f64>,
 }
 

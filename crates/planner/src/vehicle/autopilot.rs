@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 use sortie_energy::ParamError;
 
-/// Height above home the return climbs to if it is lower [m]: 30 m, between ArduPilot
+/// Height above home the return climbs to if it is lower \[m\]: 30 m, between ArduPilot
 /// Copter's `RTL_ALT` (1500 cm) and PX4's `RTL_RETURN_ALT` (60 m), at PX4's
 /// `RTL_DESCEND_ALT` (30 m).
 pub const DEFAULT_RETURN_ALTITUDE_M: f64 = 30.0;
@@ -27,7 +27,7 @@ pub const DEFAULT_CRUISE_SPEED_MPS: f64 = 5.0;
 #[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct AutopilotConfig {
-    /// Height above home an RTL climbs to if lower [m] (PX4 `RTL_RETURN_ALT`,
+    /// Height above home an RTL climbs to if lower \[m\] (PX4 `RTL_RETURN_ALT`,
     /// ArduPilot `RTL_ALT`); default [`DEFAULT_RETURN_ALTITUDE_M`].
     pub return_altitude_m: Option<f64>,
     /// Horizontal speed home [m/s] (ArduPilot `RTL_SPEED`); default
@@ -62,7 +62,7 @@ pub struct AutopilotFromFile {
 /// The autopilot's speeds and return altitude, validated, defaults filled in.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Autopilot {
-    /// Height above home an RTL climbs to if lower [m].
+    /// Height above home an RTL climbs to if lower \[m\].
     pub return_altitude_m: f64,
     /// Horizontal speed of the return [m/s].
     pub return_speed_mps: f64,

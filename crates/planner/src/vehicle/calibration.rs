@@ -78,11 +78,11 @@ impl std::fmt::Display for CalibrationMethod {
 /// An interval of consumed charge read from the held-out errors.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ChargeInterval {
-    /// The prediction it is built around [Ah].
+    /// The prediction it is built around \[Ah\].
     pub predicted_ah: f64,
-    /// Lower end [Ah] (`None` for a one-sided upper bound).
+    /// Lower end \[Ah\] (`None` for a one-sided upper bound).
     pub lower_ah: Option<f64>,
-    /// Upper end [Ah].
+    /// Upper end \[Ah\].
     pub upper_ah: f64,
     /// The confidence asked for, in (0, 1).
     pub confidence: f64,

@@ -21,17 +21,17 @@ use serde::Serialize;
 use super::{replay, M100Error, M100Model, M100Replay};
 use sortie_logs::m100::M100Log;
 
-/// Height above the take-off point at which the vehicle has lifted off [m].
+/// Height above the take-off point at which the vehicle has lifted off \[m\].
 pub const LIFTOFF_HEIGHT_M: f64 = 2.0;
 /// The climb window ends at this fraction of the flight's largest height.
 pub const CLIMB_TOP_FRACTION: f64 = 0.8;
-/// The climb window is at most this long [s].
+/// The climb window is at most this long \[s\].
 pub const CLIMB_MAX_S: f64 = 30.0;
-/// Shortest climb window the payload is estimated from [s].
+/// Shortest climb window the payload is estimated from \[s\].
 pub const CLIMB_MIN_S: f64 = 5.0;
 /// Secant steps on the payload.
 pub const SECANT_STEPS: usize = 4;
-/// Range of the estimated payload [kg] (on top of the vehicle's `mass_kg`).
+/// Range of the estimated payload \[kg\] (on top of the vehicle's `mass_kg`).
 pub const PAYLOAD_RANGE_KG: [f64; 2] = [-1.0, 1.5];
 
 /// The replay with the flight's own climb payload.
@@ -39,7 +39,7 @@ pub const PAYLOAD_RANGE_KG: [f64; 2] = [-1.0, 1.5];
 pub struct OwnMassReplay {
     /// Climb window [s since the recording started].
     pub climb_window_s: (f64, f64),
-    /// Estimated payload [kg] (on top of `mass_kg`).
+    /// Estimated payload \[kg\] (on top of `mass_kg`).
     pub payload_kg: f64,
     /// The estimate hit [`PAYLOAD_RANGE_KG`].
     pub payload_clamped: bool,

@@ -50,36 +50,36 @@ use sortie_planner::vehicle::FlightVehicle;
 
 /// Rows higher than this fraction of the largest height above take-off are cruise rows.
 pub const CRUISE_HEIGHT_FRACTION: f64 = 0.8;
-/// Ramer–Douglas–Peucker tolerance of the corner detection [m] (GNSS ±2 m RMS).
+/// Ramer–Douglas–Peucker tolerance of the corner detection \[m\] (GNSS ±2 m RMS).
 pub const CORNER_TOLERANCE_M: f64 = 8.0;
 /// A vertex of the simplified path is a corner only if the path turns there by at least
-/// this [deg] (the triangle's corners turn by > 90°).
+/// this \[deg\] (the triangle's corners turn by > 90°).
 pub const CORNER_MIN_TURN_DEG: f64 = 45.0;
-/// Corners closer than this to the previous waypoint are dropped [m].
+/// Corners closer than this to the previous waypoint are dropped \[m\].
 pub const MIN_LEG_M: f64 = 5.0;
-/// Height above the take-off point under which the vehicle counts as on the ground [m].
+/// Height above the take-off point under which the vehicle counts as on the ground \[m\].
 pub const GROUND_HEIGHT_M: f64 = 1.5;
 /// A recording that never climbs higher than this above its take-off point has no
-/// route (a ground test) [m].
+/// route (a ground test) \[m\].
 pub const MIN_ROUTE_HEIGHT_M: f64 = 5.0;
-/// Time step of the pre-flight check [s].
+/// Time step of the pre-flight check \[s\].
 pub const PREFLIGHT_DT_S: f64 = 0.05;
 
 /// The route of a flight as read off its log (see the module docs).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Route {
-    /// Motors-on window [s].
+    /// Motors-on window \[s\].
     pub window_s: (f64, f64),
-    /// Take-off point, ENU about the log's first row [m].
+    /// Take-off point, ENU about the log's first row \[m\].
     pub takeoff_m: Vec3,
-    /// Landing point [m].
+    /// Landing point \[m\].
     pub landing_m: Vec3,
     /// Corners at cruise altitude, in flight order (not the points above take-off and
-    /// landing) [m].
+    /// landing) \[m\].
     pub corners_m: Vec<Vec3>,
-    /// Cruise altitude, ENU z [m].
+    /// Cruise altitude, ENU z \[m\].
     pub cruise_z_m: f64,
-    /// Cruise altitude above the take-off point [m].
+    /// Cruise altitude above the take-off point \[m\].
     pub cruise_height_m: f64,
     /// Commanded cruise speed [m/s] (90th percentile of the cruise ground speed).
     pub cruise_speed_mps: f64,
@@ -89,15 +89,15 @@ pub struct Route {
     pub descent_rate_mps: f64,
     /// Mean ambient wind over the airborne rows, world ENU (z = 0) [m/s].
     pub wind_mps: Vec3,
-    /// Take-off altitude as logged [m] (ISA density is taken there).
+    /// Take-off altitude as logged \[m\] (ISA density is taken there).
     pub takeoff_altitude_m: f64,
-    /// Rest voltage before the window [V].
+    /// Rest voltage before the window \[V\].
     pub rest_voltage_v: f64,
     /// SoC₀ = OCV⁻¹(rest voltage).
     pub soc_initial: f64,
-    /// Measured consumed charge over the motors-on window [Ah].
+    /// Measured consumed charge over the motors-on window \[Ah\].
     pub charge_meas_ah: f64,
-    /// Measured duration of the motors-on window [s].
+    /// Measured duration of the motors-on window \[s\].
     pub window_duration_s: f64,
     /// The recording starts with the motors on (no ground idle): the plan starts at rest
     /// at the first row, SoC₀ from its voltage plus R₀·I.
@@ -109,15 +109,15 @@ pub struct Route {
 pub struct Preflight {
     /// The route the mission was built from.
     pub route: Route,
-    /// Planned mission time [s].
+    /// Planned mission time \[s\].
     pub mission_time_s: f64,
-    /// Predicted consumed charge [Ah].
+    /// Predicted consumed charge \[Ah\].
     pub charge_pred_ah: f64,
-    /// Measured consumed charge over the motors-on window [Ah].
+    /// Measured consumed charge over the motors-on window \[Ah\].
     pub charge_meas_ah: f64,
     /// (predicted − measured) / measured charge.
     pub charge_error_rel: f64,
-    /// Predicted smallest terminal voltage [V].
+    /// Predicted smallest terminal voltage \[V\].
     pub v_min_pred_v: f64,
     /// The check's verdict (cut-off, reserve, duty, thrust, tilt, speed, acceleration).
     pub feasible: bool,
@@ -130,20 +130,20 @@ pub struct Preflight {
 pub struct RouteRows<'a> {
     /// The log's file, for messages.
     pub source: &'a Path,
-    /// Time [s].
+    /// Time \[s\].
     pub t_s: &'a [f64],
-    /// Position, ENU about the log's origin [m].
+    /// Position, ENU about the log's origin \[m\].
     pub pos_enu_m: &'a [Vec3],
     /// Ground velocity, ENU [m/s].
     pub vel_world_m_s: &'a [Vec3],
-    /// Measured battery current [A].
+    /// Measured battery current \[A\].
     pub current_a: &'a [f64],
-    /// Measured battery voltage [V].
+    /// Measured battery voltage \[V\].
     pub voltage_v: &'a [f64],
     /// Horizontal air-relative velocity, east and north [m/s], where an anemometer was
     /// logged (else the route's wind is zero).
     pub air_vel_en_m_s: Option<&'a [[f64; 2]]>,
-    /// Altitude of the ENU origin [m].
+    /// Altitude of the ENU origin \[m\].
     pub origin_alt_m: f64,
 }
 

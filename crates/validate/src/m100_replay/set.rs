@@ -51,31 +51,31 @@ impl FlightKind {
 /// Replay figures of one flight (the subset of [`M100Replay`] a table needs).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ReplayRow {
-    /// Measured charge over the compared grid points [Ah].
+    /// Measured charge over the compared grid points \[Ah\].
     pub charge_meas_ah: f64,
-    /// Predicted charge over the same points [Ah].
+    /// Predicted charge over the same points \[Ah\].
     pub charge_pred_ah: f64,
     /// (predicted − measured) / measured charge.
     pub charge_error_rel: f64,
     /// (predicted − measured) / measured energy.
     pub energy_error_rel: f64,
-    /// Current RMSE [A].
+    /// Current RMSE \[A\].
     pub current_rmse_a: f64,
     /// Current RMSE / mean measured current.
     pub current_rmse_rel: f64,
-    /// Voltage RMSE [V].
+    /// Voltage RMSE \[V\].
     pub voltage_rmse_v: f64,
     /// Voltage RMSE / mean measured voltage.
     pub voltage_rmse_rel: f64,
-    /// Mean measured voltage [V].
+    /// Mean measured voltage \[V\].
     pub mean_voltage_meas_v: f64,
     /// SoC₀ from the rest voltage.
     pub soc_initial: f64,
     /// SoC₀ was clamped to 1.
     pub soc_clamped: bool,
-    /// Time inside gaps, not compared [s].
+    /// Time inside gaps, not compared \[s\].
     pub gap_s: f64,
-    /// When the model's pack emptied (the replay went on with SoC held at 0) [s].
+    /// When the model's pack emptied (the replay went on with SoC held at 0) \[s\].
     pub model_depleted_at_s: Option<f64>,
 }
 
@@ -118,7 +118,7 @@ pub struct FlightOutcome {
     /// Pre-flight figures, or why there are none.
     pub preflight: Result<Preflight, FlightError>,
     /// The replay with the payload estimated from the flight's own climb
-    /// ([`super::own_mass`]), and that payload [kg]; not a prediction from the route.
+    /// ([`super::own_mass`]), and that payload \[kg\]; not a prediction from the route.
     pub replay_own_mass: Result<(f64, ReplayRow), FlightError>,
 }
 
@@ -347,11 +347,11 @@ pub struct SetStats {
     /// |replay charge error| with each flight's payload from its own climb (relative;
     /// [`super::own_mass`]: partly fitted to the flight).
     pub replay_own_mass_abs_charge_error: Spread,
-    /// Replay current RMSE [A].
+    /// Replay current RMSE \[A\].
     pub current_rmse_a: Spread,
     /// Replay current RMSE / mean measured current.
     pub current_rmse_rel: Spread,
-    /// Replay voltage RMSE [V].
+    /// Replay voltage RMSE \[V\].
     pub voltage_rmse_v: Spread,
     /// Replay voltage RMSE / mean measured voltage.
     pub voltage_rmse_rel: Spread,

@@ -108,7 +108,7 @@ pub struct FittedParameter {
     pub std_error: Option<f64>,
     /// The vehicle file's value the fit started from.
     pub start: f64,
-    /// Whether the fit stopped at the bound of [`BOUND_FACTOR`] × the start.
+    /// Whether the fit stopped at the bound of `BOUND_FACTOR` × the start.
     pub at_bound: bool,
 }
 
@@ -140,7 +140,7 @@ pub struct PackFitLog {
 pub struct PackFit {
     /// The fitted pack values.
     pub pack: PackParams,
-    /// R_S·C_S and R_L·C_L of the fitted pack [s].
+    /// R_S·C_S and R_L·C_L of the fitted pack \[s\].
     pub time_constants_s: [f64; 2],
     /// Every value in [`PackParams::KEYS`] order, with its uncertainty.
     pub parameters: Vec<FittedParameter>,
@@ -156,7 +156,7 @@ pub struct PackFit {
     pub converged: bool,
     /// Training rows over all logs.
     pub train_rows: usize,
-    /// Voltage RMSE over all training rows [V].
+    /// Voltage RMSE over all training rows \[V\].
     pub train_rmse_v: f64,
     /// The factor by which the standard errors are wider than independent residuals
     /// would give: √τ, τ the integrated autocorrelation time of the training residuals
@@ -198,7 +198,7 @@ pub fn fit_pack_voltage(
 /// own first row, module docs "The initial state").
 ///
 /// Levenberg–Marquardt on the voltage residual in the logarithms of the values (central
-/// differences, step 1e-4), each value kept within [`BOUND_FACTOR`] of the vehicle
+/// differences, step 1e-4), each value kept within `BOUND_FACTOR` of the vehicle
 /// file's. The standard errors are those of the Gauss–Newton covariance
 /// `σ²·τ·(JᵀJ)⁻¹` (σ² the training residual variance, τ the residuals' integrated
 /// autocorrelation time in rows), mapped to the values (`value × σ_ln`).

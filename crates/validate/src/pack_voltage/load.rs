@@ -33,9 +33,9 @@ impl CurrentSource {
 pub struct PackLoad {
     /// The log's source path.
     pub source: PathBuf,
-    /// Time of each row [s].
+    /// Time of each row \[s\].
     pub t_s: Vec<f64>,
-    /// Measured terminal voltage of each row [V].
+    /// Measured terminal voltage of each row \[V\].
     pub v_meas_v: Vec<f64>,
     /// Rotor speeds and torques of each row, at the log's Δt.
     pub inputs: RotorInputs,

@@ -141,17 +141,17 @@ pub enum PackVoltageError {
 /// The pack values a fit adjusts, at pack level in the vehicle file's units.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PackParams {
-    /// Series resistance R_0 [Ω].
+    /// Series resistance R_0 \[Ω\].
     pub r0_ohm: f64,
-    /// Short-term RC branch resistance R_S [Ω].
+    /// Short-term RC branch resistance R_S \[Ω\].
     pub rs_ohm: f64,
-    /// Short-term RC branch capacitance C_S [F].
+    /// Short-term RC branch capacitance C_S \[F\].
     pub cs_f: f64,
-    /// Long-term RC branch resistance R_L [Ω].
+    /// Long-term RC branch resistance R_L \[Ω\].
     pub rl_ohm: f64,
-    /// Long-term RC branch capacitance C_L [F].
+    /// Long-term RC branch capacitance C_L \[F\].
     pub cl_f: f64,
-    /// Capacity C_n [mAh].
+    /// Capacity C_n \[mAh\].
     pub capacity_mah: f64,
 }
 
@@ -197,7 +197,7 @@ impl PackParams {
         }
     }
 
-    /// Time constants R_S·C_S and R_L·C_L [s].
+    /// Time constants R_S·C_S and R_L·C_L \[s\].
     pub fn time_constants_s(&self) -> [f64; 2] {
         [self.rs_ohm * self.cs_f, self.rl_ohm * self.cl_f]
     }

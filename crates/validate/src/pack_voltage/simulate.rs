@@ -25,7 +25,7 @@ pub enum Polarization {
 /// How the initial state is found from the log's first window.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct InitialStateRule {
-    /// Length of the first window [s] (at least one row).
+    /// Length of the first window \[s\] (at least one row).
     pub window_s: f64,
     /// The RC branches' state at the first row.
     pub polarization: Polarization,
@@ -46,17 +46,17 @@ impl Default for InitialStateRule {
 pub struct InitialState {
     /// Rows of the first window.
     pub window_rows: usize,
-    /// Mean measured voltage over the window, V̄ [V].
+    /// Mean measured voltage over the window, V̄ \[V\].
     pub window_voltage_v: f64,
-    /// Mean current the chain draws at V̄ over the window, Ī [A].
+    /// Mean current the chain draws at V̄ over the window, Ī \[A\].
     pub window_current_a: f64,
     /// SoC₀.
     pub soc: f64,
     /// SoC₀ was clamped to [0, 1] (the OCV curve does not reach the implied voltage).
     pub soc_clamped: bool,
-    /// V_S at the first row [V].
+    /// V_S at the first row \[V\].
     pub v_s: f64,
-    /// V_L at the first row [V].
+    /// V_L at the first row \[V\].
     pub v_l: f64,
 }
 
@@ -65,19 +65,19 @@ pub struct InitialState {
 pub struct VoltageMetrics {
     /// Rows compared.
     pub rows: usize,
-    /// RMSE of the predicted terminal voltage [V].
+    /// RMSE of the predicted terminal voltage \[V\].
     pub voltage_rmse_v: f64,
-    /// Mean measured voltage [V].
+    /// Mean measured voltage \[V\].
     pub mean_measured_voltage_v: f64,
     /// `voltage_rmse_v / mean_measured_voltage_v` (–).
     pub voltage_rmse_rel: f64,
-    /// Mean (predicted − measured) voltage [V].
+    /// Mean (predicted − measured) voltage \[V\].
     pub voltage_bias_v: f64,
-    /// Largest |predicted − measured| [V].
+    /// Largest |predicted − measured| \[V\].
     pub voltage_max_abs_error_v: f64,
-    /// Mean predicted battery current [A].
+    /// Mean predicted battery current \[A\].
     pub mean_current_a: f64,
-    /// Largest predicted battery current [A].
+    /// Largest predicted battery current \[A\].
     pub max_current_a: f64,
 }
 
@@ -88,13 +88,13 @@ pub struct VoltagePrediction {
     pub source: PathBuf,
     /// The state the run started from.
     pub initial: InitialState,
-    /// Time of each row [s].
+    /// Time of each row \[s\].
     pub t_s: Vec<f64>,
-    /// Measured terminal voltage [V].
+    /// Measured terminal voltage \[V\].
     pub v_meas_v: Vec<f64>,
-    /// Predicted terminal voltage V_B,k [V].
+    /// Predicted terminal voltage V_B,k \[V\].
     pub v_pred_v: Vec<f64>,
-    /// Predicted battery current I_B,k [A], eq. (15).
+    /// Predicted battery current I_B,k \[A\], eq. (15).
     pub i_pred_a: Vec<f64>,
     /// Predicted state of charge SoC_k.
     pub soc: Vec<f64>,
