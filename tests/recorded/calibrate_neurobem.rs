@@ -6,7 +6,7 @@
 //! `[calibration]` table is written; `--train 1,3,5` fits on three whole segments and
 //! holds out the other three (study b); mixed Matrice 100 and NeuroBEM logs are refused.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use sortie_planner::vehicle::FlightVehicle;
 
@@ -28,7 +28,7 @@ const STUDY_A: [(&str, f64, f64); 4] = [
 
 /// The shipped NeuroBEM vehicle with Table I's pack (4000 mAh, 0.020 Ω, 0.010 Ω,
 /// 2500 F) and absolute paths, written into `dir`.
-fn table_i_vehicle(dir: &Path) -> std::path::PathBuf {
+fn table_i_vehicle(dir: &Path) -> PathBuf {
     let vehicles = root().join("missions/vehicles");
     let text = std::fs::read_to_string(vehicles.join("neurobem-quad.toml")).unwrap();
     let mut out = String::new();
@@ -72,19 +72,33 @@ fn hover(vehicle: &Path, dir: &Path, name: &str) -> (f64, f64) {
     (q, soc)
 }
 
-pub fn calibrate_recovers_the_documented_pack_from_table_i(data: &Path) {
-    let tmp = tempfile::tempdir().unwrap();
-    let given = table_i_vehicle(tmp.path());
-    let out = tmp.path().join("cal");
+/// `sortie calibrate` on the six NeuroBEM segments from Table I's pack (written into
+/// `dir`) into `dir/out_name`, with `extra` flags: its output, results folder and the
+/// given vehicle file.
+fn calibrate_from_table_i(
+    data: &Path,
+    dir: &Path,
+    out_name: &str,
+    extra: &[&str],
+) -> (std::process::Output, PathBuf, PathBuf) {
+    let given = table_i_vehicle(dir);
+    let out = dir.join(out_name);
     let segments = data.join("neurobem_segments");
-    let o = sortie(&[
+    let mut args = vec![
         "calibrate",
         segments.to_str().unwrap(),
         "--vehicle",
         given.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    (sortie(&args), out, given)
+}
+
+pub fn calibrate_recovers_the_documented_pack_from_table_i(data: &Path) {
+    let tmp = tempfile::tempdir().unwrap();
+    let (o, out, given) = calibrate_from_table_i(data, tmp.path(), "cal", &[]);
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(0), "{err}");
     assert!(err.contains("no [calibration] table"), "{err}");
@@ -209,19 +223,7 @@ pub fn calibrate_refuses_mixed_formats_naming_the_files(data: &Path) {
 /// started from the shipped (study a) pack it finds the study's 0.38, 0.10, 1.51 %.
 pub fn calibrate_on_three_segments_holds_out_the_other_three(data: &Path) {
     let tmp = tempfile::tempdir().unwrap();
-    let given = table_i_vehicle(tmp.path());
-    let out = tmp.path().join("cal-b");
-    let segments = data.join("neurobem_segments");
-    let o = sortie(&[
-        "calibrate",
-        segments.to_str().unwrap(),
-        "--vehicle",
-        given.to_str().unwrap(),
-        "--train",
-        "1,3,5",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (o, out, _) = calibrate_from_table_i(data, tmp.path(), "cal-b", &["--train", "1,3,5"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let s = read_json(&out.join("summary.json"));
     let held = s["held_out"].as_str().unwrap();
@@ -250,16 +252,7 @@ pub fn calibrate_on_three_segments_holds_out_the_other_three(data: &Path) {
     assert!(text.contains("fitted on 3 whole NeuroBEM logs"), "{text}");
     assert!(text.contains("--train 1,3,5"));
     // A split with nothing held out is refused, naming the count.
-    let o = sortie(&[
-        "calibrate",
-        segments.to_str().unwrap(),
-        "--vehicle",
-        given.to_str().unwrap(),
-        "--train",
-        "1-6",
-        "--out",
-        tmp.path().join("none").to_str().unwrap(),
-    ]);
+    let (o, _, _) = calibrate_from_table_i(data, tmp.path(), "none", &["--train", "1-6"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("selects 6 of the 6"), "{}", stderr(&o));
 }

@@ -30,6 +30,8 @@
 
 use serde::Serialize;
 
+use crate::m100_replay::set::percentile;
+
 use sortie_energy::battery::{Battery, BatteryModel};
 use sortie_energy::ocv::{Interpolation, Level, OcvConfig};
 
@@ -186,14 +188,8 @@ pub struct RestFit {
 }
 
 /// Median of `x` (NaN-free, non-empty).
-fn median(mut x: Vec<f64>) -> f64 {
-    x.sort_by(f64::total_cmp);
-    let n = x.len();
-    if n % 2 == 1 {
-        x[n / 2]
-    } else {
-        0.5 * (x[n / 2 - 1] + x[n / 2])
-    }
+fn median(x: &[f64]) -> f64 {
+    percentile(x, 0.5).unwrap_or(f64::NAN)
 }
 
 /// The rest segment over samples `range` (its last [`REST_TAIL_S`] summarised), if it
@@ -209,8 +205,8 @@ fn segment(s: &RestSeries, range: std::ops::Range<usize>) -> Option<RestSegment>
     Some(RestSegment {
         t_start_s: s.t_s[a],
         t_end_s: s.t_s[b],
-        voltage_v: median(tail.iter().map(|&k| s.voltage_v[k]).collect()),
-        current_a: median(tail.iter().map(|&k| s.current_a[k]).collect()),
+        voltage_v: median(&tail.iter().map(|&k| s.voltage_v[k]).collect::<Vec<_>>()),
+        current_a: median(&tail.iter().map(|&k| s.current_a[k]).collect::<Vec<_>>()),
     })
 }
 
@@ -268,7 +264,7 @@ fn given_soc(battery: &Battery, v: f64) -> f64 {
 
 /// The auxiliary current: the median current of every rest segment.
 fn aux_fit(pairs: &[RestPair]) -> Result<AuxFit, String> {
-    let mut c: Vec<f64> = pairs
+    let c: Vec<f64> = pairs
         .iter()
         .flat_map(|p| [p.before, p.after])
         .flatten()
@@ -280,13 +276,12 @@ fn aux_fit(pairs: &[RestPair]) -> Result<AuxFit, String> {
             c.len()
         ));
     }
-    c.sort_by(f64::total_cmp);
     let n = c.len();
-    let q = |f: f64| c[((n - 1) as f64 * f).round() as usize];
+    let q = |f: f64| percentile(&c, f).unwrap_or(f64::NAN);
     let sigma = (q(0.75) - q(0.25)) / 1.349;
     Ok(AuxFit {
         segments: n,
-        current_a: median(c.clone()),
+        current_a: median(&c),
         se_a: 1.2533 * sigma / (n as f64).sqrt(),
     })
 }
