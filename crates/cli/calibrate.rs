@@ -26,13 +26,13 @@ use sortie_planner::vehicle::{CalibrationMethod, FlightVehicle, Vehicle, MIN_CAL
 use sortie_report::{write_json, OutputDir};
 
 use crate::log_kind::{self, LogKind};
-use sortie_energy::ocv::{Interpolation, OcvConfig};
+use sortie_energy::ocv::Interpolation;
 use sortie_validate::calibrate::{
     calibrate, CalibrateOptions, CalibrationRun, Param, TrainingFlight, TrainingLog,
 };
 use sortie_validate::m100_replay::set::{flight_name, list_logs, percentile};
 use sortie_validate::m100_replay::M100Model;
-use sortie_validate::rest::RestFit;
+use sortie_validate::rest::{interpolation_like, RestFit};
 use toml_edit::{value, Array, DocumentMut, Item, Table, Value};
 
 /// What `calibrate` was given.
@@ -633,8 +633,7 @@ fn write_rests(doc: &mut DocumentMut, fv: &FlightVehicle, rest: &RestFit) {
     let loads = &fv.vehicle.file.loads;
     match &rest.aux {
         Ok(aux) => {
-            let i_fcs = (aux.current_a - loads.i_payload_a).max(0.0);
-            let mut v = Value::from(round_sig(i_fcs));
+            let mut v = Value::from(aux.i_fcs_a(loads.i_payload_a));
             v.decor_mut().set_suffix(format!(
                 " # CALIBRATED: median rest current {} ± {} A (motors off, below {} A) of {} rest \
                  segments on {} flights, less i_payload_a; given {}",
@@ -670,10 +669,7 @@ fn write_rests(doc: &mut DocumentMut, fv: &FlightVehicle, rest: &RestFit) {
                 o.node_v_cell[0],
                 o.node_v_cell[o.node_v_cell.len() - 1],
             ));
-            let interpolation = match &fv.vehicle.file.battery.ocv {
-                OcvConfig::Table { interpolation, .. } => *interpolation,
-                OcvConfig::Polynomial { .. } => Interpolation::Pchip,
-            };
+            let interpolation = interpolation_like(&fv.vehicle.file.battery.ocv);
             t["kind"] = value("table");
             t["level"] = value("cell");
             t["interpolation"] = value(match interpolation {
@@ -723,6 +719,7 @@ mod tests {
 
     #[test]
     fn identified_rests_are_written_into_a_file_that_loads() {
+        use sortie_energy::ocv::OcvConfig;
         use sortie_validate::rest::{AuxFit, OcvFit};
         let given = Path::new(env!("CARGO_MANIFEST_DIR")).join("missions/vehicles/quad-4s2p.toml");
         let fv = FlightVehicle::from_vehicle(Vehicle::load(&given).unwrap()).unwrap();

@@ -70,7 +70,7 @@ use crate::m100_replay::{replay, M100Error, M100Model};
 use crate::rest::{rest_fit, RestColumns, RestFit, RestSeries};
 use sortie_dynamics::flatness::DragModel;
 use sortie_dynamics::linalg::inverse_symmetric;
-use sortie_energy::ocv::{Interpolation, Level, OcvConfig};
+use sortie_energy::ocv::Level;
 use sortie_logs::flight_log::{BatterySeries, FlightLog};
 use sortie_logs::m100::M100Log;
 use sortie_planner::progress::Progress;
@@ -882,9 +882,8 @@ pub fn calibrate(
 
 /// `fv` with the auxiliary current and the OCV curve that the rest segments of
 /// `flights` give ([`crate::rest`]; each only where it was identified), and what they
-/// gave; `fv` unchanged and None when `use_rests` is false. The auxiliary current at rest
-/// is `loads.i_payload_a + loads.i_fcs_a`: `i_fcs_a` takes what the payload's share
-/// leaves.
+/// gave; `fv` unchanged and None when `use_rests` is false (`loads.i_fcs_a` from
+/// [`crate::rest::AuxFit::i_fcs_a`]).
 fn with_rests(
     fv: &FlightVehicle,
     flights: &[&TrainingFlight],
@@ -899,16 +898,15 @@ fn with_rests(
         .collect();
     let series: Vec<RestSeries> = cols.iter().map(|(n, c)| c.series(n)).collect();
     let mut fit = rest_fit(&series, &fv.vehicle.powertrain.battery);
+    if fit.aux.is_err() && fit.ocv.is_err() {
+        return Ok((fv.clone(), Some(fit)));
+    }
     let mut file = fv.vehicle.file.clone();
     if let Ok(a) = &fit.aux {
-        file.loads.i_fcs_a = (a.current_a - file.loads.i_payload_a).max(0.0);
+        file.loads.i_fcs_a = a.i_fcs_a(file.loads.i_payload_a);
     }
     if let Ok(o) = &fit.ocv {
-        let interpolation = match &file.battery.ocv {
-            OcvConfig::Table { interpolation, .. } => *interpolation,
-            OcvConfig::Polynomial { .. } => Interpolation::Pchip,
-        };
-        let ocv = o.config(interpolation);
+        let ocv = o.config_like(&file.battery.ocv);
         // A table the vehicle file would refuse is not written: the file's curve stays.
         match ocv.build(file.battery.cells_series, "battery.ocv") {
             Ok(_) => file.battery.ocv = ocv,

@@ -152,7 +152,22 @@ pub struct OcvFit {
     pub table_v_cell: Vec<f64>,
 }
 
+/// The interpolation of a table written in place of `given`: the given table's, PCHIP in
+/// place of a polynomial.
+pub fn interpolation_like(given: &OcvConfig) -> Interpolation {
+    match given {
+        OcvConfig::Table { interpolation, .. } => *interpolation,
+        OcvConfig::Polynomial { .. } => Interpolation::Pchip,
+    }
+}
+
 impl OcvFit {
+    /// The `[battery.ocv]` table of this fit (cell level), interpolated as the `given`
+    /// file's table is (PCHIP in place of a polynomial).
+    pub fn config_like(&self, given: &OcvConfig) -> OcvConfig {
+        self.config(interpolation_like(given))
+    }
+
     /// The `[battery.ocv]` table of this fit (cell level).
     pub fn config(&self, interpolation: Interpolation) -> OcvConfig {
         OcvConfig::Table {
@@ -174,6 +189,15 @@ pub struct AuxFit {
     pub current_a: f64,
     /// Standard error of that median (1.2533 σ/√n, σ from the interquartile range) \[A\].
     pub se_a: f64,
+}
+
+impl AuxFit {
+    /// The vehicle file's `loads.i_fcs_a` for this rest current: the rest draws
+    /// `i_payload_a + i_fcs_a`, so `i_fcs_a` takes what the payload's share leaves (≥ 0),
+    /// to 0.1 mA as written.
+    pub fn i_fcs_a(&self, i_payload_a: f64) -> f64 {
+        round_to((self.current_a - i_payload_a).max(0.0), 1e4)
+    }
 }
 
 /// What the rests of the training logs give.
@@ -388,17 +412,17 @@ fn ocv_fit(pairs: &[RestPair], battery: &Battery) -> Result<OcvFit, String> {
             nodes_text.join(", ")
         ));
     }
-    let given_soc: Vec<f64> = nodes
+    let given_at_nodes: Vec<f64> = nodes
         .iter()
         .map(|u| given_soc(battery, u * series))
         .collect();
-    let (table_soc, table_v_cell) = table(battery, &nodes, &node_soc, &given_soc);
+    let (table_soc, table_v_cell) = table(battery, &nodes, &node_soc, &given_at_nodes);
     Ok(OcvFit {
         pairs: pts.len(),
         node_v_cell: nodes,
         node_soc,
         node_soc_se,
-        given_soc,
+        given_soc: given_at_nodes,
         residual_rms_soc: rms,
         table_soc,
         table_v_cell,
@@ -438,12 +462,15 @@ fn table(battery: &Battery, nodes: &[f64], soc: &[f64], given: &[f64]) -> (Vec<f
     if let Some(l) = out.last_mut() {
         l.0 = 1.0;
     }
-    out.into_iter().map(|(s, v)| (round6(s), round6(v))).unzip()
+    out.into_iter()
+        .map(|(s, v)| (round_to(s, 1e5), round_to(v, 1e5)))
+        .unzip()
 }
 
-/// `x` to 6 decimals (the table as written).
-fn round6(x: f64) -> f64 {
-    (x * 1e6).round() / 1e6
+/// `x` rounded to 1/`per` (the values as the vehicle file writes them, so that the
+/// fits use what the file will say).
+fn round_to(x: f64, per: f64) -> f64 {
+    (x * per).round() / per
 }
 
 /// The rests of `series` under the given pack: the auxiliary current and the OCV curve.
@@ -553,16 +580,12 @@ mod tests {
         assert!((aux.current_a - 0.31).abs() < 0.011, "{aux:?}");
         let ocv = fit.ocv.unwrap();
         assert_eq!(ocv.pairs, 18);
-        println!(
-            "nodes {:?} soc {:?} se {:?} given {:?} rms {}",
-            ocv.node_v_cell, ocv.node_soc, ocv.node_soc_se, ocv.given_soc, ocv.residual_rms_soc
-        );
         // Each node's SoC against the truth's SoC at its voltage (the top node is the
         // anchor: 1 where the pack was full).
         for (u, s) in ocv.node_v_cell.iter().zip(&ocv.node_soc) {
             let true_s = given_soc(&truth, u * 4.0);
             assert!(
-                (s - true_s).abs() < 0.02,
+                (s - true_s).abs() < 0.005,
                 "node {u:.3} V: {s:.3} vs {true_s:.3} ({ocv:?})"
             );
         }
