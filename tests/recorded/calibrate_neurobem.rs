@@ -4,7 +4,7 @@
 //! held-out second half but the fastest segment's meets the 1.5 %, the written
 //! file loads and flies a shipped mission on the identified capacity, no
 //! `[calibration]` table is written; `--train 1,3,5` fits on three whole segments and
-//! holds out the other three (study b); mixed Matrice 100 and NeuroBEM logs are refused.
+//! holds out the other three, each within 1.5 % (study b); mixed Matrice 100 and NeuroBEM logs are refused.
 
 use std::path::{Path, PathBuf};
 
@@ -20,10 +20,10 @@ crate::trials!(
 
 /// Study (a) of docs/validation.md: (key, value, standard error), pack level.
 const STUDY_A: [(&str, f64, f64); 4] = [
-    ("r0_ohm", 0.0174, 0.0009),
-    ("rs_ohm", 0.0083, 0.0013),
-    ("cs_f", 142.0, 56.0),
-    ("capacity_mah", 1667.0, 207.0),
+    ("r0_ohm", 0.0161, 0.0005),
+    ("rs_ohm", 0.0091, 0.0007),
+    ("cs_f", 83.0, 17.0),
+    ("capacity_mah", 1714.0, 127.0),
 ];
 
 /// The shipped NeuroBEM vehicle with Table I's pack (4000 mAh, 0.020 Ω, 0.010 Ω,
@@ -150,13 +150,13 @@ pub fn calibrate_recovers_the_documented_pack_from_table_i(data: &Path) {
         // Held out = the second half: rows start where training rows end.
         assert_eq!(l["heldout_rows"][0], l["train_rows"][1], "{name}");
         if name == "2021-02-23-17-27-24_seg_2" {
-            // The fastest segment misses the bar (documented: 1.84 %).
-            assert!(h > 0.015 && h < 0.019, "{name}: {h}");
+            // The fastest segment misses the bar (documented: 1.55 %).
+            assert!(h > 0.015 && h < 0.016, "{name}: {h}");
         } else {
             assert!(h <= 0.015, "{name}: held-out {h}");
         }
         // The identified pack beats Table I's on every held-out half but Race track_2
-        // (documented: 0.86 % → 1.16 %).
+        // (documented: 0.91 % → 1.06 %).
         let given = l["given_pack_heldout_voltage_rmse_rel"].as_f64().unwrap();
         if name != "2021-02-18-17-26-00_seg_1" {
             assert!(h < given, "{name}: {h} against Table I's {given}");
@@ -217,10 +217,9 @@ pub fn calibrate_refuses_mixed_formats_naming_the_files(data: &Path) {
 
 /// Study (b) of docs/validation.md through the command: trained on Figure-8_1, Race
 /// track_2 and Melon_1 (positions 1, 3, 5 of the folder's sorted logs), held out the
-/// other three whole, started from Table I's pack. Measured: Race track_1 0.39 %,
-/// Figure-8_2 0.06 %, Figure-8_4 1.85 % (the 1.5 % missed) — from this start the
-/// three segments' fit lets the RC branch collapse to its bounds (R₀ alone, 22.3 mΩ);
-/// started from the shipped (study a) pack it finds the study's 0.38, 0.10, 1.51 %.
+/// other three whole, started from Table I's pack. Measured: Race track_1 0.35 %,
+/// Figure-8_2 0.09 %, Figure-8_4 1.46 % — the 1.5 % on every held-out segment,
+/// and the optimum study (b) reaches from the shipped (study a) pack.
 pub fn calibrate_on_three_segments_holds_out_the_other_three(data: &Path) {
     let tmp = tempfile::tempdir().unwrap();
     let (o, out, _) = calibrate_from_table_i(data, tmp.path(), "cal-b", &["--train", "1,3,5"]);
@@ -242,11 +241,7 @@ pub fn calibrate_on_three_segments_holds_out_the_other_three(data: &Path) {
         }
         let h = h.unwrap_or_else(|| panic!("{name}: no held-out figure"));
         eprintln!("(b) held out {name}: {:.2} %", 100.0 * h);
-        if name == "2021-02-23-17-27-24_seg_2" {
-            assert!(h > 0.015 && h < 0.02, "{name}: {h}");
-        } else {
-            assert!(h <= 0.015, "{name}: held-out {h}");
-        }
+        assert!(h <= 0.015, "{name}: held-out {h}");
     }
     let text = std::fs::read_to_string(out.join("vehicle.toml")).unwrap();
     assert!(text.contains("fitted on 3 whole NeuroBEM logs"), "{text}");

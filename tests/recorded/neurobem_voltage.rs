@@ -16,6 +16,7 @@ use sortie_validate::rotor_speeds::{Split, ValidationModel};
 use crate::common::{read_json, root, sortie, stderr};
 
 crate::trials!(
+    the_shaft_torque_carries_the_logged_rotor_acceleration,
     held_out_second_halves_under_the_pack_fitted_on_the_first,
     held_out_segments_under_the_pack_fitted_on_three,
     validate_reports_the_voltage_and_flags_a_wrong_cell_count,
@@ -26,22 +27,22 @@ const BAR: f64 = 0.015;
 
 /// Held-out voltage_rmse_rel of study (a), second halves, as measured (release run of
 /// `examples/neurobem_pack_voltage.rs`), rounded up: every segment but the fastest meets
-/// the bar; Figure-8_4 (peaks of 118 A) misses it (1.84 %).
+/// the bar; Figure-8_4 (peaks of 131 A) misses it (1.55 %).
 const FIRST_HALVES: [(&str, f64); 6] = [
-    ("2021-02-18-17-03-20_seg_2", 0.0025), // Figure-8_1: 0.19 %
-    ("2021-02-18-17-19-08_seg_2", 0.0040), // Race track_1: 0.32 %
-    ("2021-02-18-17-26-00_seg_1", 0.0125), // Race track_2: 1.16 %
-    ("2021-02-23-10-48-03_seg_2", 0.0010), // Figure-8_2: 0.04 %
-    ("2021-02-23-11-41-38_seg_3", 0.0025), // Melon_1: 0.17 %
-    ("2021-02-23-17-27-24_seg_2", 0.0190), // Figure-8_4: 1.84 % (misses the bar)
+    ("2021-02-18-17-03-20_seg_2", 0.0020), // Figure-8_1: 0.15 %
+    ("2021-02-18-17-19-08_seg_2", 0.0035), // Race track_1: 0.29 %
+    ("2021-02-18-17-26-00_seg_1", 0.0110), // Race track_2: 1.06 %
+    ("2021-02-23-10-48-03_seg_2", 0.0010), // Figure-8_2: 0.07 %
+    ("2021-02-23-11-41-38_seg_3", 0.0025), // Melon_1: 0.19 %
+    ("2021-02-23-17-27-24_seg_2", 0.0160), // Figure-8_4: 1.55 % (misses the bar)
 ];
 
 /// Study (b): trained on one segment of each flight family (Figure-8_1, Race track_2,
 /// Melon_1), the other three held out — the fastest among them, beyond every training
 /// current — and the swap. Held-out voltage_rmse_rel as measured, rounded up.
 const THREE_SEGMENTS: [Study; 2] = [
-    (&[0, 2, 4], [(1, 0.0045), (3, 0.0015), (5, 0.0155)]), // 0.38, 0.10, 1.51 %
-    (&[1, 3, 5], [(0, 0.0025), (2, 0.0070), (4, 0.0045)]), // 0.19, 0.61, 0.37 %
+    (&[0, 2, 4], [(1, 0.0040), (3, 0.0015), (5, BAR)]), // 0.35, 0.09, 1.46 %
+    (&[1, 3, 5], [(0, 0.0025), (2, 0.0065), (4, 0.0040)]), // 0.18, 0.59, 0.36 %
 ];
 
 /// Training segments, and each held-out segment with its bound.
@@ -77,6 +78,55 @@ fn held_out_rmse_rel(fit: &PackFit, log: &NeuroBemLog, fv: &FlightVehicle, i: us
     let reported = fit.logs[i].heldout.unwrap().voltage_rmse_rel;
     assert!((rel - reported).abs() < 1e-12, "{rel} against {reported}");
     rel
+}
+
+/// The measured-speed load's shaft torque is the rotor model's aerodynamic torque plus
+/// J·dΩ/dt of the logged `dmot`, never below 0; and `dmot` is dΩ/dt of `mot` in rad/s²:
+/// Σ J·Ω·Ω̇·Δt over the fastest segment, the work that changes the rotors' speed, equals
+/// their change of kinetic energy ½J(Ω₁² − Ω₀²) to 0.2 % of its swing (measured: ≤ 0.04 %).
+pub fn the_shaft_torque_carries_the_logged_rotor_acceleration(data: &Path) {
+    let log = NeuroBemLog::read(segment_file(
+        &data.join("neurobem_segments"),
+        "2021-02-23-17-27-24_seg_2",
+    ))
+    .unwrap();
+    let fv = vehicle();
+    let j = fv.rotor_inertia_kg_m2;
+    assert!(j > 1e-6 && j < 1e-5, "{j}");
+    let model = ValidationModel::from_vehicle(&fv, 1.225).unwrap();
+    let without = ValidationModel {
+        rotor_inertia_kg_m2: 0.0,
+        ..model
+    };
+    let current = sortie_validate::pack_voltage::CurrentSource::MeasuredSpeeds;
+    let with_j = PackLoad::from_log(&log, &model, current).unwrap();
+    let aero = PackLoad::from_log(&log, &without, current).unwrap();
+    let mut coasting = 0;
+    for k in 0..log.len() {
+        for r in 0..4 {
+            let q = aero.inputs.torque(k)[r] + j * log.dmot_rad_s2[k][r];
+            assert_eq!(with_j.inputs.torque(k)[r], q.max(0.0), "row {k} rotor {r}");
+            assert_eq!(with_j.inputs.omega(k)[r], log.mot_rad_s[k][r]);
+            coasting += usize::from(q < 0.0);
+        }
+    }
+    println!("{coasting} of {} rotor samples coast", 4 * log.len());
+    for r in 0..4 {
+        let w: Vec<f64> = log.mot_rad_s.iter().map(|m| m[r]).collect();
+        let work: f64 = (0..log.len())
+            .map(|k| j * w[k] * log.dmot_rad_s2[k][r] * log.dt)
+            .sum();
+        let kinetic = 0.5 * j * (w[w.len() - 1].powi(2) - w[0].powi(2));
+        let (lo, hi) = w
+            .iter()
+            .fold((f64::MAX, 0.0_f64), |(a, b), &x| (a.min(x), b.max(x)));
+        let swing = 0.5 * j * (hi * hi - lo * lo);
+        println!(
+            "rotor {}: Σ JΩΩ̇Δt {work:.4} J, ½JΔΩ² {kinetic:.4} J, swing {swing:.3} J",
+            r + 1
+        );
+        assert!((work - kinetic).abs() < 0.002 * swing, "rotor {}", r + 1);
+    }
 }
 
 pub fn held_out_second_halves_under_the_pack_fitted_on_the_first(data: &Path) {
@@ -116,7 +166,7 @@ pub fn held_out_second_halves_under_the_pack_fitted_on_the_first(data: &Path) {
             missed.push(*seg);
         }
     }
-    // Only the fastest segment misses the bar (by 0.34 percentage points).
+    // Only the fastest segment misses the bar (by 0.05 percentage points).
     assert_eq!(missed, ["2021-02-23-17-27-24_seg_2"]);
 }
 
@@ -142,10 +192,7 @@ pub fn held_out_segments_under_the_pack_fitted_on_three(data: &Path) {
             );
             assert!(rel <= bound, "{id}: {rel} above the measured {bound}");
             assert!(fit.logs[i].train.is_none() && fit.logs[i].heldout_rows.len() == logs[i].len());
-            // Figure-8_4 misses the bar by 0.01 percentage points; the others meet it.
-            if i != 5 {
-                assert!(rel <= BAR, "{id}: {rel}");
-            }
+            assert!(rel <= BAR, "{id}: {rel}");
         }
     }
 }

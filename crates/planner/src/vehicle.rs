@@ -47,6 +47,15 @@ pub struct PropellerConfig {
     pub pitch_in: Option<f64>,
     /// Number of blades.
     pub blades: u32,
+    /// Polar moment of inertia of one rotor — propeller and motor bell — about its shaft
+    /// [kg·m²] (default 0). Where rotor speeds are *measured* with their acceleration
+    /// (`sortie validate` and `sortie calibrate` on NeuroBEM logs, whose `dmot` columns
+    /// log dΩ/dt), the motor's shaft torque is the aerodynamic one plus J·dΩ/dt
+    /// ([`sortie_dynamics::rotor::shaft_torque_nm`]). `check` and `optimize` leave it
+    /// out: their speed profiles are smooth and the term's work over a mission is the
+    /// rotors' change of kinetic energy, ½J(Ω₁² − Ω₀²) per rotor.
+    #[serde(default)]
+    pub rotor_inertia_kg_m2: Option<f64>,
 }
 
 /// `[airframe]`: the rigid body and quad-X geometry used by differential flatness and
@@ -323,6 +332,14 @@ impl Vehicle {
                     "propeller.blades",
                     "must be at least 1",
                 )));
+            }
+            if let Some(j) = p.rotor_inertia_kg_m2 {
+                if !(j.is_finite() && j >= 0.0) {
+                    return Err(err(ParamError::new(
+                        "propeller.rotor_inertia_kg_m2",
+                        format!("must be a finite number ≥ 0 [kg·m²], got {j}"),
+                    )));
+                }
             }
         }
         validate_flight_sections(&file).map_err(err)?;
@@ -626,6 +643,9 @@ pub struct FlightVehicle {
     pub spin: [SpinDirection; 4],
     /// The rotor model (identical rotors).
     pub rotor: RotorModel,
+    /// Polar moment of inertia of one rotor about its shaft \[kg·m²\]
+    /// (`propeller.rotor_inertia_kg_m2`; 0 when the file does not give it).
+    pub rotor_inertia_kg_m2: f64,
     /// Where the rotor model came from and how well it fits its data.
     pub calibration: RotorCalibration,
     /// The full calibration report (calibrated models only).
@@ -749,6 +769,7 @@ impl FlightVehicle {
             }
         };
         Ok(Self {
+            rotor_inertia_kg_m2: prop.rotor_inertia_kg_m2.unwrap_or(0.0),
             speed_residual,
             autopilot,
             airframe: Airframe {

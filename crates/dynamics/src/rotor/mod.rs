@@ -524,6 +524,20 @@ impl RotorModel {
     }
 }
 
+/// The torque the motor must deliver to its shaft \[N·m\]: the rotor's aerodynamic
+/// torque `aero_torque_nm` plus the torque that changes its speed, J·dΩ/dt, for a rotor
+/// (propeller and motor bell) of polar inertia `inertia_kg_m2` \[kg·m²\] accelerating at
+/// `omega_dot_rad_s2` \[rad/s²\]; no less than 0. The paper's motor, eq. (10), takes this
+/// shaft torque as its input Q_F (the paper leaves Q_F to the mechanical model and
+/// writes it as the aerodynamic torque alone). A rotor slowing faster than its drag
+/// would slow it needs a braking torque, and the energy model takes no negative torque
+/// (the ESC of eq. (5)–(9) is not modelled regenerating): the shaft torque is then 0
+/// and the rotor coasts.
+#[inline]
+pub fn shaft_torque_nm(aero_torque_nm: f64, inertia_kg_m2: f64, omega_dot_rad_s2: f64) -> f64 {
+    (aero_torque_nm + inertia_kg_m2 * omega_dot_rad_s2).max(0.0)
+}
+
 mod calibration;
 mod kernel;
 
@@ -533,6 +547,15 @@ pub use kernel::*;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn shaft_torque_adds_the_inertia_torque_and_never_brakes() {
+        // A 5-inch rotor, J = 3e-6 kg·m², spinning up at 5000 rad/s² adds 0.015 N·m.
+        assert!((shaft_torque_nm(0.02, 3e-6, 5000.0) - 0.035).abs() < 1e-15);
+        assert_eq!(shaft_torque_nm(0.02, 0.0, 5000.0), 0.02);
+        assert!((shaft_torque_nm(0.02, 3e-6, -5000.0) - 0.005).abs() < 1e-15);
+        assert_eq!(shaft_torque_nm(0.02, 3e-6, -10000.0), 0.0);
+    }
 
     #[test]
     fn least_squares_exact_fit() {

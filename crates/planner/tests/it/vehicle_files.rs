@@ -117,3 +117,32 @@ fn aero_moment_keys_default_to_zero_and_are_validated() {
     let e = FlightVehicle::load(&p).unwrap_err();
     assert!(e.to_string().contains("airframe.aero_moment"), "{e}");
 }
+
+/// `propeller.rotor_inertia_kg_m2` defaults to 0 (the shipped planning vehicles), is the
+/// NeuroBEM vehicle's assumed 4.1e-6 kg·m², and a negative or non-finite one is refused
+/// naming the key.
+#[test]
+fn rotor_inertia_defaults_to_zero_and_is_validated() {
+    for name in ["quad-4s2p.toml", "m100.toml"] {
+        let v = FlightVehicle::load(&vehicles().join(name)).unwrap();
+        assert_eq!(v.rotor_inertia_kg_m2, 0.0, "{name}");
+    }
+    let nb = FlightVehicle::load(&vehicles().join("neurobem-quad.toml")).unwrap();
+    assert_eq!(nb.rotor_inertia_kg_m2, 4.1e-6);
+    let good = std::fs::read_to_string(vehicles().join("paper-quad.toml")).unwrap();
+    for bad in ["-1e-6", "nan", "inf"] {
+        let text = good.replace(
+            "blades = 3",
+            &format!("blades = 3\nrotor_inertia_kg_m2 = {bad}"),
+        );
+        assert!(
+            text.contains("rotor_inertia_kg_m2"),
+            "test edit did not apply"
+        );
+        let e = load_text(&text);
+        assert!(
+            e.to_string().contains("propeller.rotor_inertia_kg_m2"),
+            "{bad}: {e}"
+        );
+    }
+}

@@ -3,17 +3,21 @@
 
 use super::*;
 use crate::rotor_speeds::{rotor_airspeeds, rotor_thrusts, row_input};
+use sortie_dynamics::rotor::shaft_torque_nm;
 
 /// Which rotor speeds drive the current (module docs, step 1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CurrentSource {
     /// The logged rotor speeds `mot 1..4`, with the rotor model's torque at the thrust
-    /// they give.
+    /// they give plus J·dΩ/dt of the logged acceleration `dmot 1..4`
+    /// ([`sortie_dynamics::rotor::shaft_torque_nm`], J the vehicle file's
+    /// `propeller.rotor_inertia_kg_m2`, default 0).
     #[default]
     MeasuredSpeeds,
     /// The rotor-speed chain's predicted speeds (flatness → mixer → rotor model, no
-    /// learned residual) and their torques.
+    /// learned residual) and their aerodynamic torques — what `check` draws (no
+    /// inertia torque).
     ChainSpeeds,
 }
 
@@ -120,12 +124,19 @@ impl PackLoad {
             for k in 0..4 {
                 let op = operating_point(&rotor, thrusts[k], air[k], rho)
                     .map_err(|source| chain(ValidationError::Rotor { row: i, source }))?;
-                let w = match current {
-                    CurrentSource::MeasuredSpeeds => log.mot_rad_s[i][k],
-                    CurrentSource::ChainSpeeds => op.omega_rad_s,
+                let (w, q) = match current {
+                    CurrentSource::MeasuredSpeeds => (
+                        log.mot_rad_s[i][k],
+                        shaft_torque_nm(
+                            op.torque_nm,
+                            model.rotor_inertia_kg_m2,
+                            log.dmot_rad_s2[i][k],
+                        ),
+                    ),
+                    CurrentSource::ChainSpeeds => (op.omega_rad_s, op.torque_nm),
                 };
                 omega.push(w);
-                torque.push(op.torque_nm);
+                torque.push(q);
             }
         }
         let inputs = RotorInputs::new(log.dt, 4, omega, torque, None).map_err(|source| {

@@ -10,7 +10,9 @@
 //!      thrust at Ω̂ and its hub airspeed ([`ValidationModel::rotor_thrust_n`], the same
 //!      V_⊥, V_∥ as the rotor-speed chain), then the rotor model's operating point at that
 //!      thrust ([`RotorModel::evaluate`]: power `κ(T)·T·(V_⊥ + v_i) + P_0`, torque P/Ω).
-//!      The energy model gets Ω̂ and that torque. The speeds are measured, so the voltage
+//!      The energy model gets Ω̂ and that torque plus the rotor's J·dΩ̂/dt from the
+//!      logged `dmot` ([`sortie_dynamics::rotor::shaft_torque_nm`]; J the vehicle's
+//!      `propeller.rotor_inertia_kg_m2`). The speeds are measured, so the voltage
 //!      test is not also a test of the flatness → mixer → rotor-speed chain.
 //!    - [`CurrentSource::ChainSpeeds`]: the rotor-speed chain's own prediction
 //!      (flatness → mixer → rotor model, the physical chain without a learned residual):

@@ -19,6 +19,15 @@ pub struct ValidationModel {
     pub inflow: InflowThrust,
     /// Aerodynamic moment on the airframe ([`AeroMoment::NONE`]: none).
     pub aero_moment: AeroMoment,
+    /// Polar inertia of one rotor about its shaft \[kg·m²\] (the vehicle file's
+    /// `propeller.rotor_inertia_kg_m2`; 0: none). Only the pack-voltage chain on measured
+    /// rotor speeds uses it ([`crate::pack_voltage::PackLoad::from_log`]).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub rotor_inertia_kg_m2: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// Slope ∂C_T/∂J of an APC table's axial-flight data: least squares of C_T against J over
@@ -85,6 +94,7 @@ impl ValidationModel {
             },
             inflow: InflowThrust::STATIC,
             aero_moment: AeroMoment::NONE,
+            rotor_inertia_kg_m2: 0.0,
         })
     }
 
@@ -115,6 +125,7 @@ impl ValidationModel {
             },
             inflow: vehicle.rotor.inflow,
             aero_moment: vehicle.aero_moment,
+            rotor_inertia_kg_m2: vehicle.rotor_inertia_kg_m2,
         })
     }
 
