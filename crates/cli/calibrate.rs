@@ -422,17 +422,11 @@ fn autopilot_flight(
     cells: u32,
     template: &M100Model,
 ) -> Result<std::result::Result<TrainingFlight, String>> {
-    use sortie_validate::log_replay::{cells_fit, low_start_reason, route_rows};
+    use sortie_validate::log_replay::{battery_fits, choose_battery, low_start_reason, route_rows};
     let log = sortie_logs::read_flight_log(path)?;
-    let declared_fits = |b: &sortie_logs::flight_log::BatterySeries| {
-        log.declared_cells(b.instance)
-            .is_none_or(|(_, n)| n == cells)
-    };
-    let Some(b) = log.batteries.iter().find(|b| {
-        b.current_measured()
-            && declared_fits(b)
-            && b.voltage_v.first().is_some_and(|&v| cells_fit(v, cells))
-    }) else {
+    let Some(b) = choose_battery(&log, cells)
+        .filter(|b| b.current_measured() && battery_fits(&log, b, cells))
+    else {
         let seen: Vec<String> = log
             .batteries
             .iter()

@@ -99,6 +99,35 @@ pub fn inverse_symmetric(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
     out.iter().flatten().all(|x| x.is_finite()).then_some(out)
 }
 
+/// The covariance σ²·(XᵀX)⁻¹ of the coefficients of a linear (or linearised) least-squares
+/// fit whose design matrix X — the Jacobian of a nonlinear one — has the columns `cols`
+/// (n rows each, p = `cols.len()`), with σ² = `residual_ss` / max(n − p, 1): the standard
+/// errors are the square roots of its diagonal. `None` without columns, with columns of
+/// unequal length, or where XᵀX is not invertible ([`inverse_symmetric`]: the
+/// coefficients are not identifiable).
+pub fn lstsq_covariance(cols: &[&[f64]], residual_ss: f64) -> Option<Vec<Vec<f64>>> {
+    let n = cols.first()?.len();
+    if cols.iter().any(|c| c.len() != n) {
+        return None;
+    }
+    let p = cols.len();
+    let gram: Vec<Vec<f64>> = cols
+        .iter()
+        .map(|a| {
+            cols.iter()
+                .map(|b| a.iter().zip(*b).map(|(x, y)| x * y).sum())
+                .collect()
+        })
+        .collect();
+    let sigma2 = residual_ss / (n as f64 - p as f64).max(1.0);
+    let inv = inverse_symmetric(&gram)?;
+    Some(
+        inv.into_iter()
+            .map(|row| row.into_iter().map(|x| x * sigma2).collect())
+            .collect(),
+    )
+}
+
 /// Least squares `y ≈ X β` over `rows` of `(x, y)` by the SVD of the column-scaled design
 /// matrix (not the normal equations, which square its condition number; the one
 /// decomposition gives both the conditioning check and the solution). Returns β and the
@@ -142,6 +171,21 @@ pub fn lstsq(rows: &[(Vec<f64>, f64)]) -> Option<(Vec<f64>, f64)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn covariance_of_a_hand_computed_design() {
+        // X = [[1, 0], [1, 1], [0, 1]]: XᵀX = [[2, 1], [1, 2]], inverse [[2, −1], [−1, 2]]/3;
+        // σ² = Σr² / (n − p) = 3 / (3 − 2) = 3, so the covariance is [[2, −1], [−1, 2]].
+        let (a, b) = ([1.0, 1.0, 0.0], [0.0, 1.0, 1.0]);
+        let c = lstsq_covariance(&[&a, &b], 3.0).unwrap();
+        for (got, want) in c.iter().flatten().zip([2.0, -1.0, -1.0, 2.0]) {
+            assert!((got - want).abs() < 1e-12, "{c:?}");
+        }
+        // Collinear columns: not identifiable; unequal lengths and no columns: refused.
+        assert!(lstsq_covariance(&[&a, &a], 1.0).is_none());
+        assert!(lstsq_covariance(&[&a, &b[..2]], 1.0).is_none());
+        assert!(lstsq_covariance(&[], 1.0).is_none());
+    }
 
     #[test]
     fn inverse_of_a_known_matrix() {

@@ -69,7 +69,6 @@ use crate::m100_replay::preflight::{preflight, preflight_rows};
 use crate::m100_replay::{replay, M100Error, M100Model};
 use crate::rest::{rest_fit, RestColumns, RestFit, RestSeries};
 use sortie_dynamics::flatness::DragModel;
-use sortie_dynamics::linalg::inverse_symmetric;
 use sortie_energy::ocv::Level;
 use sortie_logs::flight_log::{BatterySeries, FlightLog};
 use sortie_logs::m100::M100Log;
@@ -725,26 +724,11 @@ fn uncertainty(
     (out, corr)
 }
 
-/// σ²(JᵀJ)⁻¹ of the Jacobian columns `cols` (one per parameter, one row per flight) with
-/// σ² = `residual_ss` / (n − p); `None` if JᵀJ is singular
-/// ([`sortie_dynamics::linalg::inverse_symmetric`]) or there is no column.
+/// σ²(JᵀJ)⁻¹ of the Jacobian columns `cols` (one per parameter, one row per flight),
+/// [`sortie_dynamics::linalg::lstsq_covariance`].
 fn covariance(cols: &[&(Param, Vec<f64>)], residual_ss: f64) -> Option<Vec<Vec<f64>>> {
-    let p = cols.len();
-    let n = cols.first()?.1.len() as f64;
-    let jtj: Vec<Vec<f64>> = (0..p)
-        .map(|i| {
-            (0..p)
-                .map(|j| cols[i].1.iter().zip(&cols[j].1).map(|(x, y)| x * y).sum())
-                .collect()
-        })
-        .collect();
-    let sigma2 = residual_ss / (n - p as f64).max(1.0);
-    let inv = inverse_symmetric(&jtj)?;
-    Some(
-        inv.into_iter()
-            .map(|row| row.into_iter().map(|x| x * sigma2).collect())
-            .collect(),
-    )
+    let cols: Vec<&[f64]> = cols.iter().map(|c| c.1.as_slice()).collect();
+    sortie_dynamics::linalg::lstsq_covariance(&cols, residual_ss)
 }
 
 /// One flight's held-out errors, (measured − predicted) / predicted.
@@ -936,23 +920,5 @@ fn held_out_errors(
             .replay_outcome(model)
             .map(|o| rel(o.charges))
             .map_err(|e| e.to_string()),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn covariance_of_a_hand_computed_jacobian() {
-        // J = [[1, 0], [1, 1], [0, 1]]: JᵀJ = [[2, 1], [1, 2]], inverse [[2, −1], [−1, 2]]/3;
-        // σ² = Σr² / (n − p) = 3 / (3 − 2) = 3.
-        let c1 = (Param::MassKg, vec![1.0, 1.0, 0.0]);
-        let c2 = (Param::CdAreaM2, vec![0.0, 1.0, 1.0]);
-        let c = covariance(&[&c1, &c2], 3.0).unwrap();
-        assert!((c[0][0] - 2.0).abs() < 1e-12 && (c[0][1] + 1.0).abs() < 1e-12);
-        assert!((c[1][1] - 2.0).abs() < 1e-12);
-        // Collinear columns: singular.
-        assert!(covariance(&[&c1, &c1], 1.0).is_none());
     }
 }

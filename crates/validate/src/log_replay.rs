@@ -78,12 +78,21 @@ pub fn low_start_reason(
     ))
 }
 
-/// The battery to compare with: the first instance (by instance number) whose first
-/// voltage fits the vehicle's `cells`, preferring one with measured current; if none
+/// Whether battery `b` of `log` can be a pack of `cells` series cells: its first voltage
+/// fits ([`cells_fit`]) and the cell count the log declares for it
+/// ([`FlightLog::declared_cells`]), if any, is `cells`.
+pub fn battery_fits(log: &FlightLog, b: &BatterySeries, cells: u32) -> bool {
+    b.voltage_v.first().is_some_and(|&v| cells_fit(v, cells))
+        && log
+            .declared_cells(b.instance)
+            .is_none_or(|(_, n)| n == cells)
+}
+
+/// The battery to compare with: the first instance (by instance number) that fits the
+/// vehicle's `cells` ([`battery_fits`]), preferring one with measured current; if none
 /// fits, the first with measured current (or the first), which the caller flags.
 pub fn choose_battery(log: &FlightLog, cells: u32) -> Option<&BatterySeries> {
-    let first_v = |b: &BatterySeries| b.voltage_v.first().copied().unwrap_or(f64::NAN);
-    let fits = |b: &&BatterySeries| cells_fit(first_v(b), cells);
+    let fits = |b: &&BatterySeries| battery_fits(log, b, cells);
     let measured = |b: &&BatterySeries| b.current_measured();
     let bs = &log.batteries;
     bs.iter()

@@ -359,20 +359,11 @@ fn ocv_fit(pairs: &[RestPair], battery: &Battery) -> Result<OcvFit, String> {
                 .iter()
                 .map(|(x, q)| (q - x.iter().zip(&d).map(|(a, b)| a * b).sum::<f64>()).powi(2))
                 .sum();
-            let dof = (rows.len() - k) as f64;
-            let xtx: Vec<Vec<f64>> = (0..k)
-                .map(|a| {
-                    (0..k)
-                        .map(|b| rows.iter().map(|(x, _)| x[a] * x[b]).sum())
-                        .collect()
-                })
+            let cols: Vec<Vec<f64>> = (0..k)
+                .map(|a| rows.iter().map(|(x, _)| x[a]).collect())
                 .collect();
-            let inv = sortie_dynamics::linalg::inverse_symmetric(&xtx)?;
-            let s2 = sse / dof;
-            let cov: Vec<Vec<f64>> = inv
-                .iter()
-                .map(|r| r.iter().map(|v| v * s2).collect())
-                .collect();
+            let cols: Vec<&[f64]> = cols.iter().map(Vec::as_slice).collect();
+            let cov = sortie_dynamics::linalg::lstsq_covariance(&cols, sse)?;
             Some((d, cov, (sse / rows.len() as f64).sqrt()))
         });
         match solved {

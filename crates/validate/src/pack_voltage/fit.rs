@@ -3,7 +3,7 @@
 use rayon::prelude::*;
 
 use super::*;
-use sortie_dynamics::linalg::inverse_symmetric;
+use sortie_dynamics::linalg::{inverse_symmetric, lstsq_covariance};
 use sortie_planner::vehicle::FlightVehicle;
 
 /// Which pack values a fit adjusts (the others keep the vehicle file's).
@@ -426,7 +426,7 @@ impl<'a> Problem<'a> {
             }
         }
         let tau = self.autocorrelation_time(&r);
-        let (std_ln, correlation) = self.covariance(&theta, &r, cost, tau)?;
+        let (std_ln, correlation) = self.covariance(&theta, cost, tau)?;
         Ok(Solution {
             theta,
             residual: r,
@@ -446,7 +446,6 @@ impl<'a> Problem<'a> {
     fn covariance(
         &self,
         theta: &[f64],
-        r: &[f64],
         cost: f64,
         tau: f64,
     ) -> Result<(Vec<Option<f64>>, Vec<Vec<Option<f64>>>), PackVoltageError> {
@@ -463,16 +462,14 @@ impl<'a> Problem<'a> {
             return Ok((std_ln, correlation));
         }
         let jac = self.jacobian(theta)?;
-        let cols: Vec<Vec<f64>> = inside.iter().map(|&j| jac[j].clone()).collect();
-        let (a, _) = normal_equations(&cols, r);
-        let Some(inv) = inverse_symmetric(&a) else {
+        let cols: Vec<&[f64]> = inside.iter().map(|&j| jac[j].as_slice()).collect();
+        let Some(cov) = lstsq_covariance(&cols, cost) else {
             return Ok((std_ln, correlation));
         };
-        let sigma2 = cost / (r.len() - p) as f64;
         for (i, &ji) in inside.iter().enumerate() {
-            std_ln[ji] = Some((sigma2 * tau * inv[i][i]).sqrt());
+            std_ln[ji] = Some((tau * cov[i][i]).sqrt());
             for (k, &jk) in inside.iter().enumerate() {
-                correlation[ji][jk] = Some(inv[i][k] / (inv[i][i] * inv[k][k]).sqrt());
+                correlation[ji][jk] = Some(cov[i][k] / (cov[i][i] * cov[k][k]).sqrt());
             }
         }
         Ok((std_ln, correlation))
