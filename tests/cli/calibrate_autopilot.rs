@@ -16,7 +16,9 @@
 //! right), the held-out pre-flight errors must be small (the route is read back off the
 //! logs), and the written vehicle must fly a mission with a known prediction interval.
 //! This tests the identification and the plumbing against a known truth, not the physics
-//! (the logs come from the same model).
+//! (the logs come from the same model). A second test gives the flights long rests after
+//! disarming and a pack larger than its file: `calibrate` must write the OCV curve that
+//! the charge between the rests implies.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -93,8 +95,8 @@ fn deg_per_m() -> (f64, f64) {
 }
 
 /// The check's flight of the pack `b` as an ArduPilot DataFlash text log (see the module
-/// docs), with rests before arming and after disarming.
-fn dataflash_text(r: &CheckResult, b: &BatteryParams) -> String {
+/// docs), with rests before arming and `rest_after_s` after disarming.
+fn dataflash_text(r: &CheckResult, b: &BatteryParams, rest_after_s: f64) -> String {
     let s = &r.samples;
     let n = s.t_s.len();
     let d = |k: usize, c: usize, h: usize| {
@@ -212,7 +214,7 @@ fn dataflash_text(r: &CheckResult, b: &BatteryParams) -> String {
     // At rest after disarming: the RC branches relax (eq. 2–3 with the current's step
     // to the avionics' alone, in closed form).
     let (tau_s, tau_l) = (b.rs_ohm * b.cs_f, b.rl_ohm * b.cl_f);
-    for j in 1..=20 {
+    for j in 1..=(rest_after_s / 0.2).round() as usize {
         let dt = 0.2 * j as f64;
         let v =
             tr.v_oc[end] + tr.v_s[end] * (-dt / tau_s).exp() + tr.v_l[end] * (-dt / tau_l).exp()
@@ -244,7 +246,7 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
         charges.push(r.summary.charge_ah);
         let log = logs.join(format!("{}.log", i + 1));
         let b = &fv_true.vehicle.powertrain.battery.params;
-        std::fs::write(&log, dataflash_text(&r, b)).unwrap();
+        std::fs::write(&log, dataflash_text(&r, b, 4.0)).unwrap();
     }
 
     // The replay of the true vehicle gives back the logged charge: the log's frames,
@@ -386,5 +388,109 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
         (q / charges[2] - 1.0).abs() < 0.03,
         "{q} vs true {}",
         charges[2]
+    );
+}
+
+/// The OCV identification through the command: six flights of a pack 25 % larger than the
+/// file says (5000 against 4000 mAh; otherwise the shipped `quad-4s2p` with the drag
+/// area the logs' attitude is written with), resting 5 s
+/// before arming and 10 s after disarming. Each flight starts full, so the rests pair the
+/// full pack's voltage with the voltage after its charge Q; the file's capacity reads that
+/// charge as Q/4000 mAh of SoC, so at a rest voltage u the identified curve must put
+/// SoC 1 − (1 − s(u))·5000/4000, s(u) the true (and the file's) curve's SoC there —
+/// found here by bisection on the true vehicle's OCV. The written file carries that curve.
+#[test]
+fn calibrate_identifies_the_ocv_curve_of_a_larger_pack_from_its_rests() {
+    const TRUE_MAH: f64 = 5000.0;
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let mut text = shipped_vehicle_text("quad-4s2p.toml");
+    for (from, to) in [
+        (
+            "capacity_mah = 4000.0",
+            format!("capacity_mah = {TRUE_MAH}"),
+        ),
+        ("i_fcs_a = 0.0", format!("i_fcs_a = {TRUE_AUX_A}")),
+        // The drag `dataflash_text` writes the attitude with.
+        (
+            "cd_area_m2 = 0.01",
+            format!("cd_area_m2 = {TRUE_CD_AREA_M2}"),
+        ),
+    ] {
+        assert!(text.contains(from), "{from}");
+        text = text.replacen(from, &to, 1);
+    }
+    let truth = dir.join("true-pack.toml");
+    std::fs::write(&truth, text).unwrap();
+    let fv_true = FlightVehicle::load(&truth).unwrap_or_else(|e| panic!("{e}"));
+    let logs = dir.join("logs");
+    std::fs::create_dir(&logs).unwrap();
+    for (i, &v) in SPEEDS_MPS.iter().enumerate() {
+        let mission = Mission::load(&triangle(dir, &truth, v)).unwrap();
+        let r = evaluate(&mission, &fv_true).unwrap_or_else(|e| panic!("{e}"));
+        let b = &fv_true.vehicle.powertrain.battery.params;
+        std::fs::write(
+            logs.join(format!("{}.log", i + 1)),
+            dataflash_text(&r, b, 10.0),
+        )
+        .unwrap();
+    }
+    let cal = dir.join("cal");
+    let shipped = root().join("missions/vehicles/quad-4s2p.toml");
+    let o = sortie(&[
+        "calibrate",
+        logs.to_str().unwrap(),
+        "--vehicle",
+        shipped.to_str().unwrap(),
+        "--folds",
+        "3",
+        "--out",
+        cal.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let s = read_json(&cal.join("summary.json"));
+    let ocv = &s["run"]["rest"]["ocv"]["Ok"];
+    assert_eq!(ocv["pairs"], 6, "{:#}", s["run"]["rest"]);
+    let pack = &fv_true.vehicle.powertrain.battery.ocv;
+    let true_soc = |u_cell: f64| {
+        let (mut lo, mut hi) = (0.0, 1.0);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if pack.eval(mid) < 4.0 * u_cell {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        0.5 * (lo + hi)
+    };
+    let nodes = ocv["node_v_cell"].as_array().unwrap();
+    let socs = ocv["node_soc"].as_array().unwrap();
+    let fv = FlightVehicle::load(&cal.join("vehicle.toml")).unwrap_or_else(|e| panic!("{e}"));
+    let written = &fv.vehicle.powertrain.battery.ocv;
+    for (u, got) in nodes.iter().zip(socs) {
+        let (u, got) = (u.as_f64().unwrap(), got.as_f64().unwrap());
+        let want = 1.0 - (1.0 - true_soc(u)) * TRUE_MAH / 4000.0;
+        eprintln!(
+            "node {u:.4} V/cell: SoC {got:.4}, expected {want:.4} (the file's curve {:.4})",
+            true_soc(u)
+        );
+        assert!((got - want).abs() < 0.01, "{u} V: {got} against {want}");
+        // The written vehicle's pack curve passes through the node.
+        assert!(
+            (written.eval(got) - 4.0 * u).abs() < 0.005,
+            "{u} V: written OCV({got}) = {}",
+            written.eval(got)
+        );
+    }
+    // The lowest node is where the file's curve and the identified one differ most: by
+    // more than twice the tolerance above (measured: 0.029; found 0.832 against the
+    // expected 0.827, one interval over 3.99–4.16 V per cell), so the check could fail.
+    let (u0, s0) = (nodes[0].as_f64().unwrap(), socs[0].as_f64().unwrap());
+    assert!(true_soc(u0) - s0 > 0.02, "{u0}: {s0}");
+    assert!(
+        (fv.vehicle.file.loads.i_fcs_a - TRUE_AUX_A).abs() < 1e-9,
+        "{}",
+        fv.vehicle.file.loads.i_fcs_a
     );
 }
