@@ -423,7 +423,7 @@ fn autopilot_flight(
     template: &M100Model,
 ) -> Result<std::result::Result<TrainingFlight, String>> {
     use sortie_validate::log_replay::{battery_fits, choose_battery, low_start_reason, route_rows};
-    let log = sortie_logs::read_flight_log(path)?;
+    let log = crate::log_kind::read_flight_log(path)?;
     let Some(b) = choose_battery(&log, cells)
         .filter(|b| b.current_measured() && battery_fits(&log, b, cells))
     else {

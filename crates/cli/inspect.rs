@@ -41,6 +41,18 @@ struct Summary<'a> {
     /// Per motor or ESC with speed telemetry: its samples and top speed.
     rotor_speeds: Vec<RotorSpeed>,
     motor_outputs: Option<MotorOutputs>,
+    /// The byte at which the message the file ends inside starts: read up to it, the rest
+    /// missing (`null`: the file ends on a message boundary).
+    cut_at_byte: Option<u64>,
+    /// Message types left out for an inconsistent layout (never one sortie reads).
+    skipped: Vec<Skipped<'a>>,
+}
+
+#[derive(Serialize)]
+struct Skipped<'a> {
+    name: &'a str,
+    count: usize,
+    why: &'a str,
 }
 
 #[derive(Serialize)]
@@ -202,7 +214,7 @@ fn segments(log: &FlightLog) -> Segments {
 pub fn run_cmd(log_path: &Path, out: &Path) -> Result<ExitCode> {
     // First: refuse an --out sortie did not write before any work.
     let dir = OutputDir::create(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let log = sortie_logs::read_flight_log(log_path)?;
+    let log = crate::log_kind::read_flight_log(log_path)?;
     let summary = Summary {
         command: "inspect",
         file: log_path.display().to_string(),
@@ -253,6 +265,16 @@ pub fn run_cmd(log_path: &Path, out: &Path) -> Result<ExitCode> {
             channels: m.channels.clone(),
             samples: m.t_s.len(),
         }),
+        cut_at_byte: log.cut_at_byte,
+        skipped: log
+            .skipped
+            .iter()
+            .map(|s| Skipped {
+                name: &s.name,
+                count: s.count,
+                why: &s.why,
+            })
+            .collect(),
     };
     write_json(dir.join("summary.json"), &summary)?;
     if !log.batteries.is_empty() {
@@ -345,7 +367,10 @@ fn print_summary(path: &Path, s: &Summary<'_>) {
         s.dropouts.total_ms
     );
     if s.batteries.is_empty() {
-        outln!("no battery topic (battery_status, BAT, CURR): no battery figures, batteries = []");
+        outln!(
+            "no battery topic (battery_status, BAT, CURR), or none monitored (0 V throughout): \
+             no battery figures, batteries = []"
+        );
     }
     for b in &s.batteries {
         let current = if b.current_measured {

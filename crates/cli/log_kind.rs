@@ -5,6 +5,7 @@ use std::io::Read;
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use sortie_logs::flight_log::FlightLog;
 
 /// The log families the commands read.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -42,4 +43,30 @@ pub fn sniff(path: &Path) -> Result<Option<LogKind>> {
     } else {
         None
     })
+}
+
+/// Reads a flight log ([`sortie_logs::read_flight_log`]) and says on stderr what of it
+/// could not be read: where the file is cut ([`FlightLog::cut_at_byte`]) and the
+/// message types skipped ([`FlightLog::skipped`]). Every command that reads PX4 or
+/// ArduPilot logs reads them through here.
+pub fn read_flight_log(path: &Path) -> Result<FlightLog> {
+    let log = sortie_logs::read_flight_log(path)?;
+    if let Some(at) = log.cut_at_byte {
+        eprintln!(
+            "note: {}: the file ends inside the message at byte {at}: read up to it, the \
+             rest is missing (a logger stopped mid-message, or the file is cut short)",
+            path.display()
+        );
+    }
+    for s in &log.skipped {
+        eprintln!(
+            "note: {}: {} `{}` message{} skipped ({})",
+            path.display(),
+            s.count,
+            s.name,
+            if s.count == 1 { "" } else { "s" },
+            s.why
+        );
+    }
+    Ok(log)
 }

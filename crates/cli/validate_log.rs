@@ -32,6 +32,8 @@ struct Summary<'a> {
     declared_cells: Option<u32>,
     /// The capacity the autopilot was told \[mAh\], when the log says.
     declared_capacity_mah: Option<f64>,
+    /// Where the file is cut inside a message: compared up to there (`null`: whole).
+    log_cut_at_byte: Option<u64>,
     #[serde(flatten)]
     replay: &'a LogReplay,
     #[serde(flatten)]
@@ -48,12 +50,13 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
     let fv = FlightVehicle::load(vehicle_path)?;
     let mut model = M100Model::from_flight_vehicle(&fv)?;
     model.payload_kg = 0.0;
-    let log = sortie_logs::read_flight_log(log_path)?;
+    let log = crate::log_kind::read_flight_log(log_path)?;
     let name = log.format.name();
     if log.batteries.is_empty() {
         bail!(
-            "{}: no battery topic in this {name} log (PX4 `battery_status`, ArduPilot `BAT`): \
-             no measured voltage or current to compare the model with",
+            "{}: no battery topic in this {name} log (PX4 `battery_status`, ArduPilot `BAT`, \
+             `CURR`), or none monitored (0 V throughout): no measured voltage or current to \
+             compare the model with",
             log_path.display()
         );
     }
@@ -146,6 +149,7 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
         first_voltage_v: first_v,
         declared_cells: declared.map(|(_, n)| n),
         declared_capacity_mah: declared_capacity.map(|(_, c)| c),
+        log_cut_at_byte: log.cut_at_byte,
         replay: &r,
         diagnostics: r.run.diagnostics,
     };

@@ -123,13 +123,31 @@ fn refuses_a_file_that_is_not_a_ulog_and_a_truncated_or_corrupt_one() {
     // Missing.
     let o = inspect(&tmp.path().join("missing.ulg"), &out);
     assert_input_error(&o, "missing.ulg", &out);
-    // Cut inside its 12th record.
+    // Cut inside its second record, before any data: nothing to read.
     let b = ulog_fixture::fixture();
-    let at = b.record_offsets[12];
+    let at = b.record_offsets[1];
+    assert_ne!(b.bytes[at + 2], b'D');
     let cut = tmp.path().join("cut.ulg");
     std::fs::write(&cut, &b.bytes[..at + 5]).unwrap();
     let o = inspect(&cut, &out);
     assert_input_error(&o, &format!("cut.ulg: byte {at}: truncated"), &out);
+    // Cut inside its 12th record, after data: read up to that record, the cut said on
+    // stderr and in the summary.
+    let at = b.record_offsets[12];
+    assert!(b.record_offsets[..12]
+        .iter()
+        .any(|&s| b.bytes[s + 2] == b'D'));
+    std::fs::write(&cut, &b.bytes[..at + 5]).unwrap();
+    let o = inspect(&cut, &out);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(&format!("ends inside the message at byte {at}")),
+        "{}",
+        stderr(&o)
+    );
+    let s = read_json(&out.join("summary.json"));
+    assert_eq!(s["cut_at_byte"], at as u64, "{s:#}");
+    std::fs::remove_dir_all(&out).unwrap();
     // A parameter record whose key runs past its end (px4-ulog would panic).
     let mut p = ulog_fixture::fixture();
     let at = p.bytes.len();

@@ -84,6 +84,28 @@ pub struct FlightLog {
     /// The autopilot's parameters as logged at the start (PX4 `P` records, ArduPilot
     /// `PARM` messages; the first value of each name), by name; empty for other formats.
     pub params: BTreeMap<String, f64>,
+    /// Where the file ends inside a message (ULog record, DataFlash message): the byte
+    /// that message starts at. Everything before it was read — loggers stop mid-message
+    /// when the power goes, and a download may stop short — and everything after it is
+    /// missing; `None` for a file that ends on a message boundary. A file cut before
+    /// its first data message is an error instead.
+    pub cut_at_byte: Option<u64>,
+    /// Message types left out because their own `FMT` is inconsistent (DataFlash: its
+    /// declared length is not its format's size, as some 2014–2015 firmwares wrote
+    /// `EKF5`), each skipped by its declared length. Never a type sortie reads (that is
+    /// an error).
+    pub skipped: Vec<SkippedMessages>,
+}
+
+/// Messages of one type left out of a log ([`FlightLog::skipped`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SkippedMessages {
+    /// The message type's name.
+    pub name: String,
+    /// How many were skipped.
+    pub count: usize,
+    /// Why, with the byte of the declaring `FMT`.
+    pub why: String,
 }
 
 impl FlightLog {
@@ -147,6 +169,8 @@ impl FlightLog {
             motor_outputs: None,
             air_data: None,
             params: BTreeMap::new(),
+            cut_at_byte: None,
+            skipped: Vec::new(),
         }
     }
 }

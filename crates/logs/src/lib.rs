@@ -37,9 +37,13 @@ use std::path::PathBuf;
 /// Reads a flight log, its format recognised from its content, not its name: PX4 ULog
 /// (magic bytes), ArduPilot DataFlash binary (`A3 95 80`) or text (`FMT, …` lines),
 /// Matrice 100 CSV (plain or gzip; its header's column names), NeuroBEM CSV (its header).
-/// Anything else is refused naming the file and the formats that are read.
+/// Anything else, an empty file too, is refused naming the file and the formats that are
+/// read.
 pub fn read_flight_log(path: &std::path::Path) -> Result<flight_log::FlightLog, DataError> {
     let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    if bytes.is_empty() {
+        return Err(DataError::whole(path, "the file is empty (0 bytes)"));
+    }
     if ulog::is_ulog(&bytes) {
         return ulog::parse(&bytes, path);
     }

@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use super::collect::{Collector, Record};
+use super::collect::{reads, Collector, Record};
 use super::format::{self, FmtError, Format, FMT_LENGTH, FMT_TYPE};
 
 /// The two bytes every binary message begins with.
@@ -56,8 +56,30 @@ fn err(offset: usize, why: impl Into<Why>) -> FrameError {
     }
 }
 
-/// Reads every message of `bytes` into `out`, in file order.
-pub(crate) fn decode(bytes: &[u8], out: &mut Collector) -> Result<(), FrameError> {
+/// What [`decode`] read besides the messages: where the file was cut, what was skipped.
+#[derive(Debug, Default)]
+pub(crate) struct Decoded {
+    /// The byte at which the message the file ends inside starts
+    /// ([`FlightLog::cut_at_byte`](crate::flight_log::FlightLog::cut_at_byte)).
+    pub cut_at_byte: Option<u64>,
+    /// Types skipped for an inconsistent `FMT` (name, count, why), in order of their `FMT`.
+    pub skipped: Vec<(String, usize, String)>,
+}
+
+/// A type whose `FMT` declares a length its format does not have: its messages are
+/// stepped over by the declared length.
+struct Skip {
+    /// Index into [`Decoded::skipped`].
+    entry: usize,
+    length: usize,
+}
+
+/// Reads every message of `bytes` into `out`, in file order. A file that ends inside a
+/// message after at least one message besides `FMT` is read up to that message (its
+/// offset in [`Decoded::cut_at_byte`]); one cut before is an error. An `FMT` whose length
+/// does not match its format is an error for a type the collector reads
+/// ([`super::collect::reads`]) and skips that type's messages otherwise.
+pub(crate) fn decode(bytes: &[u8], out: &mut Collector) -> Result<Decoded, FrameError> {
     let mut formats: Vec<Option<Format>> = vec![None; 256];
     formats[usize::from(FMT_TYPE)] = Some(
         Format::new(
@@ -69,17 +91,44 @@ pub(crate) fn decode(bytes: &[u8], out: &mut Collector) -> Result<(), FrameError
         )
         .expect("the FMT layout is valid"),
     );
+    let mut skips: Vec<Option<Skip>> = (0..256).map(|_| None).collect();
+    let mut done = Decoded::default();
+    let mut data_messages = 0usize;
     let mut mult_table: BTreeMap<u8, f64> = BTreeMap::new();
     let mut at = 0;
+    // The file ends inside the message at `at`: read up to it if data came before.
+    let cut = |at: usize, why: Why, data_messages: usize| {
+        if data_messages == 0 {
+            Err(err(at, why))
+        } else {
+            Ok(Some(at as u64))
+        }
+    };
     while at < bytes.len() {
         let Some(head) = bytes.get(at..at + 3) else {
             let file_length = bytes.len();
-            return Err(err(at, Why::HeaderTruncated { file_length }));
+            done.cut_at_byte = cut(at, Why::HeaderTruncated { file_length }, data_messages)?;
+            break;
         };
         if head[..2] != HEADER {
             return Err(err(at, Why::Header([head[0], head[1]])));
         }
         let type_id = head[2];
+        if let Some(skip) = &skips[usize::from(type_id)] {
+            let (name, count, _) = &mut done.skipped[skip.entry];
+            if at + skip.length > bytes.len() {
+                let why = Why::Truncated {
+                    name: name.clone(),
+                    length: skip.length,
+                    file_length: bytes.len(),
+                };
+                done.cut_at_byte = cut(at, why, data_messages)?;
+                break;
+            }
+            *count += 1;
+            at += skip.length;
+            continue;
+        }
         let Some(f) = formats[usize::from(type_id)].as_ref() else {
             return Err(err(at, Why::Undeclared(type_id)));
         };
@@ -89,28 +138,49 @@ pub(crate) fn decode(bytes: &[u8], out: &mut Collector) -> Result<(), FrameError
                 length: f.length,
                 file_length: bytes.len(),
             };
-            return Err(err(at, why));
+            done.cut_at_byte = cut(at, why, data_messages)?;
+            break;
         };
         let payload = &msg[3..];
         out.push(f, Record::Bin(payload));
-        match meta_message(f, payload).map_err(|e| err(at, e))? {
-            Meta::Format(new) => {
+        if f.type_id != FMT_TYPE {
+            data_messages += 1;
+        }
+        match meta_message(f, payload) {
+            Ok(Meta::Format(new)) => {
                 let slot = usize::from(new.type_id);
+                skips[slot] = None;
                 formats[slot] = Some(new);
             }
-            Meta::Mult(id, m) => {
+            Ok(Meta::Mult(id, m)) => {
                 mult_table.insert(id, m);
             }
-            Meta::Units(ty, ids) => {
+            Ok(Meta::Units(ty, ids)) => {
                 if let Some(target) = formats[usize::from(ty)].as_mut() {
                     target.set_mults(&ids, &mult_table);
                 }
             }
-            Meta::None => {}
+            Ok(Meta::None) => {}
+            // A layout that cannot be trusted, of a type nothing reads: step over it.
+            Err(e @ FmtError::Length { .. })
+                if f.type_id == FMT_TYPE
+                    && usize::from(payload[1]) >= 3
+                    && !reads(&format::text(&payload[2..6])) =>
+            {
+                let slot = usize::from(payload[0]);
+                formats[slot] = None;
+                skips[slot] = Some(Skip {
+                    entry: done.skipped.len(),
+                    length: usize::from(payload[1]),
+                });
+                let why = format!("byte {at}: {e}");
+                done.skipped.push((format::text(&payload[2..6]), 0, why));
+            }
+            Err(e) => return Err(err(at, e)),
         }
         at += msg.len();
     }
-    Ok(())
+    Ok(done)
 }
 
 /// What a message says about other messages' layouts.

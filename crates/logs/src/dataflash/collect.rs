@@ -97,6 +97,32 @@ fn push<T>(series: &mut (Vec<u64>, Vec<T>), t: u64, value: T) {
     series.1.push(value);
 }
 
+/// Whether [`Collector::push`] reads messages named `name` (every other message is only
+/// counted): a message of such a type whose layout cannot be trusted makes the log
+/// unreadable, any other is skipped.
+pub(crate) fn reads(name: &str) -> bool {
+    matches!(
+        name,
+        "PARM"
+            | "BAT"
+            | "BAT2"
+            | "CURR"
+            | "CURR2"
+            | "POS"
+            | "GPS"
+            | "ORGN"
+            | "NKF1"
+            | "XKF1"
+            | "ATT"
+            | "IMU"
+            | "RCOU"
+            | "ESC"
+            | "BARO"
+            | "ARM"
+            | "EV"
+    ) || is_numbered_esc(name)
+}
+
 impl Collector {
     /// Takes in one message of layout `f`.
     pub fn push(&mut self, f: &Format, rec: Record<'_>) {
@@ -373,12 +399,16 @@ fn batteries(
 ) -> Vec<BatterySeries> {
     battery
         .into_iter()
+        // Not monitored: ArduPilot writes `CURR` with zeros when `BATT_MONITOR` = 0.
+        .filter(|(_, (_, v, _))| v.iter().any(|&x| x > 0.0))
         .map(|(instance, (t, v, i))| {
             let monitor = match instance {
                 0 => "BATT_MONITOR".to_string(),
                 k => format!("BATT{}_MONITOR", k + 1),
             };
-            let voltage_only = params.get(&monitor) == Some(&MONITOR_VOLTAGE_ONLY);
+            // A current never above 0 A is no sensor (a flying vehicle draws current).
+            let voltage_only = params.get(&monitor) == Some(&MONITOR_VOLTAGE_ONLY)
+                || !i.iter().flatten().any(|&a| a > 0.0);
             BatterySeries {
                 instance,
                 t_s: clock.stamps(&t),

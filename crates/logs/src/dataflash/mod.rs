@@ -9,7 +9,10 @@
 //! - batteries: `BAT` (`Instance`/`Inst`), `BAT2`, `CURR`, `CURR2`: `Volt` \[V\], `Curr`
 //!   \[A\]; old `CURR` messages without `FMTU` log both as integers in hundredths (`h`
 //!   1532 = 15.32 V). A pack whose `BATT_MONITOR` (`BATTn_MONITOR`) parameter is 3
-//!   (analog, voltage only) has no measured current;
+//!   (analog, voltage only), or whose current is never above 0 A, has no measured
+//!   current; an instance that never logs a
+//!   voltage above 0 V is not monitored (old firmwares write `CURR` with zeros when
+//!   `BATT_MONITOR` = 0) and is left out;
 //! - position: `POS` `Lat`, `Lng` \[deg\], `Alt` \[m AMSL\] (else `GPS` with a 3-D fix)
 //!   → ENU about the EKF origin (`ORGN` type 0; else the first position sample);
 //! - velocity: `XKF1`/`NKF1` `VN, VE, VD` (core 0) → ENU; else `GPS` `Spd`, `GCrs`, `VZ`;
@@ -26,9 +29,14 @@
 //! without a time field takes the latest stamp before it. The log's duration is that of
 //! `IMU` ([`collect::DURATION_MESSAGE`]), else of the message with most samples.
 //!
-//! A file that ends inside a message, a message without a header or an `FMT`, an `FMT`
-//! whose length does not match its format, or a text line that is not a declared message
-//! with its number of fields is an error naming the byte offset (binary) or the line.
+//! A binary file that ends inside a message is read up to that message, whose byte is
+//! [`FlightLog::cut_at_byte`] (loggers stop mid-message when the power goes; of the 110
+//! non-empty 2014–2015 copter logs of `erlerobot/logs`, 28 end so), unless nothing but
+//! `FMT` messages came before it. A message without a header or an `FMT`, an `FMT` of a
+//! message sortie reads whose length does not match its format, or a text line that is
+//! not a declared message with its number of fields is an error naming the byte offset
+//! (binary) or the line; such an `FMT` of a message sortie does not read skips that
+//! message type ([`FlightLog::skipped`]).
 
 mod binary;
 pub(crate) mod collect;
@@ -37,7 +45,7 @@ mod text;
 
 use std::path::Path;
 
-use crate::flight_log::{FlightLog, LogFormat};
+use crate::flight_log::{FlightLog, LogFormat, SkippedMessages};
 use crate::DataError;
 
 pub use collect::DURATION_MESSAGE;
@@ -64,9 +72,19 @@ pub fn parse_bin(bytes: &[u8], source: &Path) -> Result<FlightLog, DataError> {
         ));
     }
     let mut c = collect::Collector::default();
-    binary::decode(bytes, &mut c)
+    let done = binary::decode(bytes, &mut c)
         .map_err(|e| DataError::at_offset(source, e.offset, e.why.to_string()))?;
-    Ok(c.finish(LogFormat::ArdupilotBin))
+    Ok(FlightLog {
+        cut_at_byte: done.cut_at_byte,
+        // A bad FMT of a type that never appears costs nothing.
+        skipped: done
+            .skipped
+            .into_iter()
+            .filter(|(_, count, _)| *count > 0)
+            .map(|(name, count, why)| SkippedMessages { name, count, why })
+            .collect(),
+        ..c.finish(LogFormat::ArdupilotBin)
+    })
 }
 
 /// Parses a DataFlash text log; `source` names it in errors.

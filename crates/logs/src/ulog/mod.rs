@@ -20,8 +20,10 @@
 //! - the logger's dropout records.
 //!
 //! The file is recognised by its magic bytes, not its name. A file that ends inside a
-//! record, or holds a record the decoder refuses (or panics on), is an error naming the
-//! byte offset of that record (`frame`).
+//! record after data records is read up to that record, whose byte is
+//! [`FlightLog::cut_at_byte`] (a log cut by a power-off reads as far as it goes); one
+//! that ends before any data record, or holds a record the decoder refuses (or panics
+//! on), is an error naming the byte offset of that record (`frame`).
 
 mod frame;
 
@@ -55,8 +57,13 @@ pub fn parse(bytes: &[u8], source: &Path) -> Result<FlightLog, DataError> {
     let mut raw = Raw::default();
     let mut dropouts = Dropouts::default();
     let mut params: BTreeMap<String, f64> = BTreeMap::new();
+    let mut data_messages = 0usize;
+    let cut_at_byte;
     {
-        let mut on_data = |m: &DataMessage| raw.push(m);
+        let mut on_data = |m: &DataMessage| {
+            data_messages += 1;
+            raw.push(m);
+        };
         let mut on_dropout = |d: &DropoutMessage| {
             dropouts.count += 1;
             dropouts.total_ms += u64::from(d.duration_ms);
@@ -75,7 +82,14 @@ pub fn parse(bytes: &[u8], source: &Path) -> Result<FlightLog, DataError> {
         parser.set_data_message_callback(&mut on_data);
         parser.set_dropout_message_callback(&mut on_dropout);
         parser.set_parameter_message_callback(&mut on_param);
-        frame::decode_records(&mut parser, bytes).map_err(|e| match e {
+        let decoded = frame::decode_records(&mut parser, bytes);
+        drop(parser);
+        cut_at_byte = match decoded {
+            // Cut inside a record after data: read up to it (FlightLog::cut_at_byte).
+            Err(frame::FrameError::Truncated { offset }) if data_messages > 0 => Ok(Some(offset)),
+            other => other.map(|()| None),
+        }
+        .map_err(|e| match e {
             frame::FrameError::NotUlog => DataError::whole(
                 source,
                 format!(
@@ -99,6 +113,7 @@ pub fn parse(bytes: &[u8], source: &Path) -> Result<FlightLog, DataError> {
     }
     Ok(FlightLog {
         params,
+        cut_at_byte,
         ..raw.finish(dropouts)
     })
 }

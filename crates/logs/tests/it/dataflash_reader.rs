@@ -269,6 +269,24 @@ fn truncated_bin_names_the_offset_of_the_cut_message() {
             }
         }
     }
+    // Cut inside its last message, after data: read up to that message, exactly as the
+    // file cut at the message's start (a clean end), and the cut's byte said.
+    let log = dataflash::parse_bin(&bytes[..bytes.len() - 1], Path::new("c.bin")).unwrap();
+    let at = log.cut_at_byte.expect("cut");
+    assert!(
+        at < bytes.len() as u64 - 1 && bytes.len() as u64 - at <= 255,
+        "{at}"
+    );
+    let whole = dataflash::parse_bin(&bytes[..at as usize], Path::new("c.bin")).unwrap();
+    assert_eq!(whole.cut_at_byte, None);
+    assert_eq!(
+        sortie_logs::flight_log::FlightLog {
+            cut_at_byte: None,
+            ..log
+        },
+        whole
+    );
+    assert!(!whole.batteries.is_empty());
     // A flipped header byte of the second message.
     let mut b = bytes.clone();
     b[89] ^= 0xFF;
@@ -291,6 +309,71 @@ fn an_fmt_that_does_not_add_up_is_named_at_its_offset() {
         "c.bin: byte 89: corrupt: FMT of `PARM`: length 32 does not match its format `QNf` \
          (3 header bytes + 28)"
     );
+}
+
+/// As some 2014–2015 firmwares wrote `EKF5` (`erlerobot/logs`): an `FMT` whose length is
+/// not its format's size, of a message sortie does not read, skips that message by its
+/// declared length and the rest reads. A battery instance that never logs a voltage
+/// above 0 V is not monitored and left out; one whose current is never above 0 A has no
+/// measured current.
+#[test]
+fn an_inconsistent_fmt_of_an_unread_message_is_skipped_and_dead_batteries_left_out() {
+    let mut b = BinBuilder(Vec::new());
+    let mut p = vec![128u8, 89];
+    for (s, n) in [
+        ("FMT", 4),
+        ("BBnNZ", 16),
+        ("Type,Length,Name,Format,Columns", 64),
+    ] {
+        let mut v = s.as_bytes().to_vec();
+        v.resize(n, 0);
+        p.extend(v);
+    }
+    b.msg(128, &p);
+    b.fmt(131, "BAT", "QBhh", "TimeUS,Inst,Volt,Curr");
+    // EKF5: format `QBh` is 3 + 11 bytes, the FMT says 20.
+    b.fmt(140, "EKF5", "QBh", "TimeUS,C,X");
+    let at = b.0.len() - 89;
+    b.0[at + 4] = 20;
+    for (t, inst, cv, ca) in [
+        (1.0, 0u8, 1532i16, 1000i16),
+        (1.0, 1, 0, 0),
+        (1.0, 2, 1190, 0),
+        (2.0, 0, 1530, 1000),
+        (2.0, 1, 0, 0),
+        (2.0, 2, 1189, 0),
+    ] {
+        let mut p = us(t).to_vec();
+        p.push(inst);
+        p.extend(cv.to_le_bytes());
+        p.extend(ca.to_le_bytes());
+        b.msg(131, &p);
+        b.msg(140, &[7u8; 17]);
+    }
+    let log = dataflash::parse_bin(&b.0, Path::new("old.bin")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(log.skipped.len(), 1, "{:?}", log.skipped);
+    let s = &log.skipped[0];
+    assert_eq!((s.name.as_str(), s.count), ("EKF5", 6));
+    assert!(
+        s.why
+            .starts_with(&format!("byte {at}: FMT of `EKF5`: length 20")),
+        "{}",
+        s.why
+    );
+    assert_eq!(log.cut_at_byte, None);
+    // Instance 1 (0 V throughout) is left out; instance 2 has a voltage, no current.
+    let inst: Vec<u8> = log.batteries.iter().map(|b| b.instance).collect();
+    assert_eq!(inst, [0, 2]);
+    assert!(log.batteries[0].current_measured());
+    assert!(!log.batteries[1].current_measured());
+    assert_eq!(log.batteries[1].voltage_v.len(), 2);
+    // The same inconsistency in a message sortie reads is an error at its FMT.
+    let mut bad = b.0.clone();
+    let bat_fmt = 89;
+    assert_eq!(&bad[bat_fmt + 5..bat_fmt + 8], b"BAT");
+    bad[bat_fmt + 4] = 20;
+    let e = dataflash::parse_bin(&bad, Path::new("old.bin")).unwrap_err();
+    assert_eq!(e.offset, Some(bat_fmt as u64), "{e}");
 }
 
 /// Mutations: flip bytes, insert bytes, then optionally cut the file.
@@ -496,9 +579,10 @@ fn current_firmware_layout_instances_multipliers_escs_and_arm() {
     // ARM at 0.5 s (the log's first stamp: no state before it) and disarm at 2.5 s.
     let armed: Vec<(f64, bool)> = log.armed.iter().map(|t| (t.t_s, t.state)).collect();
     assert_eq!(armed, [(-0.5, true), (1.5, false)]);
-    // Cut inside the last message: named at its offset.
+    // Cut inside the last message: read up to it, its offset said.
     let bytes = current_firmware_log();
     let last = bytes.len() - 12; // ARM: 3 + 8 + 1
-    let e = dataflash::parse_bin(&bytes[..bytes.len() - 1], Path::new("new.bin")).unwrap_err();
-    assert_eq!(e.offset, Some(last as u64), "{e}");
+    let cut = dataflash::parse_bin(&bytes[..bytes.len() - 1], Path::new("new.bin")).unwrap();
+    assert_eq!(cut.cut_at_byte, Some(last as u64));
+    assert_eq!(cut.armed.len(), 1, "the disarm was in the cut message");
 }

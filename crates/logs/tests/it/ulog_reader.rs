@@ -84,21 +84,39 @@ fn header_only_and_not_ulog_are_told_apart() {
     }
 }
 
+/// A file cut inside a record: before any data record it is an error naming that
+/// record; after one, it reads exactly as the file cut at that record's start (which
+/// ends cleanly), and says where it was cut.
 #[test]
 fn truncation_inside_a_record_names_that_record() {
     let b = fixture();
     let n = b.bytes.len();
     let starts = &b.record_offsets;
+    let mut read_to_the_cut = 0;
     for (k, &start) in starts.iter().enumerate() {
         let end = starts.get(k + 1).copied().unwrap_or(n);
         // At the record's start the file ends cleanly; one byte in, in its size field,
         // in its payload and one byte short, it is cut inside this record.
-        assert!(parse(&b.bytes[..start]).is_ok(), "cut at {start}");
+        let whole = parse(&b.bytes[..start]).unwrap_or_else(|e| panic!("cut at {start}: {e}"));
+        assert_eq!(whole.cut_at_byte, None, "cut at {start}");
+        let data_before = starts[..k].iter().any(|&s| b.bytes[s + 2] == b'D');
         for cut in [start + 1, start + 2, (start + end) / 2, end - 1] {
             if cut <= start || cut >= end {
                 continue;
             }
-            let e = parse(&b.bytes[..cut]).unwrap_err();
+            let r = parse(&b.bytes[..cut]);
+            if data_before {
+                let log = r.unwrap_or_else(|e| panic!("cut at {cut}: {e}"));
+                assert_eq!(log.cut_at_byte, Some(start as u64), "cut at {cut}");
+                let cleared = sortie_logs::flight_log::FlightLog {
+                    cut_at_byte: None,
+                    ..log
+                };
+                assert_eq!(cleared, whole, "cut at {cut}");
+                read_to_the_cut += 1;
+                continue;
+            }
+            let e = r.unwrap_err();
             assert_eq!(e.offset, Some(start as u64), "cut at {cut}: {e}");
             let msg = e.to_string();
             assert!(
@@ -107,6 +125,7 @@ fn truncation_inside_a_record_names_that_record() {
             );
         }
     }
+    assert!(read_to_the_cut > 10, "{read_to_the_cut}");
 }
 
 #[test]

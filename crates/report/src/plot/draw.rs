@@ -95,6 +95,9 @@ fn near_right(value: f64, x: (f64, f64)) -> bool {
     (value - x.0) / (x.1 - x.0) > 0.85
 }
 
+/// Rows of labels under the top of the plot that vertical reference lines may use.
+const REF_LABEL_ROWS: usize = 3;
+
 pub(super) fn draw_refs<'a, DB: DrawingBackend + 'a>(
     chart: &mut Chart2d<'a, DB>,
     refs: &[RefDraw],
@@ -102,10 +105,36 @@ pub(super) fn draw_refs<'a, DB: DrawingBackend + 'a>(
     y: (f64, f64),
     labels: bool,
 ) -> DResult {
+    // Vertical lines' labels already drawn: per row under the top, their pixel spans.
+    let mut rows: Vec<Vec<(i32, i32)>> = vec![Vec::new(); REF_LABEL_ROWS];
     for r in refs {
         if labels {
             if r.label.is_empty() {
                 continue;
+            }
+            let (tw, th) = (FAMILY, REF_PX)
+                .into_font()
+                .box_size(&r.label)
+                .unwrap_or((r.label.len() as u32 * 8, REF_PX));
+            let (tw, th) = (tw as i32, th as i32);
+            // A vertical line's label goes in the first row where it overlaps no other
+            // label; a line with none free keeps no label (its line is still drawn).
+            let mut row = 0;
+            if !r.horizontal {
+                let px = chart.plotting_area().map_coordinate(&(r.value, y.1)).0;
+                let span = if near_right(r.value, x) {
+                    (px - tw - 8, px - 3)
+                } else {
+                    (px + 3, px + tw + 8)
+                };
+                let free = |drawn: &Vec<(i32, i32)>| {
+                    drawn.iter().all(|&(a, b)| span.1 + 2 < a || b + 2 < span.0)
+                };
+                let Some(k) = rows.iter().position(free) else {
+                    continue;
+                };
+                rows[k].push(span);
+                row = k as i32;
             }
             let font = (FAMILY, REF_PX).into_font().color(&r.color);
             let el = if r.horizontal {
@@ -133,15 +162,10 @@ pub(super) fn draw_refs<'a, DB: DrawingBackend + 'a>(
                 EmptyElement::at((r.value, ypos))
                     + Text::new(
                         r.label.clone(),
-                        (dx, 0),
+                        (dx, row * (th + 4)),
                         font.pos(Pos::new(hpos, VPos::Top)),
                     )
             };
-            let (tw, th) = (FAMILY, REF_PX)
-                .into_font()
-                .box_size(&r.label)
-                .unwrap_or((r.label.len() as u32 * 8, REF_PX));
-            let (tw, th) = (tw as i32, th as i32);
             let bg = if r.horizontal {
                 let near_top = (r.value - y.0) / (y.1 - y.0) > 0.93;
                 let xpos = x.0 + (x.1 - x.0) * 0.01;
@@ -155,8 +179,12 @@ pub(super) fn draw_refs<'a, DB: DrawingBackend + 'a>(
                 } else {
                     (3, tw + 8)
                 };
+                let dy = row * (th + 4);
                 EmptyElement::at((r.value, ypos))
-                    + Rectangle::new([(left, -1), (right, th + 2)], WHITE.mix(0.8).filled())
+                    + Rectangle::new(
+                        [(left, dy - 1), (right, dy + th + 2)],
+                        WHITE.mix(0.8).filled(),
+                    )
             };
             chart.plotting_area().draw(&bg).ds()?;
             chart.plotting_area().draw(&el).ds()?;
