@@ -230,6 +230,26 @@ fn dataflash_text(r: &CheckResult, b: &BatteryParams, rest_after_s: f64) -> Stri
     out
 }
 
+/// `sortie calibrate LOGS --vehicle quad-4s2p.toml --folds 3 EXTRA… --out DIR/cal`, which
+/// must succeed; the results folder.
+fn calibrate_shipped(logs: &Path, dir: &Path, extra: &[&str]) -> PathBuf {
+    let cal = dir.join("cal");
+    let shipped = root().join("missions/vehicles/quad-4s2p.toml");
+    let mut args = vec![
+        "calibrate",
+        logs.to_str().unwrap(),
+        "--vehicle",
+        shipped.to_str().unwrap(),
+        "--folds",
+        "3",
+    ];
+    args.extend_from_slice(extra);
+    args.extend(["--out", cal.to_str().unwrap()]);
+    let o = sortie(&args);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    cal
+}
+
 #[test]
 fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
     let tmp = tempfile::tempdir().unwrap();
@@ -281,22 +301,8 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
         assert!(out.join(f).exists(), "{f}");
     }
 
-    // Calibrate from the shipped file, mass unknown, leave one flight out.
-    let cal = dir.join("cal");
-    let shipped = root().join("missions/vehicles/quad-4s2p.toml");
-    let o = sortie(&[
-        "calibrate",
-        logs.to_str().unwrap(),
-        "--vehicle",
-        shipped.to_str().unwrap(),
-        "--mass-unknown",
-        "--rc-branch",
-        "--folds",
-        "3",
-        "--out",
-        cal.to_str().unwrap(),
-    ]);
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    // Calibrate from the shipped file, mass unknown, three folds.
+    let cal = calibrate_shipped(&logs, dir, &["--mass-unknown", "--rc-branch"]);
     let fv = FlightVehicle::load(&cal.join("vehicle.toml")).unwrap_or_else(|e| panic!("{e}"));
     let f = &fv.vehicle.file;
     let s = read_json(&cal.join("summary.json"));
@@ -435,19 +441,7 @@ fn calibrate_identifies_the_ocv_curve_of_a_larger_pack_from_its_rests() {
         )
         .unwrap();
     }
-    let cal = dir.join("cal");
-    let shipped = root().join("missions/vehicles/quad-4s2p.toml");
-    let o = sortie(&[
-        "calibrate",
-        logs.to_str().unwrap(),
-        "--vehicle",
-        shipped.to_str().unwrap(),
-        "--folds",
-        "3",
-        "--out",
-        cal.to_str().unwrap(),
-    ]);
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let cal = calibrate_shipped(&logs, dir, &[]);
     let s = read_json(&cal.join("summary.json"));
     let ocv = &s["run"]["rest"]["ocv"]["Ok"];
     assert_eq!(ocv["pairs"], 6, "{:#}", s["run"]["rest"]);

@@ -22,12 +22,12 @@ mod common;
 use std::ops::Range;
 
 use sortie_energy::Powertrain;
-use sortie_logs::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
+use sortie_logs::neurobem::STORED_SEGMENTS as SEGMENTS;
 use sortie_validate::pack_voltage::{
     fit_pack_loads, initial_state, CurrentSource, InitialStateRule, PackFitOptions, PackLoad,
     PackParams,
 };
-use sortie_validate::rotor_speeds::{Split, ValidationModel};
+use sortie_validate::rotor_speeds::ValidationModel;
 
 type Error = Box<dyn std::error::Error>;
 
@@ -35,18 +35,10 @@ type Error = Box<dyn std::error::Error>;
 const R_GAS: f64 = 8.314;
 
 fn main() -> Result<(), Error> {
-    let Some((dir, model)) = common::neurobem_study()? else {
+    let Some((logs, fv, model)) = common::neurobem_pack_study()? else {
         return Ok(());
     };
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let fv = sortie_planner::vehicle::FlightVehicle::load(
-        &root.join("missions/vehicles/neurobem-quad.toml"),
-    )?;
     let pt = &fv.vehicle.powertrain;
-    let logs: Vec<NeuroBemLog> = SEGMENTS
-        .iter()
-        .map(|(id, _)| NeuroBemLog::read(segment_file(&dir, id)))
-        .collect::<Result<_, _>>()?;
     let loads_at = |j: f64| -> Result<Vec<PackLoad>, Error> {
         let m = ValidationModel {
             rotor_inertia_kg_m2: j,
@@ -64,7 +56,8 @@ fn main() -> Result<(), Error> {
     );
     for j in [0.0, 2e-6, model.rotor_inertia_kg_m2, 6e-6] {
         let loads = loads_at(j)?;
-        for (label, split) in studies() {
+        for (full, split) in common::pack_studies() {
+            let label = full.split(' ').next().unwrap_or(full);
             let opts = PackFitOptions {
                 split,
                 ..PackFitOptions::default()
@@ -107,7 +100,8 @@ fn main() -> Result<(), Error> {
             heat / heat_capacity
         );
     }
-    for (label, split) in studies() {
+    for (full, split) in common::pack_studies() {
+        let label = full.split(' ').next().unwrap_or(full);
         let ranges: Vec<(Range<usize>, Range<usize>)> = loads
             .iter()
             .enumerate()
@@ -145,29 +139,6 @@ fn main() -> Result<(), Error> {
         }
     }
     Ok(())
-}
-
-fn studies() -> [(&'static str, Split); 3] {
-    [
-        (
-            "(a)",
-            Split::FirstFraction {
-                train_fraction: 0.5,
-            },
-        ),
-        (
-            "(b)",
-            Split::Logs {
-                train: vec![0, 2, 4],
-            },
-        ),
-        (
-            "(b')",
-            Split::Logs {
-                train: vec![1, 3, 5],
-            },
-        ),
-    ]
 }
 
 fn percents(v: &[Option<f64>]) -> String {

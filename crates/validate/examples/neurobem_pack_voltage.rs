@@ -8,37 +8,21 @@
 //! and every second half held out; study (b), fitted on three whole segments and the
 //! other three held out; the fitted values with their standard errors and correlations.
 
-use std::path::{Path, PathBuf};
+mod common;
 
-use sortie_logs::data_dir;
-use sortie_logs::neurobem::{segment_file, NeuroBemLog, STORED_SEGMENTS as SEGMENTS};
-use sortie_planner::vehicle::FlightVehicle;
+use sortie_logs::neurobem::STORED_SEGMENTS as SEGMENTS;
 use sortie_validate::pack_voltage::{
     fit_pack_loads, predict_voltage, CurrentSource, FreeParameters, InitialStateRule, PackFit,
     PackFitOptions, PackLoad, Polarization,
 };
-use sortie_validate::rotor_speeds::{Split, ValidationModel};
 
 type Error = Box<dyn std::error::Error>;
 
 fn main() -> Result<(), Error> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let dir: PathBuf = data_dir(&root);
-    let seg_dir = dir.join("neurobem_segments");
-    if !seg_dir.is_dir() {
-        println!(
-            "SKIP: {} not found (set SORTIE_DATA_DIR)",
-            seg_dir.display()
-        );
+    let Some((logs, fv, model)) = common::neurobem_pack_study()? else {
         return Ok(());
-    }
-    let logs: Vec<NeuroBemLog> = SEGMENTS
-        .iter()
-        .map(|(id, _)| NeuroBemLog::read(segment_file(&seg_dir, id)))
-        .collect::<Result<_, _>>()?;
-    let fv = FlightVehicle::load(&root.join("missions/vehicles/neurobem-quad.toml"))?;
+    };
     let pt = &fv.vehicle.powertrain;
-    let model = ValidationModel::from_vehicle(&fv, 1.225)?;
     let free = free_from_env();
     for current in [CurrentSource::MeasuredSpeeds, CurrentSource::ChainSpeeds] {
         let loads: Vec<PackLoad> = logs
@@ -69,7 +53,7 @@ fn main() -> Result<(), Error> {
                     all.voltage_bias_v
                 );
             }
-            for (label, split) in studies() {
+            for (label, split) in common::pack_studies() {
                 let opts = PackFitOptions {
                     split,
                     current,
@@ -85,31 +69,6 @@ fn main() -> Result<(), Error> {
         }
     }
     Ok(())
-}
-
-/// The two studies: first halves; three segments (one of each flight family's pair, and
-/// the slow and the fastest apart: see the docs) against the other three.
-fn studies() -> [(&'static str, Split); 3] {
-    [
-        (
-            "(a) fitted on the first halves",
-            Split::FirstFraction {
-                train_fraction: 0.5,
-            },
-        ),
-        (
-            "(b) fitted on segments 0, 2, 4",
-            Split::Logs {
-                train: vec![0, 2, 4],
-            },
-        ),
-        (
-            "(b') fitted on segments 1, 3, 5",
-            Split::Logs {
-                train: vec![1, 3, 5],
-            },
-        ),
-    ]
 }
 
 /// `PACK_INIT=steady,at_rest,since` (default all three).

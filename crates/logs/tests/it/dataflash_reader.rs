@@ -318,18 +318,7 @@ fn an_fmt_that_does_not_add_up_is_named_at_its_offset() {
 /// measured current.
 #[test]
 fn an_inconsistent_fmt_of_an_unread_message_is_skipped_and_dead_batteries_left_out() {
-    let mut b = BinBuilder(Vec::new());
-    let mut p = vec![128u8, 89];
-    for (s, n) in [
-        ("FMT", 4),
-        ("BBnNZ", 16),
-        ("Type,Length,Name,Format,Columns", 64),
-    ] {
-        let mut v = s.as_bytes().to_vec();
-        v.resize(n, 0);
-        p.extend(v);
-    }
-    b.msg(128, &p);
+    let mut b = BinBuilder::new();
     b.fmt(131, "BAT", "QBhh", "TimeUS,Inst,Volt,Curr");
     // EKF5: format `QBh` is 3 + 11 bytes, the FMT says 20.
     b.fmt(140, "EKF5", "QBh", "TimeUS,C,X");
@@ -453,6 +442,23 @@ proptest! {
 struct BinBuilder(Vec<u8>);
 
 impl BinBuilder {
+    /// A log that begins with the FMT of FMT (its `n`, `Z` columns: 4 and 64 bytes).
+    fn new() -> Self {
+        let mut b = BinBuilder(Vec::new());
+        let mut p = vec![128u8, 89];
+        for (s, n) in [
+            ("FMT", 4),
+            ("BBnNZ", 16),
+            ("Type,Length,Name,Format,Columns", 64),
+        ] {
+            let mut v = s.as_bytes().to_vec();
+            v.resize(n, 0);
+            p.extend(v);
+        }
+        b.msg(128, &p);
+        b
+    }
+
     fn msg(&mut self, type_id: u8, payload: &[u8]) {
         self.0.extend_from_slice(&[0xA3, 0x95, type_id]);
         self.0.extend_from_slice(payload);
@@ -488,19 +494,7 @@ fn us(t_s: f64) -> [u8; 8] {
 }
 
 fn current_firmware_log() -> Vec<u8> {
-    let mut b = BinBuilder(Vec::new());
-    // The FMT of FMT (its `n`, `Z` columns: 4 and 64 bytes).
-    let mut p = vec![128u8, 89];
-    for (s, n) in [
-        ("FMT", 4),
-        ("BBnNZ", 16),
-        ("Type,Length,Name,Format,Columns", 64),
-    ] {
-        let mut v = s.as_bytes().to_vec();
-        v.resize(n, 0);
-        p.extend(v);
-    }
-    b.msg(128, &p);
+    let mut b = BinBuilder::new();
     b.fmt(129, "MULT", "Qbd", "TimeUS,Id,Mult");
     b.fmt(130, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds");
     b.fmt(131, "BAT", "QBhh", "TimeUS,Inst,Volt,Curr");
