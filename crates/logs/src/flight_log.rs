@@ -65,7 +65,8 @@ pub struct FlightLog {
     pub attitude: Option<AttitudeSeries>,
     /// Motors armed (`true`) or disarmed: the first state and every change.
     pub armed: Vec<Transition>,
-    /// On the ground (`true`, landed) or in the air: the first state and every change.
+    /// On the ground (`true`, landed) or in the air: the first state and every change
+    /// that lasts at least [`MIN_LANDED_STATE_S`] (land detectors chatter at touchdown).
     pub landed: Vec<Transition>,
     /// Gaps the logger recorded (it could not keep up with the data).
     pub dropouts: Dropouts,
@@ -417,11 +418,20 @@ pub(crate) fn threshold_transitions(t_s: &[f64], on: impl Fn(usize) -> bool) -> 
             raw.push(Transition { t_s: t, state });
         }
     }
+    without_short_states(&raw, MIN_THRESHOLD_STATE_S)
+}
+
+/// Shortest logged landed or in-air state \[s\] that counts: land detectors chatter at
+/// touchdown (18 of the 110 erlerobot copter logs; up to 130 changes 10–20 ms apart).
+pub const MIN_LANDED_STATE_S: f64 = 0.5;
+
+/// `raw` (the first state and every change) without the states that last less than
+/// `min_s` before the next change: a change counts from the start of the state that
+/// lasts.
+pub(crate) fn without_short_states(raw: &[Transition], min_s: f64) -> Vec<Transition> {
     let mut out: Vec<Transition> = Vec::new();
     for (k, tr) in raw.iter().enumerate() {
-        let lasts = raw
-            .get(k + 1)
-            .is_none_or(|n| n.t_s - tr.t_s >= MIN_THRESHOLD_STATE_S);
+        let lasts = raw.get(k + 1).is_none_or(|n| n.t_s - tr.t_s >= min_s);
         if (k == 0 || lasts) && out.last().is_none_or(|l| l.state != tr.state) {
             out.push(*tr);
         }

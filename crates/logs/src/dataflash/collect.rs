@@ -5,9 +5,10 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use super::format::{self, Format};
 use crate::flight_log::{
-    frd_ned_to_flu_enu, quat_from_euler_frd_ned, AirDataSeries, AttitudeSeries, BatterySeries,
-    BodyRateSeries, FlightLog, GeodeticOrigin, LogFormat, PositionSeries, RotorSpeedSeries,
-    SegmentSource, TopicInfo, Transition, VelocitySeries,
+    frd_ned_to_flu_enu, quat_from_euler_frd_ned, without_short_states, AirDataSeries,
+    AttitudeSeries, BatterySeries, BodyRateSeries, FlightLog, GeodeticOrigin, LogFormat,
+    PositionSeries, RotorSpeedSeries, SegmentSource, TopicInfo, Transition, VelocitySeries,
+    MIN_LANDED_STATE_S,
 };
 use crate::m100::enu_from_geodetic;
 use crate::ulog::{motor_outputs, transitions, RPM_TO_RAD_S};
@@ -303,7 +304,10 @@ impl Collector {
             log_start,
             clock,
         );
-        let landed = changes(&self.land_events, log_start, clock);
+        let landed = without_short_states(
+            &changes(&self.land_events, log_start, clock),
+            MIN_LANDED_STATE_S,
+        );
         FlightLog {
             start_us,
             duration_s: end_us.saturating_sub(start_us) as f64 * 1e-6,

@@ -34,9 +34,10 @@ use px4_ulog::stream_parser::model::{DropoutMessage, FlattenedFieldType, Paramet
 use px4_ulog::stream_parser::{DataMessage, LogParser};
 
 use crate::flight_log::{
-    frd_ned_to_flu_enu, AirDataSeries, AttitudeSeries, BatterySeries, BodyRateSeries, Dropouts,
-    FlightLog, GeodeticOrigin, LogFormat, MotorOutputSeries, MotorOutputUnit, PositionSeries,
-    RotorSpeedSeries, SegmentSource, TopicInfo, Transition, VelocitySeries,
+    frd_ned_to_flu_enu, without_short_states, AirDataSeries, AttitudeSeries, BatterySeries,
+    BodyRateSeries, Dropouts, FlightLog, GeodeticOrigin, LogFormat, MotorOutputSeries,
+    MotorOutputUnit, PositionSeries, RotorSpeedSeries, SegmentSource, TopicInfo, Transition,
+    VelocitySeries, MIN_LANDED_STATE_S,
 };
 use crate::DataError;
 
@@ -367,7 +368,7 @@ impl Raw {
             self.armed
         };
         let armed = transitions(&armed, &secs);
-        let landed = transitions(&self.landed, &secs);
+        let landed = without_short_states(&transitions(&self.landed, &secs), MIN_LANDED_STATE_S);
         let stamps = |t: &[u64]| -> Vec<f64> { t.iter().map(|&t| secs(t)).collect() };
         let velocity = (!self.velocity.0.is_empty()).then(|| VelocitySeries {
             t_s: stamps(&self.velocity.0),

@@ -365,6 +365,55 @@ fn an_inconsistent_fmt_of_an_unread_message_is_skipped_and_dead_batteries_left_o
     assert_eq!(e.offset, Some(bat_fmt as u64), "{e}");
 }
 
+/// A land detector that chatters at touchdown (EV 18 land complete / 28 not landed
+/// toggling 10–20 ms apart, as in 18 of the 110 erlerobot copter logs): the states
+/// shorter than `MIN_LANDED_STATE_S` are dropped and one landing remains, at the start of
+/// the state that lasts; a real hop longer than that stays.
+#[test]
+fn land_detector_chatter_is_one_landing() {
+    let mut b = BinBuilder::new();
+    b.fmt(131, "BAT", "QBhh", "TimeUS,Inst,Volt,Curr");
+    b.fmt(132, "EV", "QB", "TimeUS,Id");
+    let ev = |b: &mut BinBuilder, t: f64, id: u8| {
+        let mut p = us(t).to_vec();
+        p.push(id);
+        b.msg(132, &p);
+    };
+    let mut bat = |b: &mut BinBuilder, t: f64| {
+        let mut p = us(t).to_vec();
+        p.push(0);
+        p.extend(1500i16.to_le_bytes());
+        p.extend(1000i16.to_le_bytes());
+        b.msg(131, &p);
+    };
+    bat(&mut b, 0.1);
+    ev(&mut b, 1.0, 28); // in the air
+    for (t, id) in [(5.0, 18), (5.01, 28), (5.02, 18), (5.04, 28), (5.05, 18)] {
+        ev(&mut b, t, id);
+    }
+    ev(&mut b, 7.0, 28); // a hop of 0.6 s
+    ev(&mut b, 7.6, 18);
+    bat(&mut b, 9.0);
+    let log = dataflash::parse_bin(&b.0, Path::new("chatter.bin")).unwrap();
+    let landed: Vec<(f64, bool)> = log
+        .landed
+        .iter()
+        .map(|t| ((t.t_s * 1e6).round() / 1e6, t.state))
+        .collect();
+    // Times from the first `EV` (1.0 s; the message with most samples gives t = 0), the
+    // first state from the first stamp of all (0.1 s); the landing at 5.05 s.
+    assert_eq!(
+        landed,
+        [
+            (-0.9, true),
+            (0.0, false),
+            (4.05, true),
+            (6.0, false),
+            (6.6, true)
+        ]
+    );
+}
+
 /// Mutations: flip bytes, insert bytes, then optionally cut the file.
 fn mutate(
     orig: &[u8],
