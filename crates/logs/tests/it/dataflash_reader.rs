@@ -379,7 +379,7 @@ fn land_detector_chatter_is_one_landing() {
         p.push(id);
         b.msg(132, &p);
     };
-    let mut bat = |b: &mut BinBuilder, t: f64| {
+    let bat = |b: &mut BinBuilder, t: f64| {
         let mut p = us(t).to_vec();
         p.push(0);
         p.extend(1500i16.to_le_bytes());
