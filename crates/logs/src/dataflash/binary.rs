@@ -164,6 +164,7 @@ pub(crate) fn decode(bytes: &[u8], out: &mut Collector) -> Result<Decoded, Frame
             // A layout that cannot be trusted, of a type nothing reads: step over it.
             Err(e @ FmtError::Length { .. })
                 if f.type_id == FMT_TYPE
+                    && payload[0] != FMT_TYPE
                     && usize::from(payload[1]) >= 3
                     && !reads(&format::text(&payload[2..6])) =>
             {
