@@ -404,7 +404,9 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
 /// full pack's voltage with the voltage after its charge Q; the file's capacity reads that
 /// charge as Q/4000 mAh of SoC, so at a rest voltage u the identified curve must put
 /// SoC 1 − (1 − s(u))·5000/4000, s(u) the true (and the file's) curve's SoC there —
-/// found here by bisection on the true vehicle's OCV. The written file carries that curve.
+/// found here by bisection on the true vehicle's OCV. Six pairs give one interval: its
+/// top node is anchored at the file's SoC of the full pack's voltage (1), so the lowest
+/// node is the one identified. The written file carries that curve.
 #[test]
 fn calibrate_identifies_the_ocv_curve_of_a_larger_pack_from_its_rests() {
     const TRUE_MAH: f64 = 5000.0;

@@ -243,6 +243,21 @@ pub fn calibrate_on_three_segments_holds_out_the_other_three(data: &Path) {
         eprintln!("(b) held out {name}: {:.2} %", 100.0 * h);
         assert!(h <= 0.015, "{name}: held-out {h}");
     }
+    // The optimum study (b) reaches from the shipped pack (examples/neurobem_pack_voltage:
+    // R₀ 0.01016 Ω, R_S 0.01274 Ω, C_S 22.10 F, 1831.3 mAh), here from Table I's.
+    let fv = FlightVehicle::load(&out.join("vehicle.toml")).unwrap_or_else(|e| panic!("{e}"));
+    let b = &fv.vehicle.file.battery;
+    for (key, got, want) in [
+        ("r0_ohm", b.r0_ohm, 0.01016),
+        ("rs_ohm", b.rs_ohm, 0.01274),
+        ("cs_f", b.cs_f, 22.10),
+        ("capacity_mah", b.capacity_mah, 1831.3),
+    ] {
+        assert!(
+            (got / want - 1.0).abs() < 0.01,
+            "{key}: {got} against {want}"
+        );
+    }
     let text = std::fs::read_to_string(out.join("vehicle.toml")).unwrap();
     assert!(text.contains("fitted on 3 whole NeuroBEM logs"), "{text}");
     assert!(text.contains("--train 1,3,5"));

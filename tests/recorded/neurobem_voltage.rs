@@ -82,8 +82,8 @@ fn held_out_rmse_rel(fit: &PackFit, log: &NeuroBemLog, fv: &FlightVehicle, i: us
 
 /// The measured-speed load's shaft torque is the rotor model's aerodynamic torque plus
 /// J·dΩ/dt of the logged `dmot`, never below 0; and `dmot` is dΩ/dt of `mot` in rad/s²:
-/// Σ J·Ω·Ω̇·Δt over the fastest segment, the work that changes the rotors' speed, equals
-/// their change of kinetic energy ½J(Ω₁² − Ω₀²) to 0.2 % of its swing (measured: ≤ 0.04 %).
+/// per rotor, the least-squares slope of `dmot` on the central difference of `mot` is 1
+/// within 1 % (measured: 1.0000000 — the data set's own derivative).
 pub fn the_shaft_torque_carries_the_logged_rotor_acceleration(data: &Path) {
     let log = NeuroBemLog::read(segment_file(
         &data.join("neurobem_segments"),
@@ -112,20 +112,16 @@ pub fn the_shaft_torque_carries_the_logged_rotor_acceleration(data: &Path) {
     }
     println!("{coasting} of {} rotor samples coast", 4 * log.len());
     for r in 0..4 {
-        let w: Vec<f64> = log.mot_rad_s.iter().map(|m| m[r]).collect();
-        let work: f64 = (0..log.len())
-            .map(|k| j * w[k] * log.dmot_rad_s2[k][r] * log.dt)
-            .sum();
-        let kinetic = 0.5 * j * (w[w.len() - 1].powi(2) - w[0].powi(2));
-        let (lo, hi) = w
-            .iter()
-            .fold((f64::MAX, 0.0_f64), |(a, b), &x| (a.min(x), b.max(x)));
-        let swing = 0.5 * j * (hi * hi - lo * lo);
-        println!(
-            "rotor {}: Σ JΩΩ̇Δt {work:.4} J, ½JΔΩ² {kinetic:.4} J, swing {swing:.3} J",
-            r + 1
-        );
-        assert!((work - kinetic).abs() < 0.002 * swing, "rotor {}", r + 1);
+        let (mut sxy, mut sxx) = (0.0, 0.0);
+        for k in 1..log.len() - 1 {
+            let dw =
+                (log.mot_rad_s[k + 1][r] - log.mot_rad_s[k - 1][r]) / (log.t[k + 1] - log.t[k - 1]);
+            sxy += dw * log.dmot_rad_s2[k][r];
+            sxx += dw * dw;
+        }
+        let slope = sxy / sxx;
+        println!("rotor {}: dmot = {slope:.7} × the difference of mot", r + 1);
+        assert!((slope - 1.0).abs() < 0.01, "rotor {}: {slope}", r + 1);
     }
 }
 

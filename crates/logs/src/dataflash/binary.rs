@@ -75,8 +75,8 @@ struct Skip {
 }
 
 /// Reads every message of `bytes` into `out`, in file order. A file that ends inside a
-/// message after at least one message besides `FMT` is read up to that message (its
-/// offset in [`Decoded::cut_at_byte`]); one cut before is an error. An `FMT` whose length
+/// message after at least one flight message (not [`is_meta`]) is read up to that
+/// message (its offset in [`Decoded::cut_at_byte`]); one cut before is an error. An `FMT` whose length
 /// does not match its format is an error for a type the collector reads
 /// ([`super::collect::reads`]) and skips that type's messages otherwise.
 pub(crate) fn decode(bytes: &[u8], out: &mut Collector) -> Result<Decoded, FrameError> {
@@ -143,7 +143,7 @@ pub(crate) fn decode(bytes: &[u8], out: &mut Collector) -> Result<Decoded, Frame
         };
         let payload = &msg[3..];
         out.push(f, Record::Bin(payload));
-        if f.type_id != FMT_TYPE {
+        if !is_meta(&f.name) {
             data_messages += 1;
         }
         match meta_message(f, payload) {
@@ -166,7 +166,8 @@ pub(crate) fn decode(bytes: &[u8], out: &mut Collector) -> Result<Decoded, Frame
                 if f.type_id == FMT_TYPE
                     && payload[0] != FMT_TYPE
                     && usize::from(payload[1]) >= 3
-                    && !reads(&format::text(&payload[2..6])) =>
+                    && !reads(&format::text(&payload[2..6]))
+                    && !is_meta(&format::text(&payload[2..6])) =>
             {
                 let slot = usize::from(payload[0]);
                 formats[slot] = None;
@@ -182,6 +183,13 @@ pub(crate) fn decode(bytes: &[u8], out: &mut Collector) -> Result<Decoded, Frame
         at += msg.len();
     }
     Ok(done)
+}
+
+/// Whether messages named `name` describe the log rather than the flight: layouts,
+/// units, multipliers, parameters, text. A cut before any other message leaves nothing
+/// to read; and their layouts are never skipped (the reader itself needs them).
+fn is_meta(name: &str) -> bool {
+    matches!(name, "FMT" | "FMTU" | "MULT" | "UNIT" | "PARM" | "MSG")
 }
 
 /// What a message says about other messages' layouts.

@@ -269,6 +269,39 @@ fn truncated_bin_names_the_offset_of_the_cut_message() {
             }
         }
     }
+    // Cuts every 97 bytes through the first 20 kB (the layouts and parameters, then the
+    // first flight messages), every 4001 after: before the first flight message an
+    // error; after it, read up to the message cut, exactly as the file cut at that
+    // message's start.
+    let mut read = 0;
+    let cuts = (3..20_000)
+        .step_by(97)
+        .chain((20_000..bytes.len()).step_by(4001));
+    for cut in cuts {
+        match dataflash::parse_bin(&bytes[..cut], Path::new("c.bin")) {
+            Ok(log) => {
+                let Some(at) = log.cut_at_byte else {
+                    continue; // on a message boundary
+                };
+                assert!(at < cut as u64, "cut {cut}: {at}");
+                let whole = dataflash::parse_bin(&bytes[..at as usize], Path::new("c.bin"))
+                    .unwrap_or_else(|e| panic!("cut {cut}, prefix to {at}: {e}"));
+                assert_eq!(whole.cut_at_byte, None);
+                let cleared = sortie_logs::flight_log::FlightLog {
+                    cut_at_byte: None,
+                    ..log
+                };
+                assert!(cleared == whole, "cut {cut}");
+                read += 1;
+            }
+            Err(e) => {
+                assert!(e.to_string().contains("truncated"), "cut {cut}: {e}");
+                assert_eq!(read, 0, "cut {cut}: an error after a cut that read: {e}");
+            }
+        }
+    }
+    assert!(read > 100, "{read}");
+    assert!(dataflash::parse_bin(&bytes[..200], Path::new("c.bin")).is_err());
     // Cut inside its last message, after data: read up to that message, exactly as the
     // file cut at the message's start (a clean end), and the cut's byte said.
     let log = dataflash::parse_bin(&bytes[..bytes.len() - 1], Path::new("c.bin")).unwrap();

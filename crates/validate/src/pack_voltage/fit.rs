@@ -441,7 +441,8 @@ impl<'a> Problem<'a> {
 
     /// The standard errors of the free values' logarithms (None: at a bound, or not
     /// identifiable) and their correlation matrix (None where undefined), from the
-    /// Gauss–Newton covariance `σ²·τ·(JᵀJ)⁻¹` over the values not at a bound.
+    /// Gauss–Newton covariance `σ²·τ·(JᵀJ)⁻¹` over the p values not at a bound, σ² the
+    /// training cost over n − p rows ([`lstsq_covariance`]).
     #[allow(clippy::type_complexity)]
     fn covariance(
         &self,
