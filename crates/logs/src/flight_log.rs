@@ -300,6 +300,22 @@ pub struct BatterySeries {
     pub current_a: Vec<Option<f64>>,
 }
 
+/// ∫ f dt by the trapezoidal rule over consecutive samples `t_s[k − 1]`, `t_s[k]` whose
+/// values `f(k − 1)`, `f(k)` are both given and whose time increases (\[unit·s\]; the rule
+/// of [`BatterySeries::charge_ah`] and `energy_wh`).
+pub fn trapezoid(t_s: &[f64], f: impl Fn(usize) -> Option<f64>) -> f64 {
+    let mut sum = 0.0;
+    for k in 1..t_s.len() {
+        let dt = t_s[k] - t_s[k - 1];
+        if let (Some(a), Some(b)) = (f(k - 1), f(k)) {
+            if dt > 0.0 {
+                sum += 0.5 * (a + b) * dt;
+            }
+        }
+    }
+    sum
+}
+
 impl BatterySeries {
     /// Whether any sample has a measured current.
     pub fn current_measured(&self) -> bool {
@@ -323,16 +339,7 @@ impl BatterySeries {
             return None;
         }
         let g = |k: usize| self.current_a[k].map(|i| f(i.max(0.0), self.voltage_v[k]));
-        let mut sum = 0.0; // [A s] or [W s]
-        for k in 1..self.t_s.len() {
-            let dt = self.t_s[k] - self.t_s[k - 1];
-            if let (Some(a), Some(b)) = (g(k - 1), g(k)) {
-                if dt > 0.0 {
-                    sum += 0.5 * (a + b) * dt;
-                }
-            }
-        }
-        Some(sum / 3600.0)
+        Some(trapezoid(&self.t_s, g) / 3600.0)
     }
 
     /// Lowest voltage \[V\] (`None` without samples).

@@ -91,7 +91,7 @@ fn main() -> Result<(), Error> {
                 p_max = p_max.max(j * w[r] * dw[r]);
             }
         }
-        let heat = pack_heat_j(pt, load).ok_or("prediction failed")?;
+        let (_, heat) = predict(pt, load, None).ok_or("prediction failed")?;
         println!(
             "{id} {name:13} {:4.1} s, rotor speeds {lo:4.0}-{hi:4.0} rad/s, largest J·Ω·dΩ/dt {p_max:5.1} W; \
              heat in the shipped pack's resistors {:.2} kJ ({:.1} K at C_th)",
@@ -121,7 +121,7 @@ fn main() -> Result<(), Error> {
                 .zip(&ranges)
                 .map(|(l, (_, h))| {
                     (!h.is_empty()).then(|| {
-                        let v = predict(&fitted, l, thermal).expect("prediction");
+                        let (v, _) = predict(&fitted, l, thermal).expect("prediction");
                         rmse(&v, &l.v_meas_v, h.clone()) / mean(&l.v_meas_v[h.clone()])
                     })
                 })
@@ -158,18 +158,20 @@ fn with_pack(pt: &Powertrain, x: &[f64]) -> Option<Powertrain> {
     p.apply(pt).ok()
 }
 
-/// The terminal voltage of every row of `load` (sortie's initial state and step; with
-/// `thermal` = (α, C_th, all resistances) the step's resistances scaled by e^{−α·ΔT}).
+/// The terminal voltage of every row of `load` and the heat of the pack's resistors
+/// Σ (I²R₀ + V_S²/R_S + V_L²/R_L)·Δt \[J\] (sortie's initial state and step; with
+/// `thermal` = (α, C_th, all resistances) the step's resistances scaled by e^{−α·ΔT},
+/// ΔT = heat / C_th).
 fn predict(
     pt: &Powertrain,
     load: &PackLoad,
     thermal: Option<(f64, f64, bool)>,
-) -> Option<Vec<f64>> {
+) -> Option<(Vec<f64>, f64)> {
     let (_, mut st) = initial_state(pt, load, &InitialStateRule::default()).ok()?;
     let dt = load.inputs.dt_s();
     let base = pt.battery.discretize(dt);
     let p = &pt.battery.params;
-    let mut dtemp = 0.0;
+    let mut heat = 0.0;
     let mut v = Vec::with_capacity(load.len());
     for k in 0..load.len() {
         if !(st.v_b.is_finite() && st.v_b > 0.0) {
@@ -180,20 +182,23 @@ fn predict(
         let i = pt
             .loads(st.v_b, load.inputs.omega(k), load.inputs.torque(k), aux)
             .i_b;
+        let (f, g) = match thermal {
+            Some((alpha, heat_capacity, all)) => {
+                let f = (-alpha * heat / heat_capacity).exp();
+                (f, if all { f } else { 1.0 })
+            }
+            None => (1.0, 1.0),
+        };
         let mut d = base;
-        if let Some((alpha, heat_capacity, all)) = thermal {
-            let f = (-alpha * dtemp).exp();
-            let g = if all { f } else { 1.0 };
-            d.r0 *= f;
-            d.b_s *= g;
-            d.b_l *= g;
-            let heat =
-                i * i * d.r0 + st.v_s * st.v_s / (p.rs_ohm * g) + st.v_l * st.v_l / (p.rl_ohm * g);
-            dtemp += heat * dt / heat_capacity;
-        }
+        d.r0 *= f;
+        d.b_s *= g;
+        d.b_l *= g;
+        heat +=
+            (i * i * d.r0 + st.v_s * st.v_s / (p.rs_ohm * g) + st.v_l * st.v_l / (p.rl_ohm * g))
+                * dt;
         st.advance_thevenin(&d, &pt.battery.ocv, i);
     }
-    Some(v)
+    Some((v, heat))
 }
 
 fn rmse(v: &[f64], m: &[f64], rows: Range<usize>) -> f64 {
@@ -221,7 +226,7 @@ fn objective(
         if train.is_empty() {
             continue;
         }
-        let Some(v) = predict(&fitted, l, thermal) else {
+        let Some((v, _)) = predict(&fitted, l, thermal) else {
             return f64::INFINITY;
         };
         sq += train
@@ -264,24 +269,6 @@ fn fit_thermal(
     let mut x = nelder_mead(&f, &x, &small, 250);
     x.resize(5, 0.0);
     x
-}
-
-/// Σ (I²R₀ + V_S²/R_S + V_L²/R_L)·Δt over `load` under `pt`'s isothermal pack \[J\].
-fn pack_heat_j(pt: &Powertrain, load: &PackLoad) -> Option<f64> {
-    let (_, mut st) = initial_state(pt, load, &InitialStateRule::default()).ok()?;
-    let dt = load.inputs.dt_s();
-    let d = pt.battery.discretize(dt);
-    let p = &pt.battery.params;
-    let mut heat = 0.0;
-    for k in 0..load.len() {
-        let aux = load.inputs.i_aux(k).unwrap_or(pt.i_aux_a);
-        let i = pt
-            .loads(st.v_b, load.inputs.omega(k), load.inputs.torque(k), aux)
-            .i_b;
-        heat += (i * i * p.r0_ohm + st.v_s * st.v_s / p.rs_ohm + st.v_l * st.v_l / p.rl_ohm) * dt;
-        st.advance_thevenin(&d, &pt.battery.ocv, i);
-    }
-    Some(heat)
 }
 
 /// The standard Nelder–Mead simplex (reflection 1, expansion 2, contraction ½, shrink ½).

@@ -34,6 +34,7 @@ use crate::m100_replay::set::percentile;
 
 use sortie_energy::battery::{Battery, BatteryModel};
 use sortie_energy::ocv::{Interpolation, Level, OcvConfig};
+use sortie_logs::flight_log::trapezoid;
 
 /// Current below which a sample is at rest (motors off) \[A\].
 pub const REST_CURRENT_A: f64 = 1.0;
@@ -263,15 +264,14 @@ pub fn rest_pair(s: &RestSeries, battery: &Battery) -> RestPair {
     let (before, after, lead) = rests(s);
     let from = before.map_or(0, |_| lead - 1);
     let mut state = battery.initial_state(BatteryModel::Thevenin, 0.5);
-    let mut charge_as = 0.0;
     for k in from + 1..n {
         let dt = s.t_s[k] - s.t_s[k - 1];
         if dt > 0.0 {
-            charge_as += 0.5 * dt * (s.current_a[k].max(0.0) + s.current_a[k - 1].max(0.0));
             let i = 0.5 * (s.current_a[k] + s.current_a[k - 1]);
             state.advance_thevenin(&battery.discretize(dt), &battery.ocv, i);
         }
     }
+    let charge_as = trapezoid(&s.t_s[from..], |k| Some(s.current_a[from + k].max(0.0)));
     RestPair {
         flight: s.flight.to_string(),
         before,

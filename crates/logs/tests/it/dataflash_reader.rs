@@ -365,11 +365,7 @@ fn an_inconsistent_fmt_of_an_unread_message_is_skipped_and_dead_batteries_left_o
         (2.0, 1, 0, 0),
         (2.0, 2, 1189, 0),
     ] {
-        let mut p = us(t).to_vec();
-        p.push(inst);
-        p.extend(cv.to_le_bytes());
-        p.extend(ca.to_le_bytes());
-        b.msg(131, &p);
+        b.bat(131, t, inst, cv, ca);
         b.msg(140, &[7u8; 17]);
     }
     let log = dataflash::parse_bin(&b.0, Path::new("old.bin")).unwrap_or_else(|e| panic!("{e}"));
@@ -412,21 +408,14 @@ fn land_detector_chatter_is_one_landing() {
         p.push(id);
         b.msg(132, &p);
     };
-    let bat = |b: &mut BinBuilder, t: f64| {
-        let mut p = us(t).to_vec();
-        p.push(0);
-        p.extend(1500i16.to_le_bytes());
-        p.extend(1000i16.to_le_bytes());
-        b.msg(131, &p);
-    };
-    bat(&mut b, 0.1);
+    b.bat(131, 0.1, 0, 1500, 1000);
     ev(&mut b, 1.0, 28); // in the air
     for (t, id) in [(5.0, 18), (5.01, 28), (5.02, 18), (5.04, 28), (5.05, 18)] {
         ev(&mut b, t, id);
     }
     ev(&mut b, 7.0, 28); // a hop of 0.6 s
     ev(&mut b, 7.6, 18);
-    bat(&mut b, 9.0);
+    b.bat(131, 9.0, 0, 1500, 1000);
     let log = dataflash::parse_bin(&b.0, Path::new("chatter.bin")).unwrap();
     let landed: Vec<(f64, bool)> = log
         .landed
@@ -541,6 +530,15 @@ impl BinBuilder {
         b
     }
 
+    /// A `BAT` message of layout `QBhh` (TimeUS, Inst, Volt, Curr) as type `type_id`.
+    fn bat(&mut self, type_id: u8, t_s: f64, inst: u8, volt: i16, curr: i16) {
+        let mut p = us(t_s).to_vec();
+        p.push(inst);
+        p.extend(volt.to_le_bytes());
+        p.extend(curr.to_le_bytes());
+        self.msg(type_id, &p);
+    }
+
     fn msg(&mut self, type_id: u8, payload: &[u8]) {
         self.0.extend_from_slice(&[0xA3, 0x95, type_id]);
         self.0.extend_from_slice(payload);
@@ -611,11 +609,7 @@ fn current_firmware_log() -> Vec<u8> {
         (2.0, 0, 15_300, 10_000),
         (2.0, 1, 11_990, 2_000),
     ] {
-        let mut p = us(t).to_vec();
-        p.push(inst);
-        p.extend(mv.to_le_bytes());
-        p.extend(ma.to_le_bytes());
-        b.msg(131, &p);
+        b.bat(131, t, inst, mv, ma);
     }
     for (t, inst, rpm_x100) in [(1.5, 0u8, 300_000i32), (1.5, 1, 310_000)] {
         let mut p = us(t).to_vec();
