@@ -7,7 +7,8 @@
 //! (one DO_CHANGE_SPEED place; a survey is one slot for all its legs) takes the
 //! horizontal-length-weighted mean of its legs. The plan written is then read back and
 //! checked like any plan; one pass of per-slot refinement (each slot's speed ×0.9 and
-//! ×1.1, kept when the check uses less charge and is no less feasible) follows. If the
+//! ×1.1, kept when the check uses less charge and is no less feasible) follows. No slot
+//! is written faster than the vehicle's (or the mission's) speed limit. If the
 //! per-leg plan still uses more charge than the original, the original plan is written
 //! back unchanged, byte for byte: `sortie check optimized.plan` never uses more charge
 //! than the plan given.
@@ -16,7 +17,7 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 use sortie_groundstation as groundstation;
 use sortie_planner::along_path::Candidate;
-use sortie_planner::check::{evaluate, CheckResult};
+use sortie_planner::check::{evaluate, CheckResult, EffectiveLimits};
 use sortie_planner::ground_plan::PlanMission;
 
 use crate::mission_input::Loaded;
@@ -70,10 +71,13 @@ pub fn optimized_plan(
     original: &CheckResult,
 ) -> Result<(String, PlanOutput)> {
     let legs = leg_max_speeds(pm, opt);
+    // No slot is written faster than the vehicle may fly: `check` would fly it at the
+    // limit (and say so), the autopilot at the speed written.
+    let v_max = EffectiveLimits::resolve(&pm.mission, &input.vehicle).max_speed_mps;
     let from_profile: Vec<f64> = pm
         .slot_speeds(&legs)
         .into_iter()
-        .map(|v| v.max(MIN_SLOT_SPEED_MPS))
+        .map(|v| v.clamp(MIN_SLOT_SPEED_MPS, v_max.max(MIN_SLOT_SPEED_MPS)))
         .collect();
     let original_speeds = pm.flown_slot_speeds();
     let mut best = try_speeds(input, pm, &from_profile)?;
@@ -82,7 +86,10 @@ pub fn optimized_plan(
     for s in 0..slots {
         for f in REFINE_FACTORS {
             let mut v = best.speeds.clone();
-            v[s] *= f;
+            v[s] = (v[s] * f).min(v_max);
+            if v[s] == best.speeds[s] {
+                continue;
+            }
             let t = try_speeds(input, pm, &v)?;
             if better(&t.result, &best.result) {
                 best = t;

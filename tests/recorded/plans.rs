@@ -185,6 +185,17 @@ pub fn optimize_refines_a_grid_too_coarse_for_the_corners(data: &Path) {
     let plan_q = s["default_charge_ah"].as_f64().unwrap();
     assert!(q < 0.85 * plan_q, "optimized {q} Ah, the plan {plan_q} Ah");
     assert_eq!(s["plan_output"]["improved"], true, "{}", s["plan_output"]);
+    // No slot written faster than the vehicle's 15 m/s (the ×1.1 refinement of a 15 m/s
+    // slot wrote 16.5 m/s, which `check` flew at 15 and an autopilot would fly at 16.5).
+    let v_max = sortie_planner::vehicle::FlightVehicle::load(Path::new(VEHICLE))
+        .unwrap()
+        .limits
+        .max_speed_mps;
+    let written = s["plan_output"]["slot_speeds_mps"].as_array().unwrap();
+    assert!(
+        written.iter().all(|v| v.as_f64().unwrap() <= v_max),
+        "{written:?} against {v_max} m/s"
+    );
 
     let (_, s) = run(&tmp.path().join("coarse"), Some("500"));
     assert!(
