@@ -66,7 +66,7 @@ pub use electrical::ENDURANCE_STAGE;
 pub use interval::{
     prediction_interval, IntervalEnd, IntervalUnknown, PredictionInterval, DEFAULT_CONFIDENCE,
 };
-pub use plan::{Plan, PlanPiece, StepHint, SUBDIVIDE_MIN_M, SUBDIVIDE_S};
+pub use plan::{Plan, PlanPiece, StepHint, RAMP_ACCEL_FRACTION, SUBDIVIDE_MIN_M, SUBDIVIDE_S};
 pub use verdict::{CheckResult, HoverPoint, Margin, Samples, Violation};
 pub use workspace::CheckWorkspace;
 

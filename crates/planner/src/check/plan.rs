@@ -31,12 +31,13 @@ impl Piece {
     }
 }
 
-/// Splits every leg longer than `max(SUBDIVIDE_MIN_M, v·SUBDIVIDE_S)` into equal straight
-/// sub-segments, so that the minimum-snap polynomial can cruise along it at nearly
+/// Splits every leg longer than twice `max(SUBDIVIDE_MIN_M, v·SUBDIVIDE_S)` into equal
+/// straight sub-segments of at most that length (shorter legs stay whole: a curve given
+/// as short legs, as `missions/figure8.toml`, keeps its smooth shape), so that the minimum-snap polynomial can cruise along it at nearly
 /// constant speed (a single rest-to-rest 7th-degree segment peaks at 35/16 of its mean
-/// speed, so it would fly a long leg at less than half the cruise speed; with pieces of
-/// much more than two seconds of cruise the polynomial still ripples by 10–20 % about
-/// the cruise speed between its knots).
+/// speed, so it would fly a long leg at less than half the cruise speed; the longer the
+/// pieces, the further a ramp's disturbance carries along the leg: see
+/// [`RAMP_ACCEL_FRACTION`]).
 /// Returns the points, each sub-segment's speed, and the leg (of `wp`) each sub-segment
 /// belongs to.
 fn subdivide(wp: &[[f64; 3]], speeds: &[f64]) -> (Vec<[f64; 3]>, Vec<f64>, Vec<usize>) {
@@ -46,7 +47,11 @@ fn subdivide(wp: &[[f64; 3]], speeds: &[f64]) -> (Vec<[f64; 3]>, Vec<f64>, Vec<u
     for (i, (leg, &speed)) in wp.windows(2).zip(speeds).enumerate() {
         let d = v3::norm(v3::sub(leg[1], leg[0]));
         let max_len = SUBDIVIDE_MIN_M.max(speed * SUBDIVIDE_S);
-        let parts = ((d / max_len).ceil() as usize).clamp(1, 10_000);
+        let parts = if d <= 2.0 * max_len {
+            1
+        } else {
+            ((d / max_len).ceil() as usize).clamp(1, 10_000)
+        };
         for p in 1..=parts {
             let f = p as f64 / parts as f64;
             w.push(if p == parts {
@@ -61,13 +66,30 @@ fn subdivide(wp: &[[f64; 3]], speeds: &[f64]) -> (Vec<[f64; 3]>, Vec<f64>, Vec<u
     (w, v, legs)
 }
 
-/// Cruise time of the longest sub-segment `subdivide` makes \[s\].
-pub const SUBDIVIDE_S: f64 = 2.0;
+/// Cruise time of the longest sub-segment `subdivide` makes \[s\] (2 s until the
+/// measurement of [`RAMP_ACCEL_FRACTION`]).
+pub const SUBDIVIDE_S: f64 = 1.0;
 
 /// Shortest sub-segment `subdivide` makes \[m\]: low enough that a slow leg (a climb or
-/// descent at an autopilot's 1.5–2.5 m/s) is cut into pieces of 2 s too — with 10 m, a
-/// 40 m climb at 2.5 m/s was four 4 s pieces and nearly stopped half-way.
-pub const SUBDIVIDE_MIN_M: f64 = 2.0;
+/// descent at an autopilot's 1.5–2.5 m/s) is cut into pieces of about a second too —
+/// with 10 m, a 40 m climb at 2.5 m/s was four 4 s pieces and nearly stopped half-way.
+pub const SUBDIVIDE_MIN_M: f64 = 1.0;
+
+/// The moves' initial times are those of trapezoids at this fraction of the planning
+/// acceleration: 16/35, the mean acceleration of a 7th-degree rest-to-speed ramp whose
+/// peak is the planning acceleration (a polynomial piece cannot follow the trapezoid's
+/// corner at full acceleration).
+///
+/// Why: timed by trapezoids at the full acceleration (a 0.5 s ramp at 2 m/s and
+/// 3.8 m/s²), the first piece of a move overshot (3.4 m/s on the first 3.75 m of a 2 m/s
+/// climb), the disturbance carried from knot to knot along the whole leg, and the fit to
+/// the limits slowed the whole move until its overshoot met the limit. Measured with
+/// `sortie check` on `quad-4s2p` (a 30 m climb at 2 m/s, 200 m at 8 m/s, a 30 m descent
+/// at 1.5 m/s; trapezoids 15.5, 27.1 and 20.4 s): with 2 s pieces and full-acceleration
+/// timing 20.9, 28.4, 26.2 s (the climb's speed 1.27–2.00 m/s over its middle); with
+/// 1 s pieces and this fraction 17.7, 28.1, 22.8 s (1.91–2.00 m/s). The 1.5 km legs of
+/// `windy-out-and-back` at 10 m/s: 337.8 → 335.2 s.
+pub const RAMP_ACCEL_FRACTION: f64 = 16.0 / 35.0;
 
 /// One piece of a [`Plan`] (see [`Plan::pieces`]).
 #[derive(Debug, Clone, Copy)]
@@ -114,7 +136,7 @@ impl Plan {
                     return Ok(None);
                 }
                 let (w, v, legs) = subdivide(&wp[start..=idx], &mission.leg_speeds_mps[start..idx]);
-                let t0 = allocate_times_along_move(&w, &v, accel_mps2)?;
+                let t0 = allocate_times_along_move(&w, &v, RAMP_ACCEL_FRACTION * accel_mps2)?;
                 // The trajectory alone: its limit ratio is not used here.
                 let (traj, _) =
                     fit_to_limits_trajectory(&w, &t0, &v, accel_mps2, &FitOptions::default())?;

@@ -318,10 +318,12 @@ fn long_straight_leg_is_flown_at_cruise_speed_without_stops() {
 }
 
 /// A slow vertical leg, as an autopilot climbs and descends (1.5–2.5 m/s over tens of
-/// metres), is flown near its speed too: within 35 % of the trapezoid time (on main with
-/// the exact per-leg speed caps the 40 m climb plans 21.69 s, 1.30×) and, between
-/// the ramps, above 60 % of the commanded speed. (With pieces of at least 10 m, a 40 m
-/// climb at 2.5 m/s was four pieces, nearly stopped at 20 m and took 1.8× the trapezoid.)
+/// metres), is flown near its speed too: within 15 % of the trapezoid time (measured
+/// 1.10×, 1.08×, 1.12×: 18.27, 29.12, 17.34 s) and, between the ramps, above 75 % of the
+/// commanded speed (lowest 0.93, 0.80, 0.86). With 2 s pieces timed at the full
+/// acceleration the 40 m climb planned 21.69 s (1.30×: the first piece's overshoot carried
+/// along the leg, `check::RAMP_ACCEL_FRACTION`); with pieces of at least 10 m it was four
+/// pieces, nearly stopped at 20 m and took 1.8× the trapezoid.
 #[test]
 fn slow_vertical_legs_are_flown_near_their_speed() {
     use sortie_planner::check::Plan;
@@ -339,21 +341,25 @@ fn slow_vertical_legs_are_flown_near_their_speed() {
         let d = f64::abs(to - from);
         let trapezoid = d / v + v / a;
         let t = plan.duration_s();
+        eprintln!("{from} → {to} m at {v} m/s: planned {t:.2} s, trapezoid {trapezoid:.2} s");
         assert!(
-            t >= trapezoid && t <= 1.35 * trapezoid,
+            t >= trapezoid && t <= 1.15 * trapezoid,
             "{from} → {to} m at {v} m/s: planned {t:.2} s, trapezoid {trapezoid:.2} s"
         );
         // Minimum snap ramps over ≈ 3 s at 1.5 m/s (2v/a + 2 s; 2v/a + 1 s was too tight on main).
         let ramp = 2.0 * v / a + 2.0;
         let mut tk = ramp;
+        let mut lowest = f64::INFINITY;
         while tk < t - ramp {
             let s = plan.eval(tk);
             let speed = s.v.iter().map(|c| c * c).sum::<f64>().sqrt();
+            lowest = lowest.min(speed / v);
             assert!(
-                speed > 0.6 * v && speed < 1.05 * v,
+                speed > 0.75 * v && speed < 1.05 * v,
                 "{from} → {to} m at {v} m/s: speed {speed:.2} m/s at t = {tk:.2} s"
             );
             tk += 0.05;
         }
+        eprintln!("  lowest speed between the ramps {lowest:.3} of the command");
     }
 }
