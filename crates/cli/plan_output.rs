@@ -7,8 +7,8 @@
 //! (one DO_CHANGE_SPEED place; a survey is one slot for all its legs) takes the
 //! horizontal-length-weighted mean of its legs. The plan written is then read back and
 //! checked like any plan; one pass of per-slot refinement (each slot's speed ×0.9 and
-//! ×1.1, kept when the check uses less charge and is no less feasible) follows. No slot
-//! is written faster than the vehicle's (or the mission's) speed limit. If the
+//! ×1.1, kept when the check uses less charge and is no less feasible) follows. No speed
+//! sortie writes is above the vehicle's (or the mission's) speed limit. If the
 //! per-leg plan still uses more charge than the original, the original plan is written
 //! back unchanged, byte for byte: `sortie check optimized.plan` never uses more charge
 //! than the plan given.
@@ -71,13 +71,21 @@ pub fn optimized_plan(
     original: &CheckResult,
 ) -> Result<(String, PlanOutput)> {
     let legs = leg_max_speeds(pm, opt);
-    // No slot is written faster than the vehicle may fly: `check` would fly it at the
-    // limit (and say so), the autopilot at the speed written.
+    // No slot sortie chooses is faster than the vehicle may fly: `check` would fly it at
+    // the limit (and say so), the autopilot at the speed written. The floor gives way to
+    // a limit below it.
     let v_max = EffectiveLimits::resolve(&pm.mission, &input.vehicle).max_speed_mps;
+    let v_min = MIN_SLOT_SPEED_MPS.min(v_max);
     let from_profile: Vec<f64> = pm
         .slot_speeds(&legs)
         .into_iter()
-        .map(|v| v.clamp(MIN_SLOT_SPEED_MPS, v_max.max(MIN_SLOT_SPEED_MPS)))
+        .map(|v| {
+            if v.is_nan() {
+                v_min
+            } else {
+                v.clamp(v_min, v_max)
+            }
+        })
         .collect();
     let original_speeds = pm.flown_slot_speeds();
     let mut best = try_speeds(input, pm, &from_profile)?;
@@ -86,7 +94,7 @@ pub fn optimized_plan(
     for s in 0..slots {
         for f in REFINE_FACTORS {
             let mut v = best.speeds.clone();
-            v[s] = (v[s] * f).min(v_max);
+            v[s] = (v[s] * f).clamp(v_min, v_max);
             if v[s] == best.speeds[s] {
                 continue;
             }

@@ -316,7 +316,7 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
         s["held_out_replay_abs_error_median"],
     );
     eprintln!("held-out pre-flight errors: {:?}", s["run"]["held_out"]);
-    // Measured: mass +0.08 %, drag area −7 %, R₀ + R_S −0.7 % (R₀ +8 %, R_S −17 %: the
+    // Measured: mass +0.14 %, drag area −11 %, R₀ + R_S −0.9 % (R₀ +7 %, R_S −17 %: the
     // split is not determined by these steps, and the standard errors say so).
     assert!(
         (f.mass_kg / TRUE_MASS_KG - 1.0).abs() < 0.01,
@@ -363,8 +363,9 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
         .as_str()
         .unwrap_or_else(|| panic!("{rest:#}"));
     assert!(why.starts_with("0 flights rest"), "{why}");
-    // The drag area: −11 % (0.0178 against 0.02 m²), within its standard error; the six
-    // triangles' speeds (4–14 m/s) determine it to about a tenth.
+    // The drag area: −11 % (0.0178 ± 0.0013 against 0.02 m², 1.7 σ; the bound was 10 %
+    // until the planner's ramps changed the logs' speed profiles): the six triangles'
+    // speeds (4–14 m/s) determine it to about a tenth.
     let cd = s["run"]["fit"]["fitted"]["cd_area_m2"].as_f64().unwrap();
     let sigma = se("airframe.drag.cd_area_m2");
     eprintln!("drag area {cd:.5} ± {sigma:.5} (true {TRUE_CD_AREA_M2})");
@@ -407,7 +408,7 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
     // then flew 3–5 % dearer than the planned mission, and the interval sat below both the
     // point and the truth (`check::RAMP_ACCEL_FRACTION`). It is still centred
     // ≈ 1 % low (held-out errors −1.2 … −1.8 %, one +0.3 %): the climb is flown at
-    // 1.91–2.00 m/s, not at 2.00.
+    // 1.91–1.99 m/s, not at 2.00.
     let (lo, hi) = (
         pi["lower"]["charge_ah"].as_f64().unwrap(),
         pi["upper"]["charge_ah"].as_f64().unwrap(),

@@ -146,7 +146,8 @@ pub fn optimize_round_trips_the_ardupilot_mission(data: &Path) {
 /// The ArduPilot mission's 1.3 km path on the default 500 points (2.6 m apart) misses the
 /// first corner's curvature: the time-optimal profile flown breaks the 4 m/s² limit it
 /// was built for (4.43 m/s²), so did every constant speed above 5.5 m/s, and the least
-/// charge found was a 5.3 m/s crawl (0.79 Ah against the plan's own 0.54 Ah). `optimize`
+/// charge found was a 5.3 m/s crawl (0.79 Ah against the plan's own 0.54 Ah; with 1 s pieces
+/// above 4.1 m/s, a 4 m/s crawl, 1.02 against 0.50 Ah). `optimize`
 /// says so and solves again on 2000 points; the answer then beats the plan. With the
 /// grid forced to 500, nothing beats the plan and the plan written is the user's file,
 /// byte for byte, with the reason of every infeasible sweep speed in summary.json.

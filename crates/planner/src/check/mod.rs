@@ -4,7 +4,8 @@
 //!
 //! Per sample k (Δt = the mission's `dt_s`):
 //! 1. p, v, a, j, snap from the piecewise minimum-snap plan (Mellinger & Kumar 2011,
-//!    Richter–Bry–Roy closed form; times from one trapezoid per rest-to-rest move
+//!    Richter–Bry–Roy closed form; times from one trapezoid per rest-to-rest move, its
+//!    ramps at [`RAMP_ACCEL_FRACTION`] of the planning acceleration
 //!    ([`allocate_times_along_move`](sortie_trajectory::allocate_times_along_move)) refined by [`fit_to_limits`](sortie_trajectory::fit_to_limits)); rest at the start,
 //!    at every stop and at the end;
 //! 2. yaw ψ, ψ̇, ψ̈ (constant, or along the horizontal velocity);

@@ -32,8 +32,9 @@ impl Piece {
 }
 
 /// Splits every leg longer than twice `max(SUBDIVIDE_MIN_M, v·SUBDIVIDE_S)` into equal
-/// straight sub-segments of at most that length (shorter legs stay whole: a curve given
-/// as short legs, as `missions/figure8.toml`, keeps its smooth shape), so that the minimum-snap polynomial can cruise along it at nearly
+/// straight sub-segments of at most that length, so three or more (shorter legs stay
+/// whole: a curve given as short legs, as `missions/figure8.toml`, keeps its smooth shape;
+/// a leg's plan therefore steps where its length or speed crosses the threshold), so that the minimum-snap polynomial can cruise along it at nearly
 /// constant speed (a single rest-to-rest 7th-degree segment peaks at 35/16 of its mean
 /// speed, so it would fly a long leg at less than half the cruise speed; the longer the
 /// pieces, the further a ramp's disturbance carries along the leg: see
@@ -66,11 +67,12 @@ fn subdivide(wp: &[[f64; 3]], speeds: &[f64]) -> (Vec<[f64; 3]>, Vec<f64>, Vec<u
     (w, v, legs)
 }
 
-/// Cruise time of the longest sub-segment `subdivide` makes \[s\] (2 s until the
-/// measurement of [`RAMP_ACCEL_FRACTION`]).
+/// Cruise time of the longest piece `subdivide` cuts a leg into \[s\] (a leg of up to two
+/// such pieces stays whole; 2 s until the measurement of [`RAMP_ACCEL_FRACTION`]).
 pub const SUBDIVIDE_S: f64 = 1.0;
 
-/// Shortest sub-segment `subdivide` makes \[m\]: low enough that a slow leg (a climb or
+/// Floor of the piece length `subdivide` cuts to \[m\] (cut pieces are at least ⅔ of it): low
+/// enough that a slow leg (a climb or
 /// descent at an autopilot's 1.5–2.5 m/s) is cut into pieces of about a second too —
 /// with 10 m, a 40 m climb at 2.5 m/s was four 4 s pieces and nearly stopped half-way.
 pub const SUBDIVIDE_MIN_M: f64 = 1.0;
@@ -86,8 +88,8 @@ pub const SUBDIVIDE_MIN_M: f64 = 1.0;
 /// the limits slowed the whole move until its overshoot met the limit. Measured with
 /// `sortie check` on `quad-4s2p` (a 30 m climb at 2 m/s, 200 m at 8 m/s, a 30 m descent
 /// at 1.5 m/s; trapezoids 15.5, 27.1 and 20.4 s): with 2 s pieces and full-acceleration
-/// timing 20.9, 28.4, 26.2 s (the climb's speed 1.27–2.00 m/s over its middle); with
-/// 1 s pieces and this fraction 17.7, 28.1, 22.8 s (1.91–2.00 m/s). The 1.5 km legs of
+/// timing 20.3, 29.3, 25.9 s (the climb's speed 1.27–1.98 m/s over its middle); with
+/// 1 s pieces and this fraction 17.3, 28.8, 22.6 s (1.91–1.99 m/s). The 1.5 km legs of
 /// `windy-out-and-back` at 10 m/s: 337.8 → 335.2 s.
 pub const RAMP_ACCEL_FRACTION: f64 = 16.0 / 35.0;
 
