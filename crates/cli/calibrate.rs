@@ -184,14 +184,11 @@ fn sniff(path: &Path) -> Result<Option<LogFormat>> {
     }))
 }
 
-/// File endings of PX4 and ArduPilot logs, looked for in a folder beside the CSV logs.
-const AUTOPILOT_ENDINGS: [&str; 3] = [".ulg", ".bin", ".log"];
-
 /// A log's flight name: its file name without the log ending (`12.csv.gz` → `12`,
 /// `log_3.ulg` → `log_3`); `--train` selects by it when it is a number.
 fn log_name(path: &Path) -> String {
     let n = flight_name(path);
-    AUTOPILOT_ENDINGS
+    log_kind::AUTOPILOT_ENDINGS
         .iter()
         .find_map(|e| {
             n.strip_suffix(e)
@@ -207,10 +204,7 @@ fn folder_logs(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut other: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("{}: cannot read the folder", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            let n = p.to_string_lossy().to_lowercase();
-            p.is_file() && AUTOPILOT_ENDINGS.iter().any(|e| n.ends_with(e))
-        })
+        .filter(|p| p.is_file() && log_kind::has_autopilot_ending(p))
         .collect();
     other.sort();
     v.extend(other);

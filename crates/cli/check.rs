@@ -198,11 +198,7 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
     print_verdict(mission, vehicle, &r, feasible, flight_time_s, soc_end);
     interval.print();
     if let Some(ret) = &returns {
-        let stopped = r
-            .violations()
-            .iter()
-            .any(|v| v.constraint == "mission_complete")
-            .then_some(flight_time_s);
+        let stopped = r.violates("mission_complete").then_some(flight_time_s);
         return_report::print(ret, home, stopped);
     }
     if let Some(p) = &input.plan {
@@ -217,8 +213,7 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
     }
     outln!("results in {}", path.display());
     if !feasible {
-        let mut why: Vec<&str> = r.violations().iter().map(|v| v.constraint).collect();
-        why.dedup();
+        let mut why = r.violated();
         if r.feasible {
             why.push("the confidence test (reserve or cut-off at the given confidence)");
         }

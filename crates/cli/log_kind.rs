@@ -7,6 +7,16 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use sortie_logs::flight_log::FlightLog;
 
+/// File endings of PX4 and ArduPilot logs (any case), by which a folder's logs are found
+/// beside its CSV logs.
+pub const AUTOPILOT_ENDINGS: [&str; 3] = [".ulg", ".bin", ".log"];
+
+/// Whether `path`'s name ends in one of [`AUTOPILOT_ENDINGS`], in any case.
+pub fn has_autopilot_ending(path: &Path) -> bool {
+    let n = path.to_string_lossy().to_lowercase();
+    AUTOPILOT_ENDINGS.iter().any(|e| n.ends_with(e))
+}
+
 /// The log families the commands read.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LogKind {

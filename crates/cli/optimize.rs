@@ -51,7 +51,7 @@ impl Figures {
             v_b_min_v: r.summary.v_b_min_v,
             soc_end: r.summary.soc_end,
             feasible: r.feasible,
-            violated: r.violations().iter().map(|v| v.constraint).collect(),
+            violated: r.violated(),
         }
     }
 }
@@ -144,12 +144,10 @@ pub fn run_cmd(a: Args<'_>) -> Result<ExitCode> {
             r.path.grid().s_m.len()
         );
     }
-    let still = r.time_optimal.as_ref().is_some_and(|c| {
-        c.result
-            .violations()
-            .iter()
-            .any(|v| v.constraint == "acceleration")
-    });
+    let still = r
+        .time_optimal
+        .as_ref()
+        .is_some_and(|c| c.result.violates("acceleration"));
     if still && r.grid_refined.is_some() {
         eprintln!(
             "optimize: on the refined grid too the time-optimal profile breaks the \

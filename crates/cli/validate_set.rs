@@ -348,13 +348,9 @@ pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<E
     if paths.is_empty() {
         let autopilot = std::fs::read_dir(dir)
             .map(|entries| {
-                entries.flatten().any(|e| {
-                    let p = e.path();
-                    matches!(
-                        p.extension().and_then(|x| x.to_str()),
-                        Some("ulg" | "bin" | "log" | "BIN")
-                    )
-                })
+                entries
+                    .flatten()
+                    .any(|e| crate::log_kind::has_autopilot_ending(&e.path()))
             })
             .unwrap_or(false);
         if autopilot {

@@ -70,11 +70,7 @@ pub fn optimize_observed(
         let t = time_optimal(path.grid(), &params)?;
         let c = Simulator::new(mission, vehicle, &path, opts.smoothing_s).run(&t)?;
         let n = path.grid().s_m.len();
-        let breaks = c
-            .result
-            .violations()
-            .iter()
-            .any(|v| v.constraint == "acceleration");
+        let breaks = c.result.violates("acceleration");
         match opts.refine_grid_points {
             Some(m) if breaks && m > n => {
                 grid_refined = Some(GridRefinement {

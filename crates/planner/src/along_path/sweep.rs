@@ -59,7 +59,7 @@ pub fn constant_speed_sweep_observed(
                 charge_ah: c.result.summary.charge_ah,
                 flight_time_s: ft,
                 feasible: c.result.feasible,
-                violated: c.result.violations().iter().map(|v| v.constraint).collect(),
+                violated: c.result.violated(),
             };
             pts.push(sp.clone());
             new.push(sp);

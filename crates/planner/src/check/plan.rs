@@ -31,14 +31,14 @@ impl Piece {
     }
 }
 
-/// Splits every leg longer than twice `max(SUBDIVIDE_MIN_M, v·SUBDIVIDE_S)` into equal
-/// straight sub-segments of at most that length, so three or more (shorter legs stay
-/// whole: a curve given as short legs, as `missions/figure8.toml`, keeps its smooth shape;
-/// a leg's plan therefore steps where its length or speed crosses the threshold), so that the minimum-snap polynomial can cruise along it at nearly
-/// constant speed (a single rest-to-rest 7th-degree segment peaks at 35/16 of its mean
-/// speed, so it would fly a long leg at less than half the cruise speed; the longer the
-/// pieces, the further a ramp's disturbance carries along the leg: see
-/// [`RAMP_ACCEL_FRACTION`]).
+/// Splits every leg longer than twice `max(SUBDIVIDE_MIN_M, v·SUBDIVIDE_S)` into three or
+/// more equal straight sub-segments of at most that length, so that the minimum-snap
+/// polynomial can cruise along it at nearly constant speed (a single rest-to-rest
+/// 7th-degree segment peaks at 35/16 of its mean speed, so it would fly a long leg at less
+/// than half the cruise speed; the longer the pieces, the further a ramp's disturbance
+/// carries along the leg: see [`RAMP_ACCEL_FRACTION`]). Shorter legs stay whole, so a curve
+/// given as short legs (`missions/figure8.toml`) keeps its smooth shape; a leg's plan
+/// therefore steps where its length or speed crosses the threshold.
 /// Returns the points, each sub-segment's speed, and the leg (of `wp`) each sub-segment
 /// belongs to.
 fn subdivide(wp: &[[f64; 3]], speeds: &[f64]) -> (Vec<[f64; 3]>, Vec<f64>, Vec<usize>) {
@@ -71,10 +71,10 @@ fn subdivide(wp: &[[f64; 3]], speeds: &[f64]) -> (Vec<[f64; 3]>, Vec<f64>, Vec<u
 /// such pieces stays whole; 2 s until the measurement of [`RAMP_ACCEL_FRACTION`]).
 pub const SUBDIVIDE_S: f64 = 1.0;
 
-/// Floor of the piece length `subdivide` cuts to \[m\] (cut pieces are at least ⅔ of it): low
-/// enough that a slow leg (a climb or
-/// descent at an autopilot's 1.5–2.5 m/s) is cut into pieces of about a second too —
-/// with 10 m, a 40 m climb at 2.5 m/s was four 4 s pieces and nearly stopped half-way.
+/// Floor of the piece length `subdivide` cuts to \[m\] (cut pieces are at least ⅔ of
+/// it): low enough that a slow leg (a climb or descent at an autopilot's 1.5–2.5 m/s) is
+/// cut into pieces of about a second too — with 10 m, a 40 m climb at 2.5 m/s was four
+/// 4 s pieces and nearly stopped half-way.
 pub const SUBDIVIDE_MIN_M: f64 = 1.0;
 
 /// The moves' initial times are those of trapezoids at this fraction of the planning

@@ -155,6 +155,22 @@ impl CheckResult {
             .collect()
     }
 
+    /// The names of the violated constraints, in the fixed order of [`Self::constraints`].
+    pub fn violated(&self) -> Vec<&'static str> {
+        self.constraints
+            .iter()
+            .filter(|c| !c.satisfied)
+            .map(|c| c.constraint)
+            .collect()
+    }
+
+    /// Whether the constraint named `constraint` (e.g. `"acceleration"`) is violated.
+    pub fn violates(&self, constraint: &str) -> bool {
+        self.constraints
+            .iter()
+            .any(|c| !c.satisfied && c.constraint == constraint)
+    }
+
     /// The satisfied constraints with their margins.
     pub fn margins(&self) -> Vec<Margin> {
         self.constraints
