@@ -34,9 +34,9 @@ fn validate_set_refuses_bad_inputs_with_exit_2_and_no_results() {
     assert_input_error(&o, "bad.toml", &out);
 }
 
-/// A folder of PX4 or ArduPilot logs (any case of ending: `LOG_3.ULG` off a FAT card) is refused with
-/// what to run instead: validate-set reads Matrice 100 CSV logs; a folder with neither
-/// says only that no CSV logs are there.
+/// A folder of PX4 or ArduPilot logs (any case of ending: `LOG_3.ULG` off a FAT card) is
+/// refused with what to run instead: validate-set reads Matrice 100 CSV logs; a folder
+/// with neither says only that no CSV logs are there.
 #[test]
 fn a_folder_of_autopilot_logs_is_pointed_to_calibrate() {
     let tmp = tempfile::tempdir().unwrap();
