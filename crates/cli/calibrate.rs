@@ -514,13 +514,23 @@ fn vehicle_toml(
         let se = u
             .std_error
             .map_or("not determined".into(), |s| format!("± {}", sig(s)));
+        let how = match (u.param, &fit.drag) {
+            (Param::R0CellOhm | Param::RsOhm | Param::CsF, _) => {
+                format!("(1σ, linearised), voltage RMSE fit on {flights} flights")
+            }
+            (Param::CdAreaM2, Some(d)) => format!(
+                "(1σ, jackknife over flights), from the attitude in flight: {} m²/kg × {} kg \
+                 (mass_kg + the logs' payload), {} airborne rows of {} flights",
+                sig(d.k_m2_per_kg),
+                sig(u.value / d.k_m2_per_kg),
+                d.rows,
+                d.flights
+            ),
+            _ => format!("(1σ, linearised), replay charge fit on {flights} flights"),
+        };
         let note = format!(
-            " # CALIBRATED: {} {se} (1σ, linearised), {} on {flights} flights{}; given {}",
+            " # CALIBRATED: {} {se} {how}{}; given {}",
             sig(u.value),
-            match u.param {
-                Param::R0CellOhm | Param::RsOhm | Param::CsF => "voltage RMSE fit",
-                _ => "replay charge fit",
-            },
             if u.at_bound {
                 ", AT ITS SEARCH BOUND"
             } else {

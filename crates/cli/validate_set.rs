@@ -15,7 +15,7 @@ use sortie_planner::vehicle::{Calibration, FlightVehicle};
 use sortie_report::{write_json, OutputDir, RefLine, Series, XyFigure, PALETTE};
 use sortie_validate::m100_replay::fit::is_training;
 use sortie_validate::m100_replay::set::{
-    evaluate_files_observed, list_logs, FlightKind, FlightOutcome, SetStats,
+    climb_target, evaluate_files_observed, list_logs, FlightKind, FlightOutcome, SetStats,
 };
 use sortie_validate::m100_replay::M100Model;
 
@@ -127,6 +127,9 @@ struct Summary {
     not_evaluated: Vec<Problem>,
     /// The vehicle file as given (datasheet values for m100.toml).
     vehicle_file: Groups,
+    /// The own-climb replays' target: the median relative charge error of the training
+    /// cruise flights' climbs at the file's payload (`set::climb_target`); null without one.
+    own_climb_target_error_rel: Option<f64>,
 }
 
 fn f(v: f64) -> String {
@@ -154,10 +157,17 @@ fn model_cells(o: &FlightOutcome) -> Vec<String> {
         opt(r.map(|r| r.voltage_rmse_v)),
         opt(r.map(|r| r.voltage_rmse_rel)),
         opt(r.and_then(|r| r.model_depleted_at_s)),
+        opt(o.climb_error_rel),
+        opt(o.replay_own_mass.as_ref().ok().map(|x| x.0)),
+        opt(o
+            .replay_own_mass
+            .as_ref()
+            .ok()
+            .map(|x| x.1.charge_error_rel)),
     ]
 }
 
-const MODEL_COLUMNS: [&str; 12] = [
+const MODEL_COLUMNS: [&str; 15] = [
     "replay_charge_meas_ah",
     "replay_charge_pred_ah",
     "replay_charge_error_rel",
@@ -170,6 +180,9 @@ const MODEL_COLUMNS: [&str; 12] = [
     "voltage_rmse_v",
     "voltage_rmse_rel",
     "replay_model_depleted_at_s",
+    "climb_charge_error_rel",
+    "own_climb_payload_kg",
+    "own_climb_charge_error_rel",
 ];
 
 fn write_table(path: &Path, base: &[FlightOutcome]) -> Result<()> {
@@ -397,6 +410,7 @@ pub fn run_cmd(dir: &Path, vehicle: &Path, out: &Path, do_fit: bool) -> Result<E
         split: "training = cruise flights whose number is ≡ 0 (mod 3); held out = the rest",
         not_evaluated,
         vehicle_file: groups(&base, fv.vehicle.calibration.as_ref()),
+        own_climb_target_error_rel: climb_target(&base),
     };
     write_json(outdir.join("summary.json"), &summary)?;
     let path = outdir.commit()?;

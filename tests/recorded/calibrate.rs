@@ -46,13 +46,25 @@ pub fn calibrate_writes_a_vehicle_that_loads_and_flies_a_shipped_mission(data: &
     assert_eq!(c.method, CalibrationMethod::KFold { k: 2 });
     assert_eq!((c.flights, c.preflight_charge_error_rel.len()), (5, 5));
     let text = std::fs::read_to_string(&path).unwrap();
-    for key in ["mass_kg =", "cd_area_m2 =", "r0_ohm ="] {
+    for key in ["mass_kg =", "r0_ohm ="] {
         let line = text.lines().find(|l| l.starts_with(key)).expect(key);
         assert!(
             line.contains("# CALIBRATED:") && line.contains("on 5 flights"),
             "{line}"
         );
     }
+    // The drag area comes from the logged attitude, with the flights' jackknife error.
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("cd_area_m2 ="))
+        .unwrap();
+    assert!(
+        line.contains("# CALIBRATED:")
+            && line.contains("jackknife over flights")
+            && line.contains("from the attitude in flight")
+            && line.contains("of 5 flights"),
+        "{line}"
+    );
     // With the mass identified, the no-load current is kept (the two are confounded).
     let i0 = text.lines().find(|l| l.starts_with("i0_a =")).unwrap();
     assert!(!i0.contains("CALIBRATED"), "{i0}");
@@ -67,15 +79,11 @@ pub fn calibrate_writes_a_vehicle_that_loads_and_flies_a_shipped_mission(data: &
         .unwrap();
     assert!(before > 0.3 && after < 0.15, "{before} → {after}");
     assert_eq!(s["run"]["held_out"].as_array().unwrap().len(), 5);
-    // Mass and no-load current trade off in hover: the fit reports their correlation.
-    let r01 = fit["correlation"][0][1].as_f64().unwrap();
-    assert!(r01.abs() <= 1.0 + 1e-9, "{r01}");
-
     // Mass and no-load current trade off in hover: the fit reports their correlation
     // (the no-load current is the probe when the mass is identified).
     assert_eq!(fit["correlation_params"][0], "mass_kg");
-    assert_eq!(fit["correlation_params"][2], "motor_i0_a");
-    let r = fit["correlation"][0][2].as_f64().unwrap();
+    assert_eq!(fit["correlation_params"][1], "motor_i0_a");
+    let r = fit["correlation"][0][1].as_f64().unwrap();
     assert!((-1.0 - 1e-9..-0.9).contains(&r), "{r}");
     let mass = fv.vehicle.file.mass_kg;
     assert!(mass > 3.0 && mass < 4.5, "{mass}");

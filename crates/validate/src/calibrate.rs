@@ -17,7 +17,11 @@
 //!   −0.9997 when both are free; each standard error is then ±2.6 kg and ±6 A), so one
 //!   of the two is identified and the other enters the Jacobian only, to report the
 //!   correlation ([`CalibrateOptions::probe`], [`Fit::correlation`]);
-//! - `airframe.drag.cd_area_m2`, the quadratic body drag area;
+//! - `airframe.drag.cd_area_m2`, the quadratic body drag area — not from the charge but
+//!   from the logged attitude in flight ([`crate::drag_tilt`]: the tilt against the
+//!   airspeed gives the drag per unit mass, the area is that times the identified mass
+//!   plus the payload), since a replay takes the logged attitude and hardly depends on
+//!   it; kept at the file's value when fewer than two flights fly forward;
 //! - `battery.r0_ohm`, the pack's series resistance, and with
 //!   [`CalibrateOptions::rc_branch`] the short RC branch `battery.rs_ohm`,
 //!   `battery.cs_f` (paper eq. 1–4), from the voltage's response to the current steps
@@ -31,13 +35,14 @@
 //! Coordinate descent with golden-section line searches over ranges set by the given file
 //! ([`SearchRanges`]; [`CalibrateOptions::rounds`] rounds of
 //! [`CalibrateOptions::golden_iterations`] each) on the replay of the training flights
-//! ([`crate::m100_replay::replay`]): mass, no-load current and drag area minimise
-//! Σ (replay charge error)², R₀, R_S and C_S minimise Σ (voltage RMSE / mean voltage)². A
+//! ([`crate::m100_replay::replay`]): mass or no-load current minimise
+//! Σ (replay charge error)², R₀, R_S and C_S minimise Σ (voltage RMSE / mean voltage)²; the
+//! drag area follows the mass in closed form after each search. A
 //! flight whose replay fails counts 1 in either sum. The uncertainty is the linearised
 //! least-squares one at the optimum, per objective: one-sided differences give the
 //! Jacobian J of the per-flight residuals, σ² = Σr²/(n − p), Cov = σ²(JᵀJ)⁻¹
 //! ([`Uncertainty`]); the residuals are treated as independent, so it is a lower bound
-//! on the real spread.
+//! on the real spread. The drag area's is the jackknife's over flights ([`crate::drag_tilt`]).
 //!
 //! # The error estimate ([`calibrate`])
 //! k-fold cross-validation over the flights ([`CalibrateOptions::folds`], default 5:
@@ -63,9 +68,10 @@ use serde::Serialize;
 
 use std::path::{Path, PathBuf};
 
-use crate::log_replay::{replay_flight_log, route_rows, LogReplay};
+use crate::drag_tilt::{flight_drag, DragFit, FlightDrag};
+use crate::log_replay::{kinematic_spans, replay_flight_log, route_rows, LogReplay};
 use crate::m100_replay::preflight::{preflight, preflight_rows};
-use crate::m100_replay::{replay, M100Error, M100Model};
+use crate::m100_replay::{replay, M100Error, M100Model, WindSource};
 use crate::rest::{rest_fit, RestColumns, RestFit, RestSeries};
 use sortie_dynamics::flatness::DragModel;
 use sortie_dynamics::line_search::golden_section;
@@ -207,6 +213,30 @@ impl TrainingFlight {
         Some(c)
     }
 
+    /// This flight's drag sums ([`flight_drag`]) on `model`'s grid, with the anemometer's
+    /// air velocity where the log has one and `model` uses it; `None` when the log has
+    /// no airborne row with position, velocity and attitude.
+    fn drag_sums(&self, model: &M100Model) -> Option<FlightDrag> {
+        let (spans, alt_m, air) = match &self.log {
+            TrainingLog::M100(l) => (
+                l.resample(model.dt_s, model.max_gap_s).ok()?,
+                l.origin_lon_lat_alt[2],
+                model.wind == WindSource::Anemometer,
+            ),
+            TrainingLog::Flight {
+                log,
+                source,
+                battery,
+            } => {
+                let b = self.battery(log, *battery).ok()?;
+                let (spans, alt_m) = kinematic_spans(log, source, b, model).ok()?;
+                (spans, alt_m, false)
+            }
+        };
+        let rho = sortie_dynamics::atmosphere::isa_density_kg_m3(alt_m).ok()?;
+        flight_drag(&spans, rho, air)
+    }
+
     fn flight_replay(
         &self,
         (log, source, battery): (&FlightLog, &Path, u8),
@@ -257,6 +287,8 @@ pub enum Param {
 enum Objective {
     Charge,
     Voltage,
+    /// The attitude in flight ([`crate::drag_tilt`]), in closed form.
+    Attitude,
 }
 
 impl Param {
@@ -275,7 +307,8 @@ impl Param {
     fn objective(self) -> Objective {
         match self {
             Param::R0CellOhm | Param::RsOhm | Param::CsF => Objective::Voltage,
-            Param::MassKg | Param::MotorI0A | Param::CdAreaM2 => Objective::Charge,
+            Param::MassKg | Param::MotorI0A => Objective::Charge,
+            Param::CdAreaM2 => Objective::Attitude,
         }
     }
 }
@@ -579,6 +612,13 @@ pub struct Fit {
     /// Correlation matrix of the linearised fit with the probe freed as well: how well
     /// the data tell the parameters apart.
     pub correlation: Vec<Vec<Option<f64>>>,
+    /// The drag per unit mass read off the attitude ([`crate::drag_tilt`]); `None`: the
+    /// flights do not determine it (fewer than two with forward flight) and the file's
+    /// drag area was kept.
+    pub drag: Option<DragFit>,
+    /// Each flight's own drag per unit mass k \[m²/kg\] (`None`: no forward flight in
+    /// it), in flight order: how much the flights agree.
+    pub drag_per_flight: Vec<(String, Option<f64>)>,
     /// Replays of the whole training set run.
     pub evaluations: usize,
 }
@@ -607,14 +647,38 @@ pub fn identify(
     progress: &dyn Progress,
     stage: &str,
 ) -> Result<Fit, M100Error> {
-    let params = opts.params();
     let ranges = SearchRanges::of(fv);
+    // The drag per unit mass from the attitude (module docs); without it the file's
+    // drag area stays and is not reported as identified.
+    let sums: Vec<Option<FlightDrag>> = flights.par_iter().map(|f| f.drag_sums(template)).collect();
+    let per: Vec<FlightDrag> = sums.iter().flatten().copied().collect();
+    let drag = crate::drag_tilt::fit(&per);
+    let drag_per_flight = flights
+        .iter()
+        .zip(&sums)
+        .map(|(f, s)| (f.name.clone(), s.and_then(|s| s.k())))
+        .collect();
+    let params: Vec<Param> = opts
+        .params()
+        .into_iter()
+        .filter(|&p| p != Param::CdAreaM2 || drag.is_some())
+        .collect();
+    let drag_area = |v: &VehicleValues| -> Option<f64> {
+        let [a, b] = ranges.cd_area_m2;
+        drag.as_ref()
+            .map(|d| (d.k_m2_per_kg * (v.mass_kg + template.payload_kg)).clamp(a, b))
+    };
+    let searched: Vec<Param> = params
+        .iter()
+        .copied()
+        .filter(|p| p.objective() != Objective::Attitude)
+        .collect();
     let per_search = opts.golden_iterations as u64 + 2;
     let mut tick = Tick {
         progress,
         stage,
         done: 0,
-        total: 3 + opts.rounds as u64 * params.len() as u64 * per_search + params.len() as u64,
+        total: 3 + opts.rounds as u64 * searched.len() as u64 * per_search + searched.len() as u64,
     };
     let initial = VehicleValues::of(fv);
     let cost_initial = cost(&initial, fv, template, flights)?;
@@ -623,6 +687,13 @@ pub fn identify(
     let mut evaluations = 1;
     for _ in 0..opts.rounds {
         for &p in &params {
+            if p.objective() == Objective::Attitude {
+                // Closed form, at the mass found so far.
+                if let Some(x) = drag_area(&v) {
+                    v = v.with(p, x);
+                }
+                continue;
+            }
             let [a, b] = ranges.get(p);
             let searched = golden_section(a, b, opts.golden_iterations, |x| {
                 evaluations += 1;
@@ -630,7 +701,8 @@ pub fn identify(
                 let c = cost(&v.with(p, x), fv, template, flights)?;
                 let value = match p.objective() {
                     Objective::Charge => c.charge,
-                    Objective::Voltage => c.voltage,
+                    // (An attitude parameter is set in closed form above, never searched.)
+                    Objective::Voltage | Objective::Attitude => c.voltage,
                 };
                 Ok::<_, M100Error>(Some((value, ())))
             })?;
@@ -639,11 +711,15 @@ pub fn identify(
             }
         }
     }
+    // The drag area at the final mass.
+    if let Some(x) = drag_area(&v) {
+        v = v.with(Param::CdAreaM2, x);
+    }
     let cost_fitted = cost(&v, fv, template, flights)?;
     tick.tick();
     // Jacobians of the residuals by one-sided differences (inward at the upper bound).
     let mut jac: Vec<(Param, Vec<f64>)> = Vec::new();
-    for &p in params.iter().chain([opts.probe()].iter()) {
+    for &p in searched.iter().chain([opts.probe()].iter()) {
         let [_, b] = ranges.get(p);
         let step = ranges.step(p);
         let h = if v.get(p) + step > b { -step } else { step };
@@ -652,12 +728,33 @@ pub fn identify(
         tick.tick();
         let (r1, r0) = match p.objective() {
             Objective::Charge => (&c.charge_residuals, &cost_fitted.charge_residuals),
-            Objective::Voltage => (&c.voltage_residuals, &cost_fitted.voltage_residuals),
+            Objective::Voltage | Objective::Attitude => {
+                (&c.voltage_residuals, &cost_fitted.voltage_residuals)
+            }
         };
         jac.push((p, r1.iter().zip(r0).map(|(a, b)| (a - b) / h).collect()));
     }
     let (probe, fitted_jac) = jac.split_last().expect("the probe's column");
-    let (unc, _) = uncertainty(&v, &ranges, fitted_jac, &cost_fitted);
+    let (mut unc, _) = uncertainty(&v, &ranges, fitted_jac, &cost_fitted);
+    if let Some(d) = &drag {
+        // C_dA = k·m: the jackknife error of k at the fitted mass.
+        let x = v.cd_area_m2;
+        let [a, b] = ranges.cd_area_m2;
+        let at = params
+            .iter()
+            .position(|&p| p == Param::CdAreaM2)
+            .unwrap_or(unc.len());
+        unc.insert(
+            at.min(unc.len()),
+            Uncertainty {
+                param: Param::CdAreaM2,
+                key: Param::CdAreaM2.key(),
+                value: x,
+                std_error: Some(d.std_error_m2_per_kg * (v.mass_kg + template.payload_kg)),
+                at_bound: x - a < 1e-3 * (b - a) || b - x < 1e-3 * (b - a),
+            },
+        );
+    }
     let mut with_probe: Vec<(Param, Vec<f64>)> = fitted_jac
         .iter()
         .filter(|(p, _)| p.objective() == Objective::Charge)
@@ -676,6 +773,8 @@ pub fn identify(
         uncertainty: unc,
         correlation_params: with_probe.iter().map(|(p, _)| *p).collect(),
         correlation,
+        drag,
+        drag_per_flight,
         evaluations: evaluations + 1,
     })
 }
@@ -700,6 +799,8 @@ fn uncertainty(
         let (members, cov) = match p.objective() {
             Objective::Charge => (&charge, &cov_charge),
             Objective::Voltage => (&voltage, &cov_voltage),
+            // Not fitted by a line search: reported by [`identify`] itself.
+            Objective::Attitude => continue,
         };
         let i = members.iter().position(|(q, _)| q == p);
         let se = i.zip(cov.as_ref()).map(|(i, c)| c[i][i].max(0.0).sqrt());

@@ -14,6 +14,7 @@
 #![warn(missing_docs)]
 
 pub mod calibrate;
+pub mod drag_tilt;
 pub mod log_replay;
 pub mod m100_replay;
 pub mod pack_voltage;

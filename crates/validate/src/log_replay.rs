@@ -304,6 +304,23 @@ pub fn replay_flight_log(
         .ok_or_else(|| fail("no measured current or voltage inside the motors-on window".into()))
 }
 
+/// `log`'s position, velocity and attitude (and `battery`'s samples) on the replay grid
+/// of `model`, as contiguous spans, with the log's origin altitude \[m\]: what
+/// [`crate::drag_tilt`] reads. Refuses, naming `source`, a log without position,
+/// velocity or attitude.
+pub fn kinematic_spans(
+    log: &FlightLog,
+    source: &Path,
+    battery: &BatterySeries,
+    model: &M100Model,
+) -> Result<(Vec<Span>, f64), M100Error> {
+    let (pos, vel, att) = kinematics(log, source, "no attitude in flight to read")?;
+    Ok((
+        grid_spans(log, battery, model, pos, vel, att),
+        log.origin().map_or(0.0, |o| o.alt_m),
+    ))
+}
+
 /// The log's series on the replay grid (module docs), as contiguous spans.
 fn grid_spans(
     log: &FlightLog,

@@ -329,7 +329,7 @@ pub struct M100Replay {
 }
 
 /// Centred moving average of half-width `h` samples (shrinking at the ends).
-fn smooth3(x: &[Vec3], h: usize) -> Vec<Vec3> {
+pub(crate) fn smooth3(x: &[Vec3], h: usize) -> Vec<Vec3> {
     let n = x.len();
     let mut prefix = vec![[0.0; 3]; n + 1];
     for i in 0..n {
@@ -345,7 +345,7 @@ fn smooth3(x: &[Vec3], h: usize) -> Vec<Vec3> {
 }
 
 /// Time derivative by central differences (one-sided at the ends) of a uniform series.
-fn derivative3(x: &[Vec3], dt: f64) -> Vec<Vec3> {
+pub(crate) fn derivative3(x: &[Vec3], dt: f64) -> Vec<Vec3> {
     let n = x.len();
     if n < 2 {
         return vec![[0.0; 3]; n];

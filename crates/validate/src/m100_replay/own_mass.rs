@@ -6,10 +6,19 @@
 //! altitude at ≈ 3 m/s, near hover thrust. The **climb window** ([`climb_window`]) runs
 //! from lift-off (the first row [`LIFTOFF_HEIGHT_M`] above the take-off point) to the
 //! first row at [`CLIMB_TOP_FRACTION`] of the flight's largest height, at most
-//! [`CLIMB_MAX_S`]. The payload is the one whose replay's predicted charge over that
-//! window equals the measured charge there ([`payload_from_climb`]: the secant method on
-//! the payload, [`SECANT_STEPS`] steps from 0 and 0.5 kg, clamped to [`PAYLOAD_RANGE_KG`]).
-//! The whole flight is then replayed with it.
+//! [`CLIMB_MAX_S`]. The payload is the one at which the replay's relative charge error
+//! over that window, (predicted − measured)/measured, equals a target
+//! ([`payload_from_climb_to`]: the secant method on the payload, [`SECANT_STEPS`] steps
+//! from 0 and 0.5 kg, clamped to [`PAYLOAD_RANGE_KG`]). The whole flight is then
+//! replayed with it.
+//!
+//! The target is what the model gets wrong about climbs in general: `validate-set` takes
+//! the median climb error of the training flights at the model's own payload
+//! ([`super::set::climb_target`]), so that only a flight's departure from the typical
+//! climb is read as its payload. With a target of 0 ([`payload_from_climb`]) the climb's
+//! model error is read as payload too: on the Matrice 100 flights the model over-predicts
+//! the climb by a median 2–4 % (depending on the vehicle file), the payloads come out
+//! light and the rest of the flight is under-predicted by a median 5–7 %.
 //!
 //! This is **not** a prediction from the route: the climb is part of the compared window
 //! (≈ 15–25 % of its charge), so the figure it gives is partly fitted to the flight
@@ -83,8 +92,26 @@ fn window_charge_error(r: &M100Replay, w: (f64, f64)) -> Option<f64> {
     (m > 0.0).then(|| (p - m) / m)
 }
 
+/// The relative charge error of `r` (a replay of `log`) over `log`'s climb window.
+pub fn climb_charge_error(log: &M100Log, r: &M100Replay) -> Result<f64, M100Error> {
+    let w = climb_window(log)?;
+    window_charge_error(r, w).ok_or_else(|| M100Error::Log {
+        file: log.source.clone(),
+        message: "no measured current in the climb window".into(),
+    })
+}
+
 /// The payload of `log` from its climb and the replay with it (module docs).
 pub fn payload_from_climb(log: &M100Log, model: &M100Model) -> Result<OwnMassReplay, M100Error> {
+    payload_from_climb_to(log, model, 0.0)
+}
+
+/// The payload at which `log`'s climb has the relative charge error `target`.
+pub fn payload_from_climb_to(
+    log: &M100Log,
+    model: &M100Model,
+    target: f64,
+) -> Result<OwnMassReplay, M100Error> {
     let w = climb_window(log)?;
     let no_climb = || M100Error::Log {
         file: log.source.clone(),
@@ -94,7 +121,7 @@ pub fn payload_from_climb(log: &M100Log, model: &M100Model) -> Result<OwnMassRep
         let mut m = model.clone();
         m.payload_kg = p;
         let r = replay(log, &m)?;
-        let e = window_charge_error(&r, w).ok_or_else(no_climb)?;
+        let e = window_charge_error(&r, w).ok_or_else(no_climb)? - target;
         Ok((r, e))
     };
     let (mut p0, mut p1) = (0.0, 0.5);

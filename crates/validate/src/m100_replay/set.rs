@@ -117,8 +117,13 @@ pub struct FlightOutcome {
     pub replay: Result<ReplayRow, FlightError>,
     /// Pre-flight figures, or why there are none.
     pub preflight: Result<Preflight, FlightError>,
+    /// The replay's relative charge error over the flight's climb window
+    /// ([`super::own_mass::climb_charge_error`]) at the model's payload; `None` without a
+    /// replay or a climb window.
+    pub climb_error_rel: Option<f64>,
     /// The replay with the payload estimated from the flight's own climb
-    /// ([`super::own_mass`]), and that payload \[kg\]; not a prediction from the route.
+    /// ([`super::own_mass`], at the set's [`climb_target`]), and that payload \[kg\]; not
+    /// a prediction from the route.
     pub replay_own_mass: Result<(f64, ReplayRow), FlightError>,
 }
 
@@ -201,24 +206,25 @@ pub fn list_logs(dir: &Path) -> Result<Vec<PathBuf>, DataError> {
     Ok(v.into_iter().map(|x| x.2).collect())
 }
 
-/// Replay and pre-flight of one read log.
+/// Replay and pre-flight of one read log, and the replay with the payload whose climb
+/// has the relative charge error `climb_target` ([`climb_target`]; `None`: not run, the
+/// outcome says why).
 pub fn evaluate_log(
     path: &Path,
     log: &M100Log,
     model: &M100Model,
     fv: &FlightVehicle,
+    climb_target: Option<f64>,
 ) -> FlightOutcome {
     let flight = flight_name(path);
     let number = flight.parse().ok();
-    let replay = replay(log, model)
-        .map(|r| ReplayRow::from(&r))
-        .map_err(FlightError::from);
-    let replay_own_mass = match &replay {
-        Ok(_) => super::own_mass::payload_from_climb(log, model)
-            .map(|o| (o.payload_kg, ReplayRow::from(&o.replay)))
-            .map_err(FlightError::from),
-        Err(e) => Err(e.clone()),
-    };
+    let full = replay(log, model);
+    let climb_error_rel = full
+        .as_ref()
+        .ok()
+        .and_then(|r| super::own_mass::climb_charge_error(log, r).ok());
+    let replay = full.map(|r| ReplayRow::from(&r)).map_err(FlightError::from);
+    let replay_own_mass = own_mass_replay(log, model, &replay, climb_target);
     let on = log.current_a.iter().any(|&i| i > model.motors_on_a);
     let route = extract_route(log, model).map_err(FlightError::from);
     let climbs = log
@@ -247,14 +253,48 @@ pub fn evaluate_log(
         route: route.ok(),
         replay,
         preflight,
+        climb_error_rel,
         replay_own_mass,
     }
+}
+
+/// The own-climb replay of `log` at `target` (none without a replay or a target).
+fn own_mass_replay(
+    log: &M100Log,
+    model: &M100Model,
+    replay: &Result<ReplayRow, FlightError>,
+    target: Option<f64>,
+) -> Result<(f64, ReplayRow), FlightError> {
+    match (replay, target) {
+        (Err(e), _) => Err(e.clone()),
+        (Ok(_), None) => Err(FlightError::from(M100Error::Model(
+            "no climb target: no training cruise flight has a climb window".into(),
+        ))),
+        (Ok(_), Some(t)) => super::own_mass::payload_from_climb_to(log, model, t)
+            .map(|o| (o.payload_kg, ReplayRow::from(&o.replay)))
+            .map_err(FlightError::from),
+    }
+}
+
+/// The relative charge error the model makes, at its own payload, over the climb of a
+/// typical training flight: the median of [`FlightOutcome::climb_error_rel`] over the
+/// cruise flights that train ([`super::fit::is_training`]). The own-climb payload of
+/// every flight is the one at which its climb has this error ([`super::own_mass`]: what
+/// the model gets wrong about climbs in general is not read as the flight's payload).
+/// `None` when no training cruise flight has a climb window.
+pub fn climb_target(outcomes: &[FlightOutcome]) -> Option<f64> {
+    let e: Vec<f64> = outcomes
+        .iter()
+        .filter(|o| o.kind == FlightKind::Cruise && o.number.is_some_and(super::fit::is_training))
+        .filter_map(|o| o.climb_error_rel)
+        .collect();
+    percentile(&e, 0.5)
 }
 
 /// Reads and evaluates one file (an unreadable one becomes an outcome with the reason).
 pub fn evaluate_file(path: &Path, model: &M100Model, fv: &FlightVehicle) -> FlightOutcome {
     match M100Log::read(path) {
-        Ok(log) => evaluate_log(path, &log, model, fv),
+        Ok(log) => evaluate_log(path, &log, model, fv, None),
         Err(e) => {
             let e = FlightError::from(M100Error::from(e));
             let flight = flight_name(path);
@@ -265,6 +305,7 @@ pub fn evaluate_file(path: &Path, model: &M100Model, fv: &FlightVehicle) -> Flig
                 kind: FlightKind::Unreadable,
                 route: None,
                 replay: Err(e.clone()),
+                climb_error_rel: None,
                 replay_own_mass: Err(e.clone()),
                 preflight: Err(e),
             }
@@ -290,14 +331,28 @@ pub fn evaluate_files_observed(
     stage: &str,
 ) -> Vec<FlightOutcome> {
     let count = Counter::new(progress, stage, paths.len() as u64);
-    paths
+    let mut out: Vec<FlightOutcome> = paths
         .par_iter()
         .map(|p| {
             let o = evaluate_file(p, model, fv);
             count.add(1);
             o
         })
-        .collect()
+        .collect();
+    // Second pass: the own-climb replays at the training flights' climb error.
+    let target = climb_target(&out);
+    let own = format!("{stage}: own-climb payloads");
+    let count = Counter::new(progress, &own, out.len() as u64);
+    out.par_iter_mut().for_each(|o| {
+        if o.replay.is_ok() {
+            o.replay_own_mass = match M100Log::read(&o.path) {
+                Ok(log) => own_mass_replay(&log, model, &o.replay, target),
+                Err(e) => Err(FlightError::from(M100Error::from(e))),
+            };
+        }
+        count.add(1);
+    });
+    out
 }
 
 /// Linear-interpolation percentile (p in [0, 1]) of unsorted values; `None` if empty.
@@ -411,6 +466,7 @@ mod tests {
             kind: FlightKind::Unreadable,
             route: None,
             replay: Err(e.clone()),
+            climb_error_rel: None,
             replay_own_mass: Err(e.clone()),
             preflight: Err(e),
         };

@@ -1,0 +1,286 @@
+//! The body drag area from the attitude in flight (issue #18, item 4): what a replay
+//! cannot see and a pre-flight check needs.
+//!
+//! # Why not from the charge
+//! A replay takes the logged attitude: the rotors are tilted as the vehicle was, so the
+//! power that pushes the body through the air is in the replay whatever the file's drag
+//! area says (on the Matrice 100 flights the replay's charge fit left it at its bound,
+//! ± 0.16 m²). A pre-flight check has no attitude to read: flatness tilts the thrust
+//! against the modelled drag −½ρ·C_dA·|v_a|·v_a (docs/planner.md, "Differential
+//! flatness"; `sortie_dynamics::flatness::DragModel::Quadratic`), and with too small a drag
+//! area it flies level at the wrong tilt and misses the parasitic power — on those
+//! flights ≈ 5 % of the charge at 8–12 m/s.
+//!
+//! # How
+//! In flight the thrust direction is the body z axis b (the logged attitude) and the
+//! horizontal force balance per unit mass is
+//! a_h = τ·b_h + f_h, with τ = (g + a_z)/b_z the specific thrust that holds the
+//! vertical acceleration a_z, and f_h the body's horizontal drag per unit mass. With
+//! quadratic drag f_h = −k·½ρ|v_a|·v_a,h + c, where v_a is the air-relative velocity
+//! (the anemometer's where the log has one, else the ground velocity: no wind known),
+//! k = C_dA / m \[m²/kg\] and c a constant per flight (a thrust axis a little off the
+//! attitude sensor's, a trim, the part of a steady wind the air data miss). k is the
+//! least-squares slope of −f_h on q = ½ρ|v_a|·v_a,h over the airborne rows of all
+//! flights, each flight's means removed ([`FlightDrag`], [`fit`]); its standard error
+//! is the delete-one-flight jackknife's (the rows of one flight are far from
+//! independent, the flights are). The acceleration is the velocity's central difference
+//! smoothed as the replay smooths it ([`crate::m100_replay::ACC_SMOOTH_HALF_WINDOW_S`]).
+//! The calibration writes C_dA = k·(mass + payload) with the mass it identifies: the tilt
+//! fixes the drag per unit mass, and the plan's tilt is the logged one at any mass.
+//!
+//! Rows count from [`MIN_HEIGHT_M`] above the first logged height (out of ground effect)
+//! and while the thrust axis is within [`MAX_TILT_DEG`] of vertical.
+//!
+//! # Limits
+//! - One quadratic drag area for every direction and speed. On the Matrice 100 the
+//!   flights' own values fall with their cruise speed (medians 0.117 m² on the 4 m/s
+//!   flights, 0.081 m² on the 12 m/s ones; pooled 0.089 m²): part of the drag grows like
+//!   v, not v² (the rotors' H-force, which `DragModel::LinearRotorDrag` models and this
+//!   fit does not identify).
+//! - Without air data a steady wind w biases k by about (w/v)² upwards over a route flown
+//!   in all directions (its odd part goes into c).
+
+use serde::Serialize;
+use sortie_dynamics::flatness::{rotation_from_quaternion, Vec3, GRAVITY_M_S2};
+use sortie_logs::m100::Span;
+
+use crate::m100_replay::{derivative3, smooth3, ACC_SMOOTH_HALF_WINDOW_S};
+
+/// Rows lower than this above the first logged height are left out \[m\].
+pub const MIN_HEIGHT_M: f64 = 5.0;
+/// Rows whose thrust axis is tilted further than this are left out \[deg\].
+pub const MAX_TILT_DEG: f64 = 45.0;
+
+/// One airborne row: the horizontal drag per unit mass f \[m/s²\] and q = ½ρ|v_a|·v_a
+/// \[kg/(m·s²)\].
+struct Row {
+    f: [f64; 2],
+    q: [f64; 2],
+}
+
+/// One flight's least-squares sums (its means removed).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FlightDrag {
+    /// Rows used.
+    pub rows: usize,
+    /// Σ |q − q̄|² \[kg²/(m²·s⁴)\].
+    pub s_qq: f64,
+    /// Σ −(f − f̄)·(q − q̄) \[kg/s⁴\].
+    pub s_fq: f64,
+}
+
+impl FlightDrag {
+    /// This flight's own slope k \[m²/kg\]; `None` when its airspeeds do not vary.
+    pub fn k(&self) -> Option<f64> {
+        (self.s_qq > 0.0).then(|| self.s_fq / self.s_qq)
+    }
+}
+
+/// The sums of one flight's `spans` at air density `rho` (module docs). `air` uses the
+/// spans' anemometer velocity as the air-relative one, else the ground velocity. `None`
+/// without an airborne row.
+pub fn flight_drag(spans: &[Span], rho: f64, air: bool) -> Option<FlightDrag> {
+    let z0 = spans.first()?.pos_enu_m.first()?[2];
+    let cos_max = MAX_TILT_DEG.to_radians().cos();
+    let mut rows: Vec<Row> = Vec::new();
+    for s in spans {
+        let h = (ACC_SMOOTH_HALF_WINDOW_S / s.dt_s).round() as usize;
+        let acc: Vec<Vec3> = smooth3(&derivative3(&s.vel_world_m_s, s.dt_s), h);
+        for (i, &a) in acc.iter().enumerate() {
+            if s.pos_enu_m[i][2] - z0 < MIN_HEIGHT_M {
+                continue;
+            }
+            let r = rotation_from_quaternion(s.quat_wxyz[i]);
+            let b = [r[0][2], r[1][2], r[2][2]];
+            if b[2] < cos_max {
+                continue;
+            }
+            let tau = (GRAVITY_M_S2 + a[2]) / b[2];
+            let f = [a[0] - tau * b[0], a[1] - tau * b[1]];
+            let va = if air {
+                s.air_vel_en_m_s[i]
+            } else {
+                [s.vel_world_m_s[i][0], s.vel_world_m_s[i][1]]
+            };
+            let speed = va[0].hypot(va[1]);
+            let q = [0.5 * rho * speed * va[0], 0.5 * rho * speed * va[1]];
+            if f.iter().chain(q.iter()).all(|x| x.is_finite()) {
+                rows.push(Row { f, q });
+            }
+        }
+    }
+    if rows.is_empty() {
+        return None;
+    }
+    let n = rows.len() as f64;
+    let mean = |g: fn(&Row) -> [f64; 2]| {
+        let s = rows
+            .iter()
+            .map(g)
+            .fold([0.0; 2], |a, x| [a[0] + x[0], a[1] + x[1]]);
+        [s[0] / n, s[1] / n]
+    };
+    let (fm, qm) = (mean(|r| r.f), mean(|r| r.q));
+    let (mut s_qq, mut s_fq) = (0.0, 0.0);
+    for r in &rows {
+        for c in 0..2 {
+            let dq = r.q[c] - qm[c];
+            s_qq += dq * dq;
+            s_fq -= (r.f[c] - fm[c]) * dq;
+        }
+    }
+    Some(FlightDrag {
+        rows: rows.len(),
+        s_qq,
+        s_fq,
+    })
+}
+
+/// The drag per unit mass of a set of flights.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DragFit {
+    /// k = C_dA / m, pooled over the flights \[m²/kg\].
+    pub k_m2_per_kg: f64,
+    /// Its delete-one-flight jackknife standard error \[m²/kg\].
+    pub std_error_m2_per_kg: f64,
+    /// Flights with airborne rows.
+    pub flights: usize,
+    /// Rows used.
+    pub rows: usize,
+    /// Median of the flights' own slopes \[m²/kg\] (how much they agree).
+    pub median_flight_k_m2_per_kg: Option<f64>,
+}
+
+/// The pooled slope of `per` (module docs); `None` with fewer than two flights whose
+/// airspeeds vary (no standard error can be given).
+pub fn fit(per: &[FlightDrag]) -> Option<DragFit> {
+    let used: Vec<&FlightDrag> = per.iter().filter(|f| f.s_qq > 0.0).collect();
+    let n = used.len();
+    if n < 2 {
+        return None;
+    }
+    let (s_qq, s_fq) = used
+        .iter()
+        .fold((0.0, 0.0), |a, f| (a.0 + f.s_qq, a.1 + f.s_fq));
+    let k = s_fq / s_qq;
+    let leave: Vec<f64> = used
+        .iter()
+        .filter_map(|f| {
+            let d = s_qq - f.s_qq;
+            (d > 0.0).then(|| (s_fq - f.s_fq) / d)
+        })
+        .collect();
+    if leave.len() < 2 {
+        return None;
+    }
+    let m = leave.len() as f64;
+    let mean = leave.iter().sum::<f64>() / m;
+    let var = (m - 1.0) / m * leave.iter().map(|x| (x - mean).powi(2)).sum::<f64>();
+    let own: Vec<f64> = used.iter().filter_map(|f| f.k()).collect();
+    Some(DragFit {
+        k_m2_per_kg: k,
+        std_error_m2_per_kg: var.sqrt(),
+        flights: n,
+        rows: used.iter().map(|f| f.rows).sum(),
+        median_flight_k_m2_per_kg: crate::m100_replay::set::percentile(&own, 0.5),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A level flight at constant air speed `v` along `dir` (rad from East) whose
+    /// attitude balances a drag k·½ρv² exactly, plus the trim offset `c` (a tilt).
+    fn steady_leg(k: f64, rho: f64, v: f64, dir: f64, c: [f64; 2], n: usize) -> Span {
+        let va = [v * dir.cos(), v * dir.sin()];
+        let q = [0.5 * rho * v * va[0], 0.5 * rho * v * va[1]];
+        // a = 0: τ·b_h = −f_h = k·q − c, τ·b_z = g.
+        let th = [k * q[0] - c[0], k * q[1] - c[1], GRAVITY_M_S2];
+        let norm = (th[0] * th[0] + th[1] * th[1] + th[2] * th[2]).sqrt();
+        let b = [th[0] / norm, th[1] / norm, th[2] / norm];
+        // The rotation taking e_z to b: axis e_z × b, angle acos(b_z).
+        let angle = b[2].acos();
+        let axis = [-b[1], b[0]];
+        let an = axis[0].hypot(axis[1]);
+        let (s, w) = ((angle / 2.0).sin(), (angle / 2.0).cos());
+        let quat = if an > 0.0 {
+            [w, s * axis[0] / an, s * axis[1] / an, 0.0]
+        } else {
+            [1.0, 0.0, 0.0, 0.0]
+        };
+        let dt = 0.1;
+        Span {
+            dt_s: dt,
+            k0: 0,
+            t_s: (0..n).map(|i| i as f64 * dt).collect(),
+            pos_enu_m: (0..n)
+                .map(|i| [va[0] * i as f64 * dt, va[1] * i as f64 * dt, 20.0])
+                .collect(),
+            vel_world_m_s: vec![[va[0], va[1], 0.0]; n],
+            quat_wxyz: vec![quat; n],
+            body_rates_rad_s: vec![[0.0; 3]; n],
+            air_vel_en_m_s: vec![va; n],
+            voltage_v: vec![0.0; n],
+            current_a: vec![0.0; n],
+        }
+    }
+
+    /// Three rows on the ground at height 0, the reference the others are counted from.
+    fn on_the_ground() -> Span {
+        let mut s = steady_leg(0.0, 1.2, 0.0, 0.0, [0.0; 2], 3);
+        for p in &mut s.pos_enu_m {
+            p[2] = 0.0;
+        }
+        s
+    }
+
+    #[test]
+    fn the_slope_of_a_known_drag_is_recovered_whatever_the_trim() {
+        // Four legs at different speeds and headings, each flight with its own trim.
+        let (k, rho) = (0.021, 1.2);
+        let flights: Vec<FlightDrag> = (0..4)
+            .map(|f| {
+                let c = [0.05 * f as f64, -0.03 * f as f64];
+                let mut legs = vec![on_the_ground()];
+                legs.extend(
+                    [(4.0, 0.3), (8.0, 2.0), (12.0, 4.1), (0.0, 0.0)]
+                        .iter()
+                        .map(|&(v, d)| steady_leg(k, rho, v + f as f64, d + f as f64, c, 40)),
+                );
+                flight_drag(&legs, rho, true).expect("airborne rows")
+            })
+            .collect();
+        let d = fit(&flights).expect("four flights");
+        assert!((d.k_m2_per_kg - k).abs() < 1e-9 * k, "{d:?}");
+        assert!(d.std_error_m2_per_kg < 1e-9, "{d:?}");
+        assert_eq!(d.flights, 4);
+        // Each flight alone recovers it too.
+        for f in &flights {
+            assert!((f.k().unwrap() - k).abs() < 1e-9 * k);
+        }
+    }
+
+    #[test]
+    fn hover_alone_determines_nothing() {
+        let legs = [
+            on_the_ground(),
+            steady_leg(0.02, 1.2, 0.0, 0.0, [0.01, 0.0], 50),
+        ];
+        let f = flight_drag(&legs, 1.2, true).unwrap();
+        assert_eq!(f.k(), None);
+        assert_eq!(fit(&[f, f]), None);
+    }
+
+    #[test]
+    fn rows_near_the_ground_are_left_out() {
+        let mut leg = steady_leg(0.02, 1.2, 6.0, 0.0, [0.0; 2], 30);
+        for p in &mut leg.pos_enu_m {
+            p[2] = 20.0 + MIN_HEIGHT_M - 0.1;
+        }
+        leg.pos_enu_m[0][2] = 20.0;
+        // The first row is the reference height; all others are lower than MIN_HEIGHT_M
+        // above it.
+        assert_eq!(flight_drag(&[leg], 1.2, true), None);
+    }
+}
