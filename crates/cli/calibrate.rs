@@ -358,6 +358,15 @@ pub fn run_cmd(a: Args) -> Result<ExitCode> {
     };
     let run = calibrate(&fv, &template, &flights, &opts, &progress)?;
     bars.finish();
+    if run.fit.drag.is_none() {
+        eprintln!(
+            "calibrate: drag area kept at the given file's {} m²: fewer than two training \
+             flights fly forward higher than {} m above their start (the attitude in forward \
+             flight identifies it)",
+            run.fit.fitted.cd_area_m2,
+            sortie_validate::drag_tilt::MIN_HEIGHT_M
+        );
+    }
     let text = vehicle_toml(&fv, &run, a, &paths)?;
     std::fs::write(outdir.join("vehicle.toml"), &text)?;
     // The file must load as it is.
