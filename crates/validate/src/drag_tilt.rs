@@ -72,7 +72,7 @@ pub struct FlightDrag {
 impl FlightDrag {
     /// This flight's own slope k \[m²/kg\]; `None` when its airspeeds do not vary.
     pub fn k(&self) -> Option<f64> {
-        (self.s_qq > 0.0).then(|| self.s_fq / self.s_qq)
+        Some(self.s_fq / self.s_qq).filter(|k| self.s_qq > 0.0 && k.is_finite())
     }
 }
 
@@ -163,6 +163,9 @@ pub fn fit(per: &[FlightDrag]) -> Option<DragFit> {
         .iter()
         .fold((0.0, 0.0), |a, f| (a.0 + f.s_qq, a.1 + f.s_fq));
     let k = s_fq / s_qq;
+    if !k.is_finite() {
+        return None;
+    }
     let leave: Vec<f64> = used
         .iter()
         .filter_map(|f| {
@@ -176,6 +179,9 @@ pub fn fit(per: &[FlightDrag]) -> Option<DragFit> {
     let m = leave.len() as f64;
     let mean = leave.iter().sum::<f64>() / m;
     let var = (m - 1.0) / m * leave.iter().map(|x| (x - mean).powi(2)).sum::<f64>();
+    if !var.is_finite() {
+        return None;
+    }
     let own: Vec<f64> = used.iter().filter_map(|f| f.k()).collect();
     Some(DragFit {
         k_m2_per_kg: k,
@@ -270,6 +276,38 @@ mod tests {
         let f = flight_drag(&legs, 1.2, true).unwrap();
         assert_eq!(f.k(), None);
         assert_eq!(fit(&[f, f]), None);
+    }
+
+    proptest::proptest! {
+        /// Whatever a log holds — NaN or infinite samples, quaternions of any norm, any
+        /// speeds — the sums are finite or absent and the fit finite or absent, never a
+        /// panic.
+        #[test]
+        fn any_samples_give_finite_sums_or_none(
+            rows in proptest::collection::vec(
+                (proptest::array::uniform3(-1e3f64..1e3), proptest::array::uniform4(-2.0f64..2.0),
+                 proptest::array::uniform2(-50.0f64..50.0), proptest::bool::ANY),
+                0..60),
+            flights in 1usize..4,
+        ) {
+            let mut per = Vec::new();
+            for f in 0..flights {
+                let mut s = steady_leg(0.02, 1.2, 5.0, 0.3 * f as f64, [0.0; 2], rows.len());
+                for (i, (v, q, air, poison)) in rows.iter().enumerate() {
+                    s.vel_world_m_s[i] = if *poison { [f64::NAN, v[1], f64::INFINITY] } else { *v };
+                    s.quat_wxyz[i] = *q;
+                    s.air_vel_en_m_s[i] = *air;
+                    s.pos_enu_m[i][2] = (i % 7) as f64 * 2.0;
+                }
+                if let Some(d) = flight_drag(&[s], 1.2, f % 2 == 0) {
+                    proptest::prop_assert!(d.s_qq.is_finite() && d.s_qq >= 0.0 && d.s_fq.is_finite());
+                    per.push(d);
+                }
+            }
+            if let Some(d) = fit(&per) {
+                proptest::prop_assert!(d.k_m2_per_kg.is_finite() && d.std_error_m2_per_kg.is_finite());
+            }
+        }
     }
 
     #[test]
