@@ -14,7 +14,8 @@
 //!   it lumps every loss the rotor, motor and ESC models miss (the propulsive-power
 //!   term). Mass and no-load current trade off in hover, and on the Matrice 100 flights
 //!   forward flight does not tell them apart (their correlation from the Jacobian is
-//!   −0.9997 when both are free; each standard error is then ±2.6 kg and ±6 A), so one
+//!   −0.9999 when both are free; each standard error was ±2.6 kg and ±6 A when the drag
+//!   area was fitted to the charge too, correlation −0.9997), so one
 //!   of the two is identified and the other enters the Jacobian only, to report the
 //!   correlation ([`CalibrateOptions::probe`], [`Fit::correlation`]);
 //! - `airframe.drag.cd_area_m2`, the quadratic body drag area — not from the charge but
