@@ -427,6 +427,10 @@ struct M100Summary {
     /// before the log ended and the replay went on with the SoC held at 0).
     #[serde(flatten)]
     diagnostics: ReplayDiagnostics,
+    /// The body drag area the logged attitude implies, with the anemometer's airspeed
+    /// (`sortie_validate::drag_tilt`), beside the vehicle file's; `null` without forward
+    /// flight.
+    drag_from_attitude: Option<validate_log::DragReading>,
 }
 
 fn m100(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode> {
@@ -522,6 +526,13 @@ fn m100(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode
         energy_error_rel: m.energy_error_rel,
         metrics: m,
         diagnostics: r.diagnostics,
+        drag_from_attitude: log
+            .resample(model.dt_s, model.max_gap_s)
+            .ok()
+            .and_then(|spans| {
+                let air = model.wind == sortie_validate::m100_replay::WindSource::Anemometer;
+                validate_log::DragReading::of(&spans, log.origin_lon_lat_alt[2], air, &model, &fv)
+            }),
     };
     write_json(dir.join("summary.json"), &s)?;
     let path = dir.commit()?;
@@ -533,6 +544,9 @@ fn m100(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode
         100.0 * s.charge_error_rel,
         100.0 * s.energy_error_rel
     );
+    if let Some(d) = &s.drag_from_attitude {
+        outln!("{}", d.line());
+    }
     outln!("results in {}", path.display());
     Ok(verdict(&mismatch))
 }

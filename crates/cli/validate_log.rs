@@ -34,10 +34,69 @@ struct Summary<'a> {
     declared_capacity_mah: Option<f64>,
     /// Where the file is cut inside a message: compared up to there (`null`: whole).
     log_cut_at_byte: Option<u64>,
+    /// The body drag area the logged attitude implies (`sortie_validate::drag_tilt`, the
+    /// ground speed as airspeed), beside the vehicle file's; `null` without forward
+    /// flight. A replay takes the logged attitude and barely depends on the file's drag
+    /// area; a pre-flight check tilts by it.
+    drag_from_attitude: Option<DragReading>,
     #[serde(flatten)]
     replay: &'a LogReplay,
     #[serde(flatten)]
     diagnostics: ReplayDiagnostics,
+}
+
+/// The drag area read off one log's attitude, beside the vehicle file's.
+#[derive(Serialize)]
+pub(crate) struct DragReading {
+    /// The drag per unit mass k \[m²/kg\].
+    k_m2_per_kg: f64,
+    /// k × (the vehicle file's mass + the payload assumed) \[m²\].
+    cd_area_m2: f64,
+    /// The vehicle file's quadratic drag area \[m²\] (0 for no or linear drag).
+    file_cd_area_m2: f64,
+    /// Airborne rows read.
+    rows: usize,
+    /// The airspeed used: `anemometer`, or `ground_speed` (no air data: no wind known).
+    airspeed: &'static str,
+}
+
+impl DragReading {
+    /// What the attitude of a log's `spans` (origin altitude `alt_m`; `air`: with the
+    /// anemometer's airspeed) implies for `fv` flown as `model` says
+    /// (`sortie_validate::drag_tilt`); `None` without forward flight.
+    pub(crate) fn of(
+        spans: &[sortie_logs::m100::Span],
+        alt_m: f64,
+        air: bool,
+        model: &M100Model,
+        fv: &FlightVehicle,
+    ) -> Option<Self> {
+        let rho = sortie_dynamics::atmosphere::isa_density_kg_m3(alt_m).ok()?;
+        let d = sortie_validate::drag_tilt::flight_drag(spans, rho, air)?;
+        let k = d.k()?;
+        Some(Self {
+            k_m2_per_kg: k,
+            cd_area_m2: k * (fv.airframe.mass_kg + model.payload_kg),
+            file_cd_area_m2: match fv.airframe.drag {
+                sortie_dynamics::flatness::DragModel::Quadratic { cd_area_m2 } => cd_area_m2,
+                _ => 0.0,
+            },
+            rows: d.rows,
+            airspeed: if air { "anemometer" } else { "ground_speed" },
+        })
+    }
+
+    /// The line `validate` prints.
+    pub(crate) fn line(&self) -> String {
+        format!(
+            "  drag area from the logged attitude ≈ {:.4} m² ({} airborne rows, {} as airspeed); \
+             the vehicle file's {:.4} m²",
+            self.cd_area_m2,
+            self.rows,
+            self.airspeed.replace('_', " "),
+            self.file_cd_area_m2
+        )
+    }
 }
 
 /// A declared capacity further than this fraction from the vehicle's is noted on stderr.
@@ -143,6 +202,9 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
             r.run.diagnostics.rest_voltage_v
         );
     }
+    let drag = sortie_validate::log_replay::kinematic_spans(&log, log_path, battery, &model)
+        .ok()
+        .and_then(|(spans, alt_m)| DragReading::of(&spans, alt_m, false, &model, &fv));
     let title = file_name(log_path);
     write_plots(&dir, &format!("{title} ({})", fv.vehicle.file.name), &r)?;
     let s = Summary {
@@ -162,6 +224,7 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
         declared_cells: declared.map(|(_, n)| n),
         declared_capacity_mah: declared_capacity.map(|(_, c)| c),
         log_cut_at_byte: log.cut_at_byte,
+        drag_from_attitude: drag,
         replay: &r,
         diagnostics: r.run.diagnostics,
     };
@@ -181,6 +244,9 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
             w.escs
         ))
     );
+    if let Some(d) = &s.drag_from_attitude {
+        outln!("{}", d.line());
+    }
     outln!("results in {}", path.display());
     Ok(verdict(&mismatch))
 }

@@ -287,6 +287,18 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
         .as_f64()
         .unwrap_or_else(|| panic!("{v:#}"));
     assert!(e.abs() < 0.01, "true vehicle's replay: charge error {e}");
+    // One log's attitude gives its drag area back (the file's, which wrote it).
+    let d = &v["drag_from_attitude"];
+    let cd = d["cd_area_m2"].as_f64().unwrap_or_else(|| panic!("{v:#}"));
+    assert_eq!(
+        d["file_cd_area_m2"].as_f64(),
+        Some(TRUE_CD_AREA_M2),
+        "{d:#}"
+    );
+    assert!(
+        (cd / TRUE_CD_AREA_M2 - 1.0).abs() < 0.005,
+        "one log's drag area {cd}"
+    );
     let w = &v["rotor_speeds"];
     assert_eq!(w["escs"], 4, "{v:#}");
     let rel = w["rmse_rel"].as_f64().unwrap();

@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use crate::common::{read_json, sortie, stderr};
+use crate::common::{read_json, sortie, stderr, stdout};
 
 crate::trials!(
     small_log_replays_with_inspect_charge_and_flags_the_cells,
@@ -149,5 +149,17 @@ pub fn a_matrice_100_log_against_a_4s_vehicle_is_flagged_by_its_cells(data: &Pat
     let out = tmp.path().join("m100");
     let o = run("missions/vehicles/m100.toml", &out);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    assert_eq!(read_json(&out.join("summary.json"))["mismatch"], false);
+    let s = read_json(&out.join("summary.json"));
+    assert_eq!(s["mismatch"], false);
+    // The drag area its attitude implies, with the anemometer's airspeed: flight 88 is
+    // held out of m100-fitted.toml's training flights, whose pooled drag per unit mass is
+    // 0.0212 m²/kg (its `cd_area_m2` comment); one flight agrees within 30 %.
+    let d = &s["drag_from_attitude"];
+    assert_eq!(d["airspeed"], "anemometer", "{d:#}");
+    assert_eq!(d["file_cd_area_m2"].as_f64(), Some(0.04));
+    let k = d["k_m2_per_kg"].as_f64().unwrap();
+    let cd = d["cd_area_m2"].as_f64().unwrap();
+    assert!((cd / (k * (2.655 + 0.25)) - 1.0).abs() < 1e-9, "{d:#}");
+    assert!((k / 0.0212 - 1.0).abs() < 0.3, "flight 88's drag per unit mass {k}");
+    assert!(stdout(&o).contains("drag area from the logged attitude"), "{}", stdout(&o));
 }
