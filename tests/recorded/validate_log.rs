@@ -160,6 +160,13 @@ pub fn a_matrice_100_log_against_a_4s_vehicle_is_flagged_by_its_cells(data: &Pat
     let k = d["k_m2_per_kg"].as_f64().unwrap();
     let cd = d["cd_area_m2"].as_f64().unwrap();
     assert!((cd / (k * (2.655 + 0.25)) - 1.0).abs() < 1e-9, "{d:#}");
-    assert!((k / 0.0212 - 1.0).abs() < 0.3, "flight 88's drag per unit mass {k}");
-    assert!(stdout(&o).contains("drag area from the logged attitude"), "{}", stdout(&o));
+    assert!(
+        (k / 0.0212 - 1.0).abs() < 0.3,
+        "flight 88's drag per unit mass {k}"
+    );
+    assert!(
+        stdout(&o).contains("drag area from the logged attitude"),
+        "{}",
+        stdout(&o)
+    );
 }
