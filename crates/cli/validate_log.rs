@@ -35,7 +35,8 @@ struct Summary<'a> {
     /// Where the file is cut inside a message: compared up to there (`null`: whole).
     log_cut_at_byte: Option<u64>,
     /// The body drag area the logged attitude implies (`sortie_validate::drag_tilt`, the
-    /// ground speed as airspeed), beside the vehicle file's; `null` without forward
+    /// ground velocity less the steady wind read off it as airspeed), beside the vehicle
+    /// file's; `null` without forward
     /// flight. A replay takes the logged attitude and barely depends on the file's drag
     /// area; a pre-flight check tilts by it.
     drag_from_attitude: Option<DragReading>,
@@ -56,8 +57,11 @@ pub(crate) struct DragReading {
     file_cd_area_m2: f64,
     /// Airborne rows read.
     rows: usize,
-    /// The airspeed used: `anemometer`, or `ground_speed` (no air data: no wind known).
+    /// The airspeed used: `anemometer`, or `ground_speed_less_wind` (no air data: the
+    /// ground velocity less the steady wind read off the same attitude).
     airspeed: &'static str,
+    /// That wind (East, North) \[m/s\]; `null` with an anemometer.
+    wind_en_mps: Option<[f64; 2]>,
 }
 
 impl DragReading {
@@ -72,8 +76,10 @@ impl DragReading {
         fv: &FlightVehicle,
     ) -> Option<Self> {
         let rho = sortie_dynamics::atmosphere::isa_density_kg_m3(alt_m).ok()?;
-        let d = sortie_validate::drag_tilt::flight_drag(spans, rho, air)?;
-        let k = d.k()?;
+        let rows = sortie_validate::drag_tilt::flight_rows(spans, rho, air)?;
+        let (k, winds) = sortie_validate::drag_tilt::solve(std::slice::from_ref(&rows))?;
+        let w = winds[0];
+        let d = rows.sums(w);
         Some(Self {
             k_m2_per_kg: k,
             cd_area_m2: k * (fv.airframe.mass_kg + model.payload_kg),
@@ -82,19 +88,31 @@ impl DragReading {
                 _ => 0.0,
             },
             rows: d.rows,
-            airspeed: if air { "anemometer" } else { "ground_speed" },
+            airspeed: if air {
+                "anemometer"
+            } else {
+                "ground_speed_less_wind"
+            },
+            wind_en_mps: (!air).then_some(w),
         })
     }
 
     /// The line `validate` prints.
     pub(crate) fn line(&self) -> String {
+        let air = match self.wind_en_mps {
+            Some(w) => format!(
+                "the ground speed less a steady wind of {:.1} m/s (east {:+.1}, north {:+.1}) \
+                 as airspeed",
+                w[0].hypot(w[1]),
+                w[0],
+                w[1]
+            ),
+            None => "the anemometer's airspeed".into(),
+        };
         format!(
-            "  drag area from the logged attitude ≈ {:.4} m² ({} airborne rows, {} as airspeed); \
-             the vehicle file's {:.4} m²",
-            self.cd_area_m2,
-            self.rows,
-            self.airspeed.replace('_', " "),
-            self.file_cd_area_m2
+            "  drag area from the logged attitude ≈ {:.4} m² ({} airborne rows, {air}); the \
+             vehicle file's {:.4} m²",
+            self.cd_area_m2, self.rows, self.file_cd_area_m2
         )
     }
 }

@@ -66,6 +66,11 @@ fn true_vehicle(dir: &Path) -> PathBuf {
 
 /// A 200 m triangle at 30 m flown at `speed`, climbing at 2 m/s and descending at 1.5.
 fn triangle(dir: &Path, vehicle: &Path, speed: f64) -> PathBuf {
+    triangle_in_wind(dir, vehicle, speed, 0.0)
+}
+
+/// [`triangle`] in a west wind of `wind_mps` (blowing towards +x, east).
+fn triangle_in_wind(dir: &Path, vehicle: &Path, speed: f64, wind_mps: f64) -> PathBuf {
     let text = format!(
         "vehicle = {vehicle:?}\n\
          waypoints = [[0.0, 0.0, 0.0], [0.0, 0.0, 30.0], [200.0, 0.0, 30.0], \
@@ -73,10 +78,10 @@ fn triangle(dir: &Path, vehicle: &Path, speed: f64) -> PathBuf {
          leg_speeds_mps = [2.0, {speed}, {speed}, {speed}, 1.5]\n\
          hover_s = 0.0\n\
          dt_s = 0.05\n\
-         [environment]\naltitude_m = {}\n",
+         [environment]\naltitude_m = {}\nwind_speed_mps = {wind_mps}\nwind_from_deg = 270.0\n",
         ORIGIN.2
     );
-    let p = dir.join(format!("triangle-{speed}.toml"));
+    let p = dir.join(format!("triangle-{speed}-{wind_mps}.toml"));
     std::fs::write(&p, text).unwrap();
     p
 }
@@ -95,8 +100,10 @@ fn deg_per_m() -> (f64, f64) {
 }
 
 /// The check's flight of the pack `b` as an ArduPilot DataFlash text log (see the module
-/// docs), with rests before arming and `rest_after_s` after disarming.
-fn dataflash_text(r: &CheckResult, b: &BatteryParams, rest_after_s: f64) -> String {
+/// docs), with rests before arming and `rest_after_s` after disarming; `w` the mission's
+/// (constant) wind, ENU [m/s], which the logged ground velocity carries and the drag does
+/// not.
+fn dataflash_text(r: &CheckResult, b: &BatteryParams, rest_after_s: f64, w: [f64; 3]) -> String {
     let s = &r.samples;
     let n = s.t_s.len();
     let d = |k: usize, c: usize, h: usize| {
@@ -139,10 +146,12 @@ fn dataflash_text(r: &CheckResult, b: &BatteryParams, rest_after_s: f64) -> Stri
             let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
             (vel[b][c] - vel[a][c]) / (s.t_s[b] - s.t_s[a])
         });
-        let speed = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        // The drag acts on the air-relative velocity.
+        let va: [f64; 3] = std::array::from_fn(|c| v[c] - w[c]);
+        let speed = va.iter().map(|x| x * x).sum::<f64>().sqrt();
         let f: [f64; 3] = std::array::from_fn(|c| {
             let g = if c == 2 { 9.80665 } else { 0.0 };
-            m * (acc[c] + g) + 0.5 * rho * cd * speed * v[c]
+            m * (acc[c] + g) + 0.5 * rho * cd * speed * va[c]
         });
         let t = f.iter().map(|x| x * x).sum::<f64>().sqrt();
         if k > 1 && k + 2 < n {
@@ -266,7 +275,7 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
         charges.push(r.summary.charge_ah);
         let log = logs.join(format!("{}.log", i + 1));
         let b = &fv_true.vehicle.powertrain.battery.params;
-        std::fs::write(&log, dataflash_text(&r, b, 4.0)).unwrap();
+        std::fs::write(&log, dataflash_text(&r, b, 4.0, [0.0; 3])).unwrap();
     }
 
     // The replay of the true vehicle gives back the logged charge: the log's frames,
@@ -442,6 +451,43 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
     );
 }
 
+/// One triangle at 8 m/s in a 4 m/s west wind, logged with the ground velocity only (as
+/// ArduPilot logs it): `validate --log` reads the drag area and the wind back off the
+/// logged attitude together (`drag_from_attitude`; measured +0.2 % and 3.98 m/s).
+#[test]
+fn validate_reads_the_drag_area_and_the_wind_off_a_windy_log() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let truth = true_vehicle(dir);
+    let fv_true = FlightVehicle::load(&truth).unwrap_or_else(|e| panic!("{e}"));
+    let mission = Mission::load(&triangle_in_wind(dir, &truth, 8.0, 4.0)).unwrap();
+    let r = evaluate(&mission, &fv_true).unwrap_or_else(|e| panic!("{e}"));
+    let log = dir.join("windy.log");
+    let b = &fv_true.vehicle.powertrain.battery.params;
+    std::fs::write(&log, dataflash_text(&r, b, 4.0, [4.0, 0.0, 0.0])).unwrap();
+    let out = dir.join("val");
+    let o = sortie(&[
+        "validate",
+        "--log",
+        log.to_str().unwrap(),
+        "--vehicle",
+        truth.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let d = read_json(&out.join("summary.json"))["drag_from_attitude"].clone();
+    eprintln!("{d:#}");
+    assert_eq!(d["airspeed"], "ground_speed_less_wind", "{d:#}");
+    let cd = d["cd_area_m2"].as_f64().unwrap();
+    let w = [
+        d["wind_en_mps"][0].as_f64().unwrap(),
+        d["wind_en_mps"][1].as_f64().unwrap(),
+    ];
+    assert!((cd / TRUE_CD_AREA_M2 - 1.0).abs() < 0.005, "drag area {cd}");
+    assert!((w[0] - 4.0).hypot(w[1]) < 0.1, "wind {w:?}");
+}
+
 /// The OCV identification through the command: six flights of a pack 25 % larger than the
 /// file says (5000 against 4000 mAh; otherwise the shipped `quad-4s2p` with the drag
 /// area the logs' attitude is written with), resting 5 s
@@ -484,7 +530,7 @@ fn calibrate_identifies_the_ocv_curve_of_a_larger_pack_from_its_rests() {
         let b = &fv_true.vehicle.powertrain.battery.params;
         std::fs::write(
             logs.join(format!("{}.log", i + 1)),
-            dataflash_text(&r, b, 10.0),
+            dataflash_text(&r, b, 10.0, [0.0; 3]),
         )
         .unwrap();
     }

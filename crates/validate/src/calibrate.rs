@@ -69,7 +69,7 @@ use serde::Serialize;
 
 use std::path::{Path, PathBuf};
 
-use crate::drag_tilt::{flight_drag, DragFit, FlightDrag};
+use crate::drag_tilt::{flight_rows, DragFit, FlightRows};
 use crate::log_replay::{kinematic_spans, replay_flight_log, route_rows, LogReplay};
 use crate::m100_replay::preflight::{preflight, preflight_rows};
 use crate::m100_replay::{replay, M100Error, M100Model, WindSource};
@@ -214,10 +214,11 @@ impl TrainingFlight {
         Some(c)
     }
 
-    /// This flight's drag sums ([`flight_drag`]) on `model`'s grid, with the anemometer's
-    /// air velocity where the log has one and `model` uses it; `None` when the log has
-    /// no airborne row with position, velocity and attitude.
-    fn drag_sums(&self, model: &M100Model) -> Option<FlightDrag> {
+    /// This flight's airborne rows for the drag ([`flight_rows`]) on `model`'s grid, with
+    /// the anemometer's air velocity where the log has one and `model` uses it (else its
+    /// wind is estimated); `None` when the log has no airborne row with position,
+    /// velocity and attitude.
+    fn drag_rows(&self, model: &M100Model) -> Option<FlightRows> {
         let (spans, alt_m, air) = match &self.log {
             TrainingLog::M100(l) => (
                 l.resample(model.dt_s, model.max_gap_s).ok()?,
@@ -235,7 +236,7 @@ impl TrainingFlight {
             }
         };
         let rho = sortie_dynamics::atmosphere::isa_density_kg_m3(alt_m).ok()?;
-        flight_drag(&spans, rho, air)
+        flight_rows(&spans, rho, air)
     }
 
     fn flight_replay(
@@ -651,13 +652,21 @@ pub fn identify(
     let ranges = SearchRanges::of(fv);
     // The drag per unit mass from the attitude (module docs); without it the file's
     // drag area stays and is not reported as identified.
-    let sums: Vec<Option<FlightDrag>> = flights.par_iter().map(|f| f.drag_sums(template)).collect();
-    let per: Vec<FlightDrag> = sums.iter().flatten().copied().collect();
-    let drag = crate::drag_tilt::fit(&per);
+    let rows: Vec<Option<FlightRows>> = flights.par_iter().map(|f| f.drag_rows(template)).collect();
+    let present: Vec<FlightRows> = rows.iter().flatten().cloned().collect();
+    let drag = crate::drag_tilt::fit(&present);
+    // Each flight's own slope at the wind the fit found for it.
+    let mut winds = drag.iter().flat_map(|d| d.winds_en_mps.iter());
     let drag_per_flight = flights
         .iter()
-        .zip(&sums)
-        .map(|(f, s)| (f.name.clone(), s.and_then(|s| s.k())))
+        .zip(&rows)
+        .map(|(f, r)| {
+            let k = r.as_ref().and_then(|r| {
+                let w = winds.next().copied().unwrap_or([0.0; 2]);
+                r.sums(w).k()
+            });
+            (f.name.clone(), k)
+        })
         .collect();
     let params: Vec<Param> = opts
         .params()
