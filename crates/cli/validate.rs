@@ -531,7 +531,7 @@ fn m100(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Result<ExitCode
             .ok()
             .and_then(|spans| {
                 let air = model.wind == sortie_validate::m100_replay::WindSource::Anemometer;
-                validate_log::DragReading::of(&spans, log.origin_lon_lat_alt[2], air, &model, &fv)
+                validate_log::DragReading::of(&spans, log.origin_lon_lat_alt[2], air, &model)
             }),
     };
     write_json(dir.join("summary.json"), &s)?;

@@ -53,7 +53,7 @@ pub(crate) struct DragReading {
     k_m2_per_kg: f64,
     /// k × (the vehicle file's mass + the payload assumed) \[m²\].
     cd_area_m2: f64,
-    /// The vehicle file's quadratic drag area \[m²\] (0 for no or linear drag).
+    /// The vehicle file's quadratic drag area \[m²\] (as the replay takes it; 0 for none).
     file_cd_area_m2: f64,
     /// Airborne rows read.
     rows: usize,
@@ -66,28 +66,22 @@ pub(crate) struct DragReading {
 
 impl DragReading {
     /// What the attitude of a log's `spans` (origin altitude `alt_m`; `air`: with the
-    /// anemometer's airspeed) implies for `fv` flown as `model` says
+    /// anemometer's airspeed) implies for the vehicle flown as `model` says
     /// (`sortie_validate::drag_tilt`); `None` without forward flight.
     pub(crate) fn of(
         spans: &[sortie_logs::m100::Span],
         alt_m: f64,
         air: bool,
         model: &M100Model,
-        fv: &FlightVehicle,
     ) -> Option<Self> {
-        let rho = sortie_dynamics::atmosphere::isa_density_kg_m3(alt_m).ok()?;
-        let rows = sortie_validate::drag_tilt::flight_rows(spans, rho, air)?;
+        let rows = sortie_validate::drag_tilt::flight_rows_at(spans, alt_m, air)?;
         let (k, winds) = sortie_validate::drag_tilt::solve(std::slice::from_ref(&rows))?;
         let w = winds[0];
-        let d = rows.sums(w);
         Some(Self {
             k_m2_per_kg: k,
-            cd_area_m2: k * (fv.airframe.mass_kg + model.payload_kg),
-            file_cd_area_m2: match fv.airframe.drag {
-                sortie_dynamics::flatness::DragModel::Quadratic { cd_area_m2 } => cd_area_m2,
-                _ => 0.0,
-            },
-            rows: d.rows,
+            cd_area_m2: k * (model.mass_kg + model.payload_kg),
+            file_cd_area_m2: model.cd_area_m2,
+            rows: rows.len(),
             airspeed: if air {
                 "anemometer"
             } else {
@@ -222,7 +216,7 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
     }
     let drag = sortie_validate::log_replay::kinematic_spans(&log, log_path, battery, &model)
         .ok()
-        .and_then(|(spans, alt_m)| DragReading::of(&spans, alt_m, false, &model, &fv));
+        .and_then(|(spans, alt_m)| DragReading::of(&spans, alt_m, false, &model));
     let title = file_name(log_path);
     write_plots(&dir, &format!("{title} ({})", fv.vehicle.file.name), &r)?;
     let s = Summary {

@@ -142,6 +142,13 @@ pub fn flight_rows(spans: &[Span], rho: f64, air: bool) -> Option<FlightRows> {
     (!out.f.is_empty()).then_some(out)
 }
 
+/// [`flight_rows`] at the ISA density of the log's origin altitude `alt_m` \[m\] (as the
+/// replay takes it); `None` also for an altitude outside the atmosphere model.
+pub fn flight_rows_at(spans: &[Span], alt_m: f64, air: bool) -> Option<FlightRows> {
+    let rho = sortie_dynamics::atmosphere::isa_density_kg_m3(alt_m).ok()?;
+    flight_rows(spans, rho, air)
+}
+
 impl FlightRows {
     /// Rows.
     pub fn len(&self) -> usize {

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::drag_tilt::{flight_rows, FlightRows};
+use crate::drag_tilt::{flight_rows_at, FlightRows};
 use crate::log_replay::{kinematic_spans, replay_flight_log, route_rows, LogReplay};
 use crate::m100_replay::preflight::{preflight, preflight_rows};
 use crate::m100_replay::{replay, M100Error, M100Model, WindSource};
@@ -148,7 +148,7 @@ impl TrainingFlight {
 
     /// This flight's airborne rows for the drag ([`flight_rows`]) on `model`'s grid, with
     /// the anemometer's air velocity where the log has one and `model` uses it (else its
-    /// wind is estimated); `None` when the log has no airborne row with position,
+    /// wind is estimated; [`flight_rows_at`]); `None` when the log has no airborne row with position,
     /// velocity and attitude.
     pub(super) fn drag_rows(&self, model: &M100Model) -> Option<FlightRows> {
         let (spans, alt_m, air) = match &self.log {
@@ -167,8 +167,7 @@ impl TrainingFlight {
                 (spans, alt_m, false)
             }
         };
-        let rho = sortie_dynamics::atmosphere::isa_density_kg_m3(alt_m).ok()?;
-        flight_rows(&spans, rho, air)
+        flight_rows_at(&spans, alt_m, air)
     }
 
     fn flight_replay(

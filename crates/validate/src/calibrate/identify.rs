@@ -37,8 +37,6 @@ pub enum Param {
 enum Objective {
     Charge,
     Voltage,
-    /// The attitude in flight ([`crate::drag_tilt`]), in closed form.
-    Attitude,
 }
 
 impl Param {
@@ -54,11 +52,13 @@ impl Param {
         }
     }
 
-    fn objective(self) -> Objective {
+    /// What a line search fits it to; `None` for the drag area, set in closed form from
+    /// the attitude in flight ([`crate::drag_tilt`]).
+    fn objective(self) -> Option<Objective> {
         match self {
-            Param::R0CellOhm | Param::RsOhm | Param::CsF => Objective::Voltage,
-            Param::MassKg | Param::MotorI0A => Objective::Charge,
-            Param::CdAreaM2 => Objective::Attitude,
+            Param::R0CellOhm | Param::RsOhm | Param::CsF => Some(Objective::Voltage),
+            Param::MassKg | Param::MotorI0A => Some(Objective::Charge),
+            Param::CdAreaM2 => None,
         }
     }
 }
@@ -118,6 +118,12 @@ impl SearchRanges {
     fn step(&self, p: Param) -> f64 {
         let [a, b] = self.get(p);
         0.01 * (b - a)
+    }
+
+    /// Whether `x` sits at an end of `p`'s range (within 0.1 % of its width).
+    fn at_bound(&self, p: Param, x: f64) -> bool {
+        let [a, b] = self.get(p);
+        x - a < 1e-3 * (b - a) || b - x < 1e-3 * (b - a)
     }
 }
 
@@ -292,6 +298,24 @@ pub struct Cost {
     voltage_residuals: Vec<f64>,
 }
 
+impl Cost {
+    /// The sum that `o` minimises.
+    fn total(&self, o: Objective) -> f64 {
+        match o {
+            Objective::Charge => self.charge,
+            Objective::Voltage => self.voltage,
+        }
+    }
+
+    /// The per-flight residuals of `o`.
+    fn residuals(&self, o: Objective) -> &[f64] {
+        match o {
+            Objective::Charge => &self.charge_residuals,
+            Objective::Voltage => &self.voltage_residuals,
+        }
+    }
+}
+
 /// The cost of `values` on `flights` (replays in parallel, summed in flight order).
 fn cost(
     values: &VehicleValues,
@@ -426,10 +450,10 @@ pub fn identify(
         drag.as_ref()
             .map(|d| (d.k_m2_per_kg * (v.mass_kg + template.payload_kg)).clamp(a, b))
     };
-    let searched: Vec<Param> = params
+    // The line-searched values, with what each is fitted to.
+    let searched: Vec<(Param, Objective)> = params
         .iter()
-        .copied()
-        .filter(|p| p.objective() != Objective::Attitude)
+        .filter_map(|&p| Some((p, p.objective()?)))
         .collect();
     let per_search = opts.golden_iterations as u64 + 2;
     let mut tick = Tick {
@@ -444,78 +468,61 @@ pub fn identify(
     let mut v = initial;
     let mut evaluations = 1;
     for _ in 0..opts.rounds {
-        for &p in &params {
-            if p.objective() == Objective::Attitude {
-                // Closed form, at the mass found so far.
-                if let Some(x) = drag_area(&v) {
-                    v = v.with(p, x);
-                }
-                continue;
-            }
+        for &(p, o) in &searched {
             let [a, b] = ranges.get(p);
-            let searched = golden_section(a, b, opts.golden_iterations, |x| {
+            let found = golden_section(a, b, opts.golden_iterations, |x| {
                 evaluations += 1;
                 tick.tick();
                 let c = cost(&v.with(p, x), fv, template, flights)?;
-                let value = match p.objective() {
-                    Objective::Charge => c.charge,
-                    // (An attitude parameter is set in closed form above, never searched.)
-                    Objective::Voltage | Objective::Attitude => c.voltage,
-                };
-                Ok::<_, M100Error>(Some((value, ())))
+                Ok::<_, M100Error>(Some((c.total(o), ())))
             })?;
-            if let Some((x, _, ())) = searched {
+            if let Some((x, _, ())) = found {
                 v = v.with(p, x);
             }
+            // The drag area in closed form, at the mass found so far.
+            if let Some(x) = drag_area(&v) {
+                v = v.with(Param::CdAreaM2, x);
+            }
         }
-    }
-    // The drag area at the final mass.
-    if let Some(x) = drag_area(&v) {
-        v = v.with(Param::CdAreaM2, x);
     }
     let cost_fitted = cost(&v, fv, template, flights)?;
     tick.tick();
     // Jacobians of the residuals by one-sided differences (inward at the upper bound).
     let mut jac: Vec<(Param, Vec<f64>)> = Vec::new();
-    for &p in searched.iter().chain([opts.probe()].iter()) {
+    let probe = opts.probe();
+    for &(p, o) in searched
+        .iter()
+        .chain(probe.objective().map(|o| (probe, o)).iter())
+    {
         let [_, b] = ranges.get(p);
         let step = ranges.step(p);
         let h = if v.get(p) + step > b { -step } else { step };
         let c = cost(&v.with(p, v.get(p) + h), fv, template, flights)?;
         evaluations += 1;
         tick.tick();
-        let (r1, r0) = match p.objective() {
-            Objective::Charge => (&c.charge_residuals, &cost_fitted.charge_residuals),
-            Objective::Voltage | Objective::Attitude => {
-                (&c.voltage_residuals, &cost_fitted.voltage_residuals)
-            }
-        };
+        let (r1, r0) = (c.residuals(o), cost_fitted.residuals(o));
         jac.push((p, r1.iter().zip(r0).map(|(a, b)| (a - b) / h).collect()));
     }
     let (probe, fitted_jac) = jac.split_last().expect("the probe's column");
     let (mut unc, _) = uncertainty(&v, &ranges, fitted_jac, &cost_fitted);
     if let Some(d) = &drag {
         // C_dA = k·m: the jackknife error of k at the fitted mass.
-        let x = v.cd_area_m2;
-        let [a, b] = ranges.cd_area_m2;
-        let at = params
-            .iter()
-            .position(|&p| p == Param::CdAreaM2)
-            .unwrap_or(unc.len());
+        // In `params` order: after the line-searched values that come before it.
+        let at = params.iter().take_while(|&&p| p != Param::CdAreaM2).count();
         unc.insert(
-            at.min(unc.len()),
+            at,
             Uncertainty {
                 param: Param::CdAreaM2,
                 key: Param::CdAreaM2.key(),
-                value: x,
+                value: v.cd_area_m2,
                 std_error: Some(d.std_error_m2_per_kg * (v.mass_kg + template.payload_kg)),
-                at_bound: x - a < 1e-3 * (b - a) || b - x < 1e-3 * (b - a),
+                at_bound: ranges.at_bound(Param::CdAreaM2, v.cd_area_m2),
             },
         );
     }
     let mut with_probe: Vec<(Param, Vec<f64>)> = fitted_jac
         .iter()
-        .filter(|(p, _)| p.objective() == Objective::Charge)
+        .filter(|(p, _)| p.objective() == Some(Objective::Charge))
         .cloned()
         .collect();
     with_probe.push(probe.clone());
@@ -547,7 +554,9 @@ fn uncertainty(
     fitted: &Cost,
 ) -> (Vec<Uncertainty>, Vec<Vec<Option<f64>>>) {
     let group = |o: Objective| -> Vec<&(Param, Vec<f64>)> {
-        jac.iter().filter(|(p, _)| p.objective() == o).collect()
+        jac.iter()
+            .filter(|(p, _)| p.objective() == Some(o))
+            .collect()
     };
     let (charge, voltage) = (group(Objective::Charge), group(Objective::Voltage));
     let cov_charge = covariance(&charge, fitted.charge);
@@ -555,21 +564,20 @@ fn uncertainty(
     let mut out = Vec::new();
     for (p, _) in jac {
         let (members, cov) = match p.objective() {
-            Objective::Charge => (&charge, &cov_charge),
-            Objective::Voltage => (&voltage, &cov_voltage),
+            Some(Objective::Charge) => (&charge, &cov_charge),
+            Some(Objective::Voltage) => (&voltage, &cov_voltage),
             // Not fitted by a line search: reported by [`identify`] itself.
-            Objective::Attitude => continue,
+            None => continue,
         };
         let i = members.iter().position(|(q, _)| q == p);
         let se = i.zip(cov.as_ref()).map(|(i, c)| c[i][i].max(0.0).sqrt());
-        let [a, b] = ranges.get(*p);
         let x = v.get(*p);
         out.push(Uncertainty {
             param: *p,
             key: p.key(),
             value: x,
             std_error: se,
-            at_bound: x - a < 1e-3 * (b - a) || b - x < 1e-3 * (b - a),
+            at_bound: ranges.at_bound(*p, x),
         });
     }
     let corr = (0..charge.len())

@@ -113,15 +113,11 @@ pub fn payload_from_climb_to(
     target: f64,
 ) -> Result<OwnMassReplay, M100Error> {
     let w = climb_window(log)?;
-    let no_climb = || M100Error::Log {
-        file: log.source.clone(),
-        message: "no measured current in the climb window".into(),
-    };
     let run = |p: f64| -> Result<(M100Replay, f64), M100Error> {
         let mut m = model.clone();
         m.payload_kg = p;
         let r = replay(log, &m)?;
-        let e = window_charge_error(&r, w).ok_or_else(no_climb)? - target;
+        let e = climb_charge_error(log, &r)? - target;
         Ok((r, e))
     };
     let (mut p0, mut p1) = (0.0, 0.5);

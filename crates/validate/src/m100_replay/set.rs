@@ -206,15 +206,14 @@ pub fn list_logs(dir: &Path) -> Result<Vec<PathBuf>, DataError> {
     Ok(v.into_iter().map(|x| x.2).collect())
 }
 
-/// Replay and pre-flight of one read log, and the replay with the payload whose climb
-/// has the relative charge error `climb_target` ([`climb_target`]; `None`: not run, the
-/// outcome says why).
+/// Replay and pre-flight of one read log. Its own-climb replay needs the set's
+/// [`climb_target`]: [`evaluate_files`] runs it once every flight is in; here it is left
+/// as not run, and says so.
 pub fn evaluate_log(
     path: &Path,
     log: &M100Log,
     model: &M100Model,
     fv: &FlightVehicle,
-    climb_target: Option<f64>,
 ) -> FlightOutcome {
     let flight = flight_name(path);
     let number = flight.parse().ok();
@@ -224,7 +223,12 @@ pub fn evaluate_log(
         .ok()
         .and_then(|r| super::own_mass::climb_charge_error(log, r).ok());
     let replay = full.map(|r| ReplayRow::from(&r)).map_err(FlightError::from);
-    let replay_own_mass = own_mass_replay(log, model, &replay, climb_target);
+    let replay_own_mass = match &replay {
+        Ok(_) => Err(FlightError::from(M100Error::Model(
+            "own-climb replay not run: it needs the set's climb target (`evaluate_files`)".into(),
+        ))),
+        Err(e) => Err(e.clone()),
+    };
     let on = log.current_a.iter().any(|&i| i > model.motors_on_a);
     let route = extract_route(log, model).map_err(FlightError::from);
     let climbs = log
@@ -258,22 +262,20 @@ pub fn evaluate_log(
     }
 }
 
-/// The own-climb replay of `log` at `target` (none without a replay or a target).
+/// The own-climb replay of `log` at `target` (`None`: no training flight gave one).
 fn own_mass_replay(
     log: &M100Log,
     model: &M100Model,
-    replay: &Result<ReplayRow, FlightError>,
     target: Option<f64>,
 ) -> Result<(f64, ReplayRow), FlightError> {
-    match (replay, target) {
-        (Err(e), _) => Err(e.clone()),
-        (Ok(_), None) => Err(FlightError::from(M100Error::Model(
+    let t = target.ok_or_else(|| {
+        FlightError::from(M100Error::Model(
             "no climb target: no training cruise flight has a climb window".into(),
-        ))),
-        (Ok(_), Some(t)) => super::own_mass::payload_from_climb_to(log, model, t)
-            .map(|o| (o.payload_kg, ReplayRow::from(&o.replay)))
-            .map_err(FlightError::from),
-    }
+        ))
+    })?;
+    super::own_mass::payload_from_climb_to(log, model, t)
+        .map(|o| (o.payload_kg, ReplayRow::from(&o.replay)))
+        .map_err(FlightError::from)
 }
 
 /// The relative charge error the model makes, at its own payload, over the climb of a
@@ -294,7 +296,7 @@ pub fn climb_target(outcomes: &[FlightOutcome]) -> Option<f64> {
 /// Reads and evaluates one file (an unreadable one becomes an outcome with the reason).
 pub fn evaluate_file(path: &Path, model: &M100Model, fv: &FlightVehicle) -> FlightOutcome {
     match M100Log::read(path) {
-        Ok(log) => evaluate_log(path, &log, model, fv, None),
+        Ok(log) => evaluate_log(path, &log, model, fv),
         Err(e) => {
             let e = FlightError::from(M100Error::from(e));
             let flight = flight_name(path);
@@ -339,14 +341,15 @@ pub fn evaluate_files_observed(
             o
         })
         .collect();
-    // Second pass: the own-climb replays at the training flights' climb error.
+    // Second pass: the own-climb replays at the training flights' climb error. The logs
+    // are read again rather than all held in memory through the first pass.
     let target = climb_target(&out);
     let own = format!("{stage}: own-climb payloads");
     let count = Counter::new(progress, &own, out.len() as u64);
     out.par_iter_mut().for_each(|o| {
         if o.replay.is_ok() {
             o.replay_own_mass = match M100Log::read(&o.path) {
-                Ok(log) => own_mass_replay(&log, model, &o.replay, target),
+                Ok(log) => own_mass_replay(&log, model, target),
                 Err(e) => Err(FlightError::from(M100Error::from(e))),
             };
         }
