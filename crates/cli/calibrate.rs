@@ -367,6 +367,23 @@ pub fn run_cmd(a: Args) -> Result<ExitCode> {
             sortie_validate::drag_tilt::MIN_HEIGHT_M
         );
     }
+    let winds: Vec<String> = run
+        .fit
+        .wind_per_flight
+        .iter()
+        .filter_map(|(name, w)| {
+            Some(format!(
+                "{name} {}",
+                crate::validate::validate_log::wind_text((*w)?)
+            ))
+        })
+        .collect();
+    if !winds.is_empty() {
+        eprintln!(
+            "calibrate: each flight's steady wind, read off its attitude with the drag area              (its replays fly in it): {}",
+            winds.join("; ")
+        );
+    }
     let text = vehicle_toml(&fv, &run, a, &paths)?;
     std::fs::write(outdir.join("vehicle.toml"), &text)?;
     // The file must load as it is.

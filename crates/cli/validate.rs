@@ -27,7 +27,7 @@ use crate::log_kind::{self, LogKind};
 use crate::simulate::file_name;
 
 #[path = "validate_log.rs"]
-mod validate_log;
+pub(crate) mod validate_log;
 #[path = "validate_voltage.rs"]
 mod voltage;
 use voltage::{PackVoltageSummary, VoltageRuns, WithVoltage};
@@ -427,9 +427,9 @@ struct M100Summary {
     /// before the log ended and the replay went on with the SoC held at 0).
     #[serde(flatten)]
     diagnostics: ReplayDiagnostics,
-    /// The body drag area the logged attitude implies, with the anemometer's airspeed
-    /// (`sortie_validate::drag_tilt`), beside the vehicle file's; `null` without forward
-    /// flight.
+    /// The body drag area the logged attitude implies, through the flight's mean
+    /// anemometer wind (`sortie_validate::drag_tilt`), beside the vehicle file's; `null`
+    /// without forward flight.
     drag_from_attitude: Option<validate_log::DragReading>,
 }
 

@@ -57,16 +57,17 @@ pub(crate) struct DragReading {
     file_cd_area_m2: f64,
     /// Airborne rows read.
     rows: usize,
-    /// The airspeed used: `anemometer`, or `ground_speed_less_wind` (no air data: the
-    /// ground velocity less the steady wind read off the same attitude).
+    /// The airspeed used: the ground velocity less the flight's steady wind, measured
+    /// (`ground_speed_less_anemometer_mean_wind`) or, without air data, read off the same
+    /// attitude (`ground_speed_less_attitude_wind`).
     airspeed: &'static str,
     /// That wind (East, North) \[m/s\]; `null` with an anemometer.
     wind_en_mps: Option<[f64; 2]>,
 }
 
 impl DragReading {
-    /// What the attitude of a log's `spans` (origin altitude `alt_m`; `air`: with the
-    /// anemometer's airspeed) implies for the vehicle flown as `model` says
+    /// What the attitude of a log's `spans` (origin altitude `alt_m`; `air`: through the
+    /// anemometer's mean wind) implies for the vehicle flown as `model` says
     /// (`sortie_validate::drag_tilt`); `None` without forward flight.
     pub(crate) fn of(
         spans: &[sortie_logs::m100::Span],
@@ -83,9 +84,9 @@ impl DragReading {
             file_cd_area_m2: model.cd_area_m2,
             rows: rows.len(),
             airspeed: if air {
-                "anemometer"
+                "ground_speed_less_anemometer_mean_wind"
             } else {
-                "ground_speed_less_wind"
+                "ground_speed_less_attitude_wind"
             },
             wind_en_mps: (!air).then_some(w),
         })
@@ -95,13 +96,10 @@ impl DragReading {
     pub(crate) fn line(&self) -> String {
         let air = match self.wind_en_mps {
             Some(w) => format!(
-                "the ground speed less a steady wind of {:.1} m/s (east {:+.1}, north {:+.1}) \
-                 as airspeed",
-                w[0].hypot(w[1]),
-                w[0],
-                w[1]
+                "the ground speed less a steady wind of {} as airspeed",
+                wind_text(w)
             ),
-            None => "the anemometer's airspeed".into(),
+            None => "the ground speed less the anemometer's mean wind as airspeed".into(),
         };
         format!(
             "  drag area from the logged attitude ≈ {:.4} m² ({} airborne rows, {air}); the \
@@ -109,6 +107,18 @@ impl DragReading {
             self.cd_area_m2, self.rows, self.file_cd_area_m2
         )
     }
+}
+
+/// A steady wind (East, North) [m/s] as a pilot reads it: "4.0 m/s from 270° (east +4.0,
+/// north +0.0)", the direction it blows from, clockwise from north.
+pub(crate) fn wind_text(w: [f64; 2]) -> String {
+    let from = (-w[0]).atan2(-w[1]).to_degrees().rem_euclid(360.0);
+    format!(
+        "{:.1} m/s from {from:03.0}° (east {:+.1}, north {:+.1})",
+        w[0].hypot(w[1]),
+        w[0],
+        w[1]
+    )
 }
 
 /// A declared capacity further than this fraction from the vehicle's is noted on stderr.
@@ -256,6 +266,12 @@ pub(crate) fn run(log_path: &Path, vehicle_path: &Path, dir: OutputDir) -> Resul
             w.escs
         ))
     );
+    if let Some(w) = r.replay_wind_en_mps {
+        outln!(
+            "  replayed in {}, read off the logged attitude at the vehicle file's drag area",
+            wind_text(w)
+        );
+    }
     if let Some(d) = &s.drag_from_attitude {
         outln!("{}", d.line());
     }

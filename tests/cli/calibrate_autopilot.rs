@@ -66,11 +66,32 @@ fn true_vehicle(dir: &Path) -> PathBuf {
 
 /// A 200 m triangle at 30 m flown at `speed`, climbing at 2 m/s and descending at 1.5.
 fn triangle(dir: &Path, vehicle: &Path, speed: f64) -> PathBuf {
-    triangle_in_wind(dir, vehicle, speed, 0.0)
+    triangle_in_wind(dir, vehicle, speed, Wind::CALM)
 }
 
-/// [`triangle`] in a west wind of `wind_mps` (blowing towards +x, east).
-fn triangle_in_wind(dir: &Path, vehicle: &Path, speed: f64, wind_mps: f64) -> PathBuf {
+/// A steady wind of `mps` from `from_deg` (compass, where it blows from).
+#[derive(Debug, Clone, Copy)]
+struct Wind {
+    mps: f64,
+    from_deg: f64,
+}
+
+impl Wind {
+    const CALM: Wind = Wind {
+        mps: 0.0,
+        from_deg: 270.0,
+    };
+
+    /// The velocity of the air, ENU [m/s].
+    fn enu(self) -> [f64; 3] {
+        let d = self.from_deg.to_radians();
+        [-self.mps * d.sin(), -self.mps * d.cos(), 0.0]
+    }
+}
+
+/// [`triangle`] in the steady `wind`.
+fn triangle_in_wind(dir: &Path, vehicle: &Path, speed: f64, wind: Wind) -> PathBuf {
+    let Wind { mps, from_deg } = wind;
     let text = format!(
         "vehicle = {vehicle:?}\n\
          waypoints = [[0.0, 0.0, 0.0], [0.0, 0.0, 30.0], [200.0, 0.0, 30.0], \
@@ -78,12 +99,37 @@ fn triangle_in_wind(dir: &Path, vehicle: &Path, speed: f64, wind_mps: f64) -> Pa
          leg_speeds_mps = [2.0, {speed}, {speed}, {speed}, 1.5]\n\
          hover_s = 0.0\n\
          dt_s = 0.05\n\
-         [environment]\naltitude_m = {}\nwind_speed_mps = {wind_mps}\nwind_from_deg = 270.0\n",
+         [environment]\naltitude_m = {}\nwind_speed_mps = {mps}\nwind_from_deg = {from_deg}\n",
         ORIGIN.2
     );
-    let p = dir.join(format!("triangle-{speed}-{wind_mps}.toml"));
+    let p = dir.join(format!("triangle-{speed}-{mps}-{from_deg}.toml"));
     std::fs::write(&p, text).unwrap();
     p
+}
+
+/// One flight per speed of [`SPEEDS_MPS`], in its entry of `winds`, on the vehicle
+/// `truth`, written to `DIR/logs/N.log` with `rest_after_s` of rest after disarming; the
+/// folder and each flight's charge [Ah].
+fn write_flights(
+    dir: &Path,
+    truth: &Path,
+    winds: &[Wind],
+    rest_after_s: f64,
+) -> (PathBuf, Vec<f64>) {
+    let fv_true = FlightVehicle::load(truth).unwrap_or_else(|e| panic!("{e}"));
+    let b = &fv_true.vehicle.powertrain.battery.params;
+    let logs = dir.join("logs");
+    std::fs::create_dir(&logs).unwrap();
+    let mut charges = Vec::new();
+    for (i, (&v, &w)) in SPEEDS_MPS.iter().zip(winds).enumerate() {
+        let mission = Mission::load(&triangle_in_wind(dir, truth, v, w)).unwrap();
+        let r = evaluate(&mission, &fv_true).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(r.summary.end_reason.name(), "inputs_exhausted");
+        charges.push(r.summary.charge_ah);
+        let log = logs.join(format!("{}.log", i + 1));
+        std::fs::write(&log, dataflash_text(&r, b, rest_after_s, w.enu())).unwrap();
+    }
+    (logs, charges)
 }
 
 /// Degrees of latitude and longitude per metre north and east at the origin (WGS 84).
@@ -264,19 +310,7 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     let truth = true_vehicle(dir);
-    let fv_true = FlightVehicle::load(&truth).unwrap_or_else(|e| panic!("{e}"));
-    let logs = dir.join("logs");
-    std::fs::create_dir(&logs).unwrap();
-    let mut charges = Vec::new();
-    for (i, &v) in SPEEDS_MPS.iter().enumerate() {
-        let mission = Mission::load(&triangle(dir, &truth, v)).unwrap();
-        let r = evaluate(&mission, &fv_true).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(r.summary.end_reason.name(), "inputs_exhausted");
-        charges.push(r.summary.charge_ah);
-        let log = logs.join(format!("{}.log", i + 1));
-        let b = &fv_true.vehicle.powertrain.battery.params;
-        std::fs::write(&log, dataflash_text(&r, b, 4.0, [0.0; 3])).unwrap();
-    }
+    let (logs, charges) = write_flights(dir, &truth, &[Wind::CALM; 6], 4.0);
 
     // The replay of the true vehicle gives back the logged charge: the log's frames,
     // units and attitude are read as written.
@@ -453,18 +487,25 @@ fn calibrate_on_dataflash_logs_finds_the_true_vehicle_and_check_flies_it() {
 
 /// One triangle at 8 m/s in a 4 m/s west wind, logged with the ground velocity only (as
 /// ArduPilot logs it): `validate --log` reads the drag area and the wind back off the
-/// logged attitude together (`drag_from_attitude`; measured +0.2 % and 3.98 m/s).
+/// logged attitude together (`drag_from_attitude`; measured +0.2 % and 3.98 m/s), and
+/// replays the flight in the wind the attitude implies at the file's drag area
+/// (`replay_wind_en_mps`; measured 4.0005 m/s, charge error +0.07 %; replayed in calm air,
+/// as before, +0.41 %).
 #[test]
 fn validate_reads_the_drag_area_and_the_wind_off_a_windy_log() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     let truth = true_vehicle(dir);
     let fv_true = FlightVehicle::load(&truth).unwrap_or_else(|e| panic!("{e}"));
-    let mission = Mission::load(&triangle_in_wind(dir, &truth, 8.0, 4.0)).unwrap();
+    let wind = Wind {
+        mps: 4.0,
+        from_deg: 270.0,
+    };
+    let mission = Mission::load(&triangle_in_wind(dir, &truth, 8.0, wind)).unwrap();
     let r = evaluate(&mission, &fv_true).unwrap_or_else(|e| panic!("{e}"));
     let log = dir.join("windy.log");
     let b = &fv_true.vehicle.powertrain.battery.params;
-    std::fs::write(&log, dataflash_text(&r, b, 4.0, [4.0, 0.0, 0.0])).unwrap();
+    std::fs::write(&log, dataflash_text(&r, b, 4.0, wind.enu())).unwrap();
     let out = dir.join("val");
     let o = sortie(&[
         "validate",
@@ -478,7 +519,7 @@ fn validate_reads_the_drag_area_and_the_wind_off_a_windy_log() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let d = read_json(&out.join("summary.json"))["drag_from_attitude"].clone();
     eprintln!("{d:#}");
-    assert_eq!(d["airspeed"], "ground_speed_less_wind", "{d:#}");
+    assert_eq!(d["airspeed"], "ground_speed_less_attitude_wind", "{d:#}");
     let cd = d["cd_area_m2"].as_f64().unwrap();
     let w = [
         d["wind_en_mps"][0].as_f64().unwrap(),
@@ -486,6 +527,97 @@ fn validate_reads_the_drag_area_and_the_wind_off_a_windy_log() {
     ];
     assert!((cd / TRUE_CD_AREA_M2 - 1.0).abs() < 0.005, "drag area {cd}");
     assert!((w[0] - 4.0).hypot(w[1]) < 0.1, "wind {w:?}");
+    let v = read_json(&out.join("summary.json"));
+    let rw = &v["replay_wind_en_mps"];
+    let e = v["charge_error_rel"].as_f64().unwrap();
+    eprintln!("replay wind {rw}, charge error {e:+.4}");
+    assert!(
+        (rw[0].as_f64().unwrap() - 4.0).hypot(rw[1].as_f64().unwrap()) < 0.05,
+        "replay wind {rw}"
+    );
+    assert!(e.abs() < 0.002, "charge error {e}");
+}
+
+/// Six flights as in the first test, each in its own steady wind (3–5 m/s from six
+/// directions), logged with the ground velocity only: `calibrate` reads each flight's wind
+/// off its attitude together with the drag ([`sortie_validate::drag_tilt`]), replays each
+/// flight in it, and flies each held-out flight's route read back off its log in the wind
+/// its attitude implies at the fold's drag area. Measured: every wind to < 4 mm/s; the
+/// held-out replays' charge errors −0.07 … +0.11 % (in calm air, as these logs were
+/// replayed before, −1.6 … +1.6 %: the rotors' inflow and the body's drag at the ground
+/// speed); the held-out pre-flight errors −1.0 … −2.1 %, the calm flights' −1.2 … −2.4 %
+/// but for 0.2 points (what is left is the route reader's, above; in calm air they were
+/// −2.5 … −0.1 %, the wind's cost and that bias cancelling on the fast flights, so the
+/// bound below is the only one that holds either way).
+#[test]
+fn calibrate_reads_each_flights_wind_and_predicts_windy_routes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let truth = true_vehicle(dir);
+    let winds: Vec<Wind> = (0..6)
+        .map(|i| Wind {
+            mps: 3.0 + (i % 3) as f64,
+            from_deg: 60.0 * i as f64,
+        })
+        .collect();
+    let (logs, _) = write_flights(dir, &truth, &winds, 4.0);
+    let cal = calibrate_shipped(&logs, dir, &["--mass-unknown"]);
+    let s = read_json(&cal.join("summary.json"));
+    let fit = &s["run"]["fit"];
+    let read = fit["wind_per_flight"].as_array().unwrap();
+    assert_eq!(read.len(), 6, "{read:?}");
+    for (r, w) in read.iter().zip(&winds) {
+        let (name, got) = (&r[0], &r[1]);
+        let want = w.enu();
+        let err = (got[0].as_f64().unwrap() - want[0]).hypot(got[1].as_f64().unwrap() - want[1]);
+        eprintln!("flight {name}: wind {got} against {want:?}");
+        assert!(err < 0.1, "flight {name}: wind {got} against {want:?}");
+    }
+    let fv = FlightVehicle::load(&cal.join("vehicle.toml")).unwrap_or_else(|e| panic!("{e}"));
+    let f = &fv.vehicle.file;
+    let cd = fit["fitted"]["cd_area_m2"].as_f64().unwrap();
+    eprintln!("mass {} kg, drag area {cd}", f.mass_kg);
+    assert!((cd / TRUE_CD_AREA_M2 - 1.0).abs() < 0.005, "drag area {cd}");
+    assert!(
+        (f.mass_kg / TRUE_MASS_KG - 1.0).abs() < 0.01,
+        "mass {}",
+        f.mass_kg
+    );
+    let held_out = |key: &str| -> Vec<f64> {
+        s["run"]["held_out"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|h| h[key]["Ok"].as_f64().unwrap())
+            .collect()
+    };
+    let (replay, preflight) = (
+        held_out("replay_error_rel"),
+        held_out("preflight_error_rel"),
+    );
+    eprintln!("held-out errors: replay {replay:?}, pre-flight {preflight:?}");
+    assert!(replay.iter().all(|e| e.abs() < 0.003), "{replay:?}");
+    assert!(preflight.iter().all(|e| e.abs() < 0.03), "{preflight:?}");
+    // `check` of a windy route with the calibrated file against the truth's charge.
+    let wind = Wind {
+        mps: 4.0,
+        from_deg: 90.0,
+    };
+    let fv_true = FlightVehicle::load(&truth).unwrap_or_else(|e| panic!("{e}"));
+    let want = evaluate(
+        &Mission::load(&triangle_in_wind(dir, &truth, 10.0, wind)).unwrap(),
+        &fv_true,
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
+    .summary
+    .charge_ah;
+    let mission = triangle_in_wind(dir, &cal.join("vehicle.toml"), 10.0, wind);
+    let got = evaluate(&Mission::load(&mission).unwrap(), &fv)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .summary
+        .charge_ah;
+    eprintln!("windy check: {got:.4} Ah against the truth's {want:.4}");
+    assert!((got / want - 1.0).abs() < 0.005, "{got} against {want}");
 }
 
 /// The OCV identification through the command: six flights of a pack 25 % larger than the
@@ -522,18 +654,7 @@ fn calibrate_identifies_the_ocv_curve_of_a_larger_pack_from_its_rests() {
     let truth = dir.join("true-pack.toml");
     std::fs::write(&truth, text).unwrap();
     let fv_true = FlightVehicle::load(&truth).unwrap_or_else(|e| panic!("{e}"));
-    let logs = dir.join("logs");
-    std::fs::create_dir(&logs).unwrap();
-    for (i, &v) in SPEEDS_MPS.iter().enumerate() {
-        let mission = Mission::load(&triangle(dir, &truth, v)).unwrap();
-        let r = evaluate(&mission, &fv_true).unwrap_or_else(|e| panic!("{e}"));
-        let b = &fv_true.vehicle.powertrain.battery.params;
-        std::fs::write(
-            logs.join(format!("{}.log", i + 1)),
-            dataflash_text(&r, b, 10.0, [0.0; 3]),
-        )
-        .unwrap();
-    }
+    let (logs, _) = write_flights(dir, &truth, &[Wind::CALM; 6], 10.0);
     let cal = calibrate_shipped(&logs, dir, &[]);
     let s = read_json(&cal.join("summary.json"));
     let ocv = &s["run"]["rest"]["ocv"]["Ok"];

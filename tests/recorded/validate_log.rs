@@ -151,17 +151,21 @@ pub fn a_matrice_100_log_against_a_4s_vehicle_is_flagged_by_its_cells(data: &Pat
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let s = read_json(&out.join("summary.json"));
     assert_eq!(s["mismatch"], false);
-    // The drag area its attitude implies, with the anemometer's airspeed: flight 88 is
+    // The drag area its attitude implies, through its mean anemometer wind: flight 88 is
     // held out of m100-fitted.toml's training flights, whose pooled drag per unit mass is
-    // 0.0212 m²/kg (its `cd_area_m2` comment); one flight agrees within 30 %.
+    // 0.0334 m²/kg (its `cd_area_m2` comment); one flight agrees within 30 % (measured
+    // 0.0315).
     let d = &s["drag_from_attitude"];
-    assert_eq!(d["airspeed"], "anemometer", "{d:#}");
+    assert_eq!(
+        d["airspeed"], "ground_speed_less_anemometer_mean_wind",
+        "{d:#}"
+    );
     assert_eq!(d["file_cd_area_m2"].as_f64(), Some(0.04));
     let k = d["k_m2_per_kg"].as_f64().unwrap();
     let cd = d["cd_area_m2"].as_f64().unwrap();
     assert!((cd / (k * (2.655 + 0.25)) - 1.0).abs() < 1e-9, "{d:#}");
     assert!(
-        (k / 0.0212 - 1.0).abs() < 0.3,
+        (k / 0.0334 - 1.0).abs() < 0.3,
         "flight 88's drag per unit mass {k}"
     );
     assert!(

@@ -6,7 +6,12 @@
 //! - ENU position, ENU velocity and attitude (required), body rates (zeros when not
 //!   logged, reported), resampled on the replay grid by linear interpolation (normalized
 //!   quaternion interpolation), never across a sample gap longer than
-//!   [`M100Model::max_gap_s`]. No wind is known: air-relative velocity = ground velocity.
+//!   [`M100Model::max_gap_s`]. These logs carry no air data: the air-relative velocity
+//!   is the ground velocity less the **steady wind the logged attitude implies** at the
+//!   vehicle file's drag per unit mass ([`attitude_wind`], [`crate::drag_tilt`]: the wind
+//!   at which the logged tilt balances C_dA/m·½ρ|v_a|v_a), for the replay and the
+//!   pre-flight route alike; no wind where the flight does not determine one (a hover),
+//!   the file has no drag area, or the model says [`WindSource::None`].
 //! - One battery instance ([`choose_battery`]): its voltage and, when measured, its
 //!   current (PX4 logs `current_a = −1` for "not measured": the comparison is then on the
 //!   voltage only, with the predicted current driving the pack model).
@@ -27,6 +32,7 @@ use sortie_logs::flight_log::{
 };
 use sortie_logs::m100::Span;
 
+use crate::drag_tilt::flight_rows_at;
 use crate::m100_replay::preflight::RouteRows;
 use crate::m100_replay::{
     metrics, replay_input, soc_from_ocv, M100Error, M100Model, ReplayInput, ReplayMetrics,
@@ -164,6 +170,9 @@ pub struct LogReplay {
     pub metrics: Option<ReplayMetrics>,
     /// Predicted against logged rotor speeds (ESC telemetry), where the log has them.
     pub rotor_speeds: Option<RotorSpeedComparison>,
+    /// The steady wind (East, North) \[m/s\] the replay flew in ([`attitude_wind`]);
+    /// `None`: none (air-relative velocity = ground velocity).
+    pub replay_wind_en_mps: Option<[f64; 2]>,
     /// The replay itself (window, SoC₀, diagnostics, series).
     #[serde(skip)]
     pub run: ReplayRun,
@@ -284,13 +293,13 @@ pub fn replay_flight_log(
             battery.instance
         )));
     }
-    let mut model = model.clone();
-    model.wind = WindSource::None;
-    let spans = grid_spans(log, battery, &model, pos, vel, att);
+    let mut spans = grid_spans(log, battery, model, pos, vel, att);
+    let alt_m = log.origin().map_or(0.0, |o| o.alt_m);
+    let wind = attitude_wind(&mut spans, alt_m, model);
     let input = ReplayInput {
         source: source.to_path_buf(),
         spans,
-        alt_m: log.origin().map_or(0.0, |o| o.alt_m),
+        alt_m,
         battery_rows: (0..battery.t_s.len())
             .map(|k| {
                 let i = battery.current_a[k].unwrap_or(0.0);
@@ -299,9 +308,37 @@ pub fn replay_flight_log(
             .collect(),
         window_s: armed,
     };
-    let run = replay_input(&input, &model)?;
-    compare(run, log, battery, armed.is_some(), &model)
-        .ok_or_else(|| fail("no measured current or voltage inside the motors-on window".into()))
+    let run = replay_input(&input, model)?;
+    let mut r = compare(run, log, battery, armed.is_some(), model)
+        .ok_or_else(|| fail("no measured current or voltage inside the motors-on window".into()))?;
+    r.replay_wind_en_mps = wind;
+    Ok(r)
+}
+
+/// The steady wind (East, North) \[m/s\] of a log without air data: with
+/// [`WindSource::Anemometer`] (the default) the one its attitude implies at `model`'s drag
+/// per unit mass, C_dA / (mass + payload) ([`crate::drag_tilt::FlightRows::steady_wind`]
+/// on the airborne rows of `spans`, the ISA density at `alt_m`); with
+/// [`WindSource::Steady`] the one given. Written into every row's air velocity (ground
+/// velocity less the wind; the spans come with the ground velocity there). `None`, the
+/// spans unchanged, with [`WindSource::None`], a zero drag area, or a flight that does
+/// not determine a wind.
+pub fn attitude_wind(spans: &mut [Span], alt_m: f64, model: &M100Model) -> Option<[f64; 2]> {
+    let w = match model.wind {
+        WindSource::None => return None,
+        WindSource::Steady(w) => w,
+        WindSource::Anemometer => {
+            let k = model.cd_area_m2 / (model.mass_kg + model.payload_kg);
+            let w = flight_rows_at(spans, alt_m, false)?.steady_wind(k)?;
+            w.determined().then_some(w.en_mps)?
+        }
+    };
+    for s in spans.iter_mut() {
+        for (a, v) in s.air_vel_en_m_s.iter_mut().zip(&s.vel_world_m_s) {
+            *a = [v[0] - w[0], v[1] - w[1]];
+        }
+    }
+    Some(w)
 }
 
 /// `log`'s position, velocity and attitude (and `battery`'s samples) on the replay grid
@@ -361,16 +398,19 @@ fn grid_spans(
 
 /// A [`FlightLog`] on one time base, for the pre-flight route
 /// ([`crate::m100_replay::preflight::extract_route_rows`]): the replay grid's points
-/// (module docs), gaps left out. No anemometer: the route's wind is zero.
+/// (module docs), gaps left out, with the steady wind the attitude implies
+/// ([`attitude_wind`]) as the route's wind.
 #[derive(Debug, Clone)]
 pub struct FlightRows {
     source: std::path::PathBuf,
     t_s: Vec<f64>,
     pos_enu_m: Vec<Vec3>,
     vel_world_m_s: Vec<Vec3>,
+    air_vel_en_m_s: Vec<[f64; 2]>,
     current_a: Vec<f64>,
     voltage_v: Vec<f64>,
     origin_alt_m: f64,
+    wind_en_mps: Option<[f64; 2]>,
 }
 
 impl FlightRows {
@@ -383,9 +423,15 @@ impl FlightRows {
             vel_world_m_s: &self.vel_world_m_s,
             current_a: &self.current_a,
             voltage_v: &self.voltage_v,
-            air_vel_en_m_s: None,
+            air_vel_en_m_s: self.wind_en_mps.map(|_| &self.air_vel_en_m_s[..]),
             origin_alt_m: self.origin_alt_m,
         }
+    }
+
+    /// The steady wind (East, North) \[m/s\] read off the attitude ([`attitude_wind`]);
+    /// `None`: the route flies in calm air.
+    pub fn wind_en_mps(&self) -> Option<[f64; 2]> {
+        self.wind_en_mps
     }
 }
 
@@ -407,20 +453,24 @@ pub fn route_rows(
             battery.instance
         )));
     }
-    let spans = grid_spans(log, battery, model, pos, vel, att);
+    let mut spans = grid_spans(log, battery, model, pos, vel, att);
+    let origin_alt_m = log.origin().map_or(0.0, |o| o.alt_m);
     let mut r = FlightRows {
         source: source.to_path_buf(),
         t_s: Vec::new(),
         pos_enu_m: Vec::new(),
         vel_world_m_s: Vec::new(),
+        air_vel_en_m_s: Vec::new(),
         current_a: Vec::new(),
         voltage_v: Vec::new(),
-        origin_alt_m: log.origin().map_or(0.0, |o| o.alt_m),
+        origin_alt_m,
+        wind_en_mps: attitude_wind(&mut spans, origin_alt_m, model),
     };
     for s in spans {
         r.t_s.extend(s.t_s);
         r.pos_enu_m.extend(s.pos_enu_m);
         r.vel_world_m_s.extend(s.vel_world_m_s);
+        r.air_vel_en_m_s.extend(s.air_vel_en_m_s);
         r.current_a.extend(s.current_a);
         r.voltage_v.extend(s.voltage_v);
     }
@@ -491,6 +541,7 @@ fn compare(
         mean_current_pred_a: i_pred_sum / n,
         metrics: m,
         rotor_speeds: compare_rotor_speeds(s, &log.rotor_speeds, model.max_gap_s),
+        replay_wind_en_mps: None,
         run,
     })
 }

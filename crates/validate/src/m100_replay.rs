@@ -135,14 +135,19 @@ pub enum M100Error {
 }
 
 /// Where the ambient wind used by flatness comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum WindSource {
-    /// Horizontal air-relative velocity from the on-board anemometer at each instant.
+    /// The log's air data: the on-board anemometer's horizontal air-relative velocity at
+    /// each instant; for a log without air data (PX4, ArduPilot:
+    /// [`crate::log_replay::attitude_wind`]) the steady wind its attitude implies.
     #[default]
     Anemometer,
     /// No wind: air-relative velocity = ground velocity.
     None,
+    /// A steady horizontal wind (East, North) \[m/s\]: air-relative velocity = ground
+    /// velocity − wind.
+    Steady([f64; 2]),
 }
 
 /// The Matrice 100 as the replay sees it: the vehicle file's powertrain, airframe
@@ -608,6 +613,7 @@ fn span_points(
         let v_air = match model.wind {
             WindSource::Anemometer => [span.air_vel_en_m_s[i][0], span.air_vel_en_m_s[i][1], v[2]],
             WindSource::None => v,
+            WindSource::Steady(w) => [v[0] - w[0], v[1] - w[1], v[2]],
         };
         let env = Environment {
             wind_m_s: v3::sub(v, v_air),

@@ -20,7 +20,8 @@ pub enum TrainingLog {
     M100(Box<M100Log>),
     /// Any other log behind the neutral [`FlightLog`] (PX4 ULog, ArduPilot DataFlash):
     /// replayed by [`replay_flight_log`] against its battery `battery` (an instance of
-    /// `log.batteries` with measured current), read from `source`. No wind is known.
+    /// `log.batteries` with measured current), read from `source`, in the steady wind
+    /// its attitude implies ([`crate::log_replay::attitude_wind`]).
     Flight {
         /// The log.
         log: Box<FlightLog>,

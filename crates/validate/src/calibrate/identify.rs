@@ -7,7 +7,7 @@ use serde::Serialize;
 
 use super::flights::TrainingFlight;
 use crate::drag_tilt::{DragFit, FlightRows};
-use crate::m100_replay::{M100Error, M100Model};
+use crate::m100_replay::{M100Error, M100Model, WindSource};
 use sortie_dynamics::flatness::DragModel;
 use sortie_dynamics::line_search::golden_section;
 use sortie_energy::ocv::Level;
@@ -316,18 +316,32 @@ impl Cost {
     }
 }
 
-/// The cost of `values` on `flights` (replays in parallel, summed in flight order).
+/// The cost of `values` on `flights` (replays in parallel, summed in flight order), each
+/// flight replayed in its `winds` entry where it has one ([`WindSource::Steady`]).
 fn cost(
     values: &VehicleValues,
     fv: &FlightVehicle,
     template: &M100Model,
     flights: &[&TrainingFlight],
+    winds: &[Option<[f64; 2]>],
 ) -> Result<Cost, M100Error> {
     let model = values.model(fv, template)?.1;
     let per: Vec<Option<(f64, f64)>> = flights
         .par_iter()
-        .map(|f| {
-            f.replay_outcome(&model)
+        .zip(winds)
+        .map(|(f, w)| {
+            let steady;
+            let m = match w {
+                Some(w) => {
+                    steady = M100Model {
+                        wind: WindSource::Steady(*w),
+                        ..model.clone()
+                    };
+                    &steady
+                }
+                None => &model,
+            };
+            f.replay_outcome(m)
                 .ok()
                 .map(|o| (o.charge_error_rel, o.voltage_rmse_rel))
         })
@@ -390,6 +404,11 @@ pub struct Fit {
     /// flights do not determine it (fewer than two with forward flight) and the file's
     /// drag area was kept.
     pub drag: Option<DragFit>,
+    /// Each flight's steady wind (East, North) \[m/s\] read off its attitude with the drag
+    /// ([`crate::drag_tilt::solve`]), which its replays fly in (`None`: the log's air
+    /// data or no airborne rows; left out of the summary when no flight has one).
+    #[serde(skip_serializing_if = "no_wind")]
+    pub wind_per_flight: Vec<(String, Option<[f64; 2]>)>,
     /// Each flight's own drag per unit mass k \[m²/kg\] (`None`: no forward flight in
     /// it), in flight order: how much the flights agree.
     pub drag_per_flight: Vec<(String, Option<f64>)>,
@@ -427,18 +446,32 @@ pub fn identify(
     let rows: Vec<Option<FlightRows>> = flights.par_iter().map(|f| f.drag_rows(template)).collect();
     let present: Vec<FlightRows> = rows.iter().flatten().cloned().collect();
     let drag = crate::drag_tilt::fit(&present);
-    // Each flight's own slope at the wind the fit found for it.
-    let mut winds = drag.iter().flat_map(|d| d.winds_en_mps.iter());
-    let drag_per_flight = flights
+    // Each flight's wind as the fit found it — the replays fly in it, whatever the trial
+    // values (`None`: air data, no airborne rows, or no fit) — and its own slope there.
+    let mut found = drag.iter().flat_map(|d| d.winds_en_mps.iter());
+    let (winds, own_k): (Vec<Option<[f64; 2]>>, Vec<Option<f64>>) = rows
         .iter()
-        .zip(&rows)
-        .map(|(f, r)| {
-            let k = r.as_ref().and_then(|r| {
-                let w = winds.next().copied().unwrap_or([0.0; 2]);
-                r.sums(w).k()
-            });
-            (f.name.clone(), k)
+        .map(|r| match r {
+            Some(r) => {
+                let w = found.next().copied().unwrap_or([0.0; 2]);
+                (
+                    (!r.air_relative() && drag.is_some()).then_some(w),
+                    r.sums(w).k(),
+                )
+            }
+            None => (None, None),
         })
+        .unzip();
+    let name = |i: usize| flights[i].name.clone();
+    let drag_per_flight = own_k
+        .iter()
+        .enumerate()
+        .map(|(i, k)| (name(i), *k))
+        .collect();
+    let wind_per_flight = winds
+        .iter()
+        .enumerate()
+        .map(|(i, w)| (name(i), *w))
         .collect();
     let params: Vec<Param> = opts
         .params()
@@ -463,7 +496,8 @@ pub fn identify(
         total: 3 + opts.rounds as u64 * searched.len() as u64 * per_search + searched.len() as u64,
     };
     let initial = VehicleValues::of(fv);
-    let cost_initial = cost(&initial, fv, template, flights)?;
+    let cost = |v: &VehicleValues| cost(v, fv, template, flights, &winds);
+    let cost_initial = cost(&initial)?;
     tick.tick();
     let mut v = initial;
     let mut evaluations = 1;
@@ -473,7 +507,7 @@ pub fn identify(
             let found = golden_section(a, b, opts.golden_iterations, |x| {
                 evaluations += 1;
                 tick.tick();
-                let c = cost(&v.with(p, x), fv, template, flights)?;
+                let c = cost(&v.with(p, x))?;
                 Ok::<_, M100Error>(Some((c.total(o), ())))
             })?;
             if let Some((x, _, ())) = found {
@@ -485,7 +519,7 @@ pub fn identify(
             }
         }
     }
-    let cost_fitted = cost(&v, fv, template, flights)?;
+    let cost_fitted = cost(&v)?;
     tick.tick();
     // Jacobians of the residuals by one-sided differences (inward at the upper bound).
     let mut jac: Vec<(Param, Vec<f64>)> = Vec::new();
@@ -497,7 +531,7 @@ pub fn identify(
         let [_, b] = ranges.get(p);
         let step = ranges.step(p);
         let h = if v.get(p) + step > b { -step } else { step };
-        let c = cost(&v.with(p, v.get(p) + h), fv, template, flights)?;
+        let c = cost(&v.with(p, v.get(p) + h))?;
         evaluations += 1;
         tick.tick();
         let (r1, r0) = (c.residuals(o), cost_fitted.residuals(o));
@@ -540,8 +574,14 @@ pub fn identify(
         correlation,
         drag,
         drag_per_flight,
+        wind_per_flight,
         evaluations: evaluations + 1,
     })
+}
+
+/// Whether no flight of `winds` has a wind (a summary without the list).
+fn no_wind(winds: &[(String, Option<[f64; 2]>)]) -> bool {
+    winds.iter().all(|(_, w)| w.is_none())
 }
 
 /// Standard errors of each objective's parameters, from their joint linearised covariance

@@ -60,9 +60,12 @@
 //! # Formats
 //! The Matrice 100 CSV logs ([`TrainingLog::M100`], replayed with their anemometer's
 //! wind) and every format behind `sortie_logs::FlightLog` — PX4 ULog, ArduPilot
-//! DataFlash ([`TrainingLog::Flight`]: [`crate::log_replay`], no wind known; the
-//! pre-flight route read off the log's replay grid by
-//! [`crate::log_replay::route_rows`]). Each needs the battery current measured.
+//! DataFlash ([`TrainingLog::Flight`]: [`crate::log_replay`]; the pre-flight route read
+//! off the log's replay grid by [`crate::log_replay::route_rows`]). These carry no air
+//! data: each training flight is replayed in the steady wind the drag fit reads off its
+//! attitude ([`Fit::wind_per_flight`], fixed through the search), each held-out flight's
+//! replay and route fly in the wind its attitude implies at the fold's drag area
+//! ([`crate::log_replay::attitude_wind`]). Each needs the battery current measured.
 
 mod flights;
 mod identify;

@@ -64,6 +64,7 @@ mod fit;
 mod load;
 mod simulate;
 
+pub(crate) use fit::integrated_time;
 pub use fit::{
     fit_pack_loads, fit_pack_voltage, FittedParameter, FreeParameters, PackFit, PackFitLog,
     PackFitOptions,
