@@ -63,6 +63,10 @@ pub(crate) struct DragReading {
     airspeed: &'static str,
     /// That wind (East, North) \[m/s\]; `null` with an anemometer.
     wind_en_mps: Option<[f64; 2]>,
+    /// Its standard error at that slope (`sortie_validate::drag_tilt::SteadyWind`) \[m/s\];
+    /// above `MAX_WIND_STD_ERROR_MPS` (0.5) the flight does not determine it, and the
+    /// slope read with it is no better determined.
+    wind_std_error_mps: Option<f64>,
 }
 
 impl DragReading {
@@ -78,6 +82,10 @@ impl DragReading {
         let rows = sortie_validate::drag_tilt::flight_rows_at(spans, alt_m, air)?;
         let (k, winds) = sortie_validate::drag_tilt::solve(std::slice::from_ref(&rows))?;
         let w = winds[0];
+        let se = (!air)
+            .then(|| rows.steady_wind(k))
+            .flatten()
+            .map(|s| s.std_error_mps);
         Some(Self {
             k_m2_per_kg: k,
             cd_area_m2: k * (model.mass_kg + model.payload_kg),
@@ -89,6 +97,7 @@ impl DragReading {
                 "ground_speed_less_attitude_wind"
             },
             wind_en_mps: (!air).then_some(w),
+            wind_std_error_mps: se,
         })
     }
 
@@ -96,8 +105,16 @@ impl DragReading {
     pub(crate) fn line(&self) -> String {
         let air = match self.wind_en_mps {
             Some(w) => format!(
-                "the ground speed less a steady wind of {} as airspeed",
-                wind_text(w)
+                "the ground speed less a steady wind of {} as airspeed{}",
+                wind_text(w),
+                match self.wind_std_error_mps {
+                    Some(se) if se <= sortie_validate::drag_tilt::MAX_WIND_STD_ERROR_MPS =>
+                        format!(", ± {se:.1} m/s"),
+                    Some(se) => format!(
+                        ", ± {se:.1} m/s: this flight does not determine its wind, nor this area"
+                    ),
+                    None => ": this flight does not determine its wind, nor this area".into(),
+                }
             ),
             None => "the ground speed less the anemometer's mean wind as airspeed".into(),
         };

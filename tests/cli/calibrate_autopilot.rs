@@ -527,6 +527,8 @@ fn validate_reads_the_drag_area_and_the_wind_off_a_windy_log() {
     ];
     assert!((cd / TRUE_CD_AREA_M2 - 1.0).abs() < 0.005, "drag area {cd}");
     assert!((w[0] - 4.0).hypot(w[1]) < 0.1, "wind {w:?}");
+    let se = d["wind_std_error_mps"].as_f64().unwrap();
+    assert!(se < 0.5, "the wind's standard error {se}");
     let v = read_json(&out.join("summary.json"));
     let rw = &v["replay_wind_en_mps"];
     let e = v["charge_error_rel"].as_f64().unwrap();
