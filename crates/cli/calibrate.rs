@@ -380,7 +380,8 @@ pub fn run_cmd(a: Args) -> Result<ExitCode> {
         .collect();
     if !winds.is_empty() {
         eprintln!(
-            "calibrate: each flight's steady wind, read off its attitude with the drag area              (its replays fly in it): {}",
+            "calibrate: each flight's steady wind, read off its attitude with the drag area (its \
+             replays fly in it): {}",
             winds.join("; ")
         );
     }

@@ -129,7 +129,8 @@ impl DragReading {
 /// A steady wind (East, North) [m/s] as a pilot reads it: "4.0 m/s from 270° (east +4.0,
 /// north +0.0)", the direction it blows from, clockwise from north.
 pub(crate) fn wind_text(w: [f64; 2]) -> String {
-    let from = (-w[0]).atan2(-w[1]).to_degrees().rem_euclid(360.0);
+    // Rounded first, so that a wind from just west of north reads 000°, not 360°.
+    let from = (-w[0]).atan2(-w[1]).to_degrees().round().rem_euclid(360.0);
     format!(
         "{:.1} m/s from {from:03.0}° (east {:+.1}, north {:+.1})",
         w[0].hypot(w[1]),

@@ -538,6 +538,9 @@ fn validate_reads_the_drag_area_and_the_wind_off_a_windy_log() {
         "replay wind {rw}"
     );
     assert!(e.abs() < 0.002, "charge error {e}");
+    // A west wind, as a pilot reads it: from 270°.
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("replayed in 4.0 m/s from 270°"), "{out}");
 }
 
 /// Six flights as in the first test, each in its own steady wind (3–5 m/s from six
