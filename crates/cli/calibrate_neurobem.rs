@@ -212,6 +212,12 @@ pub fn run_cmd(a: Args, paths: &[PathBuf]) -> Result<ExitCode> {
             }
         );
     }
+    outln!(
+        "  the measured voltage is compared with the prediction averaged over ±{} rows \
+         (±{:.0} ms: the smoothing of the logged vbat, identified with the pack)",
+        fit.measurement_smoothing_rows,
+        1000.0 * fit.measurement_smoothing_rows as f64 * logs.first().map_or(0.0, |l| l.dt)
+    );
     for l in &summary.per_log {
         let pct = |v: Option<f64>| v.map_or("–".into(), |x| format!("{:.2} %", 100.0 * x));
         outln!(

@@ -101,6 +101,10 @@ pub(super) struct PackVoltageSummary {
     /// R0, R_S and C_S fitted on the first half of this log (measured speeds; the
     /// capacity keeps the vehicle file's) and evaluated on the held-out second half.
     fitted_on_first_half: FitOutcome,
+    /// The half-width \[rows\] of the centred moving average every prediction here is
+    /// compared at (`sortie_validate::pack_voltage::MeasurementSmoothing`: the logged
+    /// vbat's smoothing, identified by that fit; 0 when it failed).
+    measurement_smoothing_rows: usize,
 }
 
 /// The log through the vehicle file's pack.
@@ -114,6 +118,9 @@ pub(super) struct VoltageRuns {
     chain_metrics: [VoltageMetrics; 3],
     fitted: FitOutcome,
     rule: InitialStateRule,
+    /// How far the logged vbat is smoothed (identified by the first-half fit; 0 when it
+    /// failed): the predictions above are compared as that measurement shows them.
+    smoothing: usize,
 }
 
 impl VoltageRuns {
@@ -128,21 +135,13 @@ impl VoltageRuns {
         let at_log = |e| anyhow!("{}: {e}", log_path.display());
         let pt = &fv.vehicle.powertrain;
         let rule = InitialStateRule::default();
-        let run = |current| -> Result<(PackLoad, VoltagePrediction, [VoltageMetrics; 3])> {
-            let load = PackLoad::from_log(log, model, current).map_err(at_log)?;
-            let p = predict_voltage(pt, &load, &rule).map_err(at_log)?;
-            let m = [
-                p.metrics(0..p.len()).map_err(at_log)?,
-                p.metrics(0..cut).map_err(at_log)?,
-                p.metrics(cut..p.len()).map_err(at_log)?,
-            ];
-            Ok((load, p, m))
-        };
-        let (load, measured, measured_metrics) = run(CurrentSource::MeasuredSpeeds)?;
-        let (_, chain, chain_metrics) = run(CurrentSource::ChainSpeeds)?;
+        let measured_load =
+            PackLoad::from_log(log, model, CurrentSource::MeasuredSpeeds).map_err(at_log)?;
         // One log's first half cannot tell the capacity from slow polarization (on the
         // fastest segment it lands on 593 mAh and misses the second half by 6 %): only
-        // R0 and the short branch are fitted here; the capacity keeps the file's.
+        // R0 and the short branch are fitted here; the capacity keeps the file's. The fit
+        // identifies how far the logged vbat is smoothed, and every comparison below is
+        // made in that band.
         let opts = PackFitOptions {
             split: Split::FirstFraction {
                 train_fraction: cut as f64 / log.len() as f64,
@@ -153,12 +152,31 @@ impl VoltageRuns {
             },
             ..PackFitOptions::default()
         };
-        let fitted = match fit_pack_loads(std::slice::from_ref(&load), pt, &opts) {
+        let fitted = match fit_pack_loads(std::slice::from_ref(&measured_load), pt, &opts) {
             Ok(f) => FitOutcome::Fitted(Box::new(f)),
             Err(e) => FitOutcome::Failed {
                 error: e.to_string(),
             },
         };
+        let smoothing = match &fitted {
+            FitOutcome::Fitted(f) => f.measurement_smoothing_rows,
+            FitOutcome::Failed { .. } => 0,
+        };
+        let run = |load: &PackLoad| -> Result<(VoltagePrediction, [VoltageMetrics; 3])> {
+            let p = predict_voltage(pt, load, &rule)
+                .map_err(at_log)?
+                .in_band(smoothing);
+            let m = [
+                p.metrics(0..p.len()).map_err(at_log)?,
+                p.metrics(0..cut).map_err(at_log)?,
+                p.metrics(cut..p.len()).map_err(at_log)?,
+            ];
+            Ok((p, m))
+        };
+        let (measured, measured_metrics) = run(&measured_load)?;
+        let chain_load =
+            PackLoad::from_log(log, model, CurrentSource::ChainSpeeds).map_err(at_log)?;
+        let (chain, chain_metrics) = run(&chain_load)?;
         Ok(VoltageRuns {
             measured,
             measured_metrics,
@@ -166,6 +184,7 @@ impl VoltageRuns {
             chain_metrics,
             fitted,
             rule,
+            smoothing,
         })
     }
 
@@ -185,6 +204,7 @@ impl VoltageRuns {
             measured_speeds: halves(&self.measured, &self.measured_metrics),
             chain_speeds: halves(&self.chain, &self.chain_metrics),
             fitted_on_first_half: self.fitted.clone(),
+            measurement_smoothing_rows: self.smoothing,
         }
     }
 
@@ -223,10 +243,14 @@ impl VoltageRuns {
     /// second half marked.
     pub(super) fn write_plot(&self, dir: &OutputDir, subject: &str, cut: usize) -> Result<()> {
         let p = &self.measured;
+        let dt_s = p.t_s.get(1).zip(p.t_s.first()).map_or(0.0, |(b, a)| b - a);
         TimeSeriesFigure::new(
             format!("Battery voltage, measured and predicted — {subject}"),
             "time [s]",
-            "terminal voltage [V]",
+            format!(
+                "terminal voltage [V] (predicted: ±{} ms average)",
+                (1000.0 * self.smoothing as f64 * dt_s).round()
+            ),
         )
         .series(
             Series::line("measured (vbat)", p.t_s.clone(), p.v_meas_v.clone()).color(PALETTE[0]),
@@ -279,12 +303,13 @@ impl VoltageRuns {
         );
         match (&self.fitted, self.fitted_heldout()) {
             (FitOutcome::Fitted(f), Some(h)) => outln!(
-                "  pack fitted on 1st half: held-out voltage_rmse_rel {:.2} % (R0 {:.4} Ω, R_S {:.4} Ω, τ_S {:.2} s, {:.0} mAh)",
+                "  pack fitted on 1st half: held-out voltage_rmse_rel {:.2} % (R0 {:.4} Ω, R_S {:.4} Ω, τ_S {:.2} s, {:.0} mAh; the prediction averaged over ±{} rows, as the smoothed vbat)",
                 100.0 * h.voltage_rmse_rel,
                 f.pack.r0_ohm,
                 f.pack.rs_ohm,
                 f.time_constants_s[0],
-                f.pack.capacity_mah
+                f.pack.capacity_mah,
+                f.measurement_smoothing_rows
             ),
             (FitOutcome::Failed { error }, _) => {
                 outln!("  pack fitted on 1st half: {error}")

@@ -20,10 +20,10 @@ crate::trials!(
 
 /// Study (a) of docs/validation.md: (key, value, standard error), pack level.
 const STUDY_A: [(&str, f64, f64); 4] = [
-    ("r0_ohm", 0.0161, 0.0005),
-    ("rs_ohm", 0.0091, 0.0007),
-    ("cs_f", 83.0, 17.0),
-    ("capacity_mah", 1714.0, 127.0),
+    ("r0_ohm", 0.0193, 0.0007),
+    ("rs_ohm", 0.0059, 0.0009),
+    ("cs_f", 139.0, 55.0),
+    ("capacity_mah", 1705.0, 141.0),
 ];
 
 /// The shipped NeuroBEM vehicle with Table I's pack (4000 mAh, 0.020 Ω, 0.010 Ω,
@@ -149,14 +149,10 @@ pub fn calibrate_recovers_the_documented_pack_from_table_i(data: &Path) {
         assert!(t > 0.0 && t < 0.015, "{name}: train {t}");
         // Held out = the second half: rows start where training rows end.
         assert_eq!(l["heldout_rows"][0], l["train_rows"][1], "{name}");
-        if name == "2021-02-23-17-27-24_seg_2" {
-            // The fastest segment misses the bar (documented: 1.55 %).
-            assert!(h > 0.015 && h < 0.016, "{name}: {h}");
-        } else {
-            assert!(h <= 0.015, "{name}: held-out {h}");
-        }
+        // Every segment meets the bar (documented: the fastest, Figure-8_4, 1.42 %).
+        assert!(h <= 0.015, "{name}: held-out {h}");
         // The identified pack beats Table I's on every held-out half but Race track_2
-        // (documented: 0.91 % → 1.06 %).
+        // (documented: 0.74 % → 0.94 %).
         let given = l["given_pack_heldout_voltage_rmse_rel"].as_f64().unwrap();
         if name != "2021-02-18-17-26-00_seg_1" {
             assert!(h < given, "{name}: {h} against Table I's {given}");
@@ -217,9 +213,11 @@ pub fn calibrate_refuses_mixed_formats_naming_the_files(data: &Path) {
 
 /// Study (b) of docs/validation.md through the command: trained on Figure-8_1, Race
 /// track_2 and Melon_1 (positions 1, 3, 5 of the folder's sorted logs), held out the
-/// other three whole, started from Table I's pack. Measured: Race track_1 0.35 %,
-/// Figure-8_2 0.09 %, Figure-8_4 1.46 % — the 1.5 % on every held-out segment,
-/// and the optimum study (b) reaches from the shipped (study a) pack.
+/// other three whole, started from Table I's pack. Measured: Race track_1 0.33 %,
+/// Figure-8_2 0.10 %, Figure-8_4 1.15 % — the 1.5 % on every held-out segment.
+/// From Table I it identifies ±20 rows of smoothing and lands beside the optimum reached
+/// from the shipped (study a) pack (±40 rows; 0.32, 0.10, 1.07 %): the training RMSE is
+/// flat between them (0.0389 against 0.0384 V).
 pub fn calibrate_on_three_segments_holds_out_the_other_three(data: &Path) {
     let tmp = tempfile::tempdir().unwrap();
     let (o, out, _) = calibrate_from_table_i(data, tmp.path(), "cal-b", &["--train", "1,3,5"]);
@@ -243,15 +241,20 @@ pub fn calibrate_on_three_segments_holds_out_the_other_three(data: &Path) {
         eprintln!("(b) held out {name}: {:.2} %", 100.0 * h);
         assert!(h <= 0.015, "{name}: held-out {h}");
     }
-    // The optimum study (b) reaches from the shipped pack (examples/neurobem_pack_voltage:
-    // R₀ 0.01016 Ω, R_S 0.01274 Ω, C_S 22.10 F, 1831.3 mAh), here from Table I's.
+    // The values reached from Table I's pack (measured: ±20 rows of smoothing; from the
+    // shipped pack ±40 rows and R₀ 0.0149 Ω, R_S 0.0081 Ω, C_S 50 F, 1845 mAh).
+    assert_eq!(
+        s["fit"]["measurement_smoothing_rows"], 20,
+        "{:#}",
+        s["fit"]["train_rmse_by_smoothing"]
+    );
     let fv = FlightVehicle::load(&out.join("vehicle.toml")).unwrap_or_else(|e| panic!("{e}"));
     let b = &fv.vehicle.file.battery;
     for (key, got, want) in [
-        ("r0_ohm", b.r0_ohm, 0.01016),
-        ("rs_ohm", b.rs_ohm, 0.01274),
-        ("cs_f", b.cs_f, 22.10),
-        ("capacity_mah", b.capacity_mah, 1831.3),
+        ("r0_ohm", b.r0_ohm, 0.013567),
+        ("rs_ohm", b.rs_ohm, 0.0093713),
+        ("cs_f", b.cs_f, 40.826),
+        ("capacity_mah", b.capacity_mah, 1844.9),
     ] {
         assert!(
             (got / want - 1.0).abs() < 0.01,

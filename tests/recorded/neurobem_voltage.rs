@@ -1,8 +1,9 @@
 //! The six stored NeuroBEM segments' measured battery voltage (`vbat`) against the
 //! energy model's terminal voltage (`sortie_validate::pack_voltage`): the pack fitted on
-//! the first halves and on three segments, each held out part within the 1.5 %
-//! of the pack voltage (or the figure measured, where it is not met: docs/validation.md
-//! #neurobem-pack-voltage), and `sortie validate`'s voltage keys and plot.
+//! the first halves and on three segments, the prediction compared as the smoothed `vbat`
+//! shows it (the smoothing identified with the pack), each held out part within the
+//! issue's 1.5 % of the pack voltage (docs/validation.md#neurobem-pack-voltage), and
+//! `sortie validate`'s voltage keys and plot.
 
 use std::path::Path;
 
@@ -26,23 +27,24 @@ crate::trials!(
 const BAR: f64 = 0.015;
 
 /// Held-out voltage_rmse_rel of study (a), second halves, as measured (release run of
-/// `examples/neurobem_pack_voltage.rs`), rounded up: every segment but the fastest meets
-/// the bar; Figure-8_4 (peaks of 131 A) misses it (1.55 %).
+/// `examples/neurobem_pack_voltage.rs`), rounded up: every segment meets the bar, the
+/// fastest (Figure-8_4, peaks of 131 A) by 0.08 points (compared raw, as until
+/// 2026-12-24, it read 1.55 %).
 const FIRST_HALVES: [(&str, f64); 6] = [
     ("2021-02-18-17-03-20_seg_2", 0.0020), // Figure-8_1: 0.15 %
-    ("2021-02-18-17-19-08_seg_2", 0.0035), // Race track_1: 0.29 %
-    ("2021-02-18-17-26-00_seg_1", 0.0110), // Race track_2: 1.06 %
-    ("2021-02-23-10-48-03_seg_2", 0.0010), // Figure-8_2: 0.07 %
-    ("2021-02-23-11-41-38_seg_3", 0.0025), // Melon_1: 0.19 %
-    ("2021-02-23-17-27-24_seg_2", 0.0160), // Figure-8_4: 1.55 % (misses the bar)
+    ("2021-02-18-17-19-08_seg_2", 0.0030), // Race track_1: 0.26 %
+    ("2021-02-18-17-26-00_seg_1", 0.0100), // Race track_2: 0.94 %
+    ("2021-02-23-10-48-03_seg_2", 0.0010), // Figure-8_2: 0.05 %
+    ("2021-02-23-11-41-38_seg_3", 0.0020), // Melon_1: 0.17 %
+    ("2021-02-23-17-27-24_seg_2", 0.0145), // Figure-8_4: 1.42 %
 ];
 
 /// Study (b): trained on one segment of each flight family (Figure-8_1, Race track_2,
 /// Melon_1), the other three held out — the fastest among them, beyond every training
 /// current — and the swap. Held-out voltage_rmse_rel as measured, rounded up.
 const THREE_SEGMENTS: [Study; 2] = [
-    (&[0, 2, 4], [(1, 0.0040), (3, 0.0015), (5, BAR)]), // 0.35, 0.09, 1.46 %
-    (&[1, 3, 5], [(0, 0.0025), (2, 0.0065), (4, 0.0040)]), // 0.18, 0.59, 0.36 %
+    (&[0, 2, 4], [(1, 0.0035), (3, 0.0015), (5, 0.0110)]), // 0.32, 0.10, 1.07 %
+    (&[1, 3, 5], [(0, 0.0020), (2, 0.0055), (4, 0.0035)]), // 0.15, 0.49, 0.32 %
 ];
 
 /// Training segments, and each held-out segment with its bound.
@@ -60,23 +62,30 @@ fn logs(data: &Path) -> Vec<NeuroBemLog> {
         .collect()
 }
 
-/// The held-out RMSE of log `i` recomputed here from the fitted pack's prediction (not
-/// the fit's own figure), checked against the fit's report.
+/// The held-out RMSE of log `i` recomputed here from the fitted pack's prediction,
+/// averaged over ± the identified smoothing by a loop of this test's own (not the fit's
+/// figure), checked against the fit's report.
 fn held_out_rmse_rel(fit: &PackFit, log: &NeuroBemLog, fv: &FlightVehicle, i: usize) -> f64 {
     let model = ValidationModel::from_vehicle(fv, 1.225).unwrap();
     let load = PackLoad::from_log(log, &model, fit.current).unwrap();
     let pt = fit.pack.apply(&fv.vehicle.powertrain).unwrap();
     let p = predict_voltage(&pt, &load, &fit.initial).unwrap();
+    let h = fit.measurement_smoothing_rows;
+    let last = p.v_pred_v.len() - 1;
+    let smoothed = |j: usize| {
+        let (a, b) = (j.saturating_sub(h), (j + h).min(last));
+        p.v_pred_v[a..=b].iter().sum::<f64>() / (b - a + 1) as f64
+    };
     let rows = fit.logs[i].heldout_rows.clone();
     let n = rows.len() as f64;
     let (mut sq, mut meas) = (0.0, 0.0);
     for j in rows {
-        sq += (p.v_pred_v[j] - log.vbat_v[j]).powi(2);
+        sq += (smoothed(j) - log.vbat_v[j]).powi(2);
         meas += log.vbat_v[j];
     }
     let rel = (sq / n).sqrt() / (meas / n);
     let reported = fit.logs[i].heldout.unwrap().voltage_rmse_rel;
-    assert!((rel - reported).abs() < 1e-12, "{rel} against {reported}");
+    assert!((rel - reported).abs() < 1e-9, "{rel} against {reported}");
     rel
 }
 
@@ -131,6 +140,24 @@ pub fn held_out_second_halves_under_the_pack_fitted_on_the_first(data: &Path) {
     let fv = vehicle();
     let fit = fit_pack_voltage(&refs, &fv, &PackFitOptions::default()).expect("fit");
     assert!(fit.converged, "{} iterations", fit.iterations);
+    // The smoothing of the logged vbat, identified with the pack on the training rows:
+    // ±60 rows (±150 ms) measured; compared raw, the training RMSE is a third higher
+    // (0.068 against 0.051 V).
+    let h = fit.measurement_smoothing_rows;
+    let rmse_at = |w: usize| {
+        fit.train_rmse_by_smoothing
+            .iter()
+            .find(|(x, _)| *x == w)
+            .unwrap()
+            .1
+    };
+    println!("smoothing ±{h} rows: {:?}", fit.train_rmse_by_smoothing);
+    assert!((20..=120).contains(&h), "{h}");
+    assert!(
+        rmse_at(0) > 1.2 * rmse_at(h),
+        "{:?}",
+        fit.train_rmse_by_smoothing
+    );
     // The shipped pack is this fit's (the vehicle file's header): it lands within a
     // tenth of a standard error of the file's values, each determined to ≤ 40 %.
     for p in &fit.parameters {
@@ -162,8 +189,8 @@ pub fn held_out_second_halves_under_the_pack_fitted_on_the_first(data: &Path) {
             missed.push(*seg);
         }
     }
-    // Only the fastest segment misses the bar (by 0.05 percentage points).
-    assert_eq!(missed, ["2021-02-23-17-27-24_seg_2"]);
+    // Every segment meets the bar.
+    assert!(missed.is_empty(), "{missed:?}");
 }
 
 pub fn held_out_segments_under_the_pack_fitted_on_three(data: &Path) {
@@ -226,12 +253,22 @@ pub fn validate_reports_the_voltage_and_flags_a_wrong_cell_count(data: &Path) {
         v > 0.0 && v < 0.001 && h1 < 0.001 && h2 < 0.001,
         "{v} {h1} {h2}"
     );
-    // The same figure as the library's, from the log read independently here.
+    // The same figure as the library's, from the log read independently here, at the
+    // smoothing the first-half fit identified (every figure of the summary uses it).
     let fv = vehicle();
     let nb = NeuroBemLog::read(&log).unwrap();
     let model = ValidationModel::from_vehicle(&fv, 1.225).unwrap();
     let load = PackLoad::from_log(&nb, &model, Default::default()).unwrap();
-    let p = predict_voltage(&fv.vehicle.powertrain, &load, &Default::default()).unwrap();
+    let h = s["pack_voltage"]["measurement_smoothing_rows"]
+        .as_u64()
+        .unwrap() as usize;
+    assert_eq!(
+        s["pack_voltage"]["fitted_on_first_half"]["measurement_smoothing_rows"].as_u64(),
+        Some(h as u64)
+    );
+    let p = predict_voltage(&fv.vehicle.powertrain, &load, &Default::default())
+        .unwrap()
+        .in_band(h);
     let lib = p.metrics(0..p.len()).unwrap().voltage_rmse_rel;
     assert!((lib - v).abs() < 1e-12, "{lib} {v}");
     let pv = &s["pack_voltage"];

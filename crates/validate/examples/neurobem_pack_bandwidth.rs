@@ -5,15 +5,16 @@
 //! the current (the logged rotor speeds and their derivative). Prints, per segment, the
 //! RMS of each signal less its centred moving average over ±h rows (2.5 ms each) — what
 //! either holds on time scales below that window — and the held-out RMSE of study (a)'s
-//! fit (the product's, `fit_pack_loads`) with the prediction so smoothed. Not in the
-//! product: the window is a choice the data do not make.
+//! fit (the product's `fit_pack_loads`, compared raw) with the prediction so smoothed.
+//! The product identifies the window with the pack from the training rows
+//! (`MeasurementSmoothing::Identified`).
 //!
 //! `cargo run --release -p sortie-validate --features research --example neurobem_pack_bandwidth`
 
 mod common;
 
 use sortie_validate::pack_voltage::{
-    fit_pack_loads, predict_voltage, CurrentSource, PackFitOptions, PackLoad,
+    fit_pack_loads, predict_voltage, CurrentSource, MeasurementSmoothing, PackFitOptions, PackLoad,
 };
 
 type Error = Box<dyn std::error::Error>;
@@ -48,7 +49,12 @@ fn main() -> Result<(), Error> {
         .iter()
         .map(|l| PackLoad::from_log(l, &model, CurrentSource::MeasuredSpeeds))
         .collect::<Result<_, _>>()?;
-    let opts = PackFitOptions::default();
+    // The raw comparison: the product now identifies the smoothing with the pack
+    // (`MeasurementSmoothing::Identified`); this example shows why.
+    let opts = PackFitOptions {
+        measurement_smoothing: MeasurementSmoothing::Rows(0),
+        ..PackFitOptions::default()
+    };
     let fitted = fit_pack_loads(&loads, pt, &opts)?.pack.apply(pt)?;
     println!("study (a): fitted on the first halves; ±h in rows of 2.5 ms");
     for (log, load) in logs.iter().zip(&loads) {

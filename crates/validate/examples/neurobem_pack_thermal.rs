@@ -24,8 +24,8 @@ use std::ops::Range;
 use sortie_energy::Powertrain;
 use sortie_logs::neurobem::STORED_SEGMENTS as SEGMENTS;
 use sortie_validate::pack_voltage::{
-    fit_pack_loads, initial_state, CurrentSource, InitialStateRule, PackFitOptions, PackLoad,
-    PackParams,
+    fit_pack_loads, initial_state, CurrentSource, InitialStateRule, MeasurementSmoothing,
+    PackFitOptions, PackLoad, PackParams,
 };
 use sortie_validate::rotor_speeds::ValidationModel;
 
@@ -58,8 +58,11 @@ fn main() -> Result<(), Error> {
         let loads = loads_at(j)?;
         for (full, split) in common::pack_studies() {
             let label = full.split(' ').next().unwrap_or(full);
+            // Compared raw, as these tables were measured (before the product compared
+            // the prediction as the smoothed vbat shows it).
             let opts = PackFitOptions {
                 split,
+                measurement_smoothing: MeasurementSmoothing::Rows(0),
                 ..PackFitOptions::default()
             };
             let fit = fit_pack_loads(&loads, pt, &opts)?;

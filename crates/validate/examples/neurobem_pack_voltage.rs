@@ -102,8 +102,19 @@ fn free_from_env() -> FreeParameters {
 
 fn print_fit(label: &str, fit: &PackFit) {
     println!(
-        "-- {label}: {} iterations (converged {}), train RMSE {:.4} V over {} rows, SE inflation ×{:.1}",
-        fit.iterations, fit.converged, fit.train_rmse_v, fit.train_rows, fit.std_error_inflation
+        "-- {label}: {} iterations (converged {}), train RMSE {:.4} V over {} rows, SE inflation ×{:.1}, \
+         vbat smoothing ±{} rows identified (train RMSE by half-width: {})",
+        fit.iterations,
+        fit.converged,
+        fit.train_rmse_v,
+        fit.train_rows,
+        fit.std_error_inflation,
+        fit.measurement_smoothing_rows,
+        fit.train_rmse_by_smoothing
+            .iter()
+            .map(|(h, r)| format!("±{h} {r:.4} V"))
+            .collect::<Vec<_>>()
+            .join(", ")
     );
     for p in &fit.parameters {
         match p.std_error {

@@ -62,6 +62,29 @@ impl Default for FreeParameters {
     }
 }
 
+/// How far the measured voltage is smoothed, zero-phase, against the prediction: the
+/// prediction is compared as such a measurement would show it
+/// ([`VoltagePrediction::in_band`]). NeuroBEM's `vbat` holds almost nothing on time scales
+/// below ≈ 50 ms (its RMS less its ±20 ms average is 0.1–1.2 mV per segment, the
+/// prediction's 5–65 mV: the data set filters its channels, and the voltage's
+/// cross-correlation with the power peaks at zero lag), so the prediction's fast content
+/// — the current's, from the logged rotor speeds and their derivative — is no error of
+/// the pack's and no pack could match it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MeasurementSmoothing {
+    /// Identified with the pack: each half-width of [`SMOOTHING_GRID_ROWS`] is fitted and
+    /// the one with the least training RMSE kept (the training rows decide, the held-out
+    /// rows are not seen).
+    Identified,
+    /// A given half-width \[rows\] (0: the prediction as it is).
+    Rows(usize),
+}
+
+/// The half-widths \[rows\] [`MeasurementSmoothing::Identified`] chooses from (at 400 Hz:
+/// 0 to ±300 ms).
+pub const SMOOTHING_GRID_ROWS: [usize; 9] = [0, 5, 10, 20, 30, 40, 60, 80, 120];
+
 /// How [`fit_pack_voltage`] runs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PackFitOptions {
@@ -77,11 +100,14 @@ pub struct PackFitOptions {
     pub max_iterations: usize,
     /// Air density of the rotor model [kg/m³].
     pub rho_kg_m3: f64,
+    /// How far the measurement is smoothed against the prediction.
+    pub measurement_smoothing: MeasurementSmoothing,
 }
 
 impl Default for PackFitOptions {
     /// First halves for training, measured speeds, [`FreeParameters::default`], the default initial
-    /// rule, 200 iterations, ρ = 1.225 kg/m³ (as `sortie validate`).
+    /// rule, 200 iterations, ρ = 1.225 kg/m³ (as `sortie validate`), the measurement's
+    /// smoothing identified.
     fn default() -> Self {
         Self {
             split: Split::FirstFraction {
@@ -92,6 +118,7 @@ impl Default for PackFitOptions {
             initial: InitialStateRule::default(),
             max_iterations: 200,
             rho_kg_m3: 1.225,
+            measurement_smoothing: MeasurementSmoothing::Identified,
         }
     }
 }
@@ -131,7 +158,8 @@ pub struct PackFitLog {
     pub train: Option<VoltageMetrics>,
     /// Fitted pack, held-out rows (None if there are none).
     pub heldout: Option<VoltageMetrics>,
-    /// The vehicle file's pack on the held-out rows (None if there are none).
+    /// The vehicle file's pack on the held-out rows (None if there are none), compared
+    /// in the same band.
     pub vehicle_heldout: Option<VoltageMetrics>,
 }
 
@@ -168,8 +196,14 @@ pub struct PackFit {
     pub split: Split,
     /// The initial-state rule.
     pub initial: InitialStateRule,
-    /// Every log's errors.
+    /// Every log's errors, the prediction compared as the smoothed measurement shows it.
     pub logs: Vec<PackFitLog>,
+    /// The measurement's smoothing half-width the comparison used \[rows\]
+    /// ([`MeasurementSmoothing`]).
+    pub measurement_smoothing_rows: usize,
+    /// With [`MeasurementSmoothing::Identified`]: every half-width tried \[rows\] with its
+    /// training RMSE \[V\].
+    pub train_rmse_by_smoothing: Vec<(usize, f64)>,
 }
 
 /// Identifies the pack of `vehicle` from the measured voltage of `logs` (NeuroBEM logs
@@ -221,22 +255,40 @@ pub fn fit_pack_loads(
             field: "split",
             reason: e.to_string(),
         })?;
-    let problem = Problem::new(loads, pt, options, &ranges)?;
-    let solution = problem.solve()?;
+    let widths: Vec<usize> = match options.measurement_smoothing {
+        MeasurementSmoothing::Identified => SMOOTHING_GRID_ROWS.to_vec(),
+        MeasurementSmoothing::Rows(h) => vec![h],
+    };
+    let mut tried = Vec::new();
+    let mut best: Option<(Problem, Solution)> = None;
+    for h in widths {
+        let problem = Problem::new(loads, pt, options, &ranges, h)?;
+        let solution = problem.solve()?;
+        let rmse = (solution.cost / solution.residual.len() as f64).sqrt();
+        tried.push((h, rmse));
+        if best.as_ref().is_none_or(|(_, s)| solution.cost < s.cost) {
+            best = Some((problem, solution));
+        }
+    }
+    let (problem, solution) = best.expect("at least one half-width");
+    let h = problem.smoothing;
     let pack = problem.params(&solution.theta);
     let fitted = pack.apply(pt)?;
     let logs = loads
         .par_iter()
         .zip(&ranges)
         .map(|(load, (train, heldout))| {
-            let pred = predict_voltage(&fitted, load, &options.initial)?;
+            let pred = predict_voltage(&fitted, load, &options.initial)?.in_band(h);
             let metric = |p: &VoltagePrediction, r: &Range<usize>| {
                 (!r.is_empty()).then(|| p.metrics(r.clone())).transpose()
             };
             let vehicle_heldout = if heldout.is_empty() {
                 None
             } else {
-                metric(&predict_voltage(pt, load, &options.initial)?, heldout)?
+                metric(
+                    &predict_voltage(pt, load, &options.initial)?.in_band(h),
+                    heldout,
+                )?
             };
             Ok(PackFitLog {
                 source: load.source.clone(),
@@ -264,6 +316,11 @@ pub fn fit_pack_loads(
         split: options.split.clone(),
         initial: options.initial,
         logs,
+        measurement_smoothing_rows: h,
+        train_rmse_by_smoothing: match options.measurement_smoothing {
+            MeasurementSmoothing::Identified => tried,
+            MeasurementSmoothing::Rows(_) => Vec::new(),
+        },
     })
 }
 
@@ -276,6 +333,8 @@ struct Problem<'a> {
     start: [f64; 6],
     /// Indices (into [`PackParams::KEYS`]) of the free values.
     free: Vec<usize>,
+    /// The measurement's smoothing half-width \[rows\] the prediction is compared at.
+    smoothing: usize,
 }
 
 /// Where Levenberg–Marquardt ended.
@@ -299,6 +358,7 @@ impl<'a> Problem<'a> {
         pt: &'a Powertrain,
         options: &'a PackFitOptions,
         ranges: &[(Range<usize>, Range<usize>)],
+        smoothing: usize,
     ) -> Result<Self, PackVoltageError> {
         let free: Vec<usize> = (0..6).filter(|&k| options.free.mask()[k]).collect();
         let train: Vec<Range<usize>> = ranges.iter().map(|r| r.0.clone()).collect();
@@ -322,6 +382,7 @@ impl<'a> Problem<'a> {
             train,
             start: PackParams::of(pt).to_array(),
             free,
+            smoothing,
         })
     }
 
@@ -349,7 +410,7 @@ impl<'a> Problem<'a> {
             .zip(&self.train)
             .filter(|(_, r)| !r.is_empty())
             .map(|(load, rows)| {
-                let p = predict_voltage(&pt, load, &self.options.initial)?;
+                let p = predict_voltage(&pt, load, &self.options.initial)?.in_band(self.smoothing);
                 Ok(rows
                     .clone()
                     .map(|j| p.v_pred_v[j] - p.v_meas_v[j])

@@ -66,8 +66,8 @@ mod simulate;
 
 pub(crate) use fit::integrated_time;
 pub use fit::{
-    fit_pack_loads, fit_pack_voltage, FittedParameter, FreeParameters, PackFit, PackFitLog,
-    PackFitOptions,
+    fit_pack_loads, fit_pack_voltage, FittedParameter, FreeParameters, MeasurementSmoothing,
+    PackFit, PackFitLog, PackFitOptions, SMOOTHING_GRID_ROWS,
 };
 pub use load::{CurrentSource, PackLoad};
 pub use simulate::{

@@ -240,6 +240,32 @@ pub fn predict_voltage(
 }
 
 impl VoltagePrediction {
+    /// The prediction as a measurement smoothed zero-phase over ±`half_width_rows` rows
+    /// would show it: every predicted voltage replaced by its centred moving average
+    /// (fewer rows at the ends); the measured voltage, the current and the state are
+    /// kept. 0 leaves it as it is. NeuroBEM's `vbat` is such a measurement
+    /// ([`super::MeasurementSmoothing`]).
+    pub fn in_band(mut self, half_width_rows: usize) -> Self {
+        let n = self.v_pred_v.len();
+        if half_width_rows == 0 || n == 0 {
+            return self;
+        }
+        let mut sum = vec![0.0; n + 1];
+        for (i, v) in self.v_pred_v.iter().enumerate() {
+            sum[i + 1] = sum[i] + v;
+        }
+        self.v_pred_v = (0..n)
+            .map(|i| {
+                let (a, b) = (
+                    i.saturating_sub(half_width_rows),
+                    (i + half_width_rows).min(n - 1),
+                );
+                (sum[b + 1] - sum[a]) / (b - a + 1) as f64
+            })
+            .collect();
+        self
+    }
+
     /// Number of rows.
     pub fn len(&self) -> usize {
         self.t_s.len()

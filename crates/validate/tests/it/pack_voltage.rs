@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 use sortie_energy::{Powertrain, RotorInputs};
 use sortie_planner::vehicle::Vehicle;
 use sortie_validate::pack_voltage::{
-    fit_pack_loads, predict_voltage, FreeParameters, InitialStateRule, PackFitOptions, PackLoad,
-    PackParams, PackVoltageError, Polarization,
+    fit_pack_loads, predict_voltage, FreeParameters, InitialStateRule, MeasurementSmoothing,
+    PackFitOptions, PackLoad, PackParams, PackVoltageError, Polarization, SMOOTHING_GRID_ROWS,
 };
 use sortie_validate::rotor_speeds::Split;
 
@@ -186,6 +186,81 @@ fn fit_recovers_a_known_pack_from_a_synthetic_log() {
     assert!(held.voltage_rmse_rel < 1e-5, "{held:?}");
     assert!(fit.logs[1].vehicle_heldout.unwrap().voltage_rmse_rel > 0.01);
     assert!(fit.logs[0].heldout.is_none() && fit.logs[1].train.is_none());
+}
+
+/// A log whose measured voltage is the truth's smoothed over ±30 rows (a centred moving
+/// average, computed here), as NeuroBEM's `vbat` is smoothed: the fit identifies the
+/// smoothing, 30 rows of [`SMOOTHING_GRID_ROWS`], with the pack (measured: training RMSE
+/// 7.9 mV at 30 rows, 160 mV compared raw, 60–66 mV at 20 or 40). The smoothed first row
+/// moves the initial state a little, so the values come back within 5 % (measured: R₀
+/// −0.1 %, R_S −4.5 %, C_S +1.3 %, capacity −1.5 %), not exactly.
+#[test]
+fn fit_identifies_the_smoothing_of_the_measured_voltage() {
+    let pt = powertrain();
+    let truth = PackParams {
+        r0_ohm: 0.031,
+        rs_ohm: 0.0125,
+        cs_f: 160.0,
+        capacity_mah: 1500.0,
+        ..PackParams::of(&pt)
+    };
+    let truth_pt = truth.apply(&pt).unwrap();
+    let raw = synthetic_log("smoothed", &truth_pt, varying_load(4000, 0.01, 0.0));
+    let half = 30;
+    let n = raw.len();
+    let smoothed: Vec<f64> = (0..n)
+        .map(|i| {
+            let (a, b) = (i.saturating_sub(half), (i + half).min(n - 1));
+            raw.v_meas_v[a..=b].iter().sum::<f64>() / (b - a + 1) as f64
+        })
+        .collect();
+    let load = PackLoad::new(
+        raw.source.clone(),
+        raw.t_s.clone(),
+        smoothed,
+        raw.inputs.clone(),
+    )
+    .unwrap();
+    let opts = PackFitOptions {
+        initial: FIRST_ROW_AT_REST,
+        ..PackFitOptions::default()
+    };
+    assert_eq!(opts.measurement_smoothing, MeasurementSmoothing::Identified);
+    assert!(SMOOTHING_GRID_ROWS.contains(&half));
+    let fit = fit_pack_loads(std::slice::from_ref(&load), &pt, &opts).unwrap();
+    assert_eq!(
+        fit.measurement_smoothing_rows, half,
+        "{:?}",
+        fit.train_rmse_by_smoothing
+    );
+    for (k, (g, w)) in fit.pack.to_array().iter().zip(truth.to_array()).enumerate() {
+        assert!(
+            (g - w).abs() <= 0.05 * w,
+            "{}: fitted {g}, truth {w}",
+            PackParams::KEYS[k]
+        );
+    }
+    let at = |h: usize| {
+        fit.train_rmse_by_smoothing
+            .iter()
+            .find(|(w, _)| *w == h)
+            .map(|(_, r)| *r)
+            .unwrap()
+    };
+    assert!(
+        at(half) < 0.01 && at(0) > 10.0 * at(half),
+        "{:?}",
+        fit.train_rmse_by_smoothing
+    );
+    // Given the raw comparison, the fit can only come closer by a wrong pack.
+    let raw_opts = PackFitOptions {
+        measurement_smoothing: MeasurementSmoothing::Rows(0),
+        ..opts
+    };
+    let raw_fit = fit_pack_loads(std::slice::from_ref(&load), &pt, &raw_opts).unwrap();
+    assert_eq!(raw_fit.measurement_smoothing_rows, 0);
+    assert!(raw_fit.train_rmse_by_smoothing.is_empty());
+    assert!(raw_fit.train_rmse_v > fit.train_rmse_v);
 }
 
 /// Bad input is refused with the row named; a fit with nothing free or no training rows
