@@ -125,20 +125,25 @@ fn synthetic_log(name: &str, truth: &Powertrain, inputs: RotorInputs) -> PackLoa
     PackLoad::new(PathBuf::from(name), t, v, inputs).unwrap()
 }
 
+/// The synthetic logs' true pack (far from the vehicle file's) and its powertrain.
+fn known_pack(pt: &Powertrain) -> (PackParams, Powertrain) {
+    let truth = PackParams {
+        r0_ohm: 0.031,
+        rs_ohm: 0.0125,
+        cs_f: 160.0,
+        capacity_mah: 1500.0,
+        ..PackParams::of(pt)
+    };
+    (truth, truth.apply(pt).unwrap())
+}
+
 /// A pack with known R₀, R_S, C_S and capacity generates two logs; fitted on the first
 /// from the vehicle file's values (R₀ 0.02 Ω, R_S 0.01 Ω, C_S 2500 F, 4000 mAh), the fit
 /// lands on the truth and predicts the held-out second log exactly.
 #[test]
 fn fit_recovers_a_known_pack_from_a_synthetic_log() {
     let pt = powertrain();
-    let truth = PackParams {
-        r0_ohm: 0.031,
-        rs_ohm: 0.0125,
-        cs_f: 160.0,
-        capacity_mah: 1500.0,
-        ..PackParams::of(&pt)
-    };
-    let truth_pt = truth.apply(&pt).unwrap();
+    let (truth, truth_pt) = known_pack(&pt);
     let dt = 0.01;
     let loads = vec![
         synthetic_log("train", &truth_pt, varying_load(4000, dt, 0.0)),
@@ -197,14 +202,7 @@ fn fit_recovers_a_known_pack_from_a_synthetic_log() {
 #[test]
 fn fit_identifies_the_smoothing_of_the_measured_voltage() {
     let pt = powertrain();
-    let truth = PackParams {
-        r0_ohm: 0.031,
-        rs_ohm: 0.0125,
-        cs_f: 160.0,
-        capacity_mah: 1500.0,
-        ..PackParams::of(&pt)
-    };
-    let truth_pt = truth.apply(&pt).unwrap();
+    let (truth, truth_pt) = known_pack(&pt);
     let raw = synthetic_log("smoothed", &truth_pt, varying_load(4000, 0.01, 0.0));
     let half = 30;
     let n = raw.len();
