@@ -82,10 +82,7 @@ impl DragReading {
         let rows = sortie_validate::drag_tilt::flight_rows_at(spans, alt_m, air)?;
         let (k, winds) = sortie_validate::drag_tilt::solve(std::slice::from_ref(&rows))?;
         let w = winds[0];
-        let se = (!air)
-            .then(|| rows.steady_wind(k))
-            .flatten()
-            .map(|s| s.std_error_mps);
+        let se = (!air).then(|| rows.wind_std_error_mps(k, w));
         Some(Self {
             k_m2_per_kg: k,
             cd_area_m2: k * (model.mass_kg + model.payload_kg),

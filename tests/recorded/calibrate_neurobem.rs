@@ -213,11 +213,11 @@ pub fn calibrate_refuses_mixed_formats_naming_the_files(data: &Path) {
 
 /// Study (b) of docs/validation.md through the command: trained on Figure-8_1, Race
 /// track_2 and Melon_1 (positions 1, 3, 5 of the folder's sorted logs), held out the
-/// other three whole, started from Table I's pack. Measured: Race track_1 0.33 %,
-/// Figure-8_2 0.10 %, Figure-8_4 1.15 % — the 1.5 % on every held-out segment.
-/// From Table I it identifies ±20 rows of smoothing and lands beside the optimum reached
-/// from the shipped (study a) pack (±40 rows; 0.32, 0.10, 1.07 %): the training RMSE is
-/// flat between them (0.0389 against 0.0384 V).
+/// other three whole, started from Table I's pack. Measured: Race track_1 0.32 %,
+/// Figure-8_2 0.10 %, Figure-8_4 1.07 % — the 1.5 % on every held-out segment —
+/// and the optimum study (b) reaches from the shipped (study a) pack, ±40 rows of
+/// smoothing (at ±30 the fit from Table I stops in a worse basin, 0.0505 V against
+/// 0.0384 V: each half-width is fitted from the given pack).
 pub fn calibrate_on_three_segments_holds_out_the_other_three(data: &Path) {
     let tmp = tempfile::tempdir().unwrap();
     let (o, out, _) = calibrate_from_table_i(data, tmp.path(), "cal-b", &["--train", "1,3,5"]);
@@ -241,20 +241,20 @@ pub fn calibrate_on_three_segments_holds_out_the_other_three(data: &Path) {
         eprintln!("(b) held out {name}: {:.2} %", 100.0 * h);
         assert!(h <= 0.015, "{name}: held-out {h}");
     }
-    // The values reached from Table I's pack (measured: ±20 rows of smoothing; from the
-    // shipped pack ±40 rows and R₀ 0.0149 Ω, R_S 0.0081 Ω, C_S 50 F, 1845 mAh).
+    // The optimum study (b) reaches from the shipped pack (examples/neurobem_pack_voltage:
+    // ±40 rows, R₀ 0.01490 Ω, R_S 0.00807 Ω, C_S 49.79 F, 1844.7 mAh), here from Table I's.
     assert_eq!(
-        s["fit"]["measurement_smoothing_rows"], 20,
+        s["fit"]["measurement_smoothing_rows"], 40,
         "{:#}",
         s["fit"]["train_rmse_by_smoothing"]
     );
     let fv = FlightVehicle::load(&out.join("vehicle.toml")).unwrap_or_else(|e| panic!("{e}"));
     let b = &fv.vehicle.file.battery;
     for (key, got, want) in [
-        ("r0_ohm", b.r0_ohm, 0.013567),
-        ("rs_ohm", b.rs_ohm, 0.0093713),
-        ("cs_f", b.cs_f, 40.826),
-        ("capacity_mah", b.capacity_mah, 1844.9),
+        ("r0_ohm", b.r0_ohm, 0.014897),
+        ("rs_ohm", b.rs_ohm, 0.0080704),
+        ("cs_f", b.cs_f, 49.786),
+        ("capacity_mah", b.capacity_mah, 1844.7),
     ] {
         assert!(
             (got / want - 1.0).abs() < 0.01,

@@ -13,6 +13,7 @@
 
 mod common;
 
+use sortie_validate::m100_replay::centred_mean;
 use sortie_validate::pack_voltage::{
     fit_pack_loads, predict_voltage, CurrentSource, MeasurementSmoothing, PackFitOptions, PackLoad,
 };
@@ -22,20 +23,9 @@ type Error = Box<dyn std::error::Error>;
 /// Half-widths of the centred moving average \[rows\].
 const HALF_WIDTHS: [usize; 5] = [0, 2, 4, 8, 20];
 
-/// `x` averaged over ±`half` rows (fewer at the ends).
-fn smooth(x: &[f64], half: usize) -> Vec<f64> {
-    let n = x.len();
-    (0..n)
-        .map(|i| {
-            let (a, b) = (i.saturating_sub(half), (i + half).min(n - 1));
-            x[a..=b].iter().sum::<f64>() / (b - a + 1) as f64
-        })
-        .collect()
-}
-
 /// RMS of `x` less its ±`half` average \[mV\].
 fn fast_content_mv(x: &[f64], half: usize) -> f64 {
-    let s = smooth(x, half);
+    let s = centred_mean(x, half);
     let e: f64 = x.iter().zip(&s).map(|(a, b)| (a - b).powi(2)).sum();
     1000.0 * (e / x.len() as f64).sqrt()
 }
@@ -66,7 +56,7 @@ fn main() -> Result<(), Error> {
         let mut fast = String::from("  fast content, measured / predicted [mV]:");
         let mut rmse = String::from("  held-out RMSE, prediction smoothed:");
         for h in HALF_WIDTHS {
-            let s = smooth(&p.v_pred_v, h);
+            let s = centred_mean(&p.v_pred_v, h);
             let e: f64 = held.clone().map(|i| (s[i] - p.v_meas_v[i]).powi(2)).sum();
             rmse += &format!(
                 "  ±{h}: {:.3} %",

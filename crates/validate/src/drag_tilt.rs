@@ -88,9 +88,9 @@ pub const STEADY_WIND_STEPS: usize = 50;
 pub const MAX_WIND_STD_ERROR_MPS: f64 = 0.5;
 
 /// One flight's airborne rows (module docs): the horizontal drag per unit mass f
-/// \[m/s²\] and the horizontal velocity v \[m/s\] — the air-relative one where the log
-/// has air data, else the ground velocity, from which the flight's steady wind is
-/// estimated.
+/// \[m/s²\] in the heading frame and the horizontal velocity v \[m/s\] — through the
+/// flight's measured mean wind where the log has air data, else the ground velocity,
+/// from which the flight's steady wind is estimated.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FlightRows {
     rho: f64,
@@ -155,11 +155,12 @@ pub fn flight_rows(spans: &[Span], rho: f64, air: bool) -> Option<FlightRows> {
             let tau = (GRAVITY_M_S2 + a[2]) / b[2];
             let f = [a[0] - tau * b[0], a[1] - tau * b[1]];
             let v = [s.vel_world_m_s[i][0], s.vel_world_m_s[i][1]];
-            let blown = [v[0] - s.air_vel_en_m_s[i][0], v[1] - s.air_vel_en_m_s[i][1]];
             let vz = s.vel_world_m_s[i][2];
             let finite = |x: &[f64]| x.iter().all(|x| x.is_finite());
             if finite(&f) && finite(&v) && vz.is_finite() && rho.is_finite() {
                 if air {
+                    let a = s.air_vel_en_m_s[i];
+                    let blown = [v[0] - a[0], v[1] - a[1]];
                     if !finite(&blown) {
                         continue;
                     }
@@ -227,7 +228,7 @@ impl FlightRows {
         self.f.is_empty()
     }
 
-    /// Whether the rows' velocity is air-relative (no wind estimated).
+    /// Whether the rows' velocity is through the measured mean wind (no wind estimated).
     pub fn air_relative(&self) -> bool {
         self.air
     }
@@ -301,7 +302,7 @@ impl FlightRows {
             if step < 1e-3 {
                 return Some(SteadyWind {
                     en_mps: w,
-                    std_error_mps: self.wind_standard_error(k, w),
+                    std_error_mps: self.wind_std_error_mps(k, w),
                 });
             }
         }
@@ -405,8 +406,9 @@ impl FlightRows {
     /// The standard error \[m/s\] of the wind `w` at the slope `k` along its worst
     /// determined direction: √(σ²τ/λ_min), σ² the residuals' variance, τ their integrated
     /// autocorrelation time in rows (neighbouring rows are far from independent: gusts,
-    /// the autopilot's corrections) and λ_min the smallest eigenvalue of JᵀJ.
-    fn wind_standard_error(&self, k: f64, w: [f64; 2]) -> f64 {
+    /// the autopilot's corrections) and λ_min the smallest eigenvalue of JᵀJ; infinite
+    /// where the rows do not determine it.
+    pub fn wind_std_error_mps(&self, k: f64, w: [f64; 2]) -> f64 {
         let (r, jac) = self.linearised(k, w);
         let (h, _) = Self::normal_equations(&r, &jac);
         let half_tr = 0.5 * (h[0][0] + h[1][1]);

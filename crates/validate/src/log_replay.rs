@@ -309,10 +309,8 @@ pub fn replay_flight_log(
         window_s: armed,
     };
     let run = replay_input(&input, model)?;
-    let mut r = compare(run, log, battery, armed.is_some(), model)
-        .ok_or_else(|| fail("no measured current or voltage inside the motors-on window".into()))?;
-    r.replay_wind_en_mps = wind;
-    Ok(r)
+    compare(run, log, battery, armed.is_some(), model, wind)
+        .ok_or_else(|| fail("no measured current or voltage inside the motors-on window".into()))
 }
 
 /// The steady wind (East, North) \[m/s\] of a log without air data: with
@@ -483,13 +481,14 @@ pub fn route_rows(
 }
 
 /// The replay `run` of `log` against its `battery` (`armed`: the window came from the
-/// logged armed state); `None` without a compared point.
+/// logged armed state; `wind`: the steady wind it flew in); `None` without a compared point.
 fn compare(
     run: ReplayRun,
     log: &FlightLog,
     battery: &BatterySeries,
     armed: bool,
     model: &M100Model,
+    wind: Option<[f64; 2]>,
 ) -> Option<LogReplay> {
     let measured = battery.current_measured();
     let s = &run.series;
@@ -541,7 +540,7 @@ fn compare(
         mean_current_pred_a: i_pred_sum / n,
         metrics: m,
         rotor_speeds: compare_rotor_speeds(s, &log.rotor_speeds, model.max_gap_s),
-        replay_wind_en_mps: None,
+        replay_wind_en_mps: wind,
         run,
     })
 }

@@ -333,20 +333,28 @@ pub struct M100Replay {
     pub series: Vec<ReplaySample>,
 }
 
-/// Centred moving average of half-width `h` samples (shrinking at the ends).
-pub(crate) fn smooth3(x: &[Vec3], h: usize) -> Vec<Vec3> {
+/// Centred moving average of half-width `h` samples (shrinking at the ends), by prefix
+/// sums: the replay's smoothing of derived accelerations and, for the NeuroBEM pack
+/// voltage, the measurement's band (`pack_voltage::VoltagePrediction::in_band`).
+pub fn centred_mean(x: &[f64], h: usize) -> Vec<f64> {
     let n = x.len();
-    let mut prefix = vec![[0.0; 3]; n + 1];
+    let mut prefix = vec![0.0; n + 1];
     for i in 0..n {
-        prefix[i + 1] = v3::add(prefix[i], x[i]);
+        prefix[i + 1] = prefix[i] + x[i];
     }
     (0..n)
         .map(|i| {
             let a = i.saturating_sub(h);
             let b = (i + h + 1).min(n);
-            v3::scale(v3::sub(prefix[b], prefix[a]), 1.0 / (b - a) as f64)
+            (prefix[b] - prefix[a]) * (1.0 / (b - a) as f64)
         })
         .collect()
+}
+
+/// [`centred_mean`] of each component.
+pub(crate) fn smooth3(x: &[Vec3], h: usize) -> Vec<Vec3> {
+    let [a, b, c] = [0, 1, 2].map(|k| centred_mean(&x.iter().map(|v| v[k]).collect::<Vec<_>>(), h));
+    (0..x.len()).map(|i| [a[i], b[i], c[i]]).collect()
 }
 
 /// Time derivative by central differences (one-sided at the ends) of a uniform series.

@@ -201,8 +201,8 @@ pub struct PackFit {
     /// The measurement's smoothing half-width the comparison used \[rows\]
     /// ([`MeasurementSmoothing`]).
     pub measurement_smoothing_rows: usize,
-    /// With [`MeasurementSmoothing::Identified`]: every half-width tried \[rows\] with its
-    /// training RMSE \[V\].
+    /// Every half-width tried \[rows\] with its training RMSE \[V\] (one with
+    /// [`MeasurementSmoothing::Rows`]).
     pub train_rmse_by_smoothing: Vec<(usize, f64)>,
 }
 
@@ -317,10 +317,7 @@ pub fn fit_pack_loads(
         initial: options.initial,
         logs,
         measurement_smoothing_rows: h,
-        train_rmse_by_smoothing: match options.measurement_smoothing {
-            MeasurementSmoothing::Identified => tried,
-            MeasurementSmoothing::Rows(_) => Vec::new(),
-        },
+        train_rmse_by_smoothing: tried,
     })
 }
 

@@ -246,23 +246,9 @@ impl VoltagePrediction {
     /// kept. 0 leaves it as it is. NeuroBEM's `vbat` is such a measurement
     /// ([`super::MeasurementSmoothing`]).
     pub fn in_band(mut self, half_width_rows: usize) -> Self {
-        let n = self.v_pred_v.len();
-        if half_width_rows == 0 || n == 0 {
-            return self;
+        if half_width_rows > 0 {
+            self.v_pred_v = crate::m100_replay::centred_mean(&self.v_pred_v, half_width_rows);
         }
-        let mut sum = vec![0.0; n + 1];
-        for (i, v) in self.v_pred_v.iter().enumerate() {
-            sum[i + 1] = sum[i] + v;
-        }
-        self.v_pred_v = (0..n)
-            .map(|i| {
-                let (a, b) = (
-                    i.saturating_sub(half_width_rows),
-                    (i + half_width_rows).min(n - 1),
-                );
-                (sum[b + 1] - sum[a]) / (b - a + 1) as f64
-            })
-            .collect();
         self
     }
 

@@ -257,7 +257,7 @@ fn fit_identifies_the_smoothing_of_the_measured_voltage() {
     };
     let raw_fit = fit_pack_loads(std::slice::from_ref(&load), &pt, &raw_opts).unwrap();
     assert_eq!(raw_fit.measurement_smoothing_rows, 0);
-    assert!(raw_fit.train_rmse_by_smoothing.is_empty());
+    assert_eq!(raw_fit.train_rmse_by_smoothing, [(0, raw_fit.train_rmse_v)]);
     assert!(raw_fit.train_rmse_v > fit.train_rmse_v);
 }
 
